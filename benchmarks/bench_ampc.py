@@ -24,10 +24,10 @@ import yaml
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from rampc_cli.estimator import PiecewiseConstantEstimator  # noqa: E402
+from rampc_cli.controllers.estimators import PiecewiseConstantEstimator  # noqa: E402
+from rampc_cli.record.sink import NullSink  # noqa: E402
 from rampc_cli.runner import StopFlag, build, closed_loop  # noqa: E402
 from rampc_cli.scenario import Scenario  # noqa: E402
-from rampc_cli.sinks import NullSink  # noqa: E402
 
 DEFAULT = ["aircraft_nmpc", "aircraft_ampc", "aircraft_minmax", "aircraft_ampc_statedep",
            "aircraft_minmax_statedep", "aircraft_ampc_tracking", "aircraft_minmax_tracking"]

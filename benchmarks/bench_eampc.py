@@ -36,11 +36,11 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from rampc_cli.cli import load_scenario  # noqa: E402
-from rampc_cli.mpqp import Partition  # noqa: E402
-from rampc_cli.runlog import read_mcap  # noqa: E402
+from rampc_cli.record.mcap_read import read_mcap  # noqa: E402
+from rampc_cli.record.sink import NullSink  # noqa: E402
 from rampc_cli.runner import StopFlag, build, closed_loop, execute  # noqa: E402
-from rampc_cli.sinks import NullSink  # noqa: E402
+from rampc_cli.scenario import load_scenario  # noqa: E402
+from rampc_cli.solvers.mpqp import Partition  # noqa: E402
 
 DISSERTATION = {"EAMPC": (5.78, 363.96, 25), "online MPC": (52.99, 69.04, 20)}
 

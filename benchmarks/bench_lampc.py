@@ -31,9 +31,9 @@ import yaml
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from rampc_cli.record.sink import NullSink  # noqa: E402
 from rampc_cli.runner import StopFlag, build, closed_loop  # noqa: E402
 from rampc_cli.scenario import Scenario  # noqa: E402
-from rampc_cli.sinks import NullSink  # noqa: E402
 
 
 def one_run(scn: Scenario) -> dict[str, np.ndarray]:

@@ -30,12 +30,12 @@ from pathlib import Path
 
 import numpy as np
 
-from rampc_cli.logger_process import LoggerClient
-from rampc_cli.metrics import compute_metrics
-from rampc_cli.rundir import RunDir, utc_now
-from rampc_cli.runlog import read_mcap
+from rampc_cli.analysis.metrics import compute_metrics
+from rampc_cli.record.logger import LoggerClient
+from rampc_cli.record.mcap_read import read_mcap
+from rampc_cli.record.rundir import RunDir, utc_now
+from rampc_cli.record.sink import Fanout, RunMeta, SignalInfo, make_sink
 from rampc_cli.scenario import Scenario
-from rampc_cli.sinks import Fanout, RunMeta, SignalInfo
 
 
 @dataclass
@@ -66,8 +66,8 @@ class Components:
 
 
 def build(scn: Scenario, plant=None) -> Components:
+    from rampc_cli.backends.disturbances import build_disturbance
     from rampc_cli.backends.noisy import NoisyBackend
-    from rampc_cli.disturbances import build_disturbance
 
     plant = plant or scn.plant.build()
     seeds = np.random.SeedSequence(scn.seed).spawn(2)
@@ -152,19 +152,12 @@ def closed_loop(scn: Scenario, comp: Components, sink, stop: StopFlag, progress=
 def make_sinks(scn: Scenario, rd: RunDir, rerun: str, logger: str, warn) -> list:
     """``logger="process"``: the sinks live in a logger process (the loop never waits on
     them); ``"inline"``: in this process (cheaper start, for sweeps of short runs)."""
-    if logger == "inline":
-        from rampc_cli.mcap_sink import McapSink
-
-        sinks = [McapSink(rd.mcap, scn.logging.flush_interval, scn.logging.compression)]
-        if rerun != "off":
-            from rampc_cli.rerun_sink import RerunSink
-
-            sinks.append(RerunSink(rerun, rd.rrd, warn=warn))
-        return sinks
     specs = [("mcap", {"path": str(rd.mcap), "flush_interval": scn.logging.flush_interval,
                        "compression": scn.logging.compression})]
     if rerun != "off":
         specs.append(("rerun", {"mode": rerun, "rrd_path": str(rd.rrd)}))
+    if logger == "inline":
+        return [make_sink(kind, spec, warn=warn) for kind, spec in specs]
     return [LoggerClient(specs, flush_interval=min(0.05, scn.logging.flush_interval))]
 
 

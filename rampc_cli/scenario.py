@@ -9,18 +9,22 @@ here, so a bad file never reaches the runner.
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Literal
 
 import numpy as np
 from pydantic import Field, NonNegativeInt, PositiveFloat, StrictBool, model_validator
 
-from rampc_cli.backends import BackendConfig
+from rampc_cli.backends.disturbances import (
+    DisturbanceSpec,
+    NoDisturbanceConfig,
+    disturbance_size_problems,
+)
+from rampc_cli.backends.noise import GaussianConfig, NoNoiseConfig
 from rampc_cli.backends.sim import SimConfig
 from rampc_cli.config import Strict, check_len, weight_shape_problem
-from rampc_cli.controllers import ControllerConfig
-from rampc_cli.disturbances import DisturbanceSpec, NoDisturbanceConfig, disturbance_size_problems
-from rampc_cli.noise import GaussianConfig, NoiseConfig, NoNoiseConfig
-from rampc_cli.plants import PlantConfig
+from rampc_cli.registry import BackendConfig, ControllerConfig, NoiseConfig, PlantConfig
+from rampc_cli.yamlio import Problem, ScenarioError, load_model
 
 
 class LoggingConfig(Strict):
@@ -94,3 +98,17 @@ class Scenario(Strict):
     def resolved(self) -> dict:
         """The scenario with every default filled in, JSON-able (written to the run dir)."""
         return self.model_dump(mode="json")
+
+
+def load_scenario(path: str, sets=(), seed=None, duration=None):
+    """Read, override and validate a scenario; raises :class:`ScenarioError`."""
+    sets = list(sets)
+    if seed is not None:
+        sets.append(f"seed={seed}")
+    if duration is not None:
+        sets.append(f"duration={duration}")
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError([Problem(path, 1, 1, "", f"cannot read the file: {exc}")]) from None
+    return load_model(Scenario, text, path, sets)

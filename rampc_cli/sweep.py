@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rampc_cli.rundir import RunDir, utc_now
+from rampc_cli.record.rundir import RunDir, utc_now
 from rampc_cli.yamlio import Problem, ScenarioError
 
 SWEEP_FILE = "sweep.json"
@@ -115,7 +115,7 @@ def make_points(grid, seeds: list[int]) -> list[Point]:
 
 def validate_points(scenario_path: str, sets, duration, points: list[Point]):
     """Validate every distinct grid point once (the seed cannot make a scenario invalid)."""
-    from rampc_cli.cli import load_scenario
+    from rampc_cli.scenario import load_scenario
 
     problems, base_name, seen = [], None, set()
     for p in points:
@@ -138,8 +138,8 @@ def validate_points(scenario_path: str, sets, duration, points: list[Point]):
 
 def run_point(scenario_path: str, sets: list[str], duration, run_dir: str) -> dict:
     """Run one point in a worker (process pool or Dask): the same function for both."""
-    from rampc_cli.cli import load_scenario
     from rampc_cli.runner import execute
+    from rampc_cli.scenario import load_scenario
 
     try:
         scn = load_scenario(scenario_path, sets, None, duration)
@@ -253,7 +253,7 @@ def run_sweep(scenario_path: str, *, sets=(), duration=None, grid=(), seeds=None
               workers=None, address=None, name=None, out="runs", resume=False,
               progress: Callable | None = None, should_stop: Callable[[], bool] = lambda: False
               ) -> SweepResult:
-    from rampc_cli.cli import load_scenario
+    from rampc_cli.scenario import load_scenario
 
     base = load_scenario(scenario_path, sets, None, duration)
     seeds = seeds if seeds is not None else [base.seed]
@@ -365,7 +365,7 @@ def load_sweep(path: Path) -> dict:
 
 def render_summary(path: Path, form: str = "table") -> str:
     """The aggregate of a sweep, recomputed from its points' own MCAP-derived metrics."""
-    from rampc_cli.compare import fmt
+    from rampc_cli.analysis.compare import fmt
 
     state = load_sweep(path)
     groups = aggregate(state["points"])
@@ -437,7 +437,7 @@ def plot_sweep(path: Path, out: Path, metric: str = "total_cost") -> Path:
         ax.legend(fontsize="small")
         ax.set_title(f"{path.name}: {metric} vs {param} ({len(state['definition']['seeds'])} seeds)")
     else:
-        from rampc_cli.runlog import read_mcap
+        from rampc_cli.record.mcap_read import read_mcap
 
         fig, axes = None, None
         for g in groups:

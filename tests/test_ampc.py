@@ -14,16 +14,10 @@ from pydantic import ValidationError
 from scipy.integrate import simpson, solve_ivp
 
 from conftest import SCENARIOS
+from rampc_cli.backends.disturbances import build_disturbance
+from rampc_cli.controllers.estimators import PiecewiseConstantEstimator
 from rampc_cli.controllers.nmpc import NmpcConfig
-from rampc_cli.disturbances import build_disturbance
-from rampc_cli.estimator import PiecewiseConstantEstimator
-from rampc_cli.minmax import MinmaxQP, tube_coefficients, unit_directions
-from rampc_cli.plants.aircraft import AircraftConfig
-from rampc_cli.qp import CondensedQP
-from rampc_cli.runlog import read_mcap
-from rampc_cli.runner import execute
-from rampc_cli.scenario import Scenario
-from rampc_cli.uncertainty import (
+from rampc_cli.controllers.uncertainty import (
     Ball,
     Bounds,
     DeltaConstants,
@@ -33,6 +27,12 @@ from rampc_cli.uncertainty import (
     lens_ball,
     upsilon,
 )
+from rampc_cli.plants.aircraft import AircraftConfig
+from rampc_cli.record.mcap_read import read_mcap
+from rampc_cli.runner import execute
+from rampc_cli.scenario import Scenario
+from rampc_cli.solvers.minmax import MinmaxQP, tube_coefficients, unit_directions
+from rampc_cli.solvers.qp import CondensedQP
 
 SQ2 = math.sqrt(2.0)
 W = 0.4 * math.pi
@@ -446,7 +446,7 @@ def test_zero_uncertainty_gives_the_nmpc_solution(tmp_path_factory):
 
 
 def test_figure_uncertainty(runs, tmp_path):
-    from rampc_cli.figures import figure
+    from rampc_cli.cli.figure import figure
 
     res, _ = runs["aircraft_ampc_statedep"]
     out = tmp_path / "fig25.png"

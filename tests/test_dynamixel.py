@@ -20,8 +20,8 @@ import numpy as np
 import pytest
 
 from conftest import SCENARIOS, rampc_cmd
-from rampc_cli import dxl_protocol as dxl
-from rampc_cli.emulator import ServoBusEmulator, parse_faults
+from rampc_cli.dxl import protocol as dxl
+from rampc_cli.dxl.emulator import ServoBusEmulator, parse_faults
 
 try:
     import dynamixel_sdk as sdk
@@ -176,15 +176,15 @@ def test_sdk_sync_write_moves_servos_and_sync_read_sees_it(bus):
 # --- the backend against the emulator ---------------------------------------------------------
 
 def _events(run_dir: Path) -> list[tuple[str, str]]:
-    from rampc_cli.runlog import read_mcap
+    from rampc_cli.record.mcap_read import read_mcap
 
     log = read_mcap(run_dir / "log.mcap")
     return [(m["level"], m["message"]) for m in log.messages.get("/controller/event", [])]
 
 
 def _run(port: str, tmp_path: Path, *, armed: bool = True, duration: float = 1.5, sets=()):
-    from rampc_cli.cli import load_scenario
     from rampc_cli.runner import execute
+    from rampc_cli.scenario import load_scenario
 
     scn = load_scenario(str(HW_SCENARIO), [f"backend.port={port}", *sets], duration=duration)
     old = os.environ.pop("RAMPC_ARMED", None)
@@ -200,7 +200,7 @@ def _run(port: str, tmp_path: Path, *, armed: bool = True, duration: float = 1.5
 
 @needs_sdk
 def test_emulate_command_prints_the_port_first_and_serves_until_ctrl_c():
-    proc = subprocess.Popen([sys.executable, "-m", "rampc_cli.emulator", "pincherx", "--seed", "3",
+    proc = subprocess.Popen([sys.executable, "-m", "rampc_cli.cli.emulate", "pincherx", "--seed", "3",
                              "--faults", "drop:id=2,after=1,count=1"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
@@ -231,7 +231,7 @@ STARTUP_PACKETS = 16
 
 
 def _q0(extra=(0.0,)):
-    from rampc_cli.cli import load_scenario
+    from rampc_cli.scenario import load_scenario
 
     return list(load_scenario(str(HW_SCENARIO)).plant.q0) + list(extra)
 
@@ -256,7 +256,7 @@ FAST = ["controller.solver=online", "backend.on_exit=torque_off"]
 
 def test_backend_pure_safety_goal_limits_step_and_workspace():
     from rampc_cli.backends.dynamixel import safe_goal
-    from rampc_cli.plants.pincherx import PincherArm
+    from rampc_cli.plants.pincherx.kinematics import PincherArm
 
     arm = PincherArm()
     lo, hi = arm.q_lower, arm.q_upper
@@ -299,8 +299,8 @@ def test_armed_run_through_the_cli_completes_and_leaves_torque_off(tmp_path):
         assert proc.returncode == 0, proc.stderr
         assert all(emu.torque(i) == 0 for i in range(1, 6))  # on_exit: rest, then torque off
         q_end = [emu.register(i, 132) for i in range(1, 5)]
-    from rampc_cli.plants.pincherx import SLEEP_POSE
-    from rampc_cli.servo import rad_to_ticks
+    from rampc_cli.dxl.servo import rad_to_ticks
+    from rampc_cli.plants.pincherx.kinematics import SLEEP_POSE
 
     assert np.allclose(q_end, [rad_to_ticks(q) for q in SLEEP_POSE], atol=3)  # back at rest
     assert "rampc: arm: moved to the sleep pose" in proc.stderr
@@ -311,7 +311,7 @@ def test_armed_run_through_the_cli_completes_and_leaves_torque_off(tmp_path):
     assert any("moved to the start pose" in m for m in events)
     latencies = [m for m in events if "loop latency" in m]
     assert len(latencies) == 3  # one per cycle
-    from rampc_cli.runlog import read_mcap
+    from rampc_cli.record.mcap_read import read_mcap
 
     log = read_mcap(run_dir / "log.mcap")
     timing = log.messages["/hardware/timing"]
@@ -408,7 +408,7 @@ def test_a_tripped_bus_watchdog_is_detected_and_the_arm_stopped(arm_at_q0):
     """A controller silent for longer than watchdog_ms: the servos hold and refuse goals;
     the backend notices that the joints no longer follow, says why, and stops safely."""
     from rampc_cli.backends.dynamixel import HardwareError
-    from rampc_cli.cli import load_scenario
+    from rampc_cli.scenario import load_scenario
 
     emu, port = arm_at_q0()
     scn = load_scenario(str(HW_SCENARIO), [f"backend.port={port}", "backend.watchdog_ms=800"])

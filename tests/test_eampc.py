@@ -8,17 +8,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rampc_cli import mpqp
-from rampc_cli.cli import load_scenario
 from rampc_cli.controllers.eampc import (
     DiscreteAdaptiveEstimator,
     EampcController,
     max_norm_over_box,
     node_bounds,
 )
-from rampc_cli.mpqp import BuildSettings, Partition, build_partition
-from rampc_cli.runlog import read_mcap
+from rampc_cli.record.mcap_read import read_mcap
 from rampc_cli.runner import execute
+from rampc_cli.scenario import load_scenario
+from rampc_cli.solvers import mpqp
+from rampc_cli.solvers.mpqp import BuildSettings, Partition, build_partition
 
 ROOT = Path(__file__).resolve().parents[1]
 POLY2 = ROOT / "scenarios" / "poly2_eampc.yaml"

@@ -10,9 +10,9 @@ from pydantic import TypeAdapter
 
 from conftest import SCENARIOS
 from rampc_cli.controllers.lampc import LampcConfig, tightening_radii
-from rampc_cli.plants import PlantConfig
 from rampc_cli.plants.crane import CraneConfig, crane_lipschitz
-from rampc_cli.runlog import read_mcap
+from rampc_cli.record.mcap_read import read_mcap
+from rampc_cli.registry import PlantConfig
 from rampc_cli.runner import execute
 from rampc_cli.scenario import Scenario
 
@@ -133,7 +133,7 @@ def test_run_intervals_samples_and_input_bounds(run):
 
 
 def test_run_converges_and_value_decreases(run):
-    from rampc_cli.lampc_figures import lampc_summary
+    from rampc_cli.analysis.figures.lampc import lampc_summary
 
     out, log = run
     s = lampc_summary(log)

@@ -6,8 +6,8 @@ import scipy.linalg as sla
 from scipy.integrate import solve_ivp
 
 from rampc_cli.controllers.nmpc import NmpcConfig
-from rampc_cli.ocp import ExactDiscretisation
 from rampc_cli.plants.aircraft import AircraftConfig
+from rampc_cli.solvers.ocp import ExactDiscretisation
 
 PLANT = AircraftConfig(x0=[1.0, 1.0]).build()
 Q, R, DT = np.eye(2), np.diag([0.01]), 0.1

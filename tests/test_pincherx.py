@@ -15,8 +15,8 @@ import pytest
 from scipy.linalg import expm
 
 from conftest import SCENARIOS, rampc_cmd
-from rampc_cli.cli import load_scenario
-from rampc_cli.controllers.base import Command
+from rampc_cli.dxl.servo import CENTER_TICK, RAD_PER_TICK, TICKS_PER_REV
+from rampc_cli.interfaces import Command
 from rampc_cli.plants.pincherx import (
     JOINT_NAMES,
     TABLE_5_3_LIMITS,
@@ -25,11 +25,11 @@ from rampc_cli.plants.pincherx import (
     PincherxConfig,
     joint_goal,
 )
-from rampc_cli.rerun_sink import RerunSink
-from rampc_cli.runlog import RunLog, read_mcap
+from rampc_cli.record.mcap_read import RunLog, read_mcap
+from rampc_cli.record.rerun_sink import RerunSink
+from rampc_cli.record.sink import RunMeta
 from rampc_cli.runner import StopFlag, closed_loop
-from rampc_cli.servo import CENTER_TICK, RAD_PER_TICK, TICKS_PER_REV
-from rampc_cli.sinks import RunMeta
+from rampc_cli.scenario import load_scenario
 
 REACH = SCENARIOS / "pincherx_reach.yaml"
 ARM = PincherArm()
@@ -235,7 +235,7 @@ def test_plant_config_derives_the_task_space_box_and_refuses_bad_targets():
 def test_servo_sim_measures_through_4096_tick_encoders():
     scn = load_scenario(str(REACH), ["controller.solver=online"])
     plant = scn.plant.build()
-    from rampc_cli.disturbances import Zero
+    from rampc_cli.backends.disturbances import Zero
 
     be = scn.backend.build(plant, Zero(3), scn.plant.x0)
     y, info = be.reset(0)
@@ -258,7 +258,7 @@ def test_servo_sim_measures_through_4096_tick_encoders():
 def test_sim_backend_refuses_a_disturbance_and_other_plants():
     scn = load_scenario(str(REACH), ["controller.solver=online"])
     plant = scn.plant.build()
-    from rampc_cli.disturbances import Sinusoid
+    from rampc_cli.backends.disturbances import Sinusoid
 
     with pytest.raises(ValueError, match="disturbance"):
         scn.backend.build(plant, Sinusoid([1, 1, 1], 1.0, 0.0, [0, 0, 0]), scn.plant.x0)
@@ -374,7 +374,7 @@ def _blueprint_has_3d(rrd) -> bool:
 def test_max_violation_uses_the_asymmetric_box(tmp_path):
     scn = load_scenario(str(REACH))
     resolved = scn.resolved()
-    from rampc_cli.metrics import compute_metrics
+    from rampc_cli.analysis.metrics import compute_metrics
 
     # z 250 mm below the target: 35 mm under the workspace floor (x_min = −215)
     log = RunLog(tmp_path, messages={

@@ -10,10 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rampc_cli import rerun_sink
-from rampc_cli.rerun_sink import RerunSink
-from rampc_cli.rrd_read import read_scalar_series, read_text_log
-from rampc_cli.sinks import RunMeta, SignalInfo
+from rampc_cli.record import rerun_sink
+from rampc_cli.record.rerun_read import read_scalar_series, read_text_log
+from rampc_cli.record.rerun_sink import RerunSink
+from rampc_cli.record.sink import RunMeta, SignalInfo
 
 N_STEPS = 200
 DT = 0.01

@@ -12,8 +12,8 @@ import pytest
 from mcap.reader import make_reader
 
 from conftest import SCENARIOS, rampc_cmd
-from rampc_cli.rrd_read import read_scalar_series
-from rampc_cli.runlog import read_mcap
+from rampc_cli.record.mcap_read import read_mcap
+from rampc_cli.record.rerun_read import read_scalar_series
 from rampc_cli.runner import execute
 from rampc_cli.scenario import Scenario
 

@@ -96,7 +96,7 @@ import numpy as np
 from pydantic import Field, NonNegativeInt, PositiveFloat, field_validator, model_validator
 
 from rampc_cli.config import Strict
-from rampc_cli.servo import RAD_PER_TICK, V_NO_LIMIT, VEL_UNIT, rad_to_ticks, ticks_to_rad
+from rampc_cli.dxl.servo import RAD_PER_TICK, V_NO_LIMIT, VEL_UNIT, rad_to_ticks, ticks_to_rad
 
 ARMED_ENV = "RAMPC_ARMED"
 MODEL_XL430_W250 = 1060
@@ -273,7 +273,7 @@ def safe_goal(q_meas, q_goal, lower, upper, max_step, fk, x_lower, x_upper):
 
 class DynamixelBackend:
     def __init__(self, cfg: DynamixelConfig, plant, disturbance, x0):
-        from rampc_cli.disturbances import Zero
+        from rampc_cli.backends.disturbances import Zero
 
         if getattr(plant, "arm", None) is None:
             raise ValueError(f"backend dynamixel needs the pincherx plant (got '{plant.name}')")
@@ -451,7 +451,7 @@ class DynamixelBackend:
 
     def _hardware_alert(self, ids) -> None:
         details = []
-        from rampc_cli.dxl_protocol import describe_hw_error
+        from rampc_cli.dxl.protocol import describe_hw_error
 
         for i in ids:
             try:
@@ -594,7 +594,7 @@ class DynamixelBackend:
                                 f"the configuration expects {'reverse' if cfg.reverse[k] else 'normal'}")
             hw, _ = self._read(i, ADDR_HW_ERROR, 1)
             if hw:
-                from rampc_cli.dxl_protocol import describe_hw_error
+                from rampc_cli.dxl.protocol import describe_hw_error
 
                 problems.append(f"ID {i} reports a hardware error: {describe_hw_error(hw)} (0x{hw:02X}); "
                                 "power-cycle it after fixing the cause")
@@ -724,7 +724,7 @@ class DynamixelBackend:
 
     def _go_to_rest(self) -> str:
         """on_exit = rest: back to the sleep pose (Ctrl-C aborts), then torque off."""
-        from rampc_cli.plants.pincherx import SLEEP_POSE
+        from rampc_cli.plants.pincherx.kinematics import SLEEP_POSE
 
         aborted = []
         restore = None
@@ -759,7 +759,7 @@ class DynamixelBackend:
                 self._restore_signals[sig] = signal.signal(sig, handler)
 
     def advance(self, u, until: float):
-        from rampc_cli.plants.pincherx import joint_goal
+        from rampc_cli.plants.pincherx.kinematics import joint_goal
 
         t_enter = time.perf_counter()
         cfg, plant = self.cfg, self.plant
@@ -878,7 +878,7 @@ class DynamixelBackend:
                 found.append(f"ID {i}: Bus Watchdog tripped (the host was silent longer than "
                              f"watchdog_ms = {self.cfg.watchdog_ms}; it holds and refuses goals)")
             elif regs["hw"]:
-                from rampc_cli.dxl_protocol import describe_hw_error
+                from rampc_cli.dxl.protocol import describe_hw_error
 
                 found.append(f"ID {i}: hardware error {describe_hw_error(regs['hw'])}")
             elif regs["torque"] == 0:
@@ -900,7 +900,7 @@ class DynamixelBackend:
                        "lost power or rebooted")
 
     def _ik_events(self, step, T, u, events) -> None:
-        from rampc_cli.plants.pincherx import ik_events
+        from rampc_cli.plants.pincherx.kinematics import ik_events
 
         new, self._ik_state = ik_events(step, T, u, self.t, self._ik_state)
         events += new

@@ -1,7 +1,7 @@
 """Backend ``pincherx_sim``: the PincherX-100 simulated at servo level (no hardware).
 
 Needs the ``pincherx`` plant (task space: ``x`` = gripper − target in mm, ``u`` = gripper
-velocity in mm/s). Each joint is a :class:`rampc_cli.servo.ServoModel` (the model the
+velocity in mm/s). Each joint is a :class:`rampc_cli.dxl.servo.ServoModel` (the model the
 servo-bus emulator answers with): velocity-based trapezoidal profile (Profile Velocity /
 Acceleration in control-table units), a first-order tracking lag, an optional decaying
 vibration of the horn, a 4096-tick encoder. Each cycle, as the hardware backend does:
@@ -46,11 +46,11 @@ from typing import Literal
 import numpy as np
 from pydantic import Field, NonNegativeFloat, NonNegativeInt, PositiveFloat, PositiveInt
 
+from rampc_cli.backends.disturbances import Zero
 from rampc_cli.config import Strict
-from rampc_cli.disturbances import Zero
+from rampc_cli.dxl.servo import ServoModel, rad_to_ticks, ticks_to_rad
 from rampc_cli.plants.base import saturate
-from rampc_cli.plants.pincherx import ik_events
-from rampc_cli.servo import ServoModel, rad_to_ticks, ticks_to_rad
+from rampc_cli.plants.pincherx.kinematics import ik_events
 
 JOINTS = ("waist", "shoulder", "elbow", "wrist_angle")
 

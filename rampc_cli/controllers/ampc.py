@@ -2,13 +2,13 @@
 
 Yang (2021) Chapter 2, Table 2.1; SPEC §2. ``ampc``:
 
-1. at ``t = 0`` compute the bounds (:mod:`rampc_cli.uncertainty`: θ, r, γ(T_s), ξ, Υ) and
-   start the piecewise-constant adaptive estimator (:mod:`rampc_cli.estimator`);
+1. at ``t = 0`` compute the bounds (:mod:`rampc_cli.controllers.uncertainty`: θ, r, γ(T_s), ξ, Υ) and
+   start the piecewise-constant adaptive estimator (:mod:`rampc_cli.controllers.estimators`);
 2. every ``T_s`` (the controller asks the runner for ``t_next = t + T_s``) update the
    estimator from the measurement ``y`` and the input it held;
 3. every ``δ = period`` (a whole number of samples) predict ``W_k(t)`` over the horizon
    (2.15)–(2.16), as one outer ball per δ-interval, and solve Problem 2 with the min-max
-   solver of :mod:`rampc_cli.minmax` (exactness stated there); apply the first input
+   solver of :mod:`rampc_cli.solvers.minmax` (exactness stated there); apply the first input
    and hold it until the next re-plan.
 
 ``minmax`` is the same problem with ``W_k(t) ≡ Ω = B(θ)`` and no estimator; it asks for
@@ -37,11 +37,11 @@ import numpy as np
 from pydantic import Field, NonNegativeFloat, NonNegativeInt, PositiveFloat, model_validator
 
 from rampc_cli.config import Strict
-from rampc_cli.controllers.base import Command
 from rampc_cli.controllers.nmpc import MpcConfigBase, NmpcController
-from rampc_cli.ocp import OcpSpec
+from rampc_cli.controllers.uncertainty import Bounds, DeltaConstants, PlantConstants, SetPredictor
+from rampc_cli.interfaces import Command
 from rampc_cli.plants.base import Plant
-from rampc_cli.uncertainty import Bounds, DeltaConstants, PlantConstants, SetPredictor
+from rampc_cli.solvers.ocp import OcpSpec
 
 
 class UncertaintyConfig(Strict):
@@ -83,7 +83,7 @@ class MinmaxBase(MpcConfigBase):
         default=2, description="adaptive worst-case scenarios per update (cutting planes, minmax.py)")
 
     def build_solver(self, plant: Plant, spec: OcpSpec | None = None):
-        from rampc_cli.minmax import MinmaxQP
+        from rampc_cli.solvers.minmax import MinmaxQP
 
         spec = spec or self.ocp_spec(plant)
         if self.solver == "nlp" or not plant.is_linear:
@@ -125,7 +125,7 @@ class AmpcConfig(MinmaxBase):
 class AmpcController(NmpcController):
     def __init__(self, cfg: MinmaxBase, plant: Plant):
         super().__init__(cfg, plant)
-        from rampc_cli.estimator import PiecewiseConstantEstimator
+        from rampc_cli.controllers.estimators import PiecewiseConstantEstimator
 
         self.adaptive = isinstance(cfg, AmpcConfig)
         dc = cfg.uncertainty.constants()

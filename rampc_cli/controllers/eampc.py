@@ -29,7 +29,7 @@ every node (what §4.7 does), ``per_step`` uses ``X̄_i`` at node ``i``, ``none`
 Node 0 (the measurement) is never constrained; node ``N`` is also in ``X_f``
 (``terminal_set``: ``tightened`` = ``X̄_N``, ``X``, ``none`` or a box).
 
-**Solvers** (``solver``): ``explicit`` — the offline partition of :mod:`rampc_cli.mpqp`
+**Solvers** (``solver``): ``explicit`` — the offline partition of :mod:`rampc_cli.solvers.mpqp`
 evaluated by point location; ``online`` — the same QP solved by DAQP every step; ``auto`` —
 explicit where the partition has a region at ``θ``, DAQP otherwise (outside the parameter
 box, in a part the build did not reach, or when the build stopped at its limits; an event
@@ -43,7 +43,7 @@ Logged per step (``Command.info``): ``/estimator/sigma`` {sigma}, ``/estimator/e
 path: explicit | online | shifted_fallback | terminal_law}, ``/controller/cost``,
 ``/controller/solve_time`` (point location + law evaluation, or the DAQP call),
 ``/controller/prediction``. The true ``f(x_k)`` is not logged by the controller (it must
-not see the truth): :mod:`rampc_cli.eampc_figures` computes it from ``/truth/x``.
+not see the truth): :mod:`rampc_cli.analysis.figures.eampc` computes it from ``/truth/x``.
 """
 
 from __future__ import annotations
@@ -57,10 +57,10 @@ import numpy as np
 from pydantic import Field, PositiveFloat, PositiveInt
 
 from rampc_cli.config import BoxSpec, HorizonPeriod, Strict
-from rampc_cli.controllers.base import Command
-from rampc_cli.costs import QuadraticCostConfig
-from rampc_cli.mpqp import BuildSettings, OnlineQP, ParametricQP, Partition, build_partition
+from rampc_cli.controllers.costs import QuadraticCostConfig
+from rampc_cli.interfaces import Command
 from rampc_cli.plants.base import Box, Plant
+from rampc_cli.solvers.mpqp import BuildSettings, OnlineQP, ParametricQP, Partition, build_partition
 
 MAX_SWITCH_EVENTS = 10  # explicit ↔ online changes reported as events per run (all are in the status)
 
@@ -243,7 +243,7 @@ def node_bounds(cfg: EampcConfig, X: Box, tight: Tightening):
 
 def problem3(cfg: EampcConfig, plant: Plant, Bu: np.ndarray, tight: Tightening,
              theta_lo, theta_hi) -> tuple[ParametricQP, dict]:
-    """Condense Problem 3 into the mp-QP of :mod:`rampc_cli.mpqp` in ``θ = (x_k, σ_k)``."""
+    """Condense Problem 3 into the mp-QP of :mod:`rampc_cli.solvers.mpqp` in ``θ = (x_k, σ_k)``."""
     n, m, N, T = plant.n, plant.m, cfg.N, cfg.period
     d, nu = 2 * n, N * m
     Q, R, P = _weights(cfg, n, m)

@@ -92,8 +92,8 @@ import scipy.linalg as sla
 from pydantic import Field, NonNegativeFloat, PositiveFloat, PositiveInt
 
 from rampc_cli.config import BoxSpec, Strict, VectorOrMatrix, as_matrix, weight_shape_problem
-from rampc_cli.controllers.base import Command
-from rampc_cli.costs import FlowNormCostConfig, QuadraticCostConfig
+from rampc_cli.controllers.costs import FlowNormCostConfig, QuadraticCostConfig
+from rampc_cli.interfaces import Command
 from rampc_cli.plants.base import Box, Plant
 
 LampcCost = Annotated[Union[FlowNormCostConfig, QuadraticCostConfig], Field(discriminator="type")]

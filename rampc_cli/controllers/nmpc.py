@@ -1,6 +1,6 @@
 """Controller ``nmpc``: nominal sampled-data MPC, the baseline with ``Δ̂ ≡ 0`` (SPEC §2).
 
-Every ``δ`` (``period``) it solves the problem of :mod:`rampc_cli.ocp` over ``N = T/δ``
+Every ``δ`` (``period``) it solves the problem of :mod:`rampc_cli.solvers.ocp` over ``N = T/δ``
 held inputs from the measurement ``y`` and applies the first input. Linear plants use the
 exact condensed QP (DAQP), others the multiple-shooting NLP (IPOPT); ``solver:`` forces
 either. A failed or infeasible solve falls back to the previous plan shifted by the time
@@ -19,10 +19,10 @@ import numpy as np
 from pydantic import Field, PositiveFloat, PositiveInt, StrictBool
 
 from rampc_cli.config import BoxSpec, HorizonPeriod
-from rampc_cli.controllers.base import Command
-from rampc_cli.costs import QuadraticCostConfig
-from rampc_cli.ocp import OcpSpec, riccati_terminal_weight, shifted_plan
+from rampc_cli.controllers.costs import QuadraticCostConfig
+from rampc_cli.interfaces import Command
 from rampc_cli.plants.base import Box, Plant
+from rampc_cli.solvers.ocp import OcpSpec, riccati_terminal_weight, shifted_plan
 
 
 class MpcConfigBase(HorizonPeriod):
@@ -59,8 +59,8 @@ class MpcConfigBase(HorizonPeriod):
         return OcpSpec(plant, self.N, self.period, Q, R, Pm, X, U, Xf)
 
     def build_solver(self, plant: Plant, spec: OcpSpec | None = None):
-        from rampc_cli.nlp import MultipleShootingNLP
-        from rampc_cli.qp import CondensedQP
+        from rampc_cli.solvers.nlp import MultipleShootingNLP
+        from rampc_cli.solvers.qp import CondensedQP
 
         spec = spec or self.ocp_spec(plant)
         use_qp = self.solver == "qp" or (self.solver == "auto" and plant.is_linear)

@@ -14,17 +14,15 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
-import click
 import numpy as np
 
 
 def _plant_of(scn: dict):
-    from rampc_cli.plants import CATALOGUE
+    from rampc_cli.registry import catalogue
 
-    return CATALOGUE[scn["plant"]["type"]].model_validate(scn["plant"]).build()
+    return catalogue("plants")[scn["plant"]["type"]].model_validate(scn["plant"]).build()
 
 
 def _drift(plant):
@@ -42,7 +40,7 @@ def sigma_data(log) -> dict:
     ts, sig = log.series("/estimator/sigma", "sigma")
     tx, x = log.series("/truth/x", "x")
     if not sig.size:
-        raise click.ClickException("the run has no /estimator/sigma (not an EAMPC run?)")
+        raise ValueError("the run has no /estimator/sigma (not an EAMPC run?)")
     fk = np.array([f(xi) for xi in x[: len(ts)]])
     t_d, x_d = log.trajectory()
     f_d = np.array([f(xi) for xi in x_d])
@@ -100,82 +98,33 @@ def plot_sigma(log, out: Path) -> tuple[Path, str]:
     return out, "\n".join(lines)
 
 
-@click.group(name="figure")
-def eampc_figure():
-    """Figures of the dissertation from a run's MCAP (EAMPC: σ_k vs f(x), states, partition)."""
-
-
-@eampc_figure.command()
-@click.argument("run", type=click.Path(exists=True))
-@click.option("--out", required=True, type=click.Path(dir_okay=False), help="PNG to write.")
-def sigma(run, out):
-    """σ_k against the true f(x_k) (Fig 4.6 / 5.3) for an EAMPC RUN."""
-    from rampc_cli.compare import resolve_run
-    from rampc_cli.runlog import read_mcap
-
-    try:
-        d = resolve_run(run)
-    except FileNotFoundError as exc:
-        raise click.ClickException(str(exc)) from None
-    path, summary = plot_sigma(read_mcap(d / "log.mcap"), Path(out))
-    click.echo(summary)
-    click.echo(f"plot: {path}")
-
-
-@eampc_figure.command()
-@click.argument("run", type=click.Path(exists=True))
-@click.option("--out", required=True, type=click.Path(dir_okay=False), help="PNG to write.")
-def states(run, out):
-    """States and inputs of RUN (Fig 4.4 / 4.5 / 5.2)."""
-    from rampc_cli.compare import load_runs, plot
-
-    try:
-        runs = load_runs([run])
-    except FileNotFoundError as exc:
-        raise click.ClickException(str(exc)) from None
-    click.echo(f"plot: {plot(runs, Path(out))}")
-
-
-def _parse_fix(fix: str, d: int) -> np.ndarray:
+def parse_fix(fix: str, d: int) -> np.ndarray:
     vals = np.zeros(d)
     if fix:
         parts = [float(v) for v in fix.split(",")]
         if len(parts) != d:
-            raise click.BadParameter(f"--fix needs {d} comma-separated numbers (θ = (x, σ))")
+            raise ValueError(f"--fix needs {d} comma-separated numbers (θ = (x, σ))")
         vals[:] = parts
     return vals
 
 
-@eampc_figure.command()
-@click.argument("scenario", type=click.Path(exists=True, dir_okay=False))
-@click.option("--out", required=True, type=click.Path(dir_okay=False), help="PNG to write.")
-@click.option("--axes", "ax_idx", default="0,1", show_default=True,
-              help="The two components of θ = (x, σ) on the axes (0-based).")
-@click.option("--fix", default="", help="Values of all of θ (the axes' entries are ignored); default 0.")
-@click.option("--grid", default=300, show_default=True, help="Grid points per axis.")
-def partition(scenario, out, ax_idx, fix, grid):
-    """A 2-D slice of the explicit partition of an EAMPC SCENARIO."""
+def plot_partition(scn, out: Path, axes: tuple[int, int] = (0, 1), fix: str = "", grid: int = 300) -> tuple[Path, str]:
+    """A 2-D slice of the explicit partition of an EAMPC scenario ``scn`` (a :class:`Scenario`)
+    in the components ``axes`` of θ = (x, σ), the others fixed at ``fix``; returns the PNG and
+    a one-line summary."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from rampc_cli.cli import load_scenario
-    from rampc_cli.yamlio import ScenarioError
-
-    try:
-        scn = load_scenario(scenario)
-    except ScenarioError as err:
-        click.echo(str(err), err=True)
-        sys.exit(2)
     if scn.controller.type != "eampc":
-        raise click.ClickException("not an EAMPC scenario")
+        raise ValueError("not an EAMPC scenario")
     plant = scn.plant.build()
     cfg = scn.controller.model_copy(update={"solver": "explicit"})
     ctrl = cfg.build(plant)
     part = ctrl.partition
-    i0, i1 = (int(v) for v in ax_idx.split(","))
-    base = _parse_fix(fix, part.d)
+    i0, i1 = axes
+    base = parse_fix(fix, part.d)
     g0 = np.linspace(part.theta_lo[i0], part.theta_hi[i0], grid)
     g1 = np.linspace(part.theta_lo[i1], part.theta_hi[i1], grid)
     G0, G1 = np.meshgrid(g0, g1)
@@ -199,7 +148,6 @@ def partition(scenario, out, ax_idx, fix, grid):
     fig.tight_layout()
     fig.savefig(out, dpi=120)
     plt.close(fig)
-    click.echo(f"partition: {i['n_regions']} regions, offline {i['offline_time_s']:.2f} s "
-               f"({i.get('source')}), feasible share {i['feasible_share']:.3f} ± "
-               f"{i['feasible_share_stderr']:.3f} (Monte Carlo, {i['samples']} samples)")
-    click.echo(f"plot: {out}")
+    return Path(out), (f"partition: {i['n_regions']} regions, offline {i['offline_time_s']:.2f} s "
+                       f"({i.get('source')}), feasible share {i['feasible_share']:.3f} ± "
+                       f"{i['feasible_share_stderr']:.3f} (Monte Carlo, {i['samples']} samples)")

@@ -16,7 +16,7 @@ State constraints are imposed at the shooting nodes ``iδ`` only (not between th
 never on the measured initial state (a noisy measurement outside ``X`` must not make the
 problem infeasible).
 
-Transcriptions (:mod:`rampc_cli.qp`, :mod:`rampc_cli.nlp`):
+Transcriptions (:mod:`rampc_cli.solvers.qp`, :mod:`rampc_cli.solvers.nlp`):
 
 - linear plant → condensed QP with **exact** zero-order-hold discretisation of both the
   dynamics (matrix exponential) and the stage-cost integral (Van Loan), solved by DAQP;

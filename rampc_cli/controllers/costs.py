@@ -45,16 +45,6 @@ class QuadraticCostConfig(Strict):
         return np.einsum("ki,ij,kj->k", dx, Q, dx) + np.einsum("ki,ij,kj->k", du, R, du)
 
 
-# Every cost type a controller may use, by its ``type:``; the run metrics evaluate the
-# controller's own stage cost on the true trajectory through this table.
-COST_TYPES = {"quadratic": QuadraticCostConfig}
-
-
-def cost_from_dict(data: dict):
-    """The cost config a resolved scenario names (``controller.cost``)."""
-    return COST_TYPES[data.get("type", "quadratic")].model_validate(data)
-
-
 # ---------------------------------------------------------------------------------------
 # ``flow_norm``: the cost of the LAMPC crane experiment (Yang 2021 §3.5, SPEC §5 crane).
 
@@ -91,5 +81,3 @@ class FlowNormCostConfig(Strict):
     def terminal_casadi(self, x, norm):
         return self.terminal_weight * norm(x)
 
-
-COST_TYPES["flow_norm"] = FlowNormCostConfig

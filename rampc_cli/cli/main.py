@@ -9,26 +9,9 @@ from pathlib import Path
 
 import click
 
+from rampc_cli.scenario import load_scenario
+
 EXIT_INVALID = 2
-
-
-def load_scenario(path: str, sets=(), seed=None, duration=None):
-    """Read, override and validate a scenario; raises :class:`ScenarioError`."""
-    from rampc_cli.scenario import Scenario
-    from rampc_cli.yamlio import ScenarioError, load_model
-
-    sets = list(sets)
-    if seed is not None:
-        sets.append(f"seed={seed}")
-    if duration is not None:
-        sets.append(f"duration={duration}")
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        from rampc_cli.yamlio import Problem
-
-        raise ScenarioError([Problem(path, 1, 1, "", f"cannot read the file: {exc}")]) from None
-    return load_model(Scenario, text, path, sets)
 
 
 def invalid(err) -> None:
@@ -94,7 +77,7 @@ def run(scenario, out, sets, seed, duration, rerun, quiet, armed):
 def report_events(mcap_path: Path, say, shown: int = 3) -> None:
     """Echo the controller's start-up information (bounds, partition size…) and a digest of
     the warnings and errors the run logged."""
-    from rampc_cli.runlog import read_mcap
+    from rampc_cli.record.mcap_read import read_mcap
 
     if not mcap_path.exists():
         return
@@ -128,25 +111,18 @@ def validate(scenarios):
     sys.exit(EXIT_INVALID if bad else 0)
 
 
-KINDS = ("plants", "controllers", "disturbances", "noise", "backends")
-
-
-def catalogues() -> dict[str, dict]:
-    from rampc_cli import backends, controllers, disturbances, noise, plants
-
-    return {"plants": plants.CATALOGUE, "controllers": controllers.CATALOGUE,
-            "disturbances": disturbances.CATALOGUE, "noise": noise.CATALOGUE,
-            "backends": backends.CATALOGUE}
+KINDS = ("plants", "controllers", "disturbances", "noise", "backends", "costs")
 
 
 @cli.command(name="list")
 @click.argument("kind", required=False, type=click.Choice(KINDS))
 def list_(kind):
     """The catalogue of components usable as `type:` in a scenario."""
-    cats = catalogues()
+    from rampc_cli.registry import catalogue
+
     for k in [kind] if kind else KINDS:
         click.echo(f"{k}:")
-        for name, cls in cats[k].items():
+        for name, cls in catalogue(k).items():
             summary = (cls.__doc__ or "").strip().splitlines()[0] if cls.__doc__ else ""
             click.echo(f"  {name:<14} {summary}")
 
@@ -171,9 +147,9 @@ def pid_alive(pid) -> bool:
 @click.argument("run_dir", type=click.Path(exists=True))
 def show(run_dir):
     """One run's summary: status, scenario, metrics, channels."""
-    from rampc_cli.compare import fmt, resolve_run
-    from rampc_cli.metrics import compute_metrics
-    from rampc_cli.runlog import read_mcap
+    from rampc_cli.analysis.compare import fmt, resolve_run
+    from rampc_cli.analysis.metrics import compute_metrics
+    from rampc_cli.record.mcap_read import read_mcap
 
     d = Path(run_dir)
     d = d.parent if d.is_file() else d
@@ -223,8 +199,8 @@ def compare(runs, form, plot, metric):
     A sweep directory gives, per grid point, mean / std / min / max of every metric over
     its seeds; --plot then draws METRIC against the gridded parameter (or, without a grid,
     the spread of the states over the seeds)."""
-    from rampc_cli.compare import load_runs, render
-    from rampc_cli.compare import plot as draw
+    from rampc_cli.analysis.compare import load_runs, render
+    from rampc_cli.analysis.compare import plot as draw
     from rampc_cli.sweep import is_sweep, plot_sweep, render_summary
 
     sweeps = [Path(r) for r in runs if is_sweep(Path(r))]
@@ -316,41 +292,15 @@ def sweep(scenario, seeds, grid, executor, workers, address, name, resume, out, 
     sys.exit({"completed": 0, "interrupted": 130}.get(result.status, 1))
 
 
-@cli.group()
-def figure():
-    """Dissertation figures drawn from a run's MCAP (Figs 2.5, 3.3–3.5, 4.4–4.6, 5.2–5.3)."""
+def _register_commands() -> None:
+    from rampc_cli.cli.emulate import emulate
+    from rampc_cli.cli.figure import figure
 
-
-def _register_figures() -> None:
-    """Each algorithm module contributes its figure subcommands to ``rampc figure``."""
-    from rampc_cli.eampc_figures import eampc_figure
-    from rampc_cli.figures import figure as ampc_figure
-
-    groups = [ampc_figure, eampc_figure]
-    try:
-        from rampc_cli.lampc_figures import lampc_figure
-
-        groups.append(lampc_figure)
-    except ImportError:
-        pass
-    for group in groups:
-        if isinstance(group, click.Group):
-            for name, cmd in group.commands.items():
-                figure.add_command(cmd, name)
-        else:
-            figure.add_command(group)
-
-
-_register_figures()
-
-
-def _register_emulator() -> None:
-    from rampc_cli.emulator import emulate
-
+    cli.add_command(figure)
     cli.add_command(emulate)
 
 
-_register_emulator()
+_register_commands()
 
 
 def main():

@@ -9,8 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-from rampc_cli.metrics import compute_metrics
-from rampc_cli.runlog import RunLog, read_mcap
+from rampc_cli.analysis.metrics import compute_metrics
+from rampc_cli.record.mcap_read import RunLog, read_mcap
 
 
 @dataclass

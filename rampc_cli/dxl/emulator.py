@@ -5,7 +5,7 @@ flushed) and answers on it as the five servos of a PincherX-100 (IDs 1–5: wais
 shoulder, elbow, wrist angle, gripper) until Ctrl-C. Point the real DYNAMIXEL SDK (or the
 ``dynamixel`` backend, ``--set backend.port=/dev/pts/N``) at that path to rehearse a
 hardware run: the packets, CRCs, byte stuffing, control table, status errors and timing of
-the bus are real, the servos are :class:`rampc_cli.servo.ServoModel` — the same dynamics as
+the bus are real, the servos are :class:`rampc_cli.dxl.servo.ServoModel` — the same dynamics as
 the arm's simulation backend.
 
 What is emulated (XL430-W250 e-manual; the PincherX-100 register values are those
@@ -39,16 +39,13 @@ import math
 import os
 import random
 import select
-import sys
 import threading
 import time
 import tty
 from dataclasses import dataclass, field
 
-import click
-
-from rampc_cli import dxl_protocol as dxl
-from rampc_cli.servo import RAD_PER_TICK, VEL_UNIT, ServoModel, rad_to_ticks, ticks_to_rad
+from rampc_cli.dxl import protocol as dxl
+from rampc_cli.dxl.servo import RAD_PER_TICK, VEL_UNIT, ServoModel, rad_to_ticks, ticks_to_rad
 
 MODEL_XL430_W250 = 1060
 FIRMWARE = 52
@@ -766,83 +763,3 @@ class ServoBusEmulator:
 
 def joint_angles_text(servos) -> str:
     return ", ".join(f"{s.id}:{math.degrees(s.model.q):.1f}°" for s in servos)
-
-
-# --- CLI ----------------------------------------------------------------------------------
-
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
-def emulate():
-    """Emulate a DYNAMIXEL servo bus on a pseudo-terminal (rehearse a hardware run)."""
-
-
-@emulate.command()
-@click.option("--faults", "faults", multiple=True, metavar="SPEC",
-              help="Inject faults, e.g. 'drop:id=3,p=0.1;vanish:id=4,after=200' (repeatable; "
-                   "kinds: drop, crc, late, vanish, overload; keys: id, p, after, count, "
-                   "delay_ms, back_after).")
-@click.option("--seed", type=int, default=0, show_default=True,
-              help="Seed of the fault draws (same seed, same faults).")
-@click.option("--q0", type=str, default=None, metavar="RAD,RAD,...",
-              help="Initial joint angles of servos 1-4 (or 1-5) in rad (default: the sleep "
-                   "pose 0,-1.88,1.5,0.8, as the arm powers up).")
-@click.option("--vibration", type=float, default=0.0, show_default=True,
-              help="Servo vibration amplitude in rad (decaying; see rampc_cli/servo.py).")
-@click.option("--quiet", "-q", is_flag=True, help="Print only the port path.")
-def pincherx(faults, seed, q0, vibration, quiet):
-    """Five XL430-W250 servos of a PincherX-100 (IDs 1-5) at 1 Mbps.
-
-    Prints the pty path on the first line, then serves until Ctrl-C. Rehearse a
-    hardware run against it:
-
-    \b
-        rampc emulate pincherx                 # -> /dev/pts/5, leave it running
-        rampc run scenarios/pincherx_reach_hw.yaml --armed --set backend.port=/dev/pts/5
-        rampc emulate pincherx --faults 'vanish:id=4,after=200'   # a cable coming loose
-
-    Fault kinds: drop (reply lost), crc (reply corrupted), late (reply delay_ms late),
-    vanish (servo off the bus, power lost; back_after=N packets to return), overload
-    (Hardware Error Status overload, torque off). Keys: id=3 or id=2+3 (default all),
-    p (probability), after (packets seen first), count (max injections).
-    """
-    try:
-        fault_list = parse_faults(list(faults), seed)
-        q = [float(v) for v in q0.split(",")] if q0 else None
-        if q is not None and len(q) == 4:
-            q.append(0.0)  # the gripper
-        if q is not None and len(q) != 5:
-            raise ValueError(f"--q0 needs 4 or 5 angles (got {len(q)})")
-    except ValueError as exc:
-        raise click.BadParameter(str(exc)) from None
-    log = None if quiet else (lambda msg: click.echo(msg, err=True))
-    emu = ServoBusEmulator(q0=q, faults=fault_list, seed=seed,
-                           servo_params={"vibration": vibration} if vibration else None, log=log)
-    import signal
-
-    def _term(signum, frame):
-        raise KeyboardInterrupt
-
-    # explicit handlers, before the path is printed: a script's background job starts with
-    # SIGINT ignored, and a caller may signal as soon as it has read the path
-    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
-        signal.signal(sig, _term)
-    port = emu.open()
-    click.echo(port)
-    sys.stdout.flush()
-    if not quiet:
-        click.echo(f"emulating 5 XL430-W250 (model {MODEL_XL430_W250}) with IDs 1-5 on {port}; "
-                   f"joints {joint_angles_text(emu.servos)}", err=True)
-        for f in fault_list:
-            click.echo(f"fault: {f.describe()}", err=True)
-        click.echo("Ctrl-C to stop", err=True)
-    try:
-        emu.serve_forever()
-    except KeyboardInterrupt:
-        pass
-    finally:
-        if not quiet:
-            click.echo(f"\nemulator stopped: {emu.summary()}", err=True)
-        emu.close()
-
-
-if __name__ == "__main__":  # python -m rampc_cli.emulator pincherx
-    emulate()

@@ -1,6 +1,6 @@
 """DYNAMIXEL Protocol 2.0: framing, CRC-16, byte stuffing, instruction and status packets.
 
-Pure Python, no SDK: the servo-bus emulator (:mod:`rampc_cli.emulator`) speaks it, and the
+Pure Python, no SDK: the servo-bus emulator (:mod:`rampc_cli.dxl.emulator`) speaks it, and the
 tests check it against checksums worked by hand. Source: ROBOTIS e-manual, "DYNAMIXEL
 Protocol 2.0" and "CRC calculation" (emanual.robotis.com/docs/en/dxl/protocol2/,
 /docs/en/dxl/crc/); checked against dynamixel-sdk 4.1.0 (``Protocol2PacketHandler``).

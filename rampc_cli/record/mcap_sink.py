@@ -8,7 +8,7 @@ MCAP ``sequence`` is the controller step.
 
 Durability: chunks are closed and the file flushed every ``flush_interval`` seconds of
 wall time, so a run killed with SIGKILL still leaves every message up to the last flush
-readable by :func:`rampc_cli.runlog.read_run` (which recovers files with no footer).
+readable by :func:`rampc_cli.record.mcap_read.read_run` (which recovers files with no footer).
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ import orjson
 from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import CompressionType, Writer
 
-from rampc_cli.sinks import RunMeta, dumps
+from rampc_cli.record.sink import RunMeta, dumps
 
 COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
 

@@ -63,6 +63,9 @@ class RunMeta:
 
 
 class Sink(Protocol):
+    """Where messages go: ``open(meta)`` once, ``write`` per message (JSON-able dict, or numpy
+    arrays inside it), ``close()`` once, always — also after a failure (the record is finished)."""
+
     def open(self, meta: RunMeta) -> None: ...
 
     def write(self, topic: str, t: float, step: int, data: dict[str, Any]) -> None: ...
@@ -106,3 +109,26 @@ class Fanout:
                 errors.append(exc)
         if errors:
             raise errors[0]
+
+
+# The sink catalogue: kind -> (module, class). A sink is built from a JSON-able spec (its
+# constructor's keyword arguments), so the same spec serves the runner (inline sinks) and the
+# logger process (which receives the specs over its pipe). ``warn`` is passed to sinks whose
+# constructor takes it.
+SINKS: dict[str, tuple[str, str]] = {
+    "mcap": ("rampc_cli.record.mcap_sink", "McapSink"),
+    "rerun": ("rampc_cli.record.rerun_sink", "RerunSink"),
+}
+
+
+def make_sink(kind: str, spec: dict[str, Any], warn=None) -> Sink:
+    """Build the sink ``kind`` of :data:`SINKS` from its spec."""
+    import importlib
+    import inspect
+
+    module, name = SINKS[kind]
+    cls = getattr(importlib.import_module(module), name)
+    kwargs = dict(spec)
+    if warn is not None and "warn" in inspect.signature(cls).parameters:
+        kwargs["warn"] = warn
+    return cls(**kwargs)

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import click
 import numpy as np
 
 
@@ -21,7 +20,7 @@ def uncertainty_at(log, at: float) -> dict:
     """The ``/controller/uncertainty`` message of the re-plan nearest ``at`` (+ bounds)."""
     msgs = log.messages.get("/controller/uncertainty", [])
     if not msgs:
-        raise click.ClickException("the run has no /controller/uncertainty (not an ampc/minmax run?)")
+        raise ValueError("the run has no /controller/uncertainty (not an ampc/minmax run?)")
     times = np.asarray(log.times["/controller/uncertainty"], float)
     k = int(np.argmin(np.abs(times - at)))
     bounds = (log.messages.get("/controller/bounds") or [{}])[0]
@@ -34,7 +33,7 @@ def plot_uncertainty(log, at: float, out: Path) -> tuple[Path, str]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from rampc_cli.uncertainty import Bounds
+    from rampc_cli.controllers.uncertainty import Bounds
 
     u = uncertainty_at(log, at)
     grid = np.asarray(u["t"], float)
@@ -71,27 +70,3 @@ def plot_uncertainty(log, at: float, out: Path) -> tuple[Path, str]:
     fig.savefig(out, dpi=120)
     plt.close(fig)
     return out, summary
-
-
-@click.group(name="figure")
-def figure():
-    """Figures of the dissertation drawn from a run's MCAP."""
-
-
-@figure.command()
-@click.argument("run", type=click.Path(exists=True))
-@click.option("--at", "at", type=float, default=3.0, show_default=True,
-              help="Re-plan time t_k [s] (the nearest logged one is used).")
-@click.option("--out", required=True, type=click.Path(dir_okay=False), help="PNG to write.")
-def uncertainty(run, at, out):
-    """Fig 2.5: radius of Ŵ_k(t) over the horizon at t_k against θ (ampc/minmax runs)."""
-    from rampc_cli.compare import resolve_run
-    from rampc_cli.runlog import read_mcap
-
-    try:
-        d = resolve_run(run)
-    except FileNotFoundError as exc:
-        raise click.ClickException(str(exc)) from None
-    path, summary = plot_uncertainty(read_mcap(d / "log.mcap"), at, Path(out))
-    click.echo(summary)
-    click.echo(f"plot: {path}")

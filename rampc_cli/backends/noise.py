@@ -67,10 +67,3 @@ class GaussianConfig(Strict):
             return w
 
         return draw
-
-
-NoiseConfig = Annotated[
-    Union[NoNoiseConfig, UniformBallConfig, GaussianConfig], Field(discriminator="type")
-]
-CATALOGUE = {c.model_fields["type"].default: c for c in
-             (NoNoiseConfig, UniformBallConfig, GaussianConfig)}

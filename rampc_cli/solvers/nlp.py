@@ -1,4 +1,4 @@
-"""Multiple-shooting NLP transcription of :class:`~rampc_cli.ocp.OcpSpec` (any plant).
+"""Multiple-shooting NLP transcription of :class:`~rampc_cli.solvers.ocp.OcpSpec` (any plant).
 
 Decision variables: the node states ``x_0..x_N`` and the held inputs ``u_0..u_{N−1}``.
 Each interval is integrated by ``substeps`` classic RK4 steps of the augmented system
@@ -14,7 +14,7 @@ import time
 import casadi as ca
 import numpy as np
 
-from rampc_cli.ocp import OcpSpec, SolveResult
+from rampc_cli.solvers.ocp import OcpSpec, SolveResult
 
 IPOPT_OPTIONS = {
     "print_time": False,

@@ -1,9 +1,9 @@
 """The logger process: MCAP and Rerun writing off the control loop's core.
 
-The runner's :class:`LoggerClient` (a :class:`~rampc_cli.sinks.Sink`) serialises each
+The runner's :class:`LoggerClient` (a :class:`~rampc_cli.record.sink.Sink`) serialises each
 message once with orjson and pushes length-prefixed frames down a pipe; a child process
-(``python -m rampc_cli.logger_process``) decodes them and fans them out to the real sinks
-(:class:`~rampc_cli.mcap_sink.McapSink`, :class:`~rampc_cli.rerun_sink.RerunSink`). On a
+(``python -m rampc_cli.record.logger``) decodes them and fans them out to the real sinks
+(:class:`~rampc_cli.record.mcap_sink.McapSink`, :class:`~rampc_cli.record.rerun_sink.RerunSink`). On a
 2-core machine the loop keeps one core while compression and Rerun's encoding use the
 other, and the loop never waits on a disk or a viewer.
 
@@ -30,7 +30,7 @@ from typing import Any
 
 import orjson
 
-from rampc_cli.sinks import RunMeta, SignalInfo, dumps
+from rampc_cli.record.sink import RunMeta, SignalInfo, dumps, make_sink
 
 HEADER = struct.Struct("<IHdq")
 class LoggerError(RuntimeError):
@@ -52,7 +52,7 @@ class LoggerClient:
         self._last = 0.0
 
     def open(self, meta: RunMeta) -> None:
-        self.proc = subprocess.Popen([sys.executable, "-m", "rampc_cli.logger_process"],
+        self.proc = subprocess.Popen([sys.executable, "-m", "rampc_cli.record.logger"],
                                      stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                      stderr=subprocess.PIPE, bufsize=256 * 1024)
         self._pipe = self.proc.stdin
@@ -124,8 +124,6 @@ def _read_exact(stream, n: int) -> bytes | None:
 
 def serve(stream=None, out=None) -> int:
     """Child side: read frames until EOF, feed the sinks, close them, report as JSON."""
-    from rampc_cli.mcap_sink import McapSink
-
     stream = stream or sys.stdin.buffer
     out = out or sys.stdout
     warnings: list[str] = []
@@ -139,15 +137,9 @@ def serve(stream=None, out=None) -> int:
                for topic, fields in m["signals"].items()}
     meta = RunMeta(m["run_id"], m["scenario_name"], Path(m["run_dir"]), m["scenario"],
                    m["versions"], signals)
-    sinks, raw = [], None
-    for kind, spec in setup["specs"]:
-        if kind == "mcap":
-            raw = McapSink(Path(spec["path"]), spec["flush_interval"], spec["compression"])
-            sinks.append(raw)
-        elif kind == "rerun":
-            from rampc_cli.rerun_sink import RerunSink
-
-            sinks.append(RerunSink(spec["mode"], Path(spec["rrd_path"]), warn=warnings.append))
+    sinks = [make_sink(kind, spec, warn=warnings.append) for kind, spec in setup["specs"]]
+    # the MCAP sink takes the encoded frames as they come (no decode, no re-encode)
+    raw = next((s for s in sinks if hasattr(s, "write_encoded")), None)
     report: dict = {"ok": False}
     try:
         for s in sinks:
@@ -180,7 +172,7 @@ def serve(stream=None, out=None) -> int:
                 warnings.append(f"closing {type(s).__name__}: {exc}")
         report["warnings"] = warnings
         report["rerun"] = next((getattr(s, "destination", None) for s in sinks
-                                if type(s).__name__ == "RerunSink"), None)
+                                if getattr(s, "destination", None)), None)
         print(json.dumps(report), file=out, flush=True)
     return 0
 

@@ -3,10 +3,10 @@
 Problem 2 at ``t_k``: ``min_U max_{Δ̂(t) ∈ W_k(t)} J(U, Δ̂)`` s.t. the predicted state is in
 ``X`` at the nodes (and ``X_f`` at the end) for the disturbances considered, ``U`` held on
 the δ-intervals. The caller gives, per horizon interval ``i``, a ball
-``B(c_i, ρ_i) ⊇ W_k(t)`` for all ``t`` of the interval (:mod:`rampc_cli.uncertainty`).
+``B(c_i, ρ_i) ⊇ W_k(t)`` for all ``t`` of the interval (:mod:`rampc_cli.controllers.uncertainty`).
 
 **Linear plants: one convex QP (DAQP) per update.** In the condensed QP of
-:mod:`rampc_cli.qp`, ``J = ½UᵀHU + pᵀFᵀU + ½pᵀYp`` with
+:mod:`rampc_cli.solvers.qp`, ``J = ½UᵀHU + pᵀFᵀU + ½pᵀYp`` with
 ``p = [x̄; w_0..w_{N−1}; x_r; u_r]``: a disturbance scenario ``j`` (a sequence ``w^j`` of
 offsets held on the intervals) changes only ``p``; ``H`` is the same for all of them.
 With ``p_j = p_0 + Δp_j`` (``p_0``: the centre scenario ``w_i = c_i``),
@@ -39,7 +39,7 @@ interval, seeds the next update.
   attained by ``d(s) = c_i + ρ_i e^{Aᵀ(t_k−s)}e_l/‖·‖``; 16-point Gauss–Legendre per
   interval, round-off accurate for this analytic integrand). The centre prediction is
   constrained to the box shrunk by it. ``β`` is ≥ the norm of the matching block of ``E``
-  of :class:`~rampc_cli.qp.CondensedQP`, the tightening for offsets held per interval.
+  of :class:`~rampc_cli.solvers.qp.CondensedQP`, the tightening for offsets held per interval.
 - ``scenarios``: ``x ∈ X`` for every scenario of the set, cuts included (robust for those
   scenarios only, as multi-stage MPC).
 - ``nominal``: for the centre prediction only (robustness in the cost alone).
@@ -74,8 +74,8 @@ import daqp
 import numpy as np
 import scipy.linalg as sla
 
-from rampc_cli.ocp import OcpSpec, SolveResult
-from rampc_cli.qp import BIG, DAQP_STATUS, CondensedQP
+from rampc_cli.solvers.ocp import OcpSpec, SolveResult
+from rampc_cli.solvers.qp import BIG, DAQP_STATUS, CondensedQP
 
 
 def unit_directions(n: int) -> np.ndarray:

@@ -23,13 +23,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import click
 import numpy as np
 
 
 def _series(log, topic: str, key: str) -> tuple[np.ndarray, np.ndarray]:
     if topic not in log.messages:
-        raise click.ClickException(f"the run has no {topic} (not a lampc run?)")
+        raise ValueError(f"the run has no {topic} (not a lampc run?)")
     return log.series(topic, key)
 
 
@@ -173,8 +172,8 @@ def plot_intervals(log, out: Path) -> Path:
 
 
 def write_figures(run: Path | str, out_dir: Path | str | None = None) -> tuple[list[Path], dict]:
-    from rampc_cli.compare import resolve_run
-    from rampc_cli.runlog import read_mcap
+    from rampc_cli.analysis.compare import resolve_run
+    from rampc_cli.record.mcap_read import read_mcap
 
     run_dir = resolve_run(run)
     log = read_mcap(run_dir / "log.mcap")
@@ -200,18 +199,3 @@ def format_summary(s: dict) -> str:
         f"{v['V_p5_after']:.4g}–{v['V_p95_after']:.4g}; "
         f"V decreased at {v['share_decreasing_before']:.0%} of the samples before",
     ])
-
-
-@click.command(name="lampc")
-@click.argument("run", type=click.Path(exists=True))
-@click.option("--out", "out_dir", type=click.Path(file_okay=False), default=None,
-              help="Directory for the PNGs (default: the run directory).")
-def lampc_figure(run, out_dir):
-    """Figs 3.3–3.5 (states/input, V(x̄(t_k)), intervals and horizons) of a LAMPC RUN."""
-    try:
-        paths, summary = write_figures(run, out_dir)
-    except FileNotFoundError as exc:
-        raise click.ClickException(str(exc)) from None
-    click.echo(format_summary(summary))
-    for p in paths:
-        click.echo(str(p))

@@ -57,14 +57,10 @@ class AffineStateConfig(Strict):
         return Affine(np.asarray(self.matrix, float), build_disturbance(self.plus, n))
 
 
-DisturbanceConfig = Annotated[
-    Union[NoDisturbanceConfig, SinusoidConfig, AffineStateConfig], Field(discriminator="type")
-]
+DISTURBANCES = (NoDisturbanceConfig, SinusoidConfig, AffineStateConfig)  # the catalogue
+DisturbanceConfig = Annotated[Union[DISTURBANCES], Field(discriminator="type")]
 DisturbanceSpec = Union[DisturbanceConfig, list[DisturbanceConfig]]
 AffineStateConfig.model_rebuild()
-
-CATALOGUE = {c.model_fields["type"].default: c for c in
-             (NoDisturbanceConfig, SinusoidConfig, AffineStateConfig)}
 
 
 class Zero:

@@ -1,6 +1,6 @@
-"""Condensed QP transcription of :class:`~rampc_cli.ocp.OcpSpec` for linear plants.
+"""Condensed QP transcription of :class:`~rampc_cli.solvers.ocp.OcpSpec` for linear plants.
 
-The exact discretisation (:class:`~rampc_cli.ocp.ExactDiscretisation`) makes every
+The exact discretisation (:class:`~rampc_cli.solvers.ocp.ExactDiscretisation`) makes every
 predicted state affine in the decision ``U = [u_0; …; u_{N−1}]`` and the parameter vector
 ``p = [x̄; w_0; …; w_{N−1}; x_r; u_r]``, and the cost a quadratic form in ``[U; p]``:
 
@@ -22,7 +22,7 @@ import daqp
 import numpy as np
 import scipy.linalg as sla
 
-from rampc_cli.ocp import ExactDiscretisation, OcpSpec, SolveResult
+from rampc_cli.solvers.ocp import ExactDiscretisation, OcpSpec, SolveResult
 
 BIG = 1e30  # DAQP's infinity
 DAQP_STATUS = {1: "optimal", 2: "soft_optimal", -1: "infeasible", -2: "cycling",

@@ -22,8 +22,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.integrate import simpson
 
-from rampc_cli.costs import COST_TYPES, cost_from_dict
-from rampc_cli.runlog import RunLog
+from rampc_cli.record.mcap_read import RunLog
+from rampc_cli.registry import catalogue, cost_from_dict
 
 OK_PATHS = {"qp", "nlp", "explicit", "online"}
 
@@ -32,7 +32,7 @@ def _plant(scn: dict):
     """The scenario's plant config and model (costs such as ‖f(x, u)‖·(…) need it)."""
     from pydantic import TypeAdapter
 
-    from rampc_cli.plants import PlantConfig
+    from rampc_cli.registry import PlantConfig
 
     cfg = TypeAdapter(PlantConfig).validate_python(scn["plant"])
     return cfg, cfg.build()
@@ -49,7 +49,7 @@ def compute_metrics(log: RunLog) -> dict:
     tu, u = log.series("/plant/u", "u")
     out: dict = {"duration": float(scn.get("duration", 0.0))}
 
-    common = {k: COST_TYPES[k]() for k in getattr(plant_cfg, "comparison_costs", ())}
+    common = {k: catalogue("costs")[k]() for k in getattr(plant_cfg, "comparison_costs", ())}
     common_total = dict.fromkeys(common, 0.0)
     total, t_all, x_all = 0.0, [], []
     for seg, uk in zip(segs, u):

@@ -41,8 +41,8 @@ import casadi as ca
 import numpy as np
 import scipy.linalg as sla
 
+from rampc_cli.controllers.uncertainty import upsilon
 from rampc_cli.plants.base import Plant
-from rampc_cli.uncertainty import upsilon
 
 
 @dataclass

@@ -35,7 +35,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from .sinks import RunMeta
+from rampc_cli.record.sink import RunMeta
 
 DEFAULT_URL = "rerun+http://127.0.0.1:9876/proxy"
 MODES = ("auto", "connect", "spawn", "save", "off")

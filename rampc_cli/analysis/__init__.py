@@ -1,0 +1,1 @@
+"""Reading runs back: metrics, comparison, and the dissertation's figures."""

@@ -1,0 +1,114 @@
+"""The layering of rampc_cli, held by walking every import (ast), also those inside functions.
+
+Layers, lowest first (docs/conventions.md "Layout"): a module may import its own layer and
+lower ones, never a higher one; only ``rampc_cli.cli`` imports click; the module graph has
+no cycle.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+PKG = Path(__file__).resolve().parents[1] / "rampc_cli"
+
+LAYERS = [
+    {"config", "yamlio", "interfaces"},
+    {"plants", "dxl"},
+    {"solvers"},
+    {"controllers", "backends"},
+    {"registry", "scenario"},
+    {"record"},
+    {"analysis"},
+    {"runner", "sweep"},
+    {"cli", "__main__"},
+]
+RANK = {top: i for i, tops in enumerate(LAYERS) for top in tops}
+
+
+def modules() -> dict[str, Path]:
+    out = {}
+    for p in PKG.rglob("*.py"):
+        rel = p.relative_to(PKG).with_suffix("")
+        parts = [x for x in rel.parts if x != "__init__"]
+        out[".".join(["rampc_cli", *parts])] = p
+    return out
+
+
+def imports(path: Path, name: str) -> set[str]:
+    """Every module ``path`` imports, absolute (relative imports resolved)."""
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    pkg = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
+    found = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            found |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                anchor = pkg.split(".")
+                anchor = anchor[: len(anchor) - node.level + 1]
+                base = ".".join([*anchor, base] if base else anchor)
+            found.add(base)
+            found |= {f"{base}.{a.name}" for a in node.names}
+    return found
+
+
+def graph() -> dict[str, set[str]]:
+    mods = modules()
+    return {m: {i for i in imports(p, m) if i in mods and i != m} for m, p in mods.items()}
+
+
+def top(module: str) -> str:
+    return module.split(".")[1] if "." in module else ""
+
+
+def test_every_top_level_module_has_a_layer():
+    tops = {top(m) for m in modules() if m != "rampc_cli"}
+    assert tops <= set(RANK), f"modules without a layer: {sorted(tops - set(RANK))}"
+
+
+def test_no_upward_import():
+    bad = [f"{m} (layer {RANK[top(m)]}) imports {i} (layer {RANK[top(i)]})"
+           for m, deps in graph().items() if m != "rampc_cli"
+           for i in deps if i != "rampc_cli" and RANK[top(i)] > RANK[top(m)]]
+    assert not bad, "\n".join(bad)
+
+
+def test_only_cli_imports_click():
+    mods = modules()
+    bad = [m for m, p in mods.items()
+           if top(m) != "cli" and any(i == "click" or i.startswith("click.") for i in imports(p, m))]
+    assert not bad, f"click imported outside rampc_cli.cli: {bad}"
+
+
+def test_no_import_cycle():
+    g = graph()
+    # a package imports its submodules through __init__: that edge is not a dependency cycle
+    g = {m: {i for i in deps if not m.startswith(i + ".") and not i.startswith(m + ".")}
+         for m, deps in g.items()}
+    state: dict[str, int] = {}
+    stack: list[str] = []
+
+    def visit(m):
+        state[m] = 1
+        stack.append(m)
+        for i in sorted(g.get(m, ())):
+            if state.get(i) == 1:
+                raise AssertionError("import cycle: " + " -> ".join([*stack[stack.index(i):], i]))
+            if i not in state:
+                visit(i)
+        stack.pop()
+        state[m] = 2
+
+    for m in sorted(g):
+        if m not in state:
+            visit(m)
+
+
+def test_the_rule_catches_an_upward_import(tmp_path):
+    """The walker sees an import inside a function (the kind that hid the old cycle)."""
+    p = tmp_path / "mod.py"
+    p.write_text("def f():\n    from rampc_cli.cli import main\n    from . import sibling\n")
+    found = imports(p, "rampc_cli.plants.mod")
+    assert "rampc_cli.cli.main" in found and "rampc_cli.plants.sibling" in found
