@@ -23,7 +23,9 @@ from rampc_cli.controllers.ampc import AmpcConfig, MinmaxConfig
 from rampc_cli.controllers.costs import FlowNormCostConfig, QuadraticCostConfig
 from rampc_cli.controllers.eampc import EampcConfig
 from rampc_cli.controllers.lampc import LampcConfig
+from rampc_cli.controllers.multistage import MultistageConfig
 from rampc_cli.controllers.nmpc import NmpcConfig
+from rampc_cli.controllers.tube import TubeConfig
 from rampc_cli.plants.aircraft import AircraftConfig
 from rampc_cli.plants.crane import CraneConfig
 from rampc_cli.plants.pincherx import PincherxConfig
@@ -31,7 +33,8 @@ from rampc_cli.plants.poly2 import Poly2Config
 from rampc_cli.plants.twolink import TwolinkConfig
 
 PLANTS = (AircraftConfig, Poly2Config, TwolinkConfig, CraneConfig, PincherxConfig)
-CONTROLLERS = (NmpcConfig, EampcConfig, AmpcConfig, MinmaxConfig, LampcConfig)
+CONTROLLERS = (NmpcConfig, EampcConfig, AmpcConfig, MinmaxConfig, LampcConfig, TubeConfig,
+               MultistageConfig)
 BACKENDS = (SimConfig, DynamixelConfig, PincherxSimConfig)
 NOISE = (NoNoiseConfig, UniformBallConfig, GaussianConfig)
 COSTS = (QuadraticCostConfig, FlowNormCostConfig)

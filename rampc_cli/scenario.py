@@ -77,6 +77,7 @@ class Scenario(Strict):
             check_len(problems, "controller.terminal_set.lower", terminal.lower, n, "state")
             check_len(problems, "controller.terminal_set.upper", terminal.upper, n, "state")
         problems += c.size_problems(n, m) if hasattr(c, "size_problems") else []
+        problems += c.plant_problems(p) if hasattr(c, "plant_problems") and not problems else []
         problems += disturbance_size_problems(self.disturbance, n, "disturbance")
         if isinstance(self.noise, GaussianConfig) and isinstance(self.noise.std, list):
             check_len(problems, "noise.std", self.noise.std, n, "state")

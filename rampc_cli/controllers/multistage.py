@@ -1,0 +1,110 @@
+"""Controller ``multistage``: scenario-tree MPC, robust horizon 1 (Lucia et al. 2013; do-mpc).
+
+Branches (``branches: vertices``, the default): the centre of Ω = B(θ) and the ``2ⁿ``
+vertices of its bounding box ``[−θ, θ]ⁿ`` (θ from the ``uncertainty`` constants, (2.6)), or
+an explicit list of offset vectors. Each branch keeps its disturbance constant over the
+horizon; the first input is shared (non-anticipativity); the expected cost (equal weights)
+is minimised subject to every branch's node constraints, hard or softened (exact ℓ1).
+One QP per update (:mod:`rampc_cli.solvers.multistage_qp`, DAQP). Linear plants only for
+now: a nonlinear plant is refused at validation (the NLP tree is not implemented).
+
+Logged like ``nmpc``: ``/controller/cost`` (expected cost), ``/controller/solve_time``,
+``/controller/status`` (``path``: ``qp``; ``soft`` with ``relaxed: true`` and the ``slack``
+when a slack is positive; ``shifted_fallback`` after a failed solve), ``/controller/prediction``
+(the centre branch); ``/controller/multistage`` ``{x_branches, slack}`` every update.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from typing import Literal, Union
+
+import numpy as np
+from pydantic import Field, PositiveFloat, model_validator
+
+from rampc_cli.config import Matrix
+from rampc_cli.controllers.ampc import UncertaintyConfig
+from rampc_cli.controllers.nmpc import MpcConfigBase, NmpcController
+from rampc_cli.controllers.uncertainty import Bounds
+from rampc_cli.interfaces import Command
+from rampc_cli.plants.base import Plant
+
+
+class MultistageConfig(MpcConfigBase):
+    """Multi-stage MPC, robust horizon 1: branches at Ω's box vertices and centre (linear plants)."""
+
+    type: Literal["multistage"] = "multistage"
+    uncertainty: UncertaintyConfig = Field(description="constants of Assumption 1 for Δ: Ω = B(θ), (2.6)")
+    branches: Union[Literal["vertices"], Matrix] = Field(
+        default="vertices", description="'vertices': centre + the 2ⁿ vertices of [−θ, θ]ⁿ ⊇ Ω; "
+        "or a list of constant disturbance offsets (one n-vector per branch)")
+    constraints: Literal["hard", "soft"] = Field(
+        default="soft", description="node constraints of every branch: hard, or exact ℓ1 penalty")
+    soft_penalty: PositiveFloat = Field(default=1e3, description="ρ per unit slack (constraints: soft)")
+
+    @model_validator(mode="after")
+    def _qp_only(self):
+        if self.solver == "nlp":
+            raise ValueError("[solver] multistage: only the QP path exists (linear plants); use 'auto' or 'qp'")
+        return self
+
+    def size_problems(self, n: int, m: int) -> list[str]:
+        if isinstance(self.branches, list):
+            bad = [i for i, r in enumerate(self.branches) if len(r) != n]
+            if bad:
+                return [f"[controller.branches] every branch needs {n} entries (branch {bad[0]} has "
+                        f"{len(self.branches[bad[0]])})"]
+        return []
+
+    def plant_problems(self, plant_cfg) -> list[str]:
+        if not plant_cfg.linear:
+            return [f"[controller.type] multistage MPC is implemented for linear plants only "
+                    f"('{plant_cfg.type}' is not; the NLP scenario tree is not implemented yet); "
+                    f"use nmpc"]
+        return []
+
+    def branch_offsets(self, plant: Plant) -> np.ndarray:
+        if isinstance(self.branches, list):
+            return np.asarray(self.branches, float)
+        theta = Bounds.compute(self.uncertainty.constants(), self.uncertainty.plant_constants(plant),
+                               math.nan, math.nan).theta
+        verts = np.array(list(itertools.product((-theta, theta), repeat=plant.n)), float)
+        return np.vstack([np.zeros(plant.n), verts])
+
+    def build_solver(self, plant: Plant, spec=None):
+        from rampc_cli.solvers.multistage_qp import MultistageQP
+
+        if not plant.is_linear:
+            raise ValueError(f"multistage MPC needs a linear plant ('{plant.name}' is not)")
+        spec = spec or self.ocp_spec(plant)
+        soft = self.soft_penalty if self.constraints == "soft" else None
+        return MultistageQP(spec, self.branch_offsets(plant), soft)
+
+    def build(self, plant: Plant) -> MultistageController:
+        return MultistageController(self, plant)
+
+
+class MultistageController(NmpcController):
+    """``nmpc``'s loop (shifted fallback included) on the scenario-tree QP."""
+
+    def step(self, t: float, y: np.ndarray) -> Command:
+        u_seq, x_pred, res, path, events = self.plan(t, y)
+        slack = float(res.extra.get("slack", 0.0)) if res.success else 0.0
+        if path == "qp" and slack > 1e-7:
+            path = "soft"
+        u = u_seq[0] if self.U is None else self.U.clip(u_seq[0])
+        info = {
+            "/controller/cost": {"cost": float(res.cost)},
+            "/controller/solve_time": {"solve_time": float(res.solve_time)},
+            "/controller/status": {"status": res.status, "success": bool(res.success),
+                                   "iterations": int(res.iterations), "path": path,
+                                   "relaxed": path == "soft", "slack": slack},
+            "/controller/prediction": {"t": (t + self._t_grid).tolist(),
+                                       "x": np.asarray(x_pred).tolist(),
+                                       "u": np.asarray(u_seq).tolist()},
+            "/controller/multistage": {
+                "x_branches": [np.asarray(x).tolist() for x in self.solver.last.get("x_branches", [])],
+                "slack": slack},
+        }
+        return Command(u=u, t_next=t + self.dt, info=info, events=events)

@@ -1,0 +1,123 @@
+"""Disturbance set of one sampling period and the mRPI outer approximation of tube MPC.
+
+**One period's disturbance.** Over a held interval ``[0, δ)`` the sampled error system of
+``ẋ = A x + B u + Δ(t, x)`` receives ``w = ∫_0^δ e^{A(δ−s)} Δ(s) ds`` with ``Δ(s) ∈ Ω =
+B(θ)`` (Yang 2021 (2.6)–(2.7)). The set ``W`` of all such ``w`` (Δ any measurable
+selection of Ω, time-varying inside the interval) is convex, symmetric, with support
+function ``h_W(c) = θ ∫_0^δ ‖e^{Aᵀτ} c‖ dτ`` (the integrand is maximised pointwise by
+``Δ(s) = θ e^{Aᵀ(δ−s)}c/‖·‖``). We use its **bounding box** ``W̄ = {|w_l| ≤ b_l}``,
+``b_l = h_W(e_l)``, a provable outer bound: each integral is bounded from above by the
+midpoint rule plus its remainder for a Lipschitz integrand, ``∫ g ≤ hΣg(τ_mid) + L δ h/4``
+with ``L = ‖A‖ e^{‖A‖δ}`` (``|g'| ≤ ‖A‖ ‖e^{Aᵀτ}‖ ≤ L``), :func:`period_disturbance_box`.
+
+**mRPI outer approximation** (Raković, Kerrigan, Kouramas, Mayne 2005, IEEE TAC 50(3),
+Algorithm 1) for ``e⁺ = A_K e + w``, ``w ∈ W̄``, ``A_K = A_d + B_d K`` Schur: choose the
+smallest ``s`` with ``A_K^s W̄ ⊆ α W̄`` and ``α/(1−α) · M(s) ≤ ε`` where, for the box ``W̄``,
+``α(s) = max_l h_W̄((A_K^s)ᵀ e_l)/b_l`` (exact, RKKM eq. (11)) and
+``M(s) = max_l Σ_{i<s} h_W̄((A_K^i)ᵀ e_l)`` (RKKM eq. (13), ∞-norm ball). Then
+
+    Z = (1 − α)^{−1} ⊕_{i=0}^{s−1} A_K^i W̄
+
+is robust positively invariant and ``F_∞ ⊆ Z ⊆ F_∞ ⊕ B_∞(ε)`` (RKKM Theorems 1–2). ``Z``
+is a zonotope with generators ``(1−α)^{−1}[A_K^0 diag(b), …, A_K^{s−1} diag(b)]``, so
+``h_Z(c) = ‖Gᵀc‖₁`` exactly (:class:`Zonotope`), which is all that box tightening
+``X ⊖ Z``, ``U ⊖ K Z`` needs, and ``x − z ∈ Z ⇔ x − z = Gξ, ‖ξ‖_∞ ≤ 1``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+
+
+def period_disturbance_box(A: np.ndarray, theta: float, dt: float,
+                           intervals: int = 256) -> np.ndarray:
+    """Half-widths ``b`` with ``W ⊆ {|w_l| ≤ b_l}`` for ``‖Δ(s)‖ ≤ θ`` on ``[0, δ)`` (provable)."""
+    A = np.asarray(A, float)
+    h = dt / intervals
+    taus = (np.arange(intervals) + 0.5) * h
+    E = sla.expm(A[None, :, :] * taus[:, None, None])  # e^{Aτ}: row l = (e^{Aᵀτ} e_l)ᵀ
+    g = np.linalg.norm(E, axis=2)  # (intervals, n): ‖e^{Aᵀτ} e_l‖
+    a = float(np.linalg.norm(A, 2))
+    L = a * np.exp(a * dt)
+    return theta * (h * g.sum(axis=0) + L * dt * h / 4.0)
+
+
+@dataclass
+class Zonotope:
+    """``{c + G ξ : ‖ξ‖_∞ ≤ 1}`` (centre ``c``, generators the columns of ``G``)."""
+
+    G: np.ndarray
+    c: np.ndarray | None = None
+
+    def __post_init__(self):
+        self.G = np.atleast_2d(np.asarray(self.G, float))
+        self.c = np.zeros(self.G.shape[0]) if self.c is None else np.asarray(self.c, float)
+
+    def support(self, d) -> np.ndarray:
+        """``h(d) = dᵀc + ‖Gᵀd‖₁`` for one direction (n,) or many (k, n)."""
+        d = np.asarray(d, float)
+        return d @ self.c + np.abs(d @ self.G).sum(axis=-1)
+
+    def half_widths(self) -> np.ndarray:
+        """Of the bounding box (about the centre): ``h(e_l)`` per coordinate."""
+        return np.abs(self.G).sum(axis=1)
+
+    def linear_map(self, M) -> Zonotope:
+        M = np.atleast_2d(np.asarray(M, float))
+        return Zonotope(M @ self.G, M @ self.c)
+
+    def contains(self, x, tol: float = 1e-9) -> bool:
+        """Exact membership by an LP (HiGHS): ``x − c = Gξ, ‖ξ‖_∞ ≤ 1``."""
+        from scipy.optimize import linprog
+
+        n, k = self.G.shape
+        res = linprog(np.zeros(k), A_eq=self.G, b_eq=np.asarray(x, float) - self.c,
+                      bounds=[(-1.0 - tol, 1.0 + tol)] * k, method="highs")
+        return res.status == 0
+
+
+@dataclass
+class MrpiApproximation:
+    """The RKKM outer ε-approximation ``Z`` of the mRPI set of ``e⁺ = A_K e + w``, ``w ∈ W̄``."""
+
+    Z: Zonotope
+    s: int
+    alpha: float
+    epsilon: float
+    w_box: np.ndarray  # b: W̄ = {|w_l| ≤ b_l}
+
+
+def mrpi_outer(A_K: np.ndarray, w_box: np.ndarray, epsilon: float = 1e-3,
+               s_max: int = 10_000) -> MrpiApproximation:
+    """RKKM Algorithm 1 for a box ``W̄`` (half-widths ``w_box`` > 0) and Schur ``A_K``."""
+    A_K = np.asarray(A_K, float)
+    b = np.asarray(w_box, float)
+    n = A_K.shape[0]
+    rho = max(abs(np.linalg.eigvals(A_K)))
+    if rho >= 1.0:
+        raise ValueError(f"A + BK is not Schur (spectral radius {rho:.6g} ≥ 1): no bounded RPI set")
+    if np.any(b <= 0):
+        raise ValueError("the disturbance box must have positive half-widths (else Z = {0})")
+    Wg = np.diag(b)
+    P = np.eye(n)  # A_K^s
+    gens = []
+    Ms = np.zeros(n)  # Σ_{i<s} h_W̄((A_K^i)ᵀ e_l)
+    for s in range(1, s_max + 1):
+        gens.append(P @ Wg)
+        Ms += np.abs(P @ Wg).sum(axis=1)
+        P = A_K @ P
+        alpha = float(np.max(np.abs(P @ Wg).sum(axis=1) / b))
+        if alpha < 1.0 and alpha / (1.0 - alpha) * Ms.max() <= epsilon:
+            G = np.hstack(gens) / (1.0 - alpha)
+            return MrpiApproximation(Zonotope(G), s, alpha, epsilon, b)
+    raise ValueError(f"no ε-approximation with s ≤ {s_max} (ε = {epsilon})")
+
+
+def lqr_gain(Ad, Bd, Qd, Rd, Nd=None) -> np.ndarray:
+    """``K`` of ``u = K x`` minimising ``Σ xᵀQx + 2xᵀNu + uᵀRu`` on ``x⁺ = A x + B u`` (DARE)."""
+    Nd = np.zeros((Ad.shape[0], Bd.shape[1])) if Nd is None else Nd
+    P = sla.solve_discrete_are(Ad, Bd, Qd, Rd, s=Nd)
+    return -np.linalg.solve(Rd + Bd.T @ P @ Bd, Bd.T @ P @ Ad + Nd.T)

@@ -1,0 +1,139 @@
+"""The nominal problem of tube MPC (Mayne, Seron, Raković 2005, Automatica 41(2)) as one QP.
+
+For a linear plant with ancillary law ``u = v + K(x − z)`` and an RPI set ``Z`` of the
+sampled error system (:mod:`rampc_cli.solvers.invariant_sets`), each update solves
+
+    min_{z_0, v}  J(z_0, v)                 (the nominal cost of :mod:`rampc_cli.solvers.ocp`, Δ ≡ 0)
+    s.t.  z_{i+1} = A_d z_i + B_d v_i,  x − z_0 ∈ Z,
+          z_i ∈ X ⊖ Z (i = 0..N),  z_N ∈ X_f ⊖ Z,  v_i ∈ U ⊖ K Z,
+
+and applies ``u = v_0 + K(x − z_0)``. ``J`` and the prediction come from
+:class:`~rampc_cli.solvers.qp.CondensedQP` (called, not copied): ``J = ½UᵀHU + pᵀFᵀU +
+½pᵀYp`` and ``Z_{1..N} = G U + E p`` with ``p = [z_0; 0; x_r; u_r]``. ``Z`` is a zonotope
+``{Gz ξ : ‖ξ‖_∞ ≤ 1}``, so ``z_0 = x − Gz ξ`` with the decision ``(U, ξ)``; the box
+tightenings are exact (``h_Z(±e_l) = ‖Gzᵀe_l‖₁``). ``ε_ξ = 10⁻⁶`` on ``‖ξ‖²`` makes the
+Hessian definite (``ξ`` has more entries than ``z_0``); it only picks among the ``ξ``
+giving the same ``z_0`` up to a cost change below ``ε_ξ·dim ξ/2``.
+
+``soft = ρ``: the tightened state rows and the rows ``v ∈ U ⊖ KZ`` get exact-ℓ1 slacks
+(:mod:`rampc_cli.solvers.soft_qp`), ``v ∈ U`` and ``‖ξ‖_∞ ≤ 1`` stay hard, so the problem
+is always feasible (``ξ = 0``, ``z_0 = x``); a positive slack means the tube guarantee does
+not hold for that update. Guarantee (hard, ``w ∈ W̄``): ``x_k ∈ z_k ⊕ Z ⊆ X`` at every
+sampling instant and ``u_k ∈ U``; between samples nothing is imposed (as for every
+controller of rampc, state constraints are node constraints).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rampc_cli.solvers.invariant_sets import Zonotope
+from rampc_cli.solvers.ocp import OcpSpec, SolveResult
+from rampc_cli.solvers.qp import CondensedQP
+from rampc_cli.solvers.soft_qp import SoftRowsQP
+
+
+def tightened_bounds(spec: OcpSpec, K: np.ndarray, Z: Zonotope):
+    """``(x_lo, x_hi)`` of shape (N+1, n) for nodes 0..N and ``(u_lo, u_hi)`` (m,):
+    ``X ⊖ Z`` (``X_f ⊖ Z`` at N) and ``U ⊖ KZ`` (±inf where free)."""
+    n = spec.plant.n
+    hz = Z.half_widths()
+    lo1, hi1 = spec.node_bounds()
+    lo0 = np.full(n, -np.inf) if spec.X is None else spec.X.lower
+    hi0 = np.full(n, np.inf) if spec.X is None else spec.X.upper
+    x_lo = np.vstack([lo0, lo1]) + hz
+    x_hi = np.vstack([hi0, hi1]) - hz
+    hk = Z.linear_map(K).half_widths()
+    m = spec.plant.m
+    u_lo = (np.full(m, -np.inf) if spec.U is None else spec.U.lower) + hk
+    u_hi = (np.full(m, np.inf) if spec.U is None else spec.U.upper) - hk
+    return (x_lo, x_hi), (u_lo, u_hi)
+
+
+def empty_rows(spec: OcpSpec, K, Z) -> list[str]:
+    """Why the tightened sets are empty, one phrase per row (empty list: non-empty)."""
+    (x_lo, x_hi), (u_lo, u_hi) = tightened_bounds(spec, K, Z)
+    hz, hk = Z.half_widths(), Z.linear_map(K).half_widths()
+    names, inputs = spec.plant.state_names, spec.plant.input_names
+    out = []
+    for j in range(spec.plant.m):
+        if u_lo[j] > u_hi[j]:
+            w = spec.U.upper[j] - spec.U.lower[j]
+            out.append(f"U ⊖ KZ for {inputs[j]}: KZ spans ±{hk[j]:.4g}, more than U's "
+                       f"half-width {w / 2:.4g} (by {(u_lo[j] - u_hi[j]) / 2:.4g})")
+    bad = np.flatnonzero((x_lo > x_hi).any(axis=0))
+    for l in bad:
+        k = int(np.argmax(x_lo[:, l] - x_hi[:, l]))
+        w = x_hi[k, l] - x_lo[k, l] + 2 * hz[l]
+        out.append(f"X ⊖ Z for {names[l]}: Z spans ±{hz[l]:.4g}, more than X's half-width "
+                   f"{w / 2:.4g} at node {k} (by {(x_lo[k, l] - x_hi[k, l]) / 2:.4g})")
+    return out
+
+
+class TubeQP:
+    path = "qp"
+
+    def __init__(self, spec: OcpSpec, K: np.ndarray, Z: Zonotope, soft: float | None = None,
+                 eps_xi: float = 1e-6):
+        base = CondensedQP(spec)
+        self.base, self.spec, self.K, self.Z = base, spec, np.atleast_2d(K), Z
+        n, m, N = base.n, base.m, base.N
+        self.n, self.m, self.N, self.nu = n, m, N, N * m
+        Gz = Z.G
+        self.nxi = Gz.shape[1]
+        self.Gz = Gz
+        Fx, Yxx, Ex = base.F[:, :n], base.Y[:n, :n], base.E[:, :n]
+        H = np.block([[base.H, -Fx @ Gz],
+                      [-(Fx @ Gz).T, Gz.T @ Yxx @ Gz + eps_xi * np.eye(self.nxi)]])
+        (x_lo, x_hi), (u_lo, u_hi) = tightened_bounds(spec, self.K, Z)
+        self.x_lo, self.x_hi, self.u_lo, self.u_hi = x_lo, x_hi, u_lo, u_hi
+        # node rows: node 0 = x − Gz ξ ; nodes 1..N = G U + E p̄ − Ex Gz ξ
+        A0 = np.hstack([np.zeros((n, self.nu)), -Gz])
+        A1 = np.hstack([base.G, -Ex @ Gz])
+        A_nodes = np.vstack([A0, A1])
+        lo, hi = x_lo.reshape(-1), x_hi.reshape(-1)
+        self.rows = np.flatnonzero(np.isfinite(lo) | np.isfinite(hi))
+        self.soft = None if soft is None else float(soft)
+        rows_A = [A_nodes[self.rows]]
+        self.urows = np.zeros(0, int)
+        if self.soft is not None:  # v ∈ U ⊖ KZ as softened rows, v ∈ U as hard bounds
+            ut_lo, ut_hi = np.tile(u_lo, N), np.tile(u_hi, N)
+            self.urows = np.flatnonzero(np.isfinite(ut_lo) | np.isfinite(ut_hi))
+            rows_A.append(np.eye(self.nu, self.nu + self.nxi)[self.urows])
+        self.A_nodes = A_nodes
+        self.qp = SoftRowsQP(H, np.vstack(rows_A), self.soft)
+        Uh = spec.U
+        if self.soft is None:
+            self.v_lo = np.concatenate([np.tile(u_lo, N), -np.ones(self.nxi)])
+            self.v_hi = np.concatenate([np.tile(u_hi, N), np.ones(self.nxi)])
+        else:
+            inf = np.full(m, np.inf)
+            self.v_lo = np.concatenate([np.tile(-inf if Uh is None else Uh.lower, N), -np.ones(self.nxi)])
+            self.v_hi = np.concatenate([np.tile(inf if Uh is None else Uh.upper, N), np.ones(self.nxi)])
+        self.last: dict = {}
+
+    def solve(self, x, *, x_ref=None, u_ref=None, **_ignored) -> SolveResult:
+        b = self.base
+        n = self.n
+        x = np.asarray(x, float).reshape(n)
+        p = b.params(x, x_ref, u_ref)
+        f = np.concatenate([b.F @ p, -self.Gz.T @ (b.Y[:n, :] @ p)])
+        off = np.concatenate([x, b.E @ p])  # node offsets (nodes 0..N)
+        r_lo = self.x_lo.reshape(-1)[self.rows] - off[self.rows]
+        r_hi = self.x_hi.reshape(-1)[self.rows] - off[self.rows]
+        if self.soft is not None:
+            r_lo = np.concatenate([r_lo, np.tile(self.u_lo, self.N)[self.urows]])
+            r_hi = np.concatenate([r_hi, np.tile(self.u_hi, self.N)[self.urows]])
+        s = self.qp.solve(f, self.v_lo, self.v_hi, r_lo, r_hi)
+        U, xi = s.v[:self.nu], s.v[self.nu:]
+        z0 = x - self.Gz @ xi
+        pz = b.params(z0, x_ref, u_ref)
+        cost = float(0.5 * U @ b.H @ U + pz @ b.F.T @ U + 0.5 * pz @ b.Y @ pz)
+        z_pred = np.vstack([z0, (b.G @ U + b.E @ pz).reshape(self.N, n)])
+        slack = float(s.slack.max()) if s.slack.size else 0.0
+        self.last = {"z0": z0, "xi_inf": float(np.abs(xi).max()) if xi.size else 0.0,
+                     "slack": slack}
+        return SolveResult(u_seq=U.reshape(self.N, self.m), x_pred=z_pred, cost=cost,
+                           success=s.success, status=s.status, iterations=s.iterations,
+                           solve_time=s.solve_time, path=self.path,
+                           extra={"z0": z0, "slack": slack})
