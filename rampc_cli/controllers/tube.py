@@ -18,7 +18,7 @@ tightened bounds, and ``/controller/tube_sets`` with the same numbers; every upd
 (``path``: ``qp``; ``soft`` when a slack is positive, then also ``relaxed: true`` and the
 ``slack``; ``shifted_fallback`` after a failed solve: the previous nominal plan shifted, with
 its feedback), ``/controller/prediction`` (the nominal plan ``z``, ``v``) and
-``/controller/tube`` ``{z0, xi_inf, slack}``.
+``/controller/tube`` ``{z0, slack}``.
 """
 
 from __future__ import annotations
@@ -39,7 +39,7 @@ from rampc_cli.solvers.invariant_sets import (
     MrpiApproximation,
     lqr_gain,
     mrpi_outer,
-    period_disturbance_box,
+    period_disturbance_zonotope,
 )
 from rampc_cli.solvers.ocp import ExactDiscretisation, shifted_plan
 
@@ -53,6 +53,9 @@ class TubeConfig(MpcConfigBase):
         default="lqr", description="ancillary gain K (u = v + K(x − z)): 'lqr' of the nominal "
         "cost on the exact discretisation, or an m×n matrix")
     epsilon: PositiveFloat = Field(default=1e-3, description="RKKM accuracy ε: Z ⊆ F_∞ ⊕ B_∞(ε)")
+    w_directions: int = Field(
+        default=4, ge=2, le=16, description="n = 2: generators of the zonotope W̄ ⊇ W (a 2k-gon; "
+        "2 = the bounding box); other n: always the box")
     constraints: Literal["hard", "soft"] = Field(
         default="hard", description="hard: tightened sets must be non-empty; soft: exact ℓ1 "
         "penalty on the tightened state and input rows")
@@ -84,6 +87,17 @@ class TubeConfig(MpcConfigBase):
             return [f"[controller.constraints] the tightened sets are empty: "
                     f"{'; '.join(design.empty)} (θ = {design.theta:.4g}); use constraints: soft, "
                     f"a smaller Ω or another feedback"]
+        if self.constraints == "hard":
+            from rampc_cli.solvers.tube_qp import TubeQP
+
+            res = TubeQP(design.spec, design.K, design.Z).solve(
+                np.asarray(plant_cfg.x0, float), x_ref=self.cost.x_ref, u_ref=self.cost.u_ref)
+            if not res.success:
+                return [f"[plant.x0] tube MPC with hard constraints has no feasible nominal plan "
+                        f"from x0 = {plant_cfg.x0} (QP {res.status}; X ⊖ Z = "
+                        f"[{design.x_lo[0].round(4).tolist()}, {design.x_hi[0].round(4).tolist()}], "
+                        f"U ⊖ KZ = [{design.u_lo.round(4).tolist()}, {design.u_hi.round(4).tolist()}]); "
+                        f"use constraints: soft or another x0"]
         return []
 
     def build(self, plant: Plant) -> TubeController:
@@ -114,8 +128,8 @@ class TubeDesign:
             K = np.asarray(cfg.feedback, float)
         theta = Bounds.compute(cfg.uncertainty.constants(), cfg.uncertainty.plant_constants(plant),
                                math.nan, math.nan).theta
-        b = period_disturbance_box(plant.A, theta, cfg.period)
-        mrpi = mrpi_outer(d.Ad + d.Bd @ K, b, cfg.epsilon)
+        W, facets = period_disturbance_zonotope(plant.A, theta, cfg.period, cfg.w_directions)
+        mrpi = mrpi_outer(d.Ad + d.Bd @ K, W, facets, cfg.epsilon)
         return cls(cfg, plant, spec, K, theta, mrpi)
 
     def summary(self) -> dict:
@@ -131,7 +145,7 @@ class TubeDesign:
     def message(self) -> str:
         s = self.summary()
         f = lambda v: "[" + ", ".join(f"{x:.4g}" for x in v) + "]"  # noqa: E731
-        msg = (f"tube: Ω = B(θ), θ = {self.theta:.4g}; W̄ = {{|w| ≤ {f(s['w_box'])}}} per δ; "
+        msg = (f"tube: Ω = B(θ), θ = {self.theta:.4g}; W̄ ⊆ {{|w| ≤ {f(s['w_box'])}}} per δ; "
                f"K = {f(self.K.reshape(-1))}; Z (RKKM, s = {s['s']}, α = {s['alpha']:.3g}, "
                f"ε = {s['epsilon']:.3g}) spans ±{f(s['z_half_widths'])}, KZ ±{f(s['kz_half_widths'])}; "
                f"X ⊖ Z = [{f(s['x_lo'])}, {f(s['x_hi'])}], U ⊖ KZ = [{f(s['u_lo'])}, {f(s['u_hi'])}]")
@@ -194,8 +208,6 @@ class TubeController:
             "/controller/prediction": {"t": (t + self._t_grid).tolist(),
                                        "x": np.asarray(z_pred).tolist(),
                                        "u": np.asarray(v_seq).tolist()},
-            "/controller/tube": {"z0": np.asarray(z_pred[0]).tolist(),
-                                 "xi_inf": float(self.solver.last.get("xi_inf", 0.0)),
-                                 "slack": slack},
+            "/controller/tube": {"z0": np.asarray(z_pred[0]).tolist(), "slack": slack},
         })
         return Command(u=u, t_next=t + self.dt, info=info, events=events)

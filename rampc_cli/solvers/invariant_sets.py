@@ -32,17 +32,54 @@ import numpy as np
 import scipy.linalg as sla
 
 
+def period_disturbance_support(A: np.ndarray, theta: float, dt: float, dirs,
+                               intervals: int = 256) -> np.ndarray:
+    """Upper bounds on ``h_W(c)`` for each row ``c`` of ``dirs`` (provable, see the module doc)."""
+    A = np.asarray(A, float)
+    C = np.atleast_2d(np.asarray(dirs, float))
+    h = dt / intervals
+    taus = (np.arange(intervals) + 0.5) * h
+    E = sla.expm(A[None, :, :] * taus[:, None, None])  # e^{Aτ};  e^{Aᵀτ}c = (cᵀe^{Aτ})ᵀ
+    g = np.linalg.norm(np.einsum("di,kij->kdj", C, E), axis=2)  # (intervals, dirs)
+    a = float(np.linalg.norm(A, 2))
+    L = a * np.exp(a * dt) * np.linalg.norm(C, axis=1)
+    return theta * (h * g.sum(axis=0) + L * dt * h / 4.0)
+
+
 def period_disturbance_box(A: np.ndarray, theta: float, dt: float,
                            intervals: int = 256) -> np.ndarray:
     """Half-widths ``b`` with ``W ⊆ {|w_l| ≤ b_l}`` for ``‖Δ(s)‖ ≤ θ`` on ``[0, δ)`` (provable)."""
-    A = np.asarray(A, float)
-    h = dt / intervals
-    taus = (np.arange(intervals) + 0.5) * h
-    E = sla.expm(A[None, :, :] * taus[:, None, None])  # e^{Aτ}: row l = (e^{Aᵀτ} e_l)ᵀ
-    g = np.linalg.norm(E, axis=2)  # (intervals, n): ‖e^{Aᵀτ} e_l‖
-    a = float(np.linalg.norm(A, 2))
-    L = a * np.exp(a * dt)
-    return theta * (h * g.sum(axis=0) + L * dt * h / 4.0)
+    n = np.asarray(A).shape[0]
+    return period_disturbance_support(A, theta, dt, np.eye(n), intervals)
+
+
+def period_disturbance_zonotope(A: np.ndarray, theta: float, dt: float, k: int = 4):
+    """A symmetric zonotope ``W̄ ⊇ W`` and its facets ``(F, g)``, ``W̄ = {w : |F w| ≤ g}``.
+
+    ``n = 2``: ``k`` generators along the angles ``jπ/k`` (a ``2k``-gon, ``k = 2`` is the box);
+    a planar zonotope's facets are normal to its generators, so ``W ⊆ W̄`` iff
+    ``h_W(n_j) ≤ h_W̄(n_j)`` for the ``k`` normals ``n_j``: the generator lengths are the LP
+    ``min Σμ s.t. Σ_i μ_i |g_iᵀn_j| ≥ h_W(n_j)``, ``μ ≥ 0`` (HiGHS), with ``h_W(n_j)`` the
+    provable upper bounds of :func:`period_disturbance_support`. Other ``n``: the box.
+    """
+    from scipy.optimize import linprog
+
+    n = np.asarray(A).shape[0]
+    if n != 2 or k <= 2:
+        b = period_disturbance_box(A, theta, dt)
+        return Zonotope(np.diag(b)), (np.eye(n), b)
+    ang = np.arange(k) * np.pi / k
+    dirs = np.stack([np.cos(ang), np.sin(ang)], axis=1)  # unit generator directions
+    normals = np.stack([-dirs[:, 1], dirs[:, 0]], axis=1)
+    hw = period_disturbance_support(A, theta, dt, normals)
+    M = np.abs(normals @ dirs.T)  # M[j, i] = |g_iᵀ n_j|
+    res = linprog(np.ones(k), A_ub=-M, b_ub=-hw, bounds=[(0, None)] * k, method="highs")
+    if res.status != 0:
+        raise ValueError(f"no zonotope bound for W ({res.message})")
+    G = dirs.T * res.x[None, :]
+    keep = res.x > 1e-12 * res.x.max()
+    W = Zonotope(G[:, keep])
+    return W, (normals, W.support(normals))
 
 
 @dataclass
@@ -69,6 +106,18 @@ class Zonotope:
         M = np.atleast_2d(np.asarray(M, float))
         return Zonotope(M @ self.G, M @ self.c)
 
+    def facets_2d(self) -> tuple[np.ndarray, np.ndarray]:
+        """Planar zonotope (centre 0): ``{z : |N z| ≤ h}`` exactly, one unit normal per distinct
+        generator direction (a planar zonotope's facets are normal to its generators)."""
+        if self.G.shape[0] != 2:
+            raise ValueError("facets_2d needs a planar zonotope")
+        G = self.G[:, np.linalg.norm(self.G, axis=0) > 0]
+        ang = np.mod(np.arctan2(G[1], G[0]), np.pi)
+        ang = np.unique(np.round(ang, 9))
+        ang = ang[np.concatenate([[True], np.diff(ang) > 1e-9])]
+        normals = np.stack([-np.sin(ang), np.cos(ang)], axis=1)
+        return normals, self.support(normals)
+
     def contains(self, x, tol: float = 1e-9) -> bool:
         """Exact membership by an LP (HiGHS): ``x − c = Gξ, ‖ξ‖_∞ ≤ 1``."""
         from scipy.optimize import linprog
@@ -90,18 +139,20 @@ class MrpiApproximation:
     w_box: np.ndarray  # b: W̄ = {|w_l| ≤ b_l}
 
 
-def mrpi_outer(A_K: np.ndarray, w_box: np.ndarray, epsilon: float = 1e-3,
+def mrpi_outer(A_K: np.ndarray, W: Zonotope, facets, epsilon: float = 1e-3,
                s_max: int = 10_000) -> MrpiApproximation:
-    """RKKM Algorithm 1 for a box ``W̄`` (half-widths ``w_box`` > 0) and Schur ``A_K``."""
+    """RKKM Algorithm 1 for a symmetric zonotope ``W̄ = {|F w| ≤ g}`` (``facets = (F, g)``,
+    ``g > 0``) and Schur ``A_K``: ``α(s) = max_j h_{A_K^s W̄}(f_j)/g_j`` (RKKM (11), exact
+    for a polytope), ``M(s) = max_l Σ_{i<s} h_W̄((A_K^i)ᵀe_l)`` (RKKM (13))."""
     A_K = np.asarray(A_K, float)
-    b = np.asarray(w_box, float)
+    F, g = (np.atleast_2d(np.asarray(facets[0], float)), np.asarray(facets[1], float))
     n = A_K.shape[0]
     rho = max(abs(np.linalg.eigvals(A_K)))
     if rho >= 1.0:
         raise ValueError(f"A + BK is not Schur (spectral radius {rho:.6g} ≥ 1): no bounded RPI set")
-    if np.any(b <= 0):
-        raise ValueError("the disturbance box must have positive half-widths (else Z = {0})")
-    Wg = np.diag(b)
+    if np.any(g <= 0):
+        raise ValueError("the disturbance set must contain 0 in its interior (else Z = {0})")
+    Wg = W.G
     P = np.eye(n)  # A_K^s
     gens = []
     Ms = np.zeros(n)  # Σ_{i<s} h_W̄((A_K^i)ᵀ e_l)
@@ -109,10 +160,10 @@ def mrpi_outer(A_K: np.ndarray, w_box: np.ndarray, epsilon: float = 1e-3,
         gens.append(P @ Wg)
         Ms += np.abs(P @ Wg).sum(axis=1)
         P = A_K @ P
-        alpha = float(np.max(np.abs(P @ Wg).sum(axis=1) / b))
+        alpha = float(np.max(np.abs(F @ P @ Wg).sum(axis=1) / g))
         if alpha < 1.0 and alpha / (1.0 - alpha) * Ms.max() <= epsilon:
             G = np.hstack(gens) / (1.0 - alpha)
-            return MrpiApproximation(Zonotope(G), s, alpha, epsilon, b)
+            return MrpiApproximation(Zonotope(G), s, alpha, epsilon, W.half_widths())
     raise ValueError(f"no ε-approximation with s ≤ {s_max} (ε = {epsilon})")
 
 

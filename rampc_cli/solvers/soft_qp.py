@@ -37,31 +37,37 @@ class SoftSolve:
 
 class SoftRowsQP:
     def __init__(self, H: np.ndarray, A: np.ndarray, soft: float | None = None,
-                 eps_slack: float = 1e-3):
+                 eps_slack: float = 1e-3, A_hard: np.ndarray | None = None):
         self.nv, self.L = H.shape[0], A.shape[0]
         self.soft = None if soft is None else float(soft)
+        A_hard = np.zeros((0, self.nv)) if A_hard is None else np.atleast_2d(A_hard)
+        self.Lh = A_hard.shape[0]
         if self.soft is None:
-            self.H, self.A = H, A
+            self.H, self.A = H, np.vstack([A, A_hard])
         else:
             eye = np.eye(self.L)
             self.H = sla.block_diag(H, eps_slack * np.eye(self.L))
-            self.A = np.vstack([np.hstack([A, -eye]), np.hstack([A, eye])])
+            self.A = np.vstack([np.hstack([A, -eye]), np.hstack([A, eye]),
+                                np.hstack([A_hard, np.zeros((self.Lh, self.L))])])
         self.H = np.ascontiguousarray(0.5 * (self.H + self.H.T))
         self.A = np.ascontiguousarray(self.A)
         self._model = None
 
-    def solve(self, f, v_lo, v_hi, r_lo, r_hi) -> SoftSolve:
+    def solve(self, f, v_lo, v_hi, r_lo, r_hi, h_lo=None, h_hi=None) -> SoftSolve:
+        """``r_lo ≤ A v ≤ r_hi`` (soft or hard), ``h_lo ≤ A_hard v ≤ h_hi`` (always hard)."""
         clip = lambda b: np.clip(np.asarray(b, float), -BIG, BIG)  # noqa: E731
         v_lo, v_hi, r_lo, r_hi = clip(v_lo), clip(v_hi), clip(r_lo), clip(r_hi)
+        h_lo = np.zeros(0) if h_lo is None else clip(h_lo)
+        h_hi = np.zeros(0) if h_hi is None else clip(h_hi)
         f = np.asarray(f, float)
         if self.soft is None:
-            bu = np.concatenate([v_hi, r_hi])
-            bl = np.concatenate([v_lo, r_lo])
+            bu = np.concatenate([v_hi, r_hi, h_hi])
+            bl = np.concatenate([v_lo, r_lo, h_lo])
         else:
             L = self.L
             f = np.concatenate([f, np.full(L, self.soft)])
-            bu = np.concatenate([v_hi, np.full(L, BIG), r_hi, np.full(L, BIG)])
-            bl = np.concatenate([v_lo, np.zeros(L), np.full(L, -BIG), r_lo])
+            bu = np.concatenate([v_hi, np.full(L, BIG), r_hi, np.full(L, BIG), h_hi])
+            bl = np.concatenate([v_lo, np.zeros(L), np.full(L, -BIG), r_lo, h_lo])
         t0 = time.perf_counter()
         if self._model is None:
             model = daqp.Model()

@@ -13,7 +13,10 @@ and applies ``u = v_0 + K(x − z_0)``. ``J`` and the prediction come from
 ``{Gz ξ : ‖ξ‖_∞ ≤ 1}``, so ``z_0 = x − Gz ξ`` with the decision ``(U, ξ)``; the box
 tightenings are exact (``h_Z(±e_l) = ‖Gzᵀe_l‖₁``). ``ε_ξ = 10⁻⁶`` on ``‖ξ‖²`` makes the
 Hessian definite (``ξ`` has more entries than ``z_0``); it only picks among the ``ξ``
-giving the same ``z_0`` up to a cost change below ``ε_ξ·dim ξ/2``.
+giving the same ``z_0`` up to a cost change below ``ε_ξ·dim ξ/2``. For ``n = 2`` the
+constraint is written instead by Z's exact facets, ``|n_fᵀ(x − z_0)| ≤ h_Z(n_f)`` (one per
+generator direction), with ``z_0`` itself the decision: far fewer variables and no
+degenerate tiny-generator columns (DAQP cycled on the generator form for ~300 generators).
 
 ``soft = ρ``: the tightened state rows and the rows ``v ∈ U ⊖ KZ`` get exact-ℓ1 slacks
 (:mod:`rampc_cli.solvers.soft_qp`), ``v ∈ U`` and ``‖ξ‖_∞ ≤ 1`` stay hard, so the problem
@@ -71,68 +74,83 @@ def empty_rows(spec: OcpSpec, K, Z) -> list[str]:
 
 
 class TubeQP:
+    """The tube QP; ``x − z_0 ∈ Z`` by facets (``n = 2``, decision ``z_0``) or generators
+    (decision ``ξ``, ``z_0 = x − Gz ξ``). Both are ``z_0 = T e + c·x`` in the extra decision ``e``."""
+
     path = "qp"
 
     def __init__(self, spec: OcpSpec, K: np.ndarray, Z: Zonotope, soft: float | None = None,
-                 eps_xi: float = 1e-6):
+                 eps_e: float = 1e-6, representation: str = "auto"):
         base = CondensedQP(spec)
         self.base, self.spec, self.K, self.Z = base, spec, np.atleast_2d(K), Z
         n, m, N = base.n, base.m, base.N
         self.n, self.m, self.N, self.nu = n, m, N, N * m
-        Gz = Z.G
-        self.nxi = Gz.shape[1]
-        self.Gz = Gz
+        if representation == "auto":
+            representation = "facets" if n == 2 else "generators"
+        self.representation = representation
+        if representation == "facets":  # e = z_0; rows |C (x − z_0)| ≤ h
+            self.C, self.h = Z.facets_2d()
+            T, self.cx, ne = np.eye(n), 0.0, n
+            e_lo, e_hi = np.full(n, -np.inf), np.full(n, np.inf)
+        else:  # e = ξ ∈ [−1, 1]^k, z_0 = x − Gz ξ
+            T, self.cx, ne = -Z.G, 1.0, Z.G.shape[1]
+            self.C = np.zeros((0, ne))
+            e_lo, e_hi = -np.ones(ne), np.ones(ne)
+        self.T, self.ne = T, ne
         Fx, Yxx, Ex = base.F[:, :n], base.Y[:n, :n], base.E[:, :n]
-        H = np.block([[base.H, -Fx @ Gz],
-                      [-(Fx @ Gz).T, Gz.T @ Yxx @ Gz + eps_xi * np.eye(self.nxi)]])
+        H = np.block([[base.H, Fx @ T], [(Fx @ T).T, T.T @ Yxx @ T + eps_e * np.eye(ne)]])
         (x_lo, x_hi), (u_lo, u_hi) = tightened_bounds(spec, self.K, Z)
         self.x_lo, self.x_hi, self.u_lo, self.u_hi = x_lo, x_hi, u_lo, u_hi
-        # node rows: node 0 = x − Gz ξ ; nodes 1..N = G U + E p̄ − Ex Gz ξ
-        A0 = np.hstack([np.zeros((n, self.nu)), -Gz])
-        A1 = np.hstack([base.G, -Ex @ Gz])
-        A_nodes = np.vstack([A0, A1])
+        # node rows: node 0 = T e + c x ; nodes 1..N = G U + Ex T e + E p̃,  p̃ = p(z_0 = c x)
+        A_nodes = np.vstack([np.hstack([np.zeros((n, self.nu)), T]),
+                             np.hstack([base.G, Ex @ T])])
         lo, hi = x_lo.reshape(-1), x_hi.reshape(-1)
         self.rows = np.flatnonzero(np.isfinite(lo) | np.isfinite(hi))
         self.soft = None if soft is None else float(soft)
-        rows_A = [A_nodes[self.rows]]
+        soft_rows = [A_nodes[self.rows]]
         self.urows = np.zeros(0, int)
+        Uh = spec.U
+        inf = np.full(m, np.inf)
         if self.soft is not None:  # v ∈ U ⊖ KZ as softened rows, v ∈ U as hard bounds
             ut_lo, ut_hi = np.tile(u_lo, N), np.tile(u_hi, N)
             self.urows = np.flatnonzero(np.isfinite(ut_lo) | np.isfinite(ut_hi))
-            rows_A.append(np.eye(self.nu, self.nu + self.nxi)[self.urows])
-        self.A_nodes = A_nodes
-        self.qp = SoftRowsQP(H, np.vstack(rows_A), self.soft)
-        Uh = spec.U
-        if self.soft is None:
-            self.v_lo = np.concatenate([np.tile(u_lo, N), -np.ones(self.nxi)])
-            self.v_hi = np.concatenate([np.tile(u_hi, N), np.ones(self.nxi)])
+            soft_rows.append(np.eye(self.nu, self.nu + ne)[self.urows])
+            v_lo, v_hi = (-inf, inf) if Uh is None else (Uh.lower, Uh.upper)
         else:
-            inf = np.full(m, np.inf)
-            self.v_lo = np.concatenate([np.tile(-inf if Uh is None else Uh.lower, N), -np.ones(self.nxi)])
-            self.v_hi = np.concatenate([np.tile(inf if Uh is None else Uh.upper, N), np.ones(self.nxi)])
+            v_lo, v_hi = u_lo, u_hi
+        self.v_lo = np.concatenate([np.tile(v_lo, N), e_lo])
+        self.v_hi = np.concatenate([np.tile(v_hi, N), e_hi])
+        A_soft = np.vstack(soft_rows)
+        A_hard = np.hstack([np.zeros((len(self.C), self.nu)), self.C])  # facet rows stay hard
+        self.n_soft = len(A_soft)
+        self.qp = SoftRowsQP(H, A_soft, self.soft, A_hard=A_hard)
         self.last: dict = {}
 
     def solve(self, x, *, x_ref=None, u_ref=None, **_ignored) -> SolveResult:
         b = self.base
         n = self.n
         x = np.asarray(x, float).reshape(n)
-        p = b.params(x, x_ref, u_ref)
-        f = np.concatenate([b.F @ p, -self.Gz.T @ (b.Y[:n, :] @ p)])
-        off = np.concatenate([x, b.E @ p])  # node offsets (nodes 0..N)
+        t = self.cx * x
+        p = b.params(t, x_ref, u_ref)
+        f = np.concatenate([b.F @ p, self.T.T @ (b.Y[:n, :] @ p)])
+        off = np.concatenate([t, b.E @ p])  # node offsets (nodes 0..N)
         r_lo = self.x_lo.reshape(-1)[self.rows] - off[self.rows]
         r_hi = self.x_hi.reshape(-1)[self.rows] - off[self.rows]
         if self.soft is not None:
             r_lo = np.concatenate([r_lo, np.tile(self.u_lo, self.N)[self.urows]])
             r_hi = np.concatenate([r_hi, np.tile(self.u_hi, self.N)[self.urows]])
-        s = self.qp.solve(f, self.v_lo, self.v_hi, r_lo, r_hi)
-        U, xi = s.v[:self.nu], s.v[self.nu:]
-        z0 = x - self.Gz @ xi
+        if self.representation == "facets":
+            cx = self.C @ x
+            s = self.qp.solve(f, self.v_lo, self.v_hi, r_lo, r_hi, cx - self.h, cx + self.h)
+        else:
+            s = self.qp.solve(f, self.v_lo, self.v_hi, r_lo, r_hi)
+        U, e = s.v[:self.nu], s.v[self.nu:]
+        z0 = self.T @ e + t
         pz = b.params(z0, x_ref, u_ref)
         cost = float(0.5 * U @ b.H @ U + pz @ b.F.T @ U + 0.5 * pz @ b.Y @ pz)
         z_pred = np.vstack([z0, (b.G @ U + b.E @ pz).reshape(self.N, n)])
         slack = float(s.slack.max()) if s.slack.size else 0.0
-        self.last = {"z0": z0, "xi_inf": float(np.abs(xi).max()) if xi.size else 0.0,
-                     "slack": slack}
+        self.last = {"z0": z0, "slack": slack}
         return SolveResult(u_seq=U.reshape(self.N, self.m), x_pred=z_pred, cost=cost,
                            success=s.success, status=s.status, iterations=s.iterations,
                            solve_time=s.solve_time, path=self.path,
