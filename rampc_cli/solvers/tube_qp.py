@@ -35,6 +35,8 @@ from rampc_cli.solvers.ocp import OcpSpec, SolveResult
 from rampc_cli.solvers.qp import CondensedQP
 from rampc_cli.solvers.soft_qp import SoftRowsQP
 
+PRIMAL_TOL = 1e-6  # DAQP's default primal feasibility tolerance
+
 
 def tightened_bounds(spec: OcpSpec, K: np.ndarray, Z: Zonotope):
     """``(x_lo, x_hi)`` of shape (N+1, n) for nodes 0..N and ``(u_lo, u_hi)`` (m,):
@@ -90,6 +92,7 @@ class TubeQP:
         self.representation = representation
         if representation == "facets":  # e = z_0; rows |C (x − z_0)| ≤ h
             self.C, self.h = Z.facets_2d()
+            self.h = self.h - PRIMAL_TOL  # DAQP meets rows to 1e-6: x − z_0 ∈ Z then exactly
             T, self.cx, ne = np.eye(n), 0.0, n
             e_lo, e_hi = np.full(n, -np.inf), np.full(n, np.inf)
         else:  # e = ξ ∈ [−1, 1]^k, z_0 = x − Gz ξ
