@@ -39,14 +39,18 @@ controller:
     b_delta_t: 1.77715318
     l_delta_x: 0.0
     b_delta_x: 0.0
-  feedback: lqr       # K: LQR of this cost on the exact ZOH discretisation at δ
+  # K: the LQR gain of the REGULATION cost (Q = I, R = 0.01) on the exact ZOH discretisation
+  # at δ, as in aircraft_tube_soft.yaml. The default (feedback: lqr) would be the LQR gain of
+  # this tracking cost (Q = diag(1, 0)), K = [7.06, 2.80]: with Ω = B(√2) its KZ spans ±3.785 >
+  # 2, U ⊖ KZ is empty by 1.785 (hard is refused), and softened every update is relaxed (the
+  # slack on the empty input rows acts as a penalty ρ|v|: RMS x1 − 2 = 1.197, cost 14.4, no
+  # guarantee at any update). With this K: Z spans ±[1.636, 1.376], X ⊖ Z = ±[0.364, 0.624],
+  # U ⊖ KZ = ±0.063: the tube keeps the nominal x1 ≤ 0.364, far from the target 2 (robust
+  # MPC for all of Ω cannot approach the boundary of X), and only the first updates, while
+  # no nominal plan from x0 = [1, 1] exists, are relaxed (exact ℓ1 penalty).
+  feedback: [[4.07732919, 5.53205357]]
   epsilon: 1.0e-3     # RKKM accuracy: Z ⊆ F_∞ ⊕ B_∞(ε)
   w_directions: 4     # W̄: the octagon ⊇ W (2 = its bounding box)
-  # The LQR gain of the tracking cost (Q = diag(1, 0)) is K = [7.06, 2.80]: with Ω = B(√2) the
-  # set Z spans ±[0.695, 1.776] and KZ ±3.785 > 2: U ⊖ KZ is empty by 1.785 (validation refuses
-  # constraints: hard), so the tightened rows are softened (exact ℓ1 penalty). The slack on the
-  # empty input rows is then positive at EVERY update (all are logged as relaxed) and acts as a
-  # penalty ρ|v| on the nominal input: the tube degenerates to mostly the feedback K(x − z).
   constraints: soft
   soft_penalty: 1000.0
 

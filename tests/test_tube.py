@@ -208,8 +208,9 @@ def test_info_event_reports_Z_and_the_tightened_bounds(tube_runs):
 
 
 def test_soft_tube_logs_every_relaxed_update(tmp_path):
-    res = execute(Scenario.model_validate(load("aircraft_tube_tracking")), tmp_path, rerun="off",
-                  logger="inline")
+    data = load("aircraft_tube_tracking")
+    data["controller"]["feedback"] = "lqr"  # the tracking cost's LQR gain: U ⊖ KZ is empty
+    res = execute(Scenario.model_validate(data), tmp_path, rerun="off", logger="inline")
     log = read_mcap(res.run_dir.path / "log.mcap")
     st = log.messages["/controller/status"]
     assert len(st) == 100
@@ -224,7 +225,7 @@ def test_soft_tube_logs_every_relaxed_update(tmp_path):
 
 def test_empty_tightened_sets_are_a_validation_error_with_the_amount():
     data = load("aircraft_tube_tracking")
-    data["controller"]["constraints"] = "hard"
+    data["controller"].update(constraints="hard", feedback="lqr")
     with pytest.raises(ValidationError, match=r"U ⊖ KZ for u: KZ spans ±3\.785, more than U's "
                        r"half-width 2 \(by 1\.785\)"):
         Scenario.model_validate(data)

@@ -2,8 +2,9 @@
 
 At build: the exact ZOH discretisation at ``δ`` (:class:`~rampc_cli.solvers.ocp.ExactDiscretisation`);
 the ancillary gain ``K`` (``feedback: lqr``: the LQR of the nominal cost on that exact
-discretisation, cross term included; or a given ``m×n`` matrix); the box ``W̄`` bounding the
-disturbance one period receives from ``Δ(t) ∈ Ω = B(θ)``, θ from the ``uncertainty``
+discretisation, cross term included; or a given ``m×n`` matrix); a zonotope ``W̄`` (the
+octagon for n = 2, else the box) provably containing the disturbance one period receives
+from ``Δ(t) ∈ Ω = B(θ)``, θ from the ``uncertainty``
 constants as for ``minmax`` ((2.6)–(2.7)); the RKKM outer ε-approximation ``Z`` of the mRPI
 set of ``e⁺ = (A_d + B_d K)e + w`` (:mod:`rampc_cli.solvers.invariant_sets`); the tightened
 sets ``X ⊖ Z``, ``U ⊖ KZ``. With ``constraints: hard`` empty tightened sets are a
@@ -12,7 +13,11 @@ validation error that says by how much; ``constraints: soft`` softens them (exac
 Every ``δ``: solve the nominal QP (:mod:`rampc_cli.solvers.tube_qp`, DAQP) with the initial
 nominal state ``z_0`` free in ``x − Z``; apply ``u = v_0 + K(x − z_0)``.
 
-Logged: at t = 0 an ``info`` event with ``s, α, ε``, ``W̄``, ``K``, Z's half-widths and the
+State constraints are guaranteed at the sampling instants only (``x_k ∈ z_k ⊕ Z ⊆ X`` when
+the hard problem is solved and Δ ∈ Ω), not between them, like every node-constrained MPC
+of rampc. Noise is not modelled by the tube (``y`` is taken as ``x``).
+
+Logged: at t = 0 an ``info`` event with ``s, α, ε``, ``W̄``'s bounding box, ``K``, Z's half-widths and the
 tightened bounds, and ``/controller/tube_sets`` with the same numbers; every update
 ``/controller/cost`` (nominal cost), ``/controller/solve_time``, ``/controller/status``
 (``path``: ``qp``; ``soft`` when a slack is positive, then also ``relaxed: true`` and the

@@ -5,21 +5,26 @@
 B(θ)`` (Yang 2021 (2.6)–(2.7)). The set ``W`` of all such ``w`` (Δ any measurable
 selection of Ω, time-varying inside the interval) is convex, symmetric, with support
 function ``h_W(c) = θ ∫_0^δ ‖e^{Aᵀτ} c‖ dτ`` (the integrand is maximised pointwise by
-``Δ(s) = θ e^{Aᵀ(δ−s)}c/‖·‖``). We use its **bounding box** ``W̄ = {|w_l| ≤ b_l}``,
-``b_l = h_W(e_l)``, a provable outer bound: each integral is bounded from above by the
+``Δ(s) = θ e^{Aᵀ(δ−s)}c/‖·‖``). Each ``h_W(c)`` is bounded from above, provably, by the
 midpoint rule plus its remainder for a Lipschitz integrand, ``∫ g ≤ hΣg(τ_mid) + L δ h/4``
-with ``L = ‖A‖ e^{‖A‖δ}`` (``|g'| ≤ ‖A‖ ‖e^{Aᵀτ}‖ ≤ L``), :func:`period_disturbance_box`.
+with ``L = ‖A‖ e^{‖A‖δ}‖c‖`` (``|g'| ≤ ‖A‖ ‖e^{Aᵀτ}‖ ‖c‖ ≤ L``), 256 intervals
+(:func:`period_disturbance_support`; tight to 0.02 %, tested against an ODE solver). The
+set used is a zonotope ``W̄ ⊇ W`` (:func:`period_disturbance_zonotope`): for ``n = 2`` a
+``2k``-gon whose facet offsets are those bounds (an LP; ``k = 4``, the octagon, by
+default; on the aircraft it makes ``KZ`` 16 % smaller than the bounding box does), for
+other ``n`` the bounding box ``{|w_l| ≤ h_W(e_l)}``.
 
 **mRPI outer approximation** (Raković, Kerrigan, Kouramas, Mayne 2005, IEEE TAC 50(3),
 Algorithm 1) for ``e⁺ = A_K e + w``, ``w ∈ W̄``, ``A_K = A_d + B_d K`` Schur: choose the
-smallest ``s`` with ``A_K^s W̄ ⊆ α W̄`` and ``α/(1−α) · M(s) ≤ ε`` where, for the box ``W̄``,
-``α(s) = max_l h_W̄((A_K^s)ᵀ e_l)/b_l`` (exact, RKKM eq. (11)) and
-``M(s) = max_l Σ_{i<s} h_W̄((A_K^i)ᵀ e_l)`` (RKKM eq. (13), ∞-norm ball). Then
+smallest ``s`` with ``A_K^s W̄ ⊆ α W̄`` and ``α/(1−α) · M(s) ≤ ε`` where
+``α(s) = max_j h_W̄((A_K^s)ᵀ f_j)/g_j`` over the facets ``f_jᵀw ≤ g_j`` of ``W̄`` (exact for a
+polytope, RKKM eq. (11)) and ``M(s) = max_l Σ_{i<s} h_W̄((A_K^i)ᵀ e_l)`` (RKKM eq. (13),
+∞-norm ball). Then
 
     Z = (1 − α)^{−1} ⊕_{i=0}^{s−1} A_K^i W̄
 
 is robust positively invariant and ``F_∞ ⊆ Z ⊆ F_∞ ⊕ B_∞(ε)`` (RKKM Theorems 1–2). ``Z``
-is a zonotope with generators ``(1−α)^{−1}[A_K^0 diag(b), …, A_K^{s−1} diag(b)]``, so
+is a zonotope with generators ``(1−α)^{−1}[A_K^0 G_W, …, A_K^{s−1} G_W]``, so
 ``h_Z(c) = ‖Gᵀc‖₁`` exactly (:class:`Zonotope`), which is all that box tightening
 ``X ⊖ Z``, ``U ⊖ K Z`` needs, and ``x − z ∈ Z ⇔ x − z = Gξ, ‖ξ‖_∞ ≤ 1``.
 """
