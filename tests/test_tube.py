@@ -252,3 +252,14 @@ def test_nonlinear_plant_is_refused():
     data["controller"] = tube
     with pytest.raises(ValidationError, match="tube MPC needs a linear plant"):
         Scenario.model_validate(data)
+
+
+def test_same_inputs_give_the_same_commands():
+    scn = Scenario.model_validate(load("aircraft_tube_soft"))
+    a, b = scn.controller.build(PLANT), scn.controller.build(PLANT)
+    rng = np.random.default_rng(9)
+    for k, y in enumerate(rng.uniform(-1.5, 1.5, (20, 2))):
+        ca, cb = a.step(0.1 * k, y), b.step(0.1 * k, y)
+        assert np.array_equal(ca.u, cb.u) and ca.info["/controller/status"] == cb.info["/controller/status"]
+    a.reset(0)
+    assert np.array_equal(a.step(0.0, np.array([1.0, 1.0])).u, b.__class__(scn.controller, PLANT).step(0.0, np.array([1.0, 1.0])).u)
