@@ -19,7 +19,49 @@ VectorOrMatrix = Union[Vector, Matrix]
 
 
 class Strict(BaseModel):
+    """The base of every scenario config: unknown keys are errors, and every config has the
+    same checks against the plant: ``size_problems(n, m)`` (its sizes against the plant's
+    ``n`` states and ``m`` inputs) and ``plant_problems(plant_config)`` (what the plant must
+    be able to do, e.g. ``linear``). Each returns ``"[path] message"`` strings with ``path``
+    relative to the config; the default is the problems of the configs it holds (a cost, a
+    box, a nested disturbance), under their field names. A config with checks of its own
+    overrides the method and adds ``super()``'s."""
+
     model_config = ConfigDict(extra="forbid", validate_assignment=False)
+
+    def size_problems(self, n: int, m: int) -> list[str]:
+        return self._held_problems("size_problems", n, m)
+
+    def plant_problems(self, plant) -> list[str]:
+        return self._held_problems("plant_problems", plant)
+
+    def _held_problems(self, method: str, *args) -> list[str]:
+        problems: list[str] = []
+        for name in type(self).model_fields:
+            problems += problems_of(getattr(self, name), name, method, *args)
+        return problems
+
+
+def problems_of(value, path: str, method: str, *args) -> list[str]:
+    """``value.<method>(*args)`` under ``path`` when ``value`` is a config, for each entry
+    (``path.i``) when it is a list of them; nothing otherwise."""
+    if isinstance(value, Strict):
+        return under(path, getattr(value, method)(*args))
+    if isinstance(value, list):
+        return [p for i, v in enumerate(value) for p in problems_of(v, f"{path}.{i}", method, *args)]
+    return []
+
+
+def under(prefix: str, problems: list[str]) -> list[str]:
+    """``"[a.b] msg"`` → ``"[prefix.a.b] msg"``: problems of a nested config, seen from its parent."""
+    out = []
+    for p in problems:
+        path, sep, rest = p.partition("] ")
+        if p.startswith("[") and sep:
+            out.append(f"[{prefix}.{path[1:]}] {rest}" if path[1:] else f"[{prefix}] {rest}")
+        else:
+            out.append(f"[{prefix}] {p}")
+    return out
 
 
 def as_matrix(value, n: int) -> np.ndarray:
@@ -53,6 +95,13 @@ class BoxSpec(Strict):
     type: Literal["box"] = "box"
     lower: Vector
     upper: Vector
+
+    def size_problems(self, n: int, m: int) -> list[str]:
+        """A box in state space: ``n`` entries on each side."""
+        problems: list[str] = []
+        check_len(problems, "lower", self.lower, n, "state")
+        check_len(problems, "upper", self.upper, n, "state")
+        return problems
 
 
 class HorizonPeriod(Strict):

@@ -1,20 +1,229 @@
-"""The controller interface (DESIGN.md): ``reset(seed)``, ``step(t, y) -> Command``.
+"""The contracts between the parts of a run, in code (docs/conventions.md "Contracts").
 
-``Command.t_next`` lets one runner loop serve every clock: a periodic MPC asks for
-``t + δ``, AMPC for ``t + T_s`` (re-planning every δ), LAMPC for its self-triggered
-``t + Δt_0*``. ``Command.info`` maps topics to the messages the runner logs.
+The closed loop (:mod:`rampc_cli.runner`)::
+
+    y, info = backend.reset(seed)                  # Backend, StepInfo
+    while t < duration:
+        cmd = controller.step(t, y)                # Controller -> Command
+        y, info = backend.advance(cmd.u, until=min(cmd.t_next, duration))
+
+A :class:`Plant` is the model both sides share (boxes, names, units, ``f``, theory
+constants); a :class:`Controller` sees only ``y``; the truth in :class:`StepInfo` goes to
+the sinks (:class:`rampc_cli.record.sink.Sink`). Solvers return a :class:`SolveResult`.
+``Command.t_next`` lets one loop serve every clock: a periodic MPC asks for ``t + δ``,
+AMPC for ``t + T_s`` (re-planning every δ), LAMPC for its self-triggered ``t + Δt_0*``.
+
+This is layer 0: it imports nothing of rampc_cli. The catalogue entries that implement
+these protocols are listed in :mod:`rampc_cli.registry`; ``tests/test_conformance.py``
+checks every entry against them.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Any, Protocol
+from dataclasses import dataclass, field, fields
+from typing import Any, Protocol, TypedDict, runtime_checkable
 
 import numpy as np
+
+# --------------------------------------------------------------------------- seeding
+
+NOISE_STREAM = 0  # spawn key of the measurement noise in the run's SeedSequence
+
+
+def noise_rng(seed: int | None) -> np.random.Generator:
+    """The generator of the measurement noise ω for the run seed ``seed``: stream
+    ``NOISE_STREAM`` of ``SeedSequence(seed)`` (the first child of ``SeedSequence(seed).spawn``,
+    so the draws are those of every earlier version). A new random source takes the next
+    spawn key, so adding one never changes the noise."""
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(NOISE_STREAM,)))
+
+
+# --------------------------------------------------------------------------- plant
+
+
+@dataclass
+class Box:
+    """An axis-aligned box ``{z : lower ≤ z ≤ upper}`` (bounds may be ±inf): the state box
+    ``X`` and the input box ``U`` of every plant, the one place constraint violation is
+    measured."""
+
+    lower: np.ndarray
+    upper: np.ndarray
+
+    def __post_init__(self):
+        self.lower = np.asarray(self.lower, dtype=float).reshape(-1)
+        self.upper = np.asarray(self.upper, dtype=float).reshape(-1)
+
+    @property
+    def dim(self) -> int:
+        return self.lower.size
+
+    def contains(self, z, tol: float = 0.0) -> bool:
+        z = np.asarray(z, dtype=float)
+        return bool(np.all(z >= self.lower - tol) and np.all(z <= self.upper + tol))
+
+    def violation(self, z) -> np.ndarray:
+        """Largest amount by which each sample of ``z`` (k, dim) leaves the box (0 inside)."""
+        return self.violation_per_coordinate(z).max(axis=1)
+
+    def violation_per_coordinate(self, z) -> np.ndarray:
+        """``max(z − upper, lower − z, 0)`` elementwise, shape (k, dim)."""
+        z = np.atleast_2d(np.asarray(z, dtype=float))
+        return np.maximum(np.maximum(z - self.upper, self.lower - z), 0.0)
+
+    def clip(self, z) -> np.ndarray:
+        return np.clip(z, self.lower, self.upper)
+
+    def max_norm(self) -> float:
+        """``max_{z ∈ box} ‖z‖₂`` (attained at a vertex)."""
+        return float(np.linalg.norm(np.maximum(np.abs(self.lower), np.abs(self.upper))))
+
+    def describe(self, symbol: str = "x") -> str:
+        """``|x_i| ≤ [..]`` for a box symmetric about 0, else ``[..] ≤ x ≤ [..]``."""
+        if np.array_equal(self.lower, -self.upper):
+            return f"|{symbol}_i| ≤ {self.upper.tolist()}"
+        return f"{self.lower.tolist()} ≤ {symbol} ≤ {self.upper.tolist()}"
+
+
+@dataclass
+class TheoryConstants:
+    """The constants of a plant the theory needs (None: the plant does not know it; the
+    scenario must then give it). Norms as each plant's manual page says.
+
+    ``l_x``, ``l_u``: Lipschitz constants of ``f`` in ``x`` and ``u`` (2.3), (4.6);
+    ``L_f``: Lipschitz constant of ``f`` in ``x`` over ``X × U`` (Ch. 3, (3.13));
+    ``f_max``: a bound on ``‖f‖`` over ``X`` (× ``U``) (4.7);
+    ``l_x_inf_true``, ``f_inf_max_true``: the true ∞-norm values where the dissertation's
+    differ (poly2, docs/errata.md); ``parameters``: the plant's physical parameters (for
+    reference, never read by a controller).
+
+    ``get(name, default)``, ``name in c`` and ``c[name]`` read it like the dict it replaced.
+    """
+
+    l_x: float | None = None
+    l_u: float | None = None
+    L_f: float | None = None
+    f_max: float | None = None
+    l_x_inf_true: float | None = None
+    f_inf_max_true: float | None = None
+    parameters: dict[str, float] = field(default_factory=dict)
+
+    def get(self, name: str, default=None):
+        if name in _THEORY_FIELDS:
+            value = getattr(self, name)
+            return default if value is None else value
+        return self.parameters.get(name, default)
+
+    def __contains__(self, name: str) -> bool:
+        return self.get(name) is not None
+
+    def __getitem__(self, name: str) -> float:
+        value = self.get(name)
+        if value is None:
+            raise KeyError(name)
+        return value
+
+
+_THEORY_FIELDS = {f.name for f in fields(TheoryConstants)} - {"parameters"}
+
+
+@runtime_checkable
+class Plant(Protocol):
+    """A continuous-time plant ``ẋ = f(x, u)`` (nominal: ``Δ`` lives in the disturbance
+    models) with its constraint boxes; :class:`rampc_cli.plants.base.Plant` implements it.
+
+    Shapes ``(n,)`` per sample, trajectories ``(k, n)``; SI units unless the plant says
+    otherwise (``state_units``). ``A``, ``B`` are set exactly when ``f(x, u) = A x + B u``.
+    A control-affine plant (``ẋ = f(x) + B u``, Ch. 4) also has ``drift`` (CasADi
+    ``x -> f(x)``), ``drift_numpy`` and ``input_matrix``.
+    """
+
+    name: str
+    state_names: list[str]  # n entries
+    input_names: list[str]  # m entries
+    state_units: list[str]  # n entries
+    input_units: list[str]  # m entries
+    X: Box  # state box, dim n
+    U: Box  # input box, dim m
+    f: Any  # casadi.Function (x (n,), u (m,)) -> ẋ (n,)
+    A: np.ndarray | None
+    B: np.ndarray | None
+    constants: TheoryConstants
+
+    @property
+    def n(self) -> int: ...
+
+    @property
+    def m(self) -> int: ...
+
+    @property
+    def is_linear(self) -> bool: ...
+
+    def f_numpy(self, x, u) -> np.ndarray: ...
+
+
+# --------------------------------------------------------------------------- backend
+
+
+class StepInfo(TypedDict, total=False):
+    """What a backend returns next to ``y`` (the truth, for the sinks; never the controller).
+
+    Always: ``x`` (n,) the true state at the sample time; ``delta`` (n,) the true ``Δ(t, x)``
+    there (or the backend's own mismatch, see its manual page); ``omega`` (n,) the
+    measurement noise (set by :class:`rampc_cli.backends.noisy.NoisyBackend`). From
+    ``advance`` also: ``u_applied`` (m,) the input held over the interval (after
+    saturation); ``segment`` ``(t (k,), x (k, n))`` the dense true trajectory over it.
+    Optional: ``events`` [(level, message)]; ``topics`` {topic: message} about the sample
+    time (logged with ``/truth/x``, and once more for the state the loop ends in);
+    ``interval_topics`` {topic: message} about the held interval (logged with
+    ``/plant/u``); ``done`` True ends the run early (``done_reason`` says why).
+    """
+
+    x: np.ndarray
+    delta: np.ndarray
+    omega: np.ndarray
+    u_applied: np.ndarray
+    segment: tuple[np.ndarray, np.ndarray]
+    events: list[tuple[str, str]]
+    topics: dict[str, dict[str, Any]]
+    interval_topics: dict[str, dict[str, Any]]
+    done: bool
+    done_reason: str
+
+
+STEP_INFO_RESET_KEYS = ("x", "delta")  # every reset() info has these (+ omega when wrapped)
+STEP_INFO_ADVANCE_KEYS = ("x", "delta", "u_applied", "segment")  # every advance() info
+
+
+class Backend(Protocol):
+    """Where the plant lives (simulation or hardware), Gymnasium's shape.
+
+    ``reset(seed)`` restarts at the initial state and reseeds every random source the
+    backend has from ``seed`` (Gymnasium ``Env.reset(seed)``): the same seed gives the same
+    signals. A backend without a random source (sim, pincherx_sim, dynamixel) has nothing
+    to reseed; the measurement noise is :class:`rampc_cli.backends.noisy.NoisyBackend`'s,
+    reseeded from :func:`noise_rng`. ``advance(u, until)`` holds ``u`` (saturated to ``U``,
+    reported in ``events``) from the current time to ``until`` > now. ``close()`` releases
+    what the backend holds (ports, torque), always called once, also after a failure.
+    """
+
+    def reset(self, seed: int | None = None) -> tuple[np.ndarray, StepInfo]: ...
+
+    def advance(self, u: np.ndarray, until: float) -> tuple[np.ndarray, StepInfo]: ...
+
+    def close(self) -> None: ...
+
+
+# --------------------------------------------------------------------------- controller
 
 
 @dataclass
 class Command:
+    """What a controller's ``step`` returns: the input ``u`` (m,) to hold until ``t_next``
+    (> t), ``info`` {topic: message} of its internals for the sinks (e.g.
+    ``/controller/cost``, ``/controller/status``, ``/controller/prediction``) and
+    ``events`` [(level, message)] with level ``info`` | ``warning`` | ``error``."""
+
     u: np.ndarray
     t_next: float
     info: dict[str, dict[str, Any]] = field(default_factory=dict)
@@ -22,6 +231,28 @@ class Command:
 
 
 class Controller(Protocol):
+    """A controller: ``reset(seed)`` forgets every past measurement (and would reseed a
+    random source; no controller has one, so a controller is a deterministic function of
+    the measurements it was given); ``step(t, y)`` at the time it asked for last."""
+
     def reset(self, seed: int | None = None) -> None: ...
 
     def step(self, t: float, y: np.ndarray) -> Command: ...
+
+
+# --------------------------------------------------------------------------- solvers
+
+
+@dataclass
+class SolveResult:
+    """One solve of an optimal control problem: the plan, its cost and how the solver fared."""
+
+    u_seq: np.ndarray  # (N, m)
+    x_pred: np.ndarray  # (N+1, n)
+    cost: float
+    success: bool
+    status: str
+    iterations: int
+    solve_time: float  # seconds, wall clock, solver call only
+    path: str  # "qp" | "nlp"
+    extra: dict = field(default_factory=dict)

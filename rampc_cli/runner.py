@@ -1,4 +1,4 @@
-"""The closed loop (DESIGN.md): measure → controller.step → backend.advance, logged.
+"""The closed loop (docs/conventions.md "Contracts"): measure → controller.step → backend.advance, logged.
 
 ::
 
@@ -7,7 +7,8 @@
         cmd = controller.step(t, y)               # u, t_next, internals
         y, info = backend.advance(cmd.u, until=min(cmd.t_next, duration))
 
-The controller sees only ``y``; the truth in ``info`` goes to the sinks. A backend may add
+The controller sees only ``y``; the truth in ``info`` (:class:`rampc_cli.interfaces.StepInfo`)
+goes to the sinks. A backend may add
 signals of its own: ``info["topics"]`` ({topic: message}, the state at the sample time) is
 written with ``/truth/x`` (and once more for the state the loop ends in),
 ``info["interval_topics"]`` (about the held interval) with ``/plant/u``. A backend that sets
@@ -28,9 +29,8 @@ import traceback
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
 from rampc_cli.analysis.metrics import compute_metrics
+from rampc_cli.interfaces import Backend, Controller, Plant
 from rampc_cli.record.logger import LoggerClient
 from rampc_cli.record.mcap_read import read_mcap
 from rampc_cli.record.rundir import RunDir, utc_now
@@ -60,20 +60,21 @@ class StopFlag:
 
 @dataclass
 class Components:
-    plant: object
-    controller: object
-    backend: object
+    plant: Plant
+    controller: Controller
+    backend: Backend
 
 
 def build(scn: Scenario, plant=None) -> Components:
+    """The plant, controller and backend of a scenario; nothing random is drawn yet (every
+    random source is seeded by ``reset(seed)``, see :func:`closed_loop`)."""
     from rampc_cli.backends.disturbances import build_disturbance
     from rampc_cli.backends.noisy import NoisyBackend
 
     plant = plant or scn.plant.build()
-    seeds = np.random.SeedSequence(scn.seed).spawn(2)
-    noise = scn.noise.build(plant.n, np.random.default_rng(seeds[0]))
+    noise, n = scn.noise, plant.n  # reseeded by backend.reset(seed) (NoisyBackend)
     backend = NoisyBackend(scn.backend.build(plant, build_disturbance(scn.disturbance, plant.n),
-                                             scn.plant.x0), noise)
+                                             scn.plant.x0), lambda rng: noise.build(n, rng))
     controller = scn.controller.build(plant)
     return Components(plant, controller, backend)
 

@@ -3,8 +3,10 @@
 A scenario names a plant, a controller, the disturbance ``Δ`` (a list is summed), the
 measurement noise ``ω``, the backend and the logging options. Every component is a
 discriminated union on ``type:`` (``rampc list`` prints the catalogue, ``rampc schema``
-the JSON Schema). Cross-field checks (sizes against the plant's n and m, x0 ∈ X) run
-here, so a bad file never reaches the runner.
+the JSON Schema). Cross-field checks run here, so a bad file never reaches the runner:
+every component's ``size_problems(n, m)`` and ``plant_problems(plant)`` (the same two
+hooks on every config, :class:`rampc_cli.config.Strict`; the plant's own include
+``x0 ∈ X``), and the first controller period against the duration.
 """
 
 from __future__ import annotations
@@ -12,17 +14,12 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Literal
 
-import numpy as np
 from pydantic import Field, NonNegativeInt, PositiveFloat, StrictBool, model_validator
 
-from rampc_cli.backends.disturbances import (
-    DisturbanceSpec,
-    NoDisturbanceConfig,
-    disturbance_size_problems,
-)
-from rampc_cli.backends.noise import GaussianConfig, NoNoiseConfig
+from rampc_cli.backends.disturbances import DisturbanceSpec, NoDisturbanceConfig
+from rampc_cli.backends.noise import NoNoiseConfig
 from rampc_cli.backends.sim import SimConfig
-from rampc_cli.config import Strict, check_len, weight_shape_problem
+from rampc_cli.config import Strict, problems_of
 from rampc_cli.registry import BackendConfig, ControllerConfig, NoiseConfig, PlantConfig
 from rampc_cli.yamlio import Problem, ScenarioError, load_model
 
@@ -54,43 +51,16 @@ class Scenario(Strict):
 
     @model_validator(mode="after")
     def _cross_field(self):
-        n, m = self.plant.n_states, self.plant.n_inputs
-        problems: list[str] = []
         p = self.plant
-        check_len(problems, "plant.x0", p.x0, n, "state")
-        check_len(problems, "plant.x_max", getattr(p, "x_max", None), n, "state")
-        check_len(problems, "plant.u_max", getattr(p, "u_max", None), m, "input")
-        c = self.controller
-        cost = getattr(c, "cost", None)
-        if cost is not None:
-            for name, dim in (("Q", n), ("R", m), ("P", n)):
-                value = getattr(cost, name, None)
-                why = weight_shape_problem(value, dim)
-                if why:
-                    problems.append(f"[controller.cost.{name}] {why}")
-            check_len(problems, "controller.cost.x_ref", getattr(cost, "x_ref", None), n, "state")
-            check_len(problems, "controller.cost.u_ref", getattr(cost, "u_ref", None), m, "input")
-            if getattr(cost, "P", None) == "riccati" and not p.linear:
-                problems.append("[controller.cost.P] 'riccati' needs a linear plant")
-        terminal = getattr(c, "terminal_set", None)
-        if terminal is not None and not isinstance(terminal, str):
-            check_len(problems, "controller.terminal_set.lower", terminal.lower, n, "state")
-            check_len(problems, "controller.terminal_set.upper", terminal.upper, n, "state")
-        problems += c.size_problems(n, m) if hasattr(c, "size_problems") else []
-        problems += disturbance_size_problems(self.disturbance, n, "disturbance")
-        if isinstance(self.noise, GaussianConfig) and isinstance(self.noise.std, list):
-            check_len(problems, "noise.std", self.noise.std, n, "state")
-        check_len(problems, "plant.x_min", getattr(p, "x_min", None), n, "state")
-        if not problems and hasattr(p, "x_max"):
-            x0, xm = np.asarray(p.x0), np.asarray(p.x_max)
-            if getattr(p, "x_min", None) is None:  # symmetric box |x_i| ≤ x_max_i
-                if np.any(np.abs(x0) > xm):
-                    problems.append(f"[plant.x0] the initial state must lie in X = {{|x_i| ≤ {p.x_max}}} (got {p.x0})")
-            elif np.any(x0 < np.asarray(p.x_min)) or np.any(x0 > xm):
-                problems.append(f"[plant.x0] the initial state must lie in X = {{{p.x_min} ≤ x ≤ "
-                                f"{p.x_max}}} (got {p.x0})")
-        if getattr(c, "period", 0.0) > self.duration:
-            problems.append(f"[controller.period] δ = {c.period} s exceeds the duration {self.duration} s")
+        n, m = p.n_states, p.n_inputs
+        problems: list[str] = []
+        for path in ("plant", "controller", "disturbance", "noise", "backend"):
+            value = getattr(self, path)
+            problems += problems_of(value, path, "plant_problems", p)
+            problems += problems_of(value, path, "size_problems", n, m)
+        period = getattr(self.controller, "period", 0.0)
+        if period > self.duration:
+            problems.append(f"[controller.period] δ = {period} s exceeds the duration {self.duration} s")
         if problems:
             raise ValueError("\n".join(problems))
         return self

@@ -1,13 +1,14 @@
 """Run metrics, computed from the MCAP record alone (so ``compare`` equals ``run``).
 
 - ``total_cost``: ``∫ ℓ(x(t), u(t)) dt`` over the true dense trajectory (Simpson on each
-  held interval, where ``u`` is constant), with the controller's stage cost;
+  held interval, where ``u`` is constant), with the controller's stage cost (absent when
+  the controller has no ``cost``);
 - ``total_cost.<type>``: the same integral with each cost the plant names as its
   yardstick (``comparison_costs``, e.g. the crane's ``flow_norm``, with default
   parameters): one score for runs whose controllers minimise different costs;
 - ``max_violation.<name>``: the largest amount by which each state (on the dense truth)
-  and each applied input leaves its box (0 when the constraint holds; the state box is
-  ``|x_i| ≤ x_max_i``, or ``x_min ≤ x ≤ x_max`` when the plant gives ``x_min``);
+  and each applied input leaves the plant's own box ``X`` resp. ``U``
+  (:meth:`rampc_cli.interfaces.Box.violation_per_coordinate`; 0 when the constraint holds);
 - ``rms.<name>``: the time-RMS of each true state (and input) over the run;
 - ``rms_tracking.<name>``: the time-RMS of ``x_i − x_ref,i`` for each state the cost
   weights (``Q_ii ≠ 0``), when the cost has a reference ``x_ref``;
@@ -43,7 +44,8 @@ def compute_metrics(log: RunLog) -> dict:
     sig = log.signals
     x_names = sig.get("/truth/x", {}).get("x", {}).get("names") or []
     u_names = sig.get("/plant/u", {}).get("u", {}).get("names") or []
-    cost_cfg = cost_from_dict(scn["controller"]["cost"])
+    cost_data = scn["controller"].get("cost")
+    cost_cfg = cost_from_dict(cost_data) if cost_data is not None else None
     plant_cfg, plant = _plant(scn)
     segs = log.messages.get("/truth/segment", [])
     tu, u = log.series("/plant/u", "u")
@@ -57,13 +59,14 @@ def compute_metrics(log: RunLog) -> dict:
         if len(ts) < 2:
             continue
         us = np.repeat(uk[None, :], len(ts), 0)
-        ell = cost_cfg.stage_numpy(xs, us, plant)
-        total += float(simpson(ell, x=ts))
+        if cost_cfg is not None:
+            total += float(simpson(cost_cfg.stage_numpy(xs, us, plant), x=ts))
         for k, c in common.items():
             common_total[k] += float(simpson(c.stage_numpy(xs, us, plant), x=ts))
         t_all.append(ts)
         x_all.append(xs)
-    out["total_cost"] = total
+    if cost_cfg is not None:
+        out["total_cost"] = total
     for k, v in common_total.items():
         out[f"total_cost.{k}"] = v
     if x_all:
@@ -73,7 +76,7 @@ def compute_metrics(log: RunLog) -> dict:
         for i, name in enumerate(names):
             ms = sum(float(simpson(xs[:, i] ** 2, x=ts)) for ts, xs in zip(t_all, x_all))
             out[f"rms.{name}"] = float(np.sqrt(ms / span)) if span > 0 else 0.0
-        x_ref = getattr(cost_cfg, "x_ref", None)
+        x_ref = getattr(cost_cfg, "x_ref", None)  # a quadratic cost's reference
         if x_ref is not None and span > 0:
             Q = np.atleast_2d(np.asarray(cost_cfg.Q, float))
             q = np.diag(Q) if Q.shape[0] == Q.shape[1] == len(names) else Q.reshape(-1)
@@ -83,12 +86,9 @@ def compute_metrics(log: RunLog) -> dict:
                              for ts, xs in zip(t_all, x_all))
                     out[f"rms_tracking.{name}"] = float(np.sqrt(ms / span))
         out["final_state_norm"] = float(np.linalg.norm(x_cat[-1]))
-        x_max, x_min = scn["plant"].get("x_max"), scn["plant"].get("x_min")
-        if x_max is not None:
-            lo = -np.asarray(x_max, float) if x_min is None else np.asarray(x_min, float)
-            viol = np.maximum(np.maximum(x_cat - np.asarray(x_max, float), lo - x_cat), 0.0).max(axis=0)
-            for name, v in zip(names, viol):
-                out[f"max_violation.{name}"] = float(v)
+        viol = plant.X.violation_per_coordinate(x_cat).max(axis=0)
+        for name, v in zip(names, viol):
+            out[f"max_violation.{name}"] = float(v)
     if u.size:
         names = u_names or [f"u{i + 1}" for i in range(u.shape[1])]
         t_end = float(segs[-1]["t"][-1]) if segs else float(scn.get("duration", tu[-1]))
@@ -96,11 +96,9 @@ def compute_metrics(log: RunLog) -> dict:
         span = dt.sum()
         for i, name in enumerate(names):
             out[f"rms.{name}"] = float(np.sqrt(np.sum(u[:, i] ** 2 * dt) / span)) if span > 0 else 0.0
-        u_max = scn["plant"].get("u_max")
-        if u_max is not None:
-            viol = np.maximum(np.abs(u) - np.asarray(u_max, float), 0.0).max(axis=0)
-            for name, v in zip(names, viol):
-                out[f"max_violation.{name}"] = float(v)
+        viol = plant.U.violation_per_coordinate(u).max(axis=0)
+        for name, v in zip(names, viol):
+            out[f"max_violation.{name}"] = float(v)
     _, st = log.series("/controller/solve_time", "solve_time")
     if st.size:
         out["solve_time_ms.median"] = float(np.median(st) * 1e3)

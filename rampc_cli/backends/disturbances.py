@@ -18,7 +18,7 @@ from typing import Annotated, Literal, Union
 import numpy as np
 from pydantic import Field
 
-from rampc_cli.config import Matrix, Strict, Vector
+from rampc_cli.config import Matrix, Strict, Vector, check_len
 
 
 class NoDisturbanceConfig(Strict):
@@ -42,8 +42,11 @@ class SinusoidConfig(Strict):
     def build(self, n: int):
         return Sinusoid(self.amplitude, self.frequency, self.phase, self.offset or [0.0] * n)
 
-    def vectors(self):
-        return {"amplitude": self.amplitude, "offset": self.offset}
+    def size_problems(self, n: int, m: int) -> list[str]:
+        problems: list[str] = []
+        check_len(problems, "amplitude", self.amplitude, n, "state")
+        check_len(problems, "offset", self.offset, n, "state")
+        return problems
 
 
 class AffineStateConfig(Strict):
@@ -55,6 +58,11 @@ class AffineStateConfig(Strict):
 
     def build(self, n: int):
         return Affine(np.asarray(self.matrix, float), build_disturbance(self.plus, n))
+
+    def size_problems(self, n: int, m: int) -> list[str]:
+        shape = (len(self.matrix), *{len(r) for r in self.matrix})
+        problems = [f"[matrix] must be {n}×{n} (got shape {shape})"] if shape != (n, n) else []
+        return problems + super().size_problems(n, m)  # `plus`
 
 
 DISTURBANCES = (NoDisturbanceConfig, SinusoidConfig, AffineStateConfig)  # the catalogue
@@ -107,24 +115,3 @@ def build_disturbance(spec, n: int):
         parts = [s.build(n) for s in spec if not isinstance(s, NoDisturbanceConfig)]
         return parts[0] if len(parts) == 1 else (Sum(parts) if parts else Zero(n))
     return spec.build(n)
-
-
-def disturbance_size_problems(spec, n: int, path: str) -> list[str]:
-    """Size checks of every vector and matrix in a (possibly nested) disturbance spec."""
-    problems: list[str] = []
-    if spec is None:
-        return problems
-    if isinstance(spec, list):
-        for i, s in enumerate(spec):
-            problems += disturbance_size_problems(s, n, f"{path}.{i}")
-        return problems
-    if isinstance(spec, SinusoidConfig):
-        for name, v in spec.vectors().items():
-            if v is not None and len(v) != n:
-                problems.append(f"[{path}.{name}] must have {n} entries, one per state (got {len(v)})")
-    elif isinstance(spec, AffineStateConfig):
-        shape = (len(spec.matrix), *{len(r) for r in spec.matrix})
-        if shape != (n, n):
-            problems.append(f"[{path}.matrix] must be {n}×{n} (got shape {shape})")
-        problems += disturbance_size_problems(spec.plus, n, f"{path}.plus")
-    return problems

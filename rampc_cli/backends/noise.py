@@ -18,7 +18,7 @@ from typing import Annotated, Literal, Union
 import numpy as np
 from pydantic import Field
 
-from rampc_cli.config import Strict, Vector
+from rampc_cli.config import Strict, Vector, check_len
 
 
 class NoNoiseConfig(Strict):
@@ -53,6 +53,12 @@ class GaussianConfig(Strict):
     type: Literal["gaussian"] = "gaussian"
     std: Union[Annotated[float, Field(gt=0)], Vector] = Field(description="standard deviation (scalar or per state)")
     clip: float | None = Field(default=None, gt=0, description="largest ‖ω‖₂ allowed")
+
+    def size_problems(self, n: int, m: int) -> list[str]:
+        problems: list[str] = []
+        if isinstance(self.std, list):
+            check_len(problems, "std", self.std, n, "state")
+        return problems
 
     def build(self, n: int, rng: np.random.Generator):
         std = np.broadcast_to(np.asarray(self.std, float), (n,)).copy()

@@ -1,13 +1,27 @@
-"""Measurement noise as a thin wrapper around any backend: ``y = x + ω`` (SPEC §1)."""
+"""Measurement noise as a thin wrapper around any backend: ``y = x + ω`` (docs/algorithms.md §1).
+
+The wrapper owns the run's only random source. ``reset(seed)`` reseeds it (Gymnasium's
+``Env.reset(seed)``) from :func:`rampc_cli.interfaces.noise_rng` — so the same seed gives
+the same ω sequence on every reset — and resets the inner backend; one ω is drawn per
+``reset`` and per ``advance``.
+"""
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
+
+from rampc_cli.interfaces import noise_rng
 
 
 class NoisyBackend:
-    def __init__(self, inner, draw):
-        self.inner, self.draw = inner, draw
+    """``y = x + ω``: ``make_draw(rng)`` returns the noise draw ``() -> ω (n,)`` on ``rng``
+    (a noise config's ``build(n, rng)``)."""
+
+    def __init__(self, inner, make_draw: Callable[[np.random.Generator], Callable[[], np.ndarray]]):
+        self.inner, self.make_draw = inner, make_draw
+        self.draw = None
 
     def _noisy(self, y, info):
         omega = self.draw()
@@ -15,6 +29,7 @@ class NoisyBackend:
         return np.asarray(y, float) + omega, info
 
     def reset(self, seed=None):
+        self.draw = self.make_draw(noise_rng(seed))
         return self._noisy(*self.inner.reset(seed))
 
     def advance(self, u, until):

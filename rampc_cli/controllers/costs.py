@@ -14,7 +14,14 @@ from typing import Literal, Union
 import numpy as np
 from pydantic import Field
 
-from rampc_cli.config import Strict, Vector, VectorOrMatrix, as_matrix
+from rampc_cli.config import (
+    Strict,
+    Vector,
+    VectorOrMatrix,
+    as_matrix,
+    check_len,
+    weight_shape_problem,
+)
 
 
 class QuadraticCostConfig(Strict):
@@ -27,6 +34,19 @@ class QuadraticCostConfig(Strict):
         default="none", description="terminal weight, 'riccati' (linear plants) or 'none'")
     x_ref: Vector | None = Field(default=None, description="state reference x_r (default 0)")
     u_ref: Vector | None = Field(default=None, description="input reference u_r (default 0)")
+
+    def size_problems(self, n: int, m: int) -> list[str]:
+        problems = []
+        for name, dim in (("Q", n), ("R", m), ("P", n)):
+            why = weight_shape_problem(getattr(self, name), dim)
+            if why:
+                problems.append(f"[{name}] {why}")
+        check_len(problems, "x_ref", self.x_ref, n, "state")
+        check_len(problems, "u_ref", self.u_ref, m, "input")
+        return problems
+
+    def plant_problems(self, plant) -> list[str]:
+        return ["[P] 'riccati' needs a linear plant"] if self.P == "riccati" and not plant.linear else []
 
     def matrices(self, n: int, m: int):
         return as_matrix(self.Q, n), as_matrix(self.R, m)

@@ -181,19 +181,12 @@ class EampcConfig(HorizonPeriod):
     explicit: ExplicitConfig = Field(default_factory=ExplicitConfig, description="offline partition options")
 
     def size_problems(self, n: int, m: int) -> list[str]:
-        problems = []
+        problems = super().size_problems(n, m)  # cost, terminal_set, explicit.x_box/sigma_box
         for name, ref in (("x_ref", self.cost.x_ref), ("u_ref", self.cost.u_ref)):
             if ref is not None and any(v != 0 for v in ref):
-                problems.append(f"[controller.cost.{name}] EAMPC regulates to the origin: leave it out")
-        for name in ("x_box", "sigma_box"):
-            box = getattr(self.explicit, name)
-            if box is not None:
-                for side in ("lower", "upper"):
-                    v = getattr(box, side)
-                    if len(v) != n:
-                        problems.append(f"[controller.explicit.{name}.{side}] must have {n} entries, one per state (got {len(v)})")
+                problems.append(f"[cost.{name}] EAMPC regulates to the origin: leave it out")
         if self.cost.P == "riccati":
-            problems.append("[controller.cost.P] EAMPC needs P given (or 'none'), not 'riccati'")
+            problems.append("[cost.P] EAMPC needs P given (or 'none'), not 'riccati'")
         return problems
 
     def build(self, plant: Plant) -> EampcController:

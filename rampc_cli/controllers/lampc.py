@@ -147,23 +147,23 @@ class LampcConfig(Strict):
     tol: PositiveFloat = Field(default=1e-6, description="IPOPT tolerance")
 
     def size_problems(self, n: int, m: int) -> list[str]:
-        problems = []
+        problems = super().size_problems(n, m)  # cost, terminal_set
         law = self.terminal_law
         if isinstance(law, LinearLaw):
             K = np.asarray(law.K, float)
             if K.ndim == 1:
                 K = K.reshape(1, -1)
             if K.shape != (m, n):
-                problems.append(f"[controller.terminal_law.K] must be {m}×{n} (got {K.shape[0]}×{K.shape[1]})")
+                problems.append(f"[terminal_law.K] must be {m}×{n} (got {K.shape[0]}×{K.shape[1]})")
         elif isinstance(law, LqrLaw):
             for name, value, dim in (("Q", law.Q, n), ("R", law.R, m)):
                 why = weight_shape_problem(value, dim)
                 if why:
-                    problems.append(f"[controller.terminal_law.{name}] {why}")
+                    problems.append(f"[terminal_law.{name}] {why}")
         if isinstance(self.cost, QuadraticCostConfig) and self.cost.P == "riccati":
-            problems.append("[controller.cost.P] lampc needs P given (or 'none'), not 'riccati'")
+            problems.append("[cost.P] lampc needs P given (or 'none'), not 'riccati'")
         if self.rho <= self.delta:
-            problems.append(f"[controller.delta] δ = {self.delta} should be small against ρ = {self.rho} (SPEC §3)")
+            problems.append(f"[delta] δ = {self.delta} should be small against ρ = {self.rho} (SPEC §3)")
         return problems
 
     def build(self, plant: Plant) -> LampcController:

@@ -22,14 +22,14 @@ from typing import ClassVar, Literal
 import numpy as np
 from pydantic import Field
 
-from rampc_cli.config import Strict, Vector
-from rampc_cli.plants.base import Box, Plant, linear_plant
+from rampc_cli.config import Vector
+from rampc_cli.plants.base import Box, Plant, SymmetricBoxPlantConfig, TheoryConstants, linear_plant
 
 A = np.array([[-0.1686, 0.9562], [-0.4002, -0.3393]])
 B = np.array([[0.0], [-1.5313]])
 
 
-class AircraftConfig(Strict):
+class AircraftConfig(SymmetricBoxPlantConfig):
     """Short-period aircraft, n=2, m=1 (Yang 2021, Ch. 2)."""
 
     type: Literal["aircraft"] = "aircraft"
@@ -47,5 +47,5 @@ class AircraftConfig(Strict):
         return linear_plant(
             "aircraft", A, B, Box(-xm, xm), Box(-um, um),
             ["x1", "x2"], ["u"], ["rad", "rad/s"], ["rad"],
-            constants={"l_x": float(np.linalg.norm(A, 2)), "l_u": float(np.linalg.norm(B, 2))},
+            constants=TheoryConstants(l_x=float(np.linalg.norm(A, 2)), l_u=float(np.linalg.norm(B, 2))),
         )

@@ -10,41 +10,16 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import casadi as ca
 import numpy as np
 
+from rampc_cli.config import Strict, check_len
+from rampc_cli.interfaces import Box, TheoryConstants
 
-@dataclass
-class Box:
-    """An axis-aligned box ``{z : lower ≤ z ≤ upper}`` (bounds may be ±inf)."""
-
-    lower: np.ndarray
-    upper: np.ndarray
-
-    def __post_init__(self):
-        self.lower = np.asarray(self.lower, dtype=float).reshape(-1)
-        self.upper = np.asarray(self.upper, dtype=float).reshape(-1)
-
-    @property
-    def dim(self) -> int:
-        return self.lower.size
-
-    def contains(self, z, tol: float = 0.0) -> bool:
-        z = np.asarray(z, dtype=float)
-        return bool(np.all(z >= self.lower - tol) and np.all(z <= self.upper + tol))
-
-    def violation(self, z) -> np.ndarray:
-        """Largest amount by which each sample of ``z`` (k, dim) leaves the box (0 inside)."""
-        z = np.atleast_2d(np.asarray(z, dtype=float))
-        return np.maximum(np.maximum(z - self.upper, self.lower - z), 0.0).max(axis=1)
-
-    def clip(self, z) -> np.ndarray:
-        return np.clip(z, self.lower, self.upper)
-
-    def max_norm(self) -> float:
-        """``max_{z ∈ box} ‖z‖₂`` (attained at a vertex)."""
-        return float(np.linalg.norm(np.maximum(np.abs(self.lower), np.abs(self.upper))))
+__all__ = ["Box", "ControlAffinePlant", "Plant", "PlantConfigBase", "SymmetricBoxPlantConfig",
+           "TheoryConstants", "control_affine_plant", "linear_plant", "saturate"]
 
 
 def saturate(U: Box, u, t: float) -> tuple[np.ndarray, list[tuple[str, str]]]:
@@ -57,7 +32,8 @@ def saturate(U: Box, u, t: float) -> tuple[np.ndarray, list[tuple[str, str]]]:
 
 @dataclass
 class Plant:
-    """A continuous-time plant ``ẋ = f(x, u)`` with its constraint boxes.
+    """A continuous-time plant ``ẋ = f(x, u)`` with its constraint boxes (the
+    :class:`rampc_cli.interfaces.Plant` contract).
 
     ``A``, ``B`` are set when ``f(x, u) = A x + B u`` exactly; controllers then use exact
     (matrix-exponential) discretisation and the QP path.
@@ -73,7 +49,7 @@ class Plant:
     f: ca.Function  # (x, u) -> ẋ, nominal
     A: np.ndarray | None = None
     B: np.ndarray | None = None
-    constants: dict[str, float] = field(default_factory=dict)
+    constants: TheoryConstants = field(default_factory=TheoryConstants)
 
     @property
     def n(self) -> int:
@@ -101,7 +77,7 @@ def linear_plant(name, A, B, X: Box, U: Box, state_names, input_names, state_uni
     f = ca.Function("f", [x, u], [ca.mtimes(ca.DM(A), x) + ca.mtimes(ca.DM(B), u)],
                     ["x", "u"], ["xdot"])
     return Plant(name, list(state_names), list(input_names), list(state_units),
-                 list(input_units), X, U, f, A, B, dict(constants or {}))
+                 list(input_units), X, U, f, A, B, constants or TheoryConstants())
 
 
 @dataclass
@@ -133,5 +109,57 @@ def control_affine_plant(name, drift_expr, x, Bu, X: Box, U: Box, state_names, i
     drift = ca.Function("drift", [x], [drift_expr], ["x"], ["f"])
     f = ca.Function("f", [x, u], [drift_expr + ca.mtimes(ca.DM(Bu), u)], ["x", "u"], ["xdot"])
     return ControlAffinePlant(name, list(state_names), list(input_names), list(state_units),
-                              list(input_units), X, U, f, None, None, dict(constants or {}),
+                              list(input_units), X, U, f, None, None, constants or TheoryConstants(),
                               drift=drift, input_matrix=Bu, drift_fast=drift_fast)
+
+
+class PlantConfigBase(Strict):
+    """What every plant config is: ``type``, ``x0``, the class facts ``n_states``,
+    ``n_inputs``, ``linear`` (``f`` is exactly ``A x + B u``), ``comparison_costs`` (cost
+    types every run on the plant is also scored with), ``build() -> Plant`` and the boxes
+    ``X``, ``U`` without building ``f`` (``boxes()``). ``size_problems`` checks the sizes
+    of the plant's own fields and that ``x0`` lies in its ``X``."""
+
+    n_states: ClassVar[int]
+    n_inputs: ClassVar[int]
+    linear: ClassVar[bool] = False
+    comparison_costs: ClassVar[tuple[str, ...]] = ()
+
+    def build(self) -> Plant:
+        raise NotImplementedError
+
+    def boxes(self) -> tuple[Box, Box]:
+        """``(X, U)`` as :meth:`build` makes them (override when building is costly)."""
+        plant = self.build()
+        return plant.X, plant.U
+
+    def box_size_problems(self, n: int, m: int) -> list[str]:
+        """Size problems of the fields the boxes are made of (before the boxes are built)."""
+        return []
+
+    def size_problems(self, n: int, m: int) -> list[str]:
+        problems: list[str] = []
+        check_len(problems, "x0", self.x0, n, "state")
+        problems += self.box_size_problems(n, m)
+        if not problems:
+            X, _ = self.boxes()
+            if not X.contains(self.x0):
+                problems.append(f"[x0] the initial state must lie in X = {{{X.describe()}}} "
+                                f"(got {self.x0})")
+        return problems
+
+
+class SymmetricBoxPlantConfig(PlantConfigBase):
+    """A plant config whose boxes are ``|x_i| ≤ x_max_i``, ``|u_j| ≤ u_max_j``
+    (subclasses declare the fields ``x_max`` and ``u_max``, with their defaults and
+    descriptions, where their field order wants them)."""
+
+    def boxes(self) -> tuple[Box, Box]:
+        xm, um = np.asarray(self.x_max, float), np.asarray(self.u_max, float)
+        return Box(-xm, xm), Box(-um, um)
+
+    def box_size_problems(self, n: int, m: int) -> list[str]:
+        problems: list[str] = []
+        check_len(problems, "x_max", self.x_max, n, "state")
+        check_len(problems, "u_max", self.u_max, m, "input")
+        return problems

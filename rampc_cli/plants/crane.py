@@ -23,7 +23,7 @@ choice: a rail of ±2 m, a trolley speed limit of 1 m/s, a swing limit of 0.6 ra
 still near the small-angle regime), and ``|ω| ≤ 2 rad/s``, which every free swing inside
 the angle limit respects (peak rate ``2√g sin(0.3) ≈ 1.85 rad/s`` at amplitude 0.6).
 
-**Lipschitz constant** ``L_f`` (``plant.constants["L_f"]``, exact, analytic): on the convex
+**Lipschitz constant** ``L_f`` (``plant.constants.L_f``, exact, analytic): on the convex
 box ``X`` the smallest constant with ``‖f(x,u) − f(y,u)‖₂ ≤ L_f ‖x − y‖₂`` for all ``u ∈ U``
 is ``sup_{X×U} ‖∂f/∂x‖₂`` (mean-value theorem). The Jacobian has a 1 at ``(ṗ, v)``, zeros
 in the ``v̇`` row and the block ``[[0, 1], [a, −b]]`` on ``(φ, ω)`` with
@@ -35,7 +35,7 @@ in the ``v̇`` row and the block ``[[0, 1], [a, −b]]`` on ``(φ, ω)`` with
 
 Also in ``constants``: ``f_max = max_{X×U} ‖f‖₂`` (exact: ``‖f‖² = v² + u² + ω² + ω̇²`` is
 maximised at a vertex in ``v, u, ω`` and, since ``g sin φ + u cos φ`` is monotone in ``φ``
-for ``|φ| ≤ atan(g/u_max) ≈ 1.52``, at ``|φ| = φ_max``: the maximum over the vertices), ``g``, ``b``.
+for ``|φ| ≤ atan(g/u_max) ≈ 1.52``, at ``|φ| = φ_max``: the maximum over the vertices), ``g``, ``b`` (``constants.parameters``).
 """
 
 from __future__ import annotations
@@ -47,8 +47,8 @@ import casadi as ca
 import numpy as np
 from pydantic import Field
 
-from rampc_cli.config import Strict, Vector
-from rampc_cli.plants.base import Box, Plant
+from rampc_cli.config import Vector
+from rampc_cli.plants.base import Box, Plant, SymmetricBoxPlantConfig, TheoryConstants
 
 G = 9.81
 B_DAMP = 0.2
@@ -74,7 +74,7 @@ def crane_f_max(x_max, u_max: float, g: float = G, b: float = B_DAMP) -> float:
     return best
 
 
-class CraneConfig(Strict):
+class CraneConfig(SymmetricBoxPlantConfig):
     """Overhead crane, n=4 (p, v, φ, ω), m=1, |u| ≤ 0.5 (Yang 2021, §3.5)."""
 
     type: Literal["crane"] = "crane"
@@ -99,6 +99,7 @@ class CraneConfig(Strict):
         return Plant(
             "crane", ["p", "v", "phi", "omega"], ["u"], ["m", "m/s", "rad", "rad/s"], ["m/s^2"],
             Box(-xm, xm), Box(-um, um), f,
-            constants={"L_f": crane_lipschitz(float(xm[2]), float(um[0])),
-                       "f_max": crane_f_max(xm, float(um[0])), "g": G, "b": B_DAMP},
+            constants=TheoryConstants(L_f=crane_lipschitz(float(xm[2]), float(um[0])),
+                                      f_max=crane_f_max(xm, float(um[0])),
+                                      parameters={"g": G, "b": B_DAMP}),
         )

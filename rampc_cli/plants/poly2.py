@@ -40,13 +40,19 @@ import casadi as ca
 import numpy as np
 from pydantic import Field
 
-from rampc_cli.config import Strict, Vector
-from rampc_cli.plants.base import Box, ControlAffinePlant, control_affine_plant
+from rampc_cli.config import Vector
+from rampc_cli.plants.base import (
+    Box,
+    ControlAffinePlant,
+    SymmetricBoxPlantConfig,
+    TheoryConstants,
+    control_affine_plant,
+)
 
 B = np.array([[2.0, 0.0], [0.0, 1.0]])
 
 
-class Poly2Config(Strict):
+class Poly2Config(SymmetricBoxPlantConfig):
     """Nonlinear 2-state example of Ch. 4: ẋ = f(x) + diag(2,1) u, n=m=2 (Yang 2021, §4.7)."""
 
     type: Literal["poly2"] = "poly2"
@@ -68,8 +74,8 @@ class Poly2Config(Strict):
         return control_affine_plant(
             "poly2", fx, x, B, Box(-xm, xm), Box(-um, um), ["x1", "x2"], ["u1", "u2"],
             ["", ""], ["", ""],
-            constants={"l_x": 2.5, "f_max": 12.5, "l_x_inf_true": float(l_true),
-                       "f_inf_max_true": float(f_true)},
+            constants=TheoryConstants(l_x=2.5, f_max=12.5, l_x_inf_true=float(l_true),
+                                      f_inf_max_true=float(f_true)),
             drift_fast=drift_numpy,
         )
 

@@ -37,7 +37,7 @@ Bounds — the dissertation prints none, these are this plant's choices:
 - angles ``|θ_i| ≤ π`` (one turn); momenta ``|p_i| ≤ 2`` kg·m²/s, about 1.5× what a free
   fall from ``θ = (1, −2)`` reaches (its potential energy above the bottom is 2.99 J).
 
-Constants (``plant.constants``): the parameters above, ``G1_max``, ``G2_max``, and
+Constants (``plant.constants``): ``parameters`` = the parameters above, ``G1_max``, ``G2_max``; and
 ``l_x = 213.3``: a sampled estimate of the ∞-norm Lipschitz constant of ``f`` on ``X``
 (largest induced ∞-norm of ``∂f/∂x`` over 20 000 uniform points of ``X``; a lower bound of
 the supremum). It is large because ``M22 = 0.0186`` kg·m² makes ``∂θ̇2/∂p`` ≈ 60; with it the
@@ -55,8 +55,14 @@ import casadi as ca
 import numpy as np
 from pydantic import Field
 
-from rampc_cli.config import Strict, Vector
-from rampc_cli.plants.base import Box, ControlAffinePlant, control_affine_plant
+from rampc_cli.config import Vector
+from rampc_cli.plants.base import (
+    Box,
+    ControlAffinePlant,
+    SymmetricBoxPlantConfig,
+    TheoryConstants,
+    control_affine_plant,
+)
 
 PARAMS = {"m1": 2.970, "m2": 0.540, "L1": 0.400, "L2": 0.355, "lm1": 0.124, "lm2": 0.146,
           "I1": 0.11175, "I2": 0.00708, "g": 9.81}
@@ -84,7 +90,7 @@ def potential(th, P=PARAMS):
     return -g * ((m1 * lm1 + m2 * L1) * ca.cos(th[0]) + m2 * lm2 * ca.cos(th[0] + th[1]))
 
 
-class TwolinkConfig(Strict):
+class TwolinkConfig(SymmetricBoxPlantConfig):
     """Two-link planar arm, Hamiltonian form [θ; p], n=4, m=2 (Yang 2021, §5.2)."""
 
     type: Literal["twolink"] = "twolink"
@@ -112,7 +118,7 @@ class TwolinkConfig(Strict):
         plant = control_affine_plant(
             "twolink", fx, x, Bu, Box(-xm, xm), Box(-um, um), ["th1", "th2", "p1", "p2"],
             ["tau1", "tau2"], ["rad", "rad", "kg·m²/s", "kg·m²/s"], ["N·m", "N·m"],
-            constants={**PARAMS, "G1_max": G1, "G2_max": G2, "l_x": 213.3},
+            constants=TheoryConstants(l_x=213.3, parameters={**PARAMS, "G1_max": G1, "G2_max": G2}),
         )
         plant.drift_fast = drift_numpy
         energy = ca.Function("energy", [x], [kinetic + potential(th)])

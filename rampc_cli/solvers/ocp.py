@@ -25,16 +25,20 @@ Transcriptions (:mod:`rampc_cli.solvers.qp`, :mod:`rampc_cli.solvers.nlp`):
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg as sla
 
+from rampc_cli.interfaces import SolveResult  # noqa: F401 - the solvers' result record, re-exported
 from rampc_cli.plants.base import Box, Plant
 
 
 @dataclass
 class OcpSpec:
+    """One finite-horizon problem as stated above: the plant, ``N`` held inputs of ``dt``
+    seconds, the weights ``Q``, ``R``, ``P`` and the boxes ``X`` (nodes 1..N), ``U``, ``X_f``."""
+
     plant: Plant
     N: int
     dt: float
@@ -57,21 +61,6 @@ class OcpSpec:
             lo[-1] = np.maximum(lo[-1], self.Xf.lower)
             hi[-1] = np.minimum(hi[-1], self.Xf.upper)
         return lo, hi
-
-
-@dataclass
-class SolveResult:
-    """One solve: the plan, its cost and how the solver fared."""
-
-    u_seq: np.ndarray  # (N, m)
-    x_pred: np.ndarray  # (N+1, n)
-    cost: float
-    success: bool
-    status: str
-    iterations: int
-    solve_time: float  # seconds, wall clock, solver call only
-    path: str  # "qp" | "nlp"
-    extra: dict = field(default_factory=dict)
 
 
 @dataclass

@@ -142,8 +142,8 @@ import casadi as ca
 import numpy as np
 from pydantic import Field, PrivateAttr, model_validator
 
-from rampc_cli.config import BoxSpec, Strict, Vector
-from rampc_cli.plants.base import Box, ControlAffinePlant
+from rampc_cli.config import BoxSpec, Vector
+from rampc_cli.plants.base import Box, ControlAffinePlant, PlantConfigBase, TheoryConstants
 from rampc_cli.plants.pincherx.kinematics import (
     OMEGA_MAX,
     TABLE_5_3_LIMITS,
@@ -194,7 +194,7 @@ def _zero_drift(x: np.ndarray) -> np.ndarray:
     return np.zeros(3)
 
 
-class PincherxConfig(Strict):
+class PincherxConfig(PlantConfigBase):
     """PincherX-100 arm in task space: x = gripper − target (mm), u = gripper velocity (Yang 2021 §5.3)."""
 
     type: Literal["pincherx"] = "pincherx"
@@ -283,6 +283,11 @@ class PincherxConfig(Strict):
             self._q_target = self.arm().ik_position(self.target, self.q0).q
         return self._q_target.copy()
 
+    def boxes(self) -> tuple[Box, Box]:
+        """``X = workspace − target`` (= ``[x_min, x_max]``), ``U = {|u_i| ≤ u_max_i}``."""
+        um = np.asarray(self.u_max, float)
+        return Box(self.x_min, self.x_max), Box(-um, um)
+
     def build(self) -> PincherxPlant:
         arm = self.arm()
         tgt = np.asarray(self.target, float)
@@ -296,7 +301,8 @@ class PincherxConfig(Strict):
         return PincherxPlant(
             "pincherx", ["e_x", "e_y", "e_z"], ["v_x", "v_y", "v_z"], ["mm"] * 3, ["mm/s"] * 3,
             X, Box(-um, um), f, None, None,
-            {"l_x": 0.01, "f_max": 2.0, "reach_mm": arm.reach(), "omega_max": arm.omega_max},
+            TheoryConstants(l_x=0.01, f_max=2.0,
+                            parameters={"reach_mm": arm.reach(), "omega_max": arm.omega_max}),
             drift=drift, input_matrix=np.eye(3), drift_fast=_zero_drift,
             arm=arm, target=tgt, q0=np.asarray(self.q0, float), q_target=self.q_target(),
             stop_tolerance=float(self.stop_tolerance), posture_gain=float(self.posture_gain),
