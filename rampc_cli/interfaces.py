@@ -176,7 +176,8 @@ class StepInfo(TypedDict, total=False):
     Optional: ``events`` [(level, message)]; ``topics`` {topic: message} about the sample
     time (logged with ``/truth/x``, and once more for the state the loop ends in);
     ``interval_topics`` {topic: message} about the held interval (logged with
-    ``/plant/u``); ``done`` True ends the run early (``done_reason`` says why).
+    ``/plant/u``); ``done`` True ends the run early (``done_reason`` says why). The runner
+    reads nothing else: a signal worth keeping goes into ``topics``/``interval_topics``.
     """
 
     x: np.ndarray
@@ -231,9 +232,11 @@ class Command:
 
 
 class Controller(Protocol):
-    """A controller: ``reset(seed)`` forgets every past measurement (and would reseed a
-    random source; no controller has one, so a controller is a deterministic function of
-    the measurements it was given); ``step(t, y)`` at the time it asked for last."""
+    """A controller: ``reset(seed)`` forgets every past measurement (a solver's warm start
+    may survive it: the same measurement then gives the same input to the solver's
+    tolerance) and would reseed a random source — no controller has one, so a controller
+    is a deterministic function of the measurements it was given; ``step(t, y)`` at the
+    time it asked for last (``t = 0`` first)."""
 
     def reset(self, seed: int | None = None) -> None: ...
 

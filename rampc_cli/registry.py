@@ -26,11 +26,12 @@ from rampc_cli.controllers.lampc import LampcConfig
 from rampc_cli.controllers.nmpc import NmpcConfig
 from rampc_cli.plants.aircraft import AircraftConfig
 from rampc_cli.plants.crane import CraneConfig
+from rampc_cli.plants.double_integrator import DoubleIntegratorConfig
 from rampc_cli.plants.pincherx import PincherxConfig
 from rampc_cli.plants.poly2 import Poly2Config
 from rampc_cli.plants.twolink import TwolinkConfig
 
-PLANTS = (AircraftConfig, Poly2Config, TwolinkConfig, CraneConfig, PincherxConfig)
+PLANTS = (AircraftConfig, Poly2Config, TwolinkConfig, CraneConfig, PincherxConfig, DoubleIntegratorConfig)
 CONTROLLERS = (NmpcConfig, EampcConfig, AmpcConfig, MinmaxConfig, LampcConfig)
 BACKENDS = (SimConfig, DynamixelConfig, PincherxSimConfig)
 NOISE = (NoNoiseConfig, UniformBallConfig, GaussianConfig)

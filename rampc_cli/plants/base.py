@@ -128,6 +128,12 @@ class PlantConfigBase(Strict):
     def build(self) -> Plant:
         raise NotImplementedError
 
+    @classmethod
+    def example(cls) -> PlantConfigBase:
+        """A valid config with every default (the conformance tests build it): ``x0 = 0``.
+        A plant whose origin is outside ``X``, or with other required fields, overrides it."""
+        return cls(x0=[0.0] * cls.n_states)
+
     def boxes(self) -> tuple[Box, Box]:
         """``(X, U)`` as :meth:`build` makes them (override when building is costly)."""
         plant = self.build()

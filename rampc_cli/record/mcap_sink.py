@@ -45,6 +45,21 @@ def json_schema_of(value: Any) -> dict:
 
 
 class McapSink:
+    """Sink ``mcap``: every message as JSON on its topic's channel of one MCAP file (the
+    record ``compare`` and the metrics read back, :mod:`rampc_cli.record.mcap_read`)."""
+
+    @staticmethod
+    def example_spec(directory: Path) -> dict:
+        """A spec writing into ``directory`` (the conformance tests use it)."""
+        return {"path": str(Path(directory) / "log.mcap")}
+
+    @staticmethod
+    def read_series(spec: dict, topic: str, key: str):
+        """``(t, values)`` of one numeric field as written under ``spec``."""
+        from rampc_cli.record.mcap_read import read_mcap
+
+        return read_mcap(spec["path"]).series(topic, key)
+
     def __init__(self, path: Path, flush_interval: float = 0.5, compression: str = "zstd"):
         self.path = Path(path)
         self.flush_interval = flush_interval

@@ -144,7 +144,19 @@ class _Series:
 
 
 class RerunSink:
-    """Sink that logs a run to Rerun (live viewer, .rrd file, or both)."""
+    """Sink ``rerun``: logs a run to Rerun (live viewer, .rrd file, or both)."""
+
+    @staticmethod
+    def example_spec(directory: Path) -> dict:
+        """A spec writing into ``directory`` (the conformance tests use it)."""
+        return {"mode": "save", "rrd_path": str(Path(directory) / "recording.rrd")}
+
+    @staticmethod
+    def read_series(spec: dict, topic: str, key: str):
+        """``(t, values)`` of one numeric field as written under ``spec`` (one entity a topic)."""
+        from rampc_cli.record.rerun_read import read_scalar_series
+
+        return read_scalar_series(spec["rrd_path"], topic)
 
     def __init__(
         self,

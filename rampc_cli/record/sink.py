@@ -114,7 +114,8 @@ class Fanout:
 # The sink catalogue: kind -> (module, class). A sink is built from a JSON-able spec (its
 # constructor's keyword arguments), so the same spec serves the runner (inline sinks) and the
 # logger process (which receives the specs over its pipe). ``warn`` is passed to sinks whose
-# constructor takes it.
+# constructor takes it. Each class also has the static methods ``example_spec(directory)``
+# and ``read_series(spec, topic, key) -> (t, values)`` (tests/test_conformance.py).
 SINKS: dict[str, tuple[str, str]] = {
     "mcap": ("rampc_cli.record.mcap_sink", "McapSink"),
     "rerun": ("rampc_cli.record.rerun_sink", "RerunSink"),

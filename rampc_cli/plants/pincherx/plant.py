@@ -283,6 +283,12 @@ class PincherxConfig(PlantConfigBase):
             self._q_target = self.arm().ik_position(self.target, self.q0).q
         return self._q_target.copy()
 
+    @classmethod
+    def example(cls) -> PincherxConfig:
+        """The start pose of ``scenarios/pincherx_reach.yaml`` (the origin, the target, is
+        the one pose the arm has nowhere to go from)."""
+        return cls(q0=[-0.5, -1.3, 0.35, 1.0])
+
     def boxes(self) -> tuple[Box, Box]:
         """``X = workspace − target`` (= ``[x_min, x_max]``), ``U = {|u_i| ≤ u_max_i}``."""
         um = np.asarray(self.u_max, float)
