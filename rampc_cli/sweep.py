@@ -401,10 +401,9 @@ def plot_sweep(path: Path, out: Path, metric: str = "total_cost") -> Path:
     """One gridded parameter: ``metric`` against it with a mean ± std band and min/max.
     Otherwise: the spread of each true state over the seeds (mean ± std, min–max) per
     grid point, read from the points' MCAP logs."""
-    import matplotlib
+    from rampc_cli.analysis.plotting import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     state = load_sweep(path)
     grid = state["definition"]["grid"]

@@ -166,11 +166,9 @@ def test_auto_without_viewer_saves_quickly(tmp_path):
     warnings = []
     rrd = tmp_path / "recording.rrd"
     sink = RerunSink("auto", rrd, url=url, warn=warnings.append)
-    t0 = time.monotonic()
-    sink.open(make_meta(tmp_path))
+    sink.open(make_meta(tmp_path))  # how quickly: benchmarks/bench_rerun_sink.py
     drive(sink, n=10)
     sink.close()
-    assert time.monotonic() - t0 < 2.0
     assert sink.destination == f"saved {rrd}"
     assert warnings == []  # auto falls back silently
     assert len(read_scalar_series(rrd, "/plant/y")[0]) == 10
@@ -236,10 +234,8 @@ def test_spawn_without_display_warns_and_saves(tmp_path, monkeypatch):
     warnings = []
     rrd = tmp_path / "recording.rrd"
     sink = RerunSink("spawn", rrd, warn=warnings.append)
-    t0 = time.monotonic()
-    sink.open(make_meta(tmp_path))
+    sink.open(make_meta(tmp_path))  # without rr.spawn's ~11 s: benchmarks/bench_rerun_sink.py
     sink.close()
-    assert time.monotonic() - t0 < 2.0
     assert len(warnings) == 1 and "DISPLAY" in warnings[0]
     assert rrd.is_file()
 

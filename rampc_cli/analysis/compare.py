@@ -106,10 +106,9 @@ def render(runs: list[LoadedRun], form: str) -> str:
 
 def plot(runs: list[LoadedRun], path: Path) -> Path:
     """States (dense truth) and inputs (held) of every run on one time axis."""
-    import matplotlib
+    from rampc_cli.analysis.plotting import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     sig = runs[0].log.signals
     x_names = sig.get("/truth/x", {}).get("x", {}).get("names") or []

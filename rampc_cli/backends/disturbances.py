@@ -72,6 +72,8 @@ AffineStateConfig.model_rebuild()
 
 
 class Zero:
+    """Δ ≡ 0."""
+
     def __init__(self, n: int):
         self._zero = np.zeros(n)
 
@@ -80,6 +82,8 @@ class Zero:
 
 
 class Sinusoid:
+    """Δ(t) = a·sin(ωt + φ) + c."""
+
     def __init__(self, amplitude, frequency, phase, offset):
         self.a = np.asarray(amplitude, float)
         self.w = 2.0 * np.pi * float(frequency)
@@ -91,6 +95,8 @@ class Sinusoid:
 
 
 class Affine:
+    """Δ(t, x) = M x + plus(t, x)."""
+
     def __init__(self, M, plus):
         self.M = M
         self.plus = plus
@@ -100,6 +106,8 @@ class Affine:
 
 
 class Sum:
+    """The sum of several disturbances (a scenario list)."""
+
     def __init__(self, parts):
         self.parts = parts
 

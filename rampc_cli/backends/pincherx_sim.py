@@ -79,6 +79,8 @@ class PincherxSimConfig(Strict):
 
 
 class PincherxSimBackend:
+    """The PincherX-100 at servo level (a Backend, rampc_cli.interfaces): IK in, FK of the encoders out."""
+
     def __init__(self, cfg: PincherxSimConfig, plant, disturbance, x0):
         if getattr(plant, "arm", None) is None:
             raise ValueError(f"backend pincherx_sim needs the pincherx plant (got '{plant.name}')")

@@ -38,6 +38,8 @@ class SimConfig(Strict):
 
 
 class SimBackend:
+    """The true plant integrated under zero-order hold (a Backend, rampc_cli.interfaces)."""
+
     def __init__(self, cfg: SimConfig, plant: Plant, disturbance, x0):
         self.cfg, self.plant, self.delta = cfg, plant, disturbance
         self.x0 = np.asarray(x0, float)

@@ -123,6 +123,8 @@ class AmpcConfig(MinmaxBase):
 
 
 class AmpcController(NmpcController):
+    """Adaptive (and classic) min-max MPC (a Controller, rampc_cli.interfaces): estimator every T_s, Problem 2 every δ."""
+
     def __init__(self, cfg: MinmaxBase, plant: Plant):
         super().__init__(cfg, plant)
         from rampc_cli.controllers.estimators import PiecewiseConstantEstimator

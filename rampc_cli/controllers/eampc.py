@@ -273,6 +273,8 @@ def problem3(cfg: EampcConfig, plant: Plant, Bu: np.ndarray, tight: Tightening,
 
 
 class EampcController:
+    """Explicit adaptive MPC (a Controller, rampc_cli.interfaces): estimator (4.11), explicit law or online QP every T."""
+
     def __init__(self, cfg: EampcConfig, plant: Plant):
         drift = getattr(plant, "drift", None)
         Bu = getattr(plant, "input_matrix", None)

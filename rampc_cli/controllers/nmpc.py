@@ -77,6 +77,8 @@ class NmpcConfig(MpcConfigBase):
 
 
 class NmpcController:
+    """Nominal sampled-data MPC (a Controller, rampc_cli.interfaces): re-solve every δ, apply the first input."""
+
     def __init__(self, cfg: MpcConfigBase, plant: Plant):
         self.cfg, self.plant = cfg, plant
         self.spec = cfg.ocp_spec(plant)

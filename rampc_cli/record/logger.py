@@ -34,7 +34,7 @@ from rampc_cli.record.sink import RunMeta, SignalInfo, dumps, make_sink
 
 HEADER = struct.Struct("<IHdq")
 class LoggerError(RuntimeError):
-    pass
+    """The logger process failed or went away."""
 
 
 class LoggerClient:

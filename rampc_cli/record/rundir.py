@@ -58,6 +58,8 @@ def git_commit() -> str | None:
 
 
 class RunDir:
+    """One run directory: scenario.yaml, manifest.json, log.mcap, metrics.json, recording.rrd."""
+
     def __init__(self, path: Path):
         self.path = Path(path)
 

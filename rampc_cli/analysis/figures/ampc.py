@@ -28,10 +28,9 @@ def uncertainty_at(log, at: float) -> dict:
 
 
 def plot_uncertainty(log, at: float, out: Path) -> tuple[Path, str]:
-    import matplotlib
+    from rampc_cli.analysis.plotting import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     from rampc_cli.controllers.uncertainty import Bounds
 

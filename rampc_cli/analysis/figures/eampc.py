@@ -61,10 +61,9 @@ def lemma1_phi0(scn: dict, plant) -> tuple[float, str] | None:
 
 
 def plot_sigma(log, out: Path) -> tuple[Path, str]:
-    import matplotlib
+    from rampc_cli.analysis.plotting import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     d = sigma_data(log)
     n = d["sigma"].shape[1]
@@ -112,10 +111,10 @@ def plot_partition(scn, out: Path, axes: tuple[int, int] = (0, 1), fix: str = ""
     """A 2-D slice of the explicit partition of an EAMPC scenario ``scn`` (a :class:`Scenario`)
     in the components ``axes`` of θ = (x, σ), the others fixed at ``fix``; returns the PNG and
     a one-line summary."""
-    import matplotlib
+    from rampc_cli.analysis.plotting import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
+    from matplotlib.colors import ListedColormap
 
     if scn.controller.type != "eampc":
         raise ValueError("not an EAMPC scenario")
@@ -136,7 +135,7 @@ def plot_partition(scn, out: Path, axes: tuple[int, int] = (0, 1), fix: str = ""
     img = np.where(reg >= 0, np.vectorize(lambda r: remap.get(r, -1))(reg), np.nan)
     fig, ax = plt.subplots(figsize=(6.5, 5.5))
     rng = np.random.default_rng(0)
-    cmap = matplotlib.colors.ListedColormap(rng.uniform(0.25, 0.95, size=(max(len(shown), 1), 3)))
+    cmap = ListedColormap(rng.uniform(0.25, 0.95, size=(max(len(shown), 1), 3)))
     cmap.set_bad("white")
     ax.pcolormesh(G0, G1, np.ma.masked_invalid(img), cmap=cmap, shading="auto")
     names = [*(f"x{i + 1}" for i in range(plant.n)), *(f"σ{i + 1}" for i in range(plant.n))]

@@ -69,12 +69,9 @@ def lampc_summary(log) -> dict:
 
 
 def _mpl():
-    import matplotlib
+    from rampc_cli.analysis.plotting import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+    return pyplot()
 
 
 def plot_states(log, out: Path) -> Path:
