@@ -239,7 +239,13 @@ def _backend_cases():
     return sorted(cases) + [(k, None) for k in missing]
 
 
-BACKEND_CASES = _backend_cases()
+def _bus_backend(kind: str) -> bool:
+    """A serial-bus backend (a ``port`` field): run against the pty servo-bus emulator."""
+    return "port" in next(c for c in BACKENDS if type_name(c) == kind).model_fields
+
+
+BACKEND_CASES = [pytest.param(k, p, id=f"{k}-{p}", marks=[pytest.mark.hardware] if _bus_backend(k) else [])
+                 for k, p in _backend_cases()]
 
 
 def _backend_for(kind: str, plant_type: str):
@@ -265,14 +271,14 @@ def _check_info(info, n, m, advance):
     assert all(level in LEVELS for level, _ in info.get("events", []))
 
 
-@pytest.mark.parametrize("kind,plant_type", BACKEND_CASES, ids=[f"{k}-{p}" for k, p in BACKEND_CASES])
+@pytest.mark.parametrize("kind,plant_type", BACKEND_CASES)
 def test_backend_conforms(kind, plant_type, monkeypatch):
     assert plant_type is not None, f"no scenario in scenarios/ uses backend {kind!r}: add one"
     backend_cfg, plant_cfg = _backend_for(kind, plant_type)
     plant = plant_cfg.build()
     n, m = plant.n, plant.m
     emulator = None
-    if "port" in type(backend_cfg).model_fields:  # a serial-bus backend: the pty emulator
+    if _bus_backend(kind):
         from rampc_cli.dxl.emulator import ServoBusEmulator
 
         emulator = ServoBusEmulator(q0=[*plant_cfg.q0, 0.0], seed=0)
@@ -367,14 +373,23 @@ def servo_bus():
     emu.close()
 
 
-@pytest.mark.parametrize("path", SCENARIO_FILES, ids=[p.stem for p in SCENARIO_FILES])
+def _smoke_marks(stem: str) -> list:
+    raw = RAW[stem]
+    marks = [pytest.mark.slow] if raw["controller"]["type"] == "eampc" else []  # partition build
+    if _bus_backend((raw.get("backend") or {}).get("type", "sim")):
+        marks.append(pytest.mark.hardware)
+    return marks
+
+
+@pytest.mark.parametrize("path", [pytest.param(p, id=p.stem, marks=_smoke_marks(p.stem))
+                                  for p in SCENARIO_FILES])
 def test_scenario_smoke_run(path, tmp_path, request, monkeypatch):
     """Every shipped scenario runs a few updates as shipped (the hardware one against the
     servo-bus emulator on a pty, armed, torque off at the end instead of the 3 s move back
     to rest)."""
     raw = RAW[path.stem]
     sets = []
-    if raw.get("backend", {}).get("type") == "dynamixel":
+    if _bus_backend((raw.get("backend") or {}).get("type", "sim")):
         sets = [f"backend.port={request.getfixturevalue('servo_bus')}", "backend.on_exit=torque_off"]
         monkeypatch.setenv("RAMPC_ARMED", "1")
     scn = load_scenario(str(path), sets)
@@ -390,6 +405,7 @@ def test_scenario_smoke_run(path, tmp_path, request, monkeypatch):
     assert all(f"max_violation.{name}" in out.metrics for name in plant.state_names + plant.input_names)
 
 
+@pytest.mark.slow
 def test_smoke_run_through_the_cli(tmp_path):
     """The command a user types: --duration, --rerun off, an out dir; the run directory last."""
     res = subprocess.run(rampc_cmd("run", SCENARIOS / "poly2_nmpc.yaml", "--duration", "0.15",
@@ -400,6 +416,7 @@ def test_smoke_run_through_the_cli(tmp_path):
     assert (run_dir / "log.mcap").is_file() and (run_dir / "metrics.json").is_file()
 
 
+@pytest.mark.slow
 def test_validate_every_shipped_scenario():
     res = subprocess.run(rampc_cmd("validate", *SCENARIO_FILES), capture_output=True, text=True,
                          timeout=120)
