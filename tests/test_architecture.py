@@ -112,3 +112,10 @@ def test_the_rule_catches_an_upward_import(tmp_path):
     p.write_text("def f():\n    from rampc_cli.cli import main\n    from . import sibling\n")
     found = imports(p, "rampc_cli.plants.mod")
     assert "rampc_cli.cli.main" in found and "rampc_cli.plants.sibling" in found
+
+
+def test_interfaces_stand_alone():
+    """The contracts (layer 0) import nothing of rampc_cli: every layer may use them."""
+    mods = modules()
+    deps = {i for i in imports(mods["rampc_cli.interfaces"], "rampc_cli.interfaces") if i.startswith("rampc_cli")}
+    assert deps == set(), deps

@@ -421,3 +421,16 @@ def test_validate_every_shipped_scenario():
     res = subprocess.run(rampc_cmd("validate", *SCENARIO_FILES), capture_output=True, text=True,
                          timeout=120)
     assert res.returncode == 0, res.stdout + res.stderr
+
+
+def test_scenario_checks_x0_against_the_plants_own_box():
+    """A plant whose bounds are not called x_max still gets the x0 ∈ X check, in the same
+    words as every plant, at the x0 field."""
+    from rampc_cli.yamlio import ScenarioError, load_model
+
+    text = ("name: di\nduration: 1.0\nplant: {type: double_integrator, x0: [0.5, 0.0], position_limit: 0.2}\n"
+            "controller: {type: nmpc, horizon: 0.5, period: 0.1, cost: {Q: [1, 1], R: [1]}}\n")
+    with pytest.raises(ScenarioError) as err:
+        load_model(Scenario, text, "di.yaml", [])
+    assert str(err.value).splitlines() == [
+        "di.yaml:3:38: plant.x0: the initial state must lie in X = {|x_i| ≤ [0.2, 1.0]} (got [0.5, 0.0])"]
