@@ -118,6 +118,8 @@ class PincherxSimBackend:
 
     # -- backend interface --------------------------------------------------------------
     def reset(self, seed: int | None = None):
+        """Servos at ``q0``, at rest, at ``t = 0`` (no random source: the vibration is a
+        deterministic decaying sinusoid, so the seed has nothing to reseed)."""
         c = self.cfg
         self.servos = []
         for i, q in enumerate(self.q0):

@@ -54,6 +54,7 @@ class SimBackend:
         self.t, self.x = 0.0, self.x0.copy()
 
     def reset(self, seed: int | None = None):
+        """Back to ``x0`` at ``t = 0`` (no random source: the seed has nothing to reseed)."""
         self.t, self.x = 0.0, self.x0.copy()
         return self.x.copy(), {"x": self.x.copy(), "delta": self.delta(0.0, self.x)}
 
