@@ -94,7 +94,7 @@ class TheoryConstants:
     ``L_f``: Lipschitz constant of ``f`` in ``x`` over ``X × U`` (Ch. 3, (3.13));
     ``f_max``: a bound on ``‖f‖`` over ``X`` (× ``U``) (4.7);
     ``l_x_inf_true``, ``f_inf_max_true``: the true ∞-norm values where the dissertation's
-    differ (poly2, docs/errata.md); ``parameters``: the plant's physical parameters (for
+    differ (poly2, docs/algorithms.md §6); ``parameters``: the plant's physical parameters (for
     reference, never read by a controller).
 
     ``get(name, default)``, ``name in c`` and ``c[name]`` read it like the dict it replaced.
