@@ -79,6 +79,8 @@ class PincherxSimConfig(Strict):
 
 
 class PincherxSimBackend:
+    """The PincherX-100 at servo level (a Backend, rampc_cli.interfaces): IK in, FK of the encoders out."""
+
     def __init__(self, cfg: PincherxSimConfig, plant, disturbance, x0):
         if getattr(plant, "arm", None) is None:
             raise ValueError(f"backend pincherx_sim needs the pincherx plant (got '{plant.name}')")
@@ -116,6 +118,8 @@ class PincherxSimBackend:
 
     # -- backend interface --------------------------------------------------------------
     def reset(self, seed: int | None = None):
+        """Servos at ``q0``, at rest, at ``t = 0`` (no random source: the vibration is a
+        deterministic decaying sinusoid, so the seed has nothing to reseed)."""
         c = self.cfg
         self.servos = []
         for i, q in enumerate(self.q0):

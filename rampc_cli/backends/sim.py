@@ -38,6 +38,8 @@ class SimConfig(Strict):
 
 
 class SimBackend:
+    """The true plant integrated under zero-order hold (a Backend, rampc_cli.interfaces)."""
+
     def __init__(self, cfg: SimConfig, plant: Plant, disturbance, x0):
         self.cfg, self.plant, self.delta = cfg, plant, disturbance
         self.x0 = np.asarray(x0, float)
@@ -52,6 +54,7 @@ class SimBackend:
         self.t, self.x = 0.0, self.x0.copy()
 
     def reset(self, seed: int | None = None):
+        """Back to ``x0`` at ``t = 0`` (no random source: the seed has nothing to reseed)."""
         self.t, self.x = 0.0, self.x0.copy()
         return self.x.copy(), {"x": self.x.copy(), "delta": self.delta(0.0, self.x)}
 

@@ -50,16 +50,22 @@ class MultistageConfig(MpcConfigBase):
         return self
 
     def size_problems(self, n: int, m: int) -> list[str]:
+        held = super().size_problems(n, m)
+        if held:
+            return held
         if isinstance(self.branches, list):
             bad = [i for i, r in enumerate(self.branches) if len(r) != n]
             if bad:
-                return [f"[controller.branches] every branch needs {n} entries (branch {bad[0]} has "
+                return [f"[branches] every branch needs {n} entries (branch {bad[0]} has "
                         f"{len(self.branches[bad[0]])})"]
         return []
 
     def plant_problems(self, plant_cfg) -> list[str]:
+        held = super().plant_problems(plant_cfg)
+        if held:
+            return held
         if not plant_cfg.linear:
-            return [f"[controller.type] multistage MPC is implemented for linear plants only "
+            return [f"[type] multistage MPC is implemented for linear plants only "
                     f"('{plant_cfg.type}' is not; the NLP scenario tree is not implemented yet); "
                     f"use nmpc"]
         return []

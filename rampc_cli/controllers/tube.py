@@ -73,23 +73,29 @@ class TubeConfig(MpcConfigBase):
         return self
 
     def size_problems(self, n: int, m: int) -> list[str]:
+        held = super().size_problems(n, m)
+        if held:
+            return held
         if isinstance(self.feedback, list):
             shape = (len(self.feedback), *{len(r) for r in self.feedback})
             if shape != (m, n):
-                return [f"[controller.feedback] K must be {m}×{n} (got {shape})"]
+                return [f"[feedback] K must be {m}×{n} (got {shape})"]
         return []
 
     def plant_problems(self, plant_cfg) -> list[str]:
         """Checks that need the plant: linearity and non-empty tightened sets (hard)."""
+        held = super().plant_problems(plant_cfg)
+        if held:
+            return held
         if not plant_cfg.linear:
-            return [f"[controller.type] tube MPC needs a linear plant ('{plant_cfg.type}' is "
+            return [f"[type] tube MPC needs a linear plant ('{plant_cfg.type}' is "
                     f"not); use nmpc, or minmax/ampc on a linear plant"]
         try:
             design = TubeDesign.compute(self, plant_cfg.build())
         except ValueError as exc:
-            return [f"[controller.feedback] {exc}"]
+            return [f"[feedback] {exc}"]
         if self.constraints == "hard" and design.empty:
-            return [f"[controller.constraints] the tightened sets are empty: "
+            return [f"[constraints] the tightened sets are empty: "
                     f"{'; '.join(design.empty)} (θ = {design.theta:.4g}); use constraints: soft, "
                     f"a smaller Ω or another feedback"]
         if self.constraints == "hard":
