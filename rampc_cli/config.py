@@ -60,17 +60,19 @@ class HorizonPeriod(Strict):
     ``horizon`` and ``period``; ``symbols`` names them in messages, e.g. ("δ", "T"))."""
 
     symbols: ClassVar[tuple[str, str]] = ("δ", "T")
+    period_key: ClassVar[str] = "period"  # the field holding the period (EAMPC: "T")
 
     @model_validator(mode="after")
     def _horizon_is_multiple_of_period(self):
         p, h = self.symbols
-        if self.period > self.horizon:
-            raise ValueError(f"[period] {p} must be ≤ the horizon {h} (got {p}={self.period} > {h}={self.horizon})")
-        N = self.horizon / self.period
+        k, period = self.period_key, getattr(self, self.period_key)
+        if period > self.horizon:
+            raise ValueError(f"[{k}] {p} must be ≤ the horizon {h} (got {p}={period} > {h}={self.horizon})")
+        N = self.horizon / period
         if abs(N - round(N)) > 1e-9 * max(1.0, N):
             raise ValueError(f"[horizon] {h} must be a whole number of periods {p} ({h}/{p} = {N:g})")
         return self
 
     @property
     def N(self) -> int:
-        return int(round(self.horizon / self.period))
+        return int(round(self.horizon / getattr(self, self.period_key)))

@@ -40,8 +40,8 @@ plant:
 controller:
   type: eampc
   horizon: 7.5          # N·T: 10 prediction steps (§5.3)
-  period: 0.75          # T [s] (§5.3)
-  gamma: 0.5            # Γ (§5.3)
+  T: 0.75               # T [s] (§5.3)
+  Gamma: 0.5            # Γ (§5.3)
   # The dissertation prints no weights ("the shortest path"): an isotropic cost keeps the
   # unsaturated part of the path straight; R = 0.1 makes the last approach nearly deadbeat
   # (the stop rule needs the joints on their target ticks).
@@ -56,7 +56,8 @@ controller:
   l_x: 0.01             # 1/s
   f_max: 2.0            # mm/s
   norm: inf
-  tightening: uniform
+  tightening: theory    # (4.21) as printed
+  node_sets: uniform
   terminal_set: tightened
   # The explicit partition of this mp-QP (θ = (x, σ) ∈ R⁶, 30 inputs) is the product of
   # three per-axis partitions, ~10⁴–10⁵ regions: out of reach in seconds. It is explored

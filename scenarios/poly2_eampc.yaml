@@ -4,17 +4,17 @@
 #   rampc compare runs/poly2_eampc/<run> runs/poly2_nmpc/<run>
 name: poly2_eampc
 description: >
-  poly2, explicit adaptive MPC: T = 0.05 s, N = 4, Γ = 0.04, uniform tightening to
-  ‖x‖∞ ≤ 3.52, explicit mp-QP partition in θ = (x_k, σ_k), DAQP fallback outside it.
+  poly2, explicit adaptive MPC: T = 0.05 s, N = 4, Γ = 0.04, uniform tightening (4.21) to
+  ‖x‖∞ ≤ 3.378, explicit mp-QP partition in θ = (x_k, σ_k), DAQP fallback outside it.
 seed: 0
 duration: 5.0
 
 plant:
   type: poly2
   # The dissertation prints no initial state. x0 = (3.5, −3.5) is the largest symmetric
-  # corner inside the uniform tightened set X̄_N = {‖x‖∞ ≤ 3.52} that every node of the
-  # FHOCP must satisfy (so the first FHOCP is feasible and Theorem 1's
-  # x(t0) ∈ X ⊖ B(Tφ(T)) holds); in this quadrant the quadratic term 0.1x1² pushes x1
+  # corner inside §4.7's uniform tightened set X̄_N = {‖x‖∞ ≤ 3.52}; it is kept under the
+  # default (4.21) sets (X̄_N = 3.378): node 0 is not constrained, the first FHOCP is
+  # feasible from there, and Theorem 1's x(t0) ∈ X ⊖ B(Tφ(T)) = {‖x‖∞ ≤ 4.85} holds. In this quadrant the quadratic term 0.1x1² pushes x1
   # away from 0 (ẋ1 = +2.1 at u = 0) while the cubic −0.1x2³ pulls x2 in (ẋ2 = +6.0),
   # so both nonlinearities matter on the way to the origin.
   x0: [3.5, -3.5]
@@ -22,8 +22,8 @@ plant:
 controller:
   type: eampc
   horizon: 0.2          # N·T: N = 4 prediction steps (§4.7)
-  period: 0.05          # T [s] (§4.7)
-  gamma: 0.04           # Γ of (4.11) (§4.7)
+  T: 0.05               # T [s] (§4.7)
+  Gamma: 0.04           # Γ of (4.11) (§4.7)
   cost:                 # L = ¼(xᵀx + uᵀu), V_f = ¼xᵀx (§4.7)
     Q: [0.25, 0.25]
     R: [0.25, 0.25]
@@ -35,7 +35,11 @@ controller:
   l_x: 2.5              # the dissertation's Lipschitz constant (§4.7; see plant docs:
   f_max: 12.5           #   the true ∞-norm constant on X is 8) and f_max = l_x·5
   norm: inf             # §4.7 uses the uniform norm
-  tightening: uniform   # X̄_N = {‖x‖∞ ≤ 3.52} at every node, as §4.7 does
+  # (4.21) as printed (the default, what Theorem 1 needs): ‖x‖∞ ≤ 5, 4.708, 4.413, 3.970,
+  # 3.378. `--set controller.tightening=example` gives §4.7's printed 4.85, 4.56, 4.12,
+  # 3.52 (they drop the inter-sample margin Tφ(T) = 0.146: a heuristic).
+  tightening: theory
+  node_sets: uniform    # X̄_N = {‖x‖∞ ≤ 3.378} at every node, as §4.7 does
   terminal_set: tightened
   solver: auto
   explicit:

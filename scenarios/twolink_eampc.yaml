@@ -19,8 +19,8 @@ plant:
 controller:
   type: eampc
   horizon: 4.0          # N·T: N = 40 prediction steps (§5.2)
-  period: 0.1           # T [s] (§5.2)
-  gamma: 0.1            # Γ (§5.2)
+  T: 0.1                # T [s] (§5.2)
+  Gamma: 0.1            # Γ (§5.2)
   # The dissertation prints no weights for §5.2. In (4.8) with B = [0; I] the predicted
   # angles θ̄^i = θ_k + iTσ_θ do not depend on ū: EAMPC shapes only the momentum, and the
   # angles go to 0 because θ = 0 (hanging) is the stable equilibrium under gravity and

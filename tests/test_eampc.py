@@ -17,8 +17,9 @@ from rampc_cli.controllers.eampc import (
 from rampc_cli.record.mcap_read import read_mcap
 from rampc_cli.runner import execute
 from rampc_cli.scenario import load_scenario
-from rampc_cli.solvers import mpqp
-from rampc_cli.solvers.mpqp import BuildSettings, Partition, build_partition
+from rampc_cli.solvers import mpqp_build
+from rampc_cli.solvers.mpqp import Partition
+from rampc_cli.solvers.mpqp_build import BuildSettings, build_partition
 
 ROOT = Path(__file__).resolve().parents[1]
 POLY2 = ROOT / "scenarios" / "poly2_eampc.yaml"
@@ -30,13 +31,18 @@ def scenario(path, *sets):
 
 @pytest.fixture(scope="module")
 def cache_dir(tmp_path_factory):
-    return tmp_path_factory.mktemp("rampc-cache")
+    """A private cache for this module ($RAMPC_CACHE_DIR: scenarios cannot choose it)."""
+    path = tmp_path_factory.mktemp("rampc-cache")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("RAMPC_CACHE_DIR", str(path))
+        yield path
 
 
 @pytest.fixture(scope="module")
 def poly2(cache_dir):
-    """The poly2_eampc controller with its partition built once into a fresh cache."""
-    scn = scenario(POLY2, f"controller.explicit.cache_dir={cache_dir}")
+    """The poly2_eampc controller (tightening: example, the problem whose 143 regions PPOPT
+    confirmed) with its partition built once into a fresh cache."""
+    scn = scenario(POLY2, "controller.tightening=example")
     plant = scn.plant.build()
     ctrl = scn.controller.build(plant)
     assert ctrl.partition.info["source"] == "computed"
@@ -47,23 +53,45 @@ def poly2(cache_dir):
 
 
 def test_poly2_tightened_sets_from_scenario_constants():
-    """(4.13), (4.19)–(4.21) with SPEC's erratum: ‖x‖∞ ≤ 5, 4.85, 4.56, 4.12, 3.52."""
+    """(4.13), (4.19)–(4.21): theory (the default, (4.21) as printed) gives ‖x‖∞ ≤ 5, 4.708,
+    4.413, 3.970, 3.378 (ε_1 = 2Tφ(T)); example gives §4.7's 5, 4.85, 4.56, 4.12, 3.52."""
     scn = scenario(POLY2, "controller.solver=online")
+    assert scn.controller.tightening == "theory"
     plant = scn.plant.build()
     ctrl = EampcController(scn.controller, plant)
     t = ctrl.tight
     assert t.l_x == 2.5 and t.f_max == 12.5 and t.bu_max == 10.0
-    assert t.T * t.phi(t.T) == pytest.approx(0.05 * 56.25 * (0.05 + 0.002))  # φ(τ) = 56.25(τ+0.002)
+    Tphi = 0.05 * 56.25 * (0.05 + 0.002)  # φ(τ) = 56.25(τ+0.002)
+    assert t.T * t.phi(t.T) == pytest.approx(Tphi)
     assert t.Lambda == pytest.approx(2.97)
-    bounds = np.round(5.0 - t.eps, 2)
-    assert bounds.tolist() == [5.0, 4.85, 4.56, 4.12, 3.52]
+    assert t.guaranteed and t.eps[1] == pytest.approx(2 * Tphi)
+    # (4.21) term by term: ε_i = (i+1)Tφ(T) + Σ_{p<i} pTΛ
+    for i in range(1, 5):
+        assert t.eps[i] == pytest.approx((i + 1) * Tphi + sum(p * 0.05 * 2.97 for p in range(i)))
+    assert np.round(5.0 - t.eps, 3).tolist() == [5.0, 4.708, 4.413, 3.970, 3.378]
+    ex = EampcController(scn.controller.model_copy(update={"tightening": "example"}), plant).tight
+    assert not ex.guaranteed
+    assert np.round(5.0 - ex.eps, 2).tolist() == [5.0, 4.85, 4.56, 4.12, 3.52]
     # uniform (the dissertation's choice): the tightest set at every node 1..N
     lo, hi = node_bounds(scn.controller, plant.X, t)
     assert np.allclose(hi, 5.0 - t.eps[-1]) and np.allclose(lo, -hi)
     # per step: X̄_i at node i
-    per = scn.controller.model_copy(update={"tightening": "per_step"})
+    per = scn.controller.model_copy(update={"node_sets": "per_step"})
     lo, hi = node_bounds(per, plant.X, t)
-    assert np.round(hi[:, 0], 2).tolist() == [4.85, 4.56, 4.12, 3.52]
+    assert np.round(hi[:, 0], 3).tolist() == [4.708, 4.413, 3.970, 3.378]
+    none = scn.controller.model_copy(update={"tightening": "none"})
+    assert np.allclose(node_bounds(none, plant.X, EampcController(none, plant).tight)[1], 5.0)
+
+
+def test_renamed_and_scenario_chosen_keys_are_refused_with_the_fix():
+    from rampc_cli.yamlio import ScenarioError
+
+    for sets, want in ((["controller.period=0.05"], "renamed: write `T:`"),
+                       (["controller.gamma=0.04"], "renamed: write `Gamma:`"),
+                       (["controller.tightening=uniform"], "moved to `node_sets:`"),
+                       (["controller.explicit.cache_dir=/tmp/x"], "RAMPC_CACHE_DIR")):
+        with pytest.raises(ScenarioError, match=want.replace("`", ".")):
+            scenario(POLY2, *sets)
 
 
 def test_max_norm_over_box():
@@ -113,9 +141,9 @@ def test_condensed_problem3_matches_direct_prediction(poly2):
 def test_explicit_equals_online_on_random_parameters(poly2):
     _, _, ctrl = poly2
     part, online = ctrl.partition, ctrl.online
-    assert part.info["complete"] and part.n_regions > 100
+    assert part.info["complete"] and part.n_regions == 143  # PPOPT's count for this problem
     rng = np.random.default_rng(12345)
-    thetas = rng.uniform(part.theta_lo, part.theta_hi, size=(3000, part.d))
+    thetas = rng.uniform(part.theta_lo, part.theta_hi, size=(20000, part.d))
     regions, U0 = part.evaluate_batch(thetas)
     n_feasible = 0
     for th, rb, u0b in zip(thetas, regions, U0):
@@ -125,10 +153,10 @@ def test_explicit_equals_online_on_random_parameters(poly2):
         assert r == rb
         if res.success:
             n_feasible += 1
-            assert np.max(np.abs(U - res.U)) < 1e-6
-            assert np.max(np.abs(u0b - res.U[:2])) < 1e-6
+            assert np.max(np.abs(U - res.U)) < 1e-9
+            assert np.max(np.abs(u0b - res.U[:2])) < 1e-9
             assert ctrl.qp.violation(th, U) < 1e-7
-    assert n_feasible >= 1000
+    assert n_feasible >= 8000
 
 
 def test_point_location_returns_the_region_whose_inequalities_hold(poly2):
@@ -160,7 +188,7 @@ def test_second_build_loads_the_cached_partition(poly2, cache_dir, monkeypatch):
     def no_rebuild(self):
         raise AssertionError("the partition was recomputed instead of loaded")
 
-    monkeypatch.setattr(mpqp._Builder, "run", no_rebuild)
+    monkeypatch.setattr(mpqp_build._Builder, "run", no_rebuild)
     ex = ctrl.cfg.explicit
     again = build_partition(ctrl.qp, BuildSettings(max_regions=ex.max_regions, time_limit=ex.time_limit,
                                                    samples=ex.samples), cache_dir=cache_dir)
@@ -202,7 +230,7 @@ def _run(tmp_path, path, *sets):
 
 
 def test_poly2_eampc_short_run_without_violation(poly2, cache_dir, tmp_path):
-    out, log = _run(tmp_path, POLY2, "duration=1.0", f"controller.explicit.cache_dir={cache_dir}")
+    out, log = _run(tmp_path, POLY2, "duration=1.0", "controller.tightening=example")
     m = out.metrics
     assert m["updates"] == 20 and m["fallbacks"] == 0
     assert all(v == 0.0 for k, v in m.items() if k.startswith("max_violation."))
@@ -221,9 +249,9 @@ def test_poly2_eampc_short_run_without_violation(poly2, cache_dir, tmp_path):
     json.dumps(m)  # metrics stay JSON-able
 
 
-def test_auto_falls_back_to_online_outside_a_partial_partition(tmp_path):
+def test_auto_falls_back_to_online_outside_a_partial_partition(cache_dir, tmp_path):
     out, log = _run(tmp_path, POLY2, "duration=0.5", "controller.explicit.max_regions=1",
-                    "controller.explicit.samples=500", f"controller.explicit.cache_dir={tmp_path}")
+                    "controller.explicit.samples=500")
     paths = log.field("/controller/status", "path")
     assert "online" in paths and out.metrics["fallbacks"] == 0
     levels = {e["level"]: e["message"] for e in log.messages["/controller/event"]}
@@ -232,9 +260,9 @@ def test_auto_falls_back_to_online_outside_a_partial_partition(tmp_path):
     assert all((r >= 0) == (p == "explicit") for r, p in zip(regions, paths))
 
 
-def test_explicit_only_applies_shifted_plan_outside_the_partition(tmp_path):
+def test_explicit_only_applies_shifted_plan_outside_the_partition(cache_dir, tmp_path):
     scn = scenario(POLY2, "controller.solver=explicit", "controller.explicit.max_regions=1",
-                   "controller.explicit.samples=500", f"controller.explicit.cache_dir={tmp_path}")
+                   "controller.explicit.samples=500")
     plant = scn.plant.build()
     ctrl = scn.controller.build(plant)
     ctrl.reset()

@@ -1,6 +1,6 @@
 """Controller ``eampc``: explicit adaptive MPC (Yang 2021, Chapter 4; SPEC §4).
 
-For a control-affine plant ``ẋ = f(x) + B u`` sampled every ``T`` (``period``):
+For a control-affine plant ``ẋ = f(x) + B u`` sampled every ``T``:
 
 **Estimator** (4.11)–(4.12), ``Γ ∈ (0, 1)``, ``x̂_0 = x_0``::
 
@@ -8,7 +8,7 @@ For a control-affine plant ``ẋ = f(x) + B u`` sampled every ``T`` (``period``)
 
 (``x_k`` is the measurement ``y``; the controller never sees the true state.)
 
-**FHOCP** (Problem 3), parameters ``θ = (x_k, σ_k)``, ``N = horizon / period`` steps::
+**FHOCP** (Problem 3), parameters ``θ = (x_k, σ_k)``, ``N = horizon / T`` steps::
 
     x̄^{i+1} = x̄^i + B T ū^i + T σ_k,  x̄^0 = x_k
     J = Σ_{i<N} w (x̄^iᵀQx̄^i + ū^iᵀRū^i) + x̄^NᵀPx̄^N,   x̄^i ∈ X̄_i (i = 1..N),  ū^i ∈ U
@@ -18,16 +18,26 @@ the rectangle rule for ``∫ℓ dt + V_f``, the cost ``nmpc`` minimises and ``ra
 The model is Euler with the drift frozen at ``σ_k`` — the approximation EAMPC makes and
 bounds (Lemma 1); the QP itself is solved exactly.
 
-**Tightening** (4.13), (4.19)–(4.21) with the erratum of SPEC §6, in the chosen ``norm``::
+**Tightening** (4.13), (4.19)–(4.21), in the chosen ``norm``::
 
     φ(τ) = l_x (f_max + max_U‖Bu‖)(τ + ΓT),   Λ = T(Γ l_x + Γ + l_x)(f_max + max_U‖Bu‖)
-    γ_j = Tφ(T) + j T Λ,   ε_i = Σ_{j<i} γ_j,   X̄_i = X ⊖ B(ε_i)
+    γ_j = Tφ(T) + j T Λ,   X̄_i = X ⊖ B(ε_i)
+    theory  (default, (4.21) as printed):  ε_i = (i+1)Tφ(T) + Σ_{p<i} pTΛ = Tφ(T) + Σ_{j<i} γ_j
+    example (§4.7's numbers, heuristic):   ε_i = Σ_{j<i} γ_j   (drops the margin Tφ(T))
 
-``f_max = l_x max_X ‖x‖`` (4.7) unless given. A box minus a ball of radius ε (∞- or 2-norm)
-is the box shrunk by ε on every side. ``tightening: uniform`` uses the tightest ``X̄_N`` at
-every node (what §4.7 does), ``per_step`` uses ``X̄_i`` at node ``i``, ``none`` uses ``X``.
-Node 0 (the measurement) is never constrained; node ``N`` is also in ``X_f``
+for i = 1..N (node 0, the measurement, is never constrained: ε_0 = 0). ``theory`` is what
+Theorem 1 (4.17) (``X̄_1 = X ⊖ 2B(Tφ)``) and Lemma 3 need — given constants that hold,
+it keeps x(t) ∈ X between the samples; ``example`` reproduces 4.85, 4.56, 4.12, 3.52 on
+poly2 but tightens too little by Tφ(T) (the state may leave X between samples by up to
+that), so it is a heuristic; ``none`` uses ``X`` (no guarantee). ``f_max = l_x max_X ‖x‖``
+(4.7) unless given. A box minus a ball of radius ε (∞- or 2-norm) is the box shrunk by ε
+on every side. ``node_sets: uniform`` uses the tightest ``X̄_N`` at every node (what §4.7
+does), ``per_step`` uses ``X̄_i`` at node ``i``. Node ``N`` is also in ``X_f``
 (``terminal_set``: ``tightened`` = ``X̄_N``, ``X``, ``none`` or a box).
+
+Config keys use the dissertation's letters, one meaning each: ``T`` the sampling period,
+``Gamma`` the estimator gain Γ (γ_j are the bounds (4.20)); the old ``period``/``gamma``
+keys are refused with the new name (:func:`migrate_legacy` converts a stored run's dict).
 
 **Solvers** (``solver``): ``explicit`` — the offline partition of :mod:`rampc_cli.solvers.mpqp`
 evaluated by point location; ``online`` — the same QP solved by DAQP every step; ``auto`` —
@@ -54,13 +64,14 @@ from dataclasses import dataclass
 from typing import ClassVar, Literal, Union
 
 import numpy as np
-from pydantic import Field, PositiveFloat, PositiveInt
+from pydantic import Field, PositiveFloat, PositiveInt, model_validator
 
 from rampc_cli.config import BoxSpec, HorizonPeriod, Strict
 from rampc_cli.controllers.costs import QuadraticCostConfig
 from rampc_cli.interfaces import Command
 from rampc_cli.plants.base import Box, Plant
-from rampc_cli.solvers.mpqp import BuildSettings, OnlineQP, ParametricQP, Partition, build_partition
+from rampc_cli.solvers.mpqp import OnlineQP, ParametricQP, Partition
+from rampc_cli.solvers.mpqp_build import BuildSettings, build_partition
 
 MAX_SWITCH_EVENTS = 10  # explicit ↔ online changes reported as events per run (all are in the status)
 
@@ -122,6 +133,12 @@ class Tightening:
     T: float
     Gamma: float
     N: int
+    rule: str = "theory"  # theory | example | none
+
+    @property
+    def guaranteed(self) -> bool:
+        """Only the printed (4.21) backs Theorem 1; ``example``/``none`` are heuristics."""
+        return self.rule == "theory"
 
     def phi(self, tau: float) -> float:
         return self.l_x * (self.f_max + self.bu_max) * (tau + self.Gamma * self.T)
@@ -134,17 +151,54 @@ class Tightening:
     def gammas(self) -> np.ndarray:
         return self.T * self.phi(self.T) + np.arange(self.N) * self.T * self.Lambda
 
+    def eps_of(self, rule: str) -> np.ndarray:
+        """``ε_0..ε_N`` under ``rule`` (ε_0 = 0: node 0 is not constrained)."""
+        s = np.concatenate([[0.0], np.cumsum(self.gammas)])
+        if rule == "theory":  # (4.21) as printed: (i+1)Tφ + Σ_{p<i} pTΛ
+            s[1:] += self.T * self.phi(self.T)
+        elif rule == "none":
+            s[:] = 0.0
+        return s
+
     @property
     def eps(self) -> np.ndarray:
-        """``ε_i = Σ_{j<i} γ_j``, i = 0..N (SPEC §6 erratum of (4.21))."""
-        return np.concatenate([[0.0], np.cumsum(self.gammas)])
+        """The radii the FHOCP uses (``rule``)."""
+        return self.eps_of(self.rule)
 
 
 # --------------------------------------------------------------------------- config
 
+LEGACY_KEYS = {"period": "T", "gamma": "Gamma"}
+LEGACY_WHY = {"period": "EAMPC's sampling period is T; `period` is δ in nmpc",
+              "gamma": "the estimator gain is Γ; γ_j are the bounds (4.20)"}
+
+
+def migrate_legacy(cfg: dict) -> dict:
+    """A stored (older) EAMPC controller dict in today's keys: ``period`` → ``T``,
+    ``gamma`` → ``Gamma``, ``tightening: uniform|per_step`` → ``example`` + ``node_sets``
+    (what those runs computed), ``explicit.cache_dir`` dropped."""
+    cfg = dict(cfg)
+    for old, new in LEGACY_KEYS.items():
+        if old in cfg:
+            cfg[new] = cfg.pop(old)
+    if cfg.get("tightening") in ("uniform", "per_step"):
+        cfg["node_sets"], cfg["tightening"] = cfg["tightening"], "example"
+    if isinstance(cfg.get("explicit"), dict):
+        cfg["explicit"] = {k: v for k, v in cfg["explicit"].items() if k != "cache_dir"}
+    return cfg
+
+
 
 class ExplicitConfig(Strict):
-    """The offline explicit solution: parameter box, limits, cache."""
+    """The offline explicit solution: parameter box, limits, cache (location: $RAMPC_CACHE_DIR)."""
+
+    @model_validator(mode="before")
+    @classmethod
+    def _no_cache_dir(cls, data):
+        if isinstance(data, dict) and "cache_dir" in data:
+            raise ValueError("[cache_dir] a scenario cannot choose where rampc writes: set the "
+                             "environment variable RAMPC_CACHE_DIR instead (default ~/.cache/rampc)")
+        return data
 
     x_box: BoxSpec | None = Field(default=None, description="box of x_k in θ (default: the plant's X)")
     sigma_box: BoxSpec | None = Field(
@@ -153,7 +207,7 @@ class ExplicitConfig(Strict):
     time_limit: PositiveFloat = Field(default=60.0, description="stop exploring after this wall time, s")
     samples: PositiveInt = Field(default=20000, description="Monte Carlo points for the gap check and the feasible-share estimate")
     cache: bool = Field(default=True, description="reuse/store the partition on disk, keyed by a hash of the problem")
-    cache_dir: str | None = Field(default=None, description="cache directory (default $RAMPC_CACHE_DIR or ~/.cache/rampc)")
+    grow: bool = Field(default=False, description="outside the known regions: solve online, add that θ's critical region to the partition and the disk cache (partial enumeration)")
 
 
 class EampcConfig(HorizonPeriod):
@@ -161,17 +215,20 @@ class EampcConfig(HorizonPeriod):
 
     type: Literal["eampc"] = "eampc"
     symbols: ClassVar[tuple[str, str]] = ("T", "N·T")
+    period_key: ClassVar[str] = "T"
     horizon: PositiveFloat = Field(description="prediction horizon N·T in s (§4.7: 4 × 0.05 = 0.2)")
-    period: PositiveFloat = Field(description="sampling period T in s (§4.7: 0.05)")
-    gamma: float = Field(gt=0.0, lt=1.0, description="estimator gain Γ ∈ (0, 1) of (4.11) (§4.7: 0.04)")
+    T: PositiveFloat = Field(description="sampling period T in s (§4.7: 0.05)")
+    Gamma: float = Field(gt=0.0, lt=1.0, description="estimator gain Γ ∈ (0, 1) of (4.11) (§4.7: 0.04)")
     cost: QuadraticCostConfig = Field(description="stage and terminal weights Q, R, P of (4.9) (references must be 0)")
     stage_cost: Literal["sum", "riemann"] = Field(
         default="sum", description="sum: J = Σ ℓ + V_f as (4.9); riemann: J = Σ T·ℓ + V_f ≈ ∫ℓ dt + V_f")
     l_x: PositiveFloat | None = Field(default=None, description="Lipschitz constant of f (4.6) in `norm` (default: the plant's constants.l_x)")
     f_max: PositiveFloat | None = Field(default=None, description="bound on ‖f(x)‖ over X (4.7) (default l_x · max_X ‖x‖)")
     norm: Literal["inf", "2"] = Field(default="inf", description="norm of the balls B(ε) and of the bounds (§4.7 uses inf)")
-    tightening: Literal["uniform", "per_step", "none"] = Field(
-        default="uniform", description="uniform: X̄_N at every node (§4.7); per_step: X̄_i at node i; none: X")
+    tightening: Literal["theory", "example", "none"] = Field(
+        default="theory", description="theory: ε_i of (4.21) as printed (guaranteed); example: §4.7's numbers, without the margin Tφ(T) (heuristic); none: X")
+    node_sets: Literal["uniform", "per_step"] = Field(
+        default="uniform", description="uniform: X̄_N at every node (§4.7); per_step: X̄_i at node i")
     terminal_set: Union[Literal["tightened", "X", "none"], BoxSpec] = Field(
         default="tightened", description="X_f at node N: tightened (X̄_N), X, none, or a box")
     state_constraints: bool = Field(default=True, description="impose x̄^i ∈ X̄_i at nodes 1..N")
@@ -179,6 +236,18 @@ class EampcConfig(HorizonPeriod):
     solver: Literal["explicit", "online", "auto"] = Field(
         default="auto", description="explicit: partition only; online: DAQP every step; auto: explicit, DAQP outside the partition")
     explicit: ExplicitConfig = Field(default_factory=ExplicitConfig, description="offline partition options")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _renamed_keys(cls, data):
+        if isinstance(data, dict):
+            for old, new in LEGACY_KEYS.items():
+                if old in data:
+                    raise ValueError(f"[{old}] renamed: write `{new}:` ({LEGACY_WHY[old]})")
+            if data.get("tightening") in ("uniform", "per_step"):
+                raise ValueError(f"[tightening] `{data['tightening']}` moved to `node_sets:`; "
+                                 "tightening is now theory (4.21, default) | example (§4.7) | none")
+        return data
 
     def size_problems(self, n: int, m: int) -> list[str]:
         problems = []
@@ -221,7 +290,7 @@ def node_bounds(cfg: EampcConfig, X: Box, tight: Tightening):
     eps = tight.eps
     if cfg.state_constraints:
         for i in range(1, N + 1):
-            e = {"uniform": eps[N], "per_step": eps[i], "none": 0.0}[cfg.tightening]
+            e = eps[N] if cfg.node_sets == "uniform" else eps[i]
             lo[i - 1], hi[i - 1] = X.lower + e, X.upper - e
     if cfg.terminal_set == "tightened":
         flo, fhi = X.lower + eps[N], X.upper - eps[N]
@@ -237,14 +306,14 @@ def node_bounds(cfg: EampcConfig, X: Box, tight: Tightening):
         i = int(bad[0]) + 1
         raise ValueError(f"the tightened state set at node {i} is empty (ε = {eps}; X = "
                          f"[{X.lower.tolist()}, {X.upper.tolist()}]): reduce T, l_x, f_max or N, "
-                         "or choose tightening: none")
+                         "or choose tightening: none (no guarantee)")
     return lo, hi
 
 
 def problem3(cfg: EampcConfig, plant: Plant, Bu: np.ndarray, tight: Tightening,
              theta_lo, theta_hi) -> tuple[ParametricQP, dict]:
     """Condense Problem 3 into the mp-QP of :mod:`rampc_cli.solvers.mpqp` in ``θ = (x_k, σ_k)``."""
-    n, m, N, T = plant.n, plant.m, cfg.N, cfg.period
+    n, m, N, T = plant.n, plant.m, cfg.N, cfg.T
     d, nu = 2 * n, N * m
     Q, R, P = _weights(cfg, n, m)
     w = 1.0 if cfg.stage_cost == "sum" else T
@@ -287,7 +356,7 @@ class EampcController:
             raise ValueError(f"EAMPC needs a control-affine plant ẋ = f(x) + B u with constant B; "
                              f"plant '{plant.name}' does not expose `drift` and `input_matrix`")
         self.cfg, self.plant = cfg, plant
-        self.n, self.m, self.N, self.T = plant.n, plant.m, cfg.N, cfg.period
+        self.n, self.m, self.N, self.T = plant.n, plant.m, cfg.N, cfg.T
         self.Bu = np.asarray(Bu, float)
         if hasattr(plant, "drift_numpy"):
             self._drift = plant.drift_numpy
@@ -299,7 +368,8 @@ class EampcController:
         X, U = plant.X, plant.U
         f_max = cfg.f_max if cfg.f_max is not None else l_x * max_norm_over_box(np.eye(self.n), X.lower, X.upper, cfg.norm)
         bu_max = max_norm_over_box(self.Bu, U.lower, U.upper, cfg.norm)
-        self.tight = Tightening(float(l_x), float(f_max), bu_max, self.T, cfg.gamma, self.N)
+        self.tight = Tightening(float(l_x), float(f_max), bu_max, self.T, cfg.Gamma, self.N,
+                                cfg.tightening)
         ex = cfg.explicit
         xb = ex.x_box or Box(X.lower, X.upper)
         sb = ex.sigma_box
@@ -309,7 +379,7 @@ class EampcController:
         theta_hi = np.concatenate([np.asarray(xb.upper, float), s_hi])
         self.qp, self.cond = problem3(cfg, plant, self.Bu, self.tight, theta_lo, theta_hi)
         self.online = OnlineQP(self.qp)
-        self.estimator = DiscreteAdaptiveEstimator(self._drift, self.Bu, self.T, cfg.gamma)
+        self.estimator = DiscreteAdaptiveEstimator(self._drift, self.Bu, self.T, cfg.Gamma)
         self.B_pinv = np.linalg.pinv(self.Bu)
         self._t_grid = np.arange(self.N + 1) * self.T
         self.partition: Partition | None = None
@@ -318,9 +388,11 @@ class EampcController:
         eps_txt = (", ".join(f"{e:.4g}" for e in eps) if len(eps) <= 11 else
                    ", ".join(f"{e:.4g}" for e in eps[:3]) + f", …, ε_{self.N}={eps[-1]:.4g}")
         self.build_events.append(("info", (
-            f"EAMPC: N={self.N}, T={self.T:g}, Γ={cfg.gamma:g}, l_x={l_x:g}, f_max={f_max:g}, "
+            f"EAMPC: N={self.N}, T={self.T:g}, Γ={cfg.Gamma:g}, l_x={l_x:g}, f_max={f_max:g}, "
             f"max‖Bu‖={bu_max:g} ({cfg.norm}-norm); Tφ(T)={self.T * self.tight.phi(self.T):.4g}, "
-            f"Λ={self.tight.Lambda:.4g}; ε_i = [{eps_txt}]; tightening={cfg.tightening}")))
+            f"Λ={self.tight.Lambda:.4g}; ε_i = [{eps_txt}]; tightening={cfg.tightening} "
+            f"({'(4.21) as printed: guaranteed if the constants hold' if self.tight.guaranteed else 'heuristic: no inter-sample guarantee'}), "
+            f"node_sets={cfg.node_sets}")))
         if cfg.solver == "explicit":
             self._build_partition()
         elif cfg.solver == "auto":
@@ -336,7 +408,7 @@ class EampcController:
         ex = self.cfg.explicit
         settings = BuildSettings(max_regions=ex.max_regions, time_limit=ex.time_limit,
                                  samples=ex.samples)
-        part = build_partition(self.qp, settings, cache_dir=ex.cache_dir, use_cache=ex.cache)
+        part = build_partition(self.qp, settings, use_cache=ex.cache)
         self.partition = part
         i = part.info
         src = (f"loaded from cache in {i.get('load_time_s', 0) * 1e3:.1f} ms (built in "

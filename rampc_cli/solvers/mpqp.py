@@ -59,30 +59,18 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import json
-import os
-import shutil
-import subprocess
-import tempfile
 import time
-from collections import deque
-from dataclasses import dataclass, field
-from pathlib import Path
+from dataclasses import dataclass
 
 import daqp
 import numpy as np
-from scipy.optimize import linprog
 
-ALGORITHM_VERSION = "geometric-facet-step/mc-gap-fill v1"
+from rampc_cli.solvers.mpqp_kernel import c_kernel
+
+ALGORITHM_VERSION = "geometric-facet-step/mc-gap-fill v2"
 BIG = 1e30  # DAQP's infinity
 DAQP_STATUS = {1: "optimal", 2: "soft_optimal", -1: "infeasible", -2: "cycling",
                -3: "unbounded", -4: "iteration_limit", -5: "nonconvex", -6: "initial_infeasible"}
-
-
-def default_cache_dir() -> Path:
-    if os.environ.get("RAMPC_CACHE_DIR"):
-        return Path(os.environ["RAMPC_CACHE_DIR"]).expanduser()
-    base = os.environ.get("XDG_CACHE_HOME") or "~/.cache"
-    return Path(base).expanduser() / "rampc"
 
 
 # --------------------------------------------------------------------------- the problem
@@ -238,19 +226,28 @@ class Region:
 
 
 def chebyshev(A, b, eq=None, r_max=1.0):
-    """Chebyshev centre of ``{Aθ ≤ b}`` (unit rows), optionally on the hyperplane ``eq=(a, β)``."""
+    """Chebyshev centre of ``{Aθ ≤ b}`` (unit rows), optionally on the hyperplane ``eq=(a, β)``:
+    the LP ``max r  s.t. Aθ + r ≤ b, r ≤ r_max (, aᵀθ = β)``, solved exactly by DAQP's
+    proximal-point LP mode (a few µs in C; HiGHS through SciPy costs ~1 ms a call in set-up)."""
     k, d = A.shape
-    c = np.zeros(d + 1)
-    c[-1] = -1.0
-    Aub = np.hstack([A, np.ones((k, 1))])
-    kw = {}
+    m = k + 1 + (eq is not None)
+    M = np.zeros((m, d + 1))
+    M[:k, :d], M[:k, d] = A, 1.0
+    M[k, d] = 1.0
+    bu = np.empty(m)
+    bl = np.full(m, -BIG)
+    bu[:k], bu[k] = b, r_max
+    sense = np.zeros(m, dtype=np.int32)
     if eq is not None:
-        kw = {"A_eq": np.append(eq[0], 0.0)[None, :], "b_eq": [eq[1]]}
-    res = linprog(c, A_ub=Aub, b_ub=b, bounds=[(None, None)] * d + [(None, r_max)],
-                  method="highs", **kw)
-    if res.status != 0:
+        M[k + 1, :d] = eq[0]
+        bu[k + 1] = bl[k + 1] = eq[1]
+        sense[k + 1] = 5  # DAQP: equality (active + immutable)
+    f = np.zeros(d + 1)
+    f[-1] = -1.0
+    x, _fv, flag, _info = daqp.solve(np.zeros((d + 1, d + 1)), f, M, bu, bl, sense, eps_prox=1e-2)
+    if flag <= 0 or not np.all(np.isfinite(x)):
         return None, -np.inf
-    return res.x[:d], float(res.x[-1])
+    return np.asarray(x[:d], float), float(x[-1])
 
 
 def critical_region(qp: ParametricQP, active, box_A, box_b, r_min: float) -> Region | None:
@@ -299,108 +296,6 @@ def critical_region(qp: ParametricQP, active, box_A, box_b, r_min: float) -> Reg
 
 
 # --------------------------------------------------------------------------- point location
-
-C_KERNEL = r"""
-#include <stddef.h>
-/* Region r holds theta iff every row [a | -b] of it gives a.theta - b <= tol. */
-static int inside(const double* Ab, const int* off, int r, int d, const double* th, double tol) {
-    for (int i = off[r]; i < off[r + 1]; ++i) {
-        const double* row = Ab + (size_t)i * (d + 1);
-        double s = row[d];
-        for (int j = 0; j < d; ++j) s += row[j] * th[j];
-        if (s > tol) return 0;
-    }
-    return 1;
-}
-int rampc_locate(const double* Ab, const int* off, int R, int d, const double* th,
-                 double tol, int hint) {
-    if (hint >= 0 && hint < R && inside(Ab, off, hint, d, th, tol)) return hint;
-    for (int r = 0; r < R; ++r)
-        if (r != hint && inside(Ab, off, r, d, th, tol)) return r;
-    return -1;
-}
-static void law(const double* KK, int r, int nu, int d, int nout, const double* th, double* U) {
-    const double* K = KK + (size_t)r * nu * (d + 1);
-    for (int i = 0; i < nout; ++i) {
-        const double* row = K + (size_t)i * (d + 1);
-        double s = row[d];
-        for (int j = 0; j < d; ++j) s += row[j] * th[j];
-        U[i] = s;
-    }
-}
-int rampc_evaluate(const double* Ab, const int* off, int R, int d, const double* KK, int nu,
-                   const double* th, double tol, int hint, double* U) {
-    int r = rampc_locate(Ab, off, R, d, th, tol, hint);
-    if (r >= 0) law(KK, r, nu, d, nu, th, U);
-    return r;
-}
-void rampc_evaluate_batch(const double* Ab, const int* off, int R, int d, const double* KK,
-                          int nu, int nout, const double* TH, int B, double tol,
-                          int* regions, double* U) {
-    int hint = -1;
-    for (int b = 0; b < B; ++b) {
-        const double* th = TH + (size_t)b * d;
-        int r = rampc_locate(Ab, off, R, d, th, tol, hint);
-        regions[b] = r;
-        if (r >= 0) { law(KK, r, nu, d, nout, th, U + (size_t)b * nout); hint = r; }
-    }
-}
-"""
-
-_KERNEL = None  # ctypes library, False when unavailable
-
-
-def c_kernel(cache_dir: Path | None = None):
-    """The compiled point-location kernel (built once per machine), or None."""
-    global _KERNEL
-    if _KERNEL is not None:
-        return _KERNEL or None
-    if os.environ.get("RAMPC_NO_C_KERNEL"):
-        _KERNEL = False
-        return None
-    cc = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
-    tag = hashlib.sha256(C_KERNEL.encode()).hexdigest()[:16]
-    dirs = [Path(cache_dir or default_cache_dir()) / "kernels",
-            Path(tempfile.gettempdir()) / f"rampc-kernels-{os.getuid() if hasattr(os, 'getuid') else 0}"]
-    try:
-        out = next((p / f"pointloc-{tag}.so" for p in dirs if (p / f"pointloc-{tag}.so").exists()), None)
-        if out is None:
-            if cc is None:
-                raise OSError("no C compiler")
-            out = _compile_kernel(cc, dirs, tag)
-        lib = ctypes.CDLL(str(out))
-        vp, ci, cd = ctypes.c_void_p, ctypes.c_int, ctypes.c_double
-        lib.rampc_locate.argtypes = [vp, vp, ci, ci, vp, cd, ci]
-        lib.rampc_locate.restype = ci
-        lib.rampc_evaluate.argtypes = [vp, vp, ci, ci, vp, ci, vp, cd, ci, vp]
-        lib.rampc_evaluate.restype = ci
-        lib.rampc_evaluate_batch.argtypes = [vp, vp, ci, ci, vp, ci, ci, vp, ci, cd, vp, vp]
-        lib.rampc_evaluate_batch.restype = None
-        _KERNEL = lib
-    except (OSError, subprocess.SubprocessError):
-        _KERNEL = False
-    return _KERNEL or None
-
-
-def _compile_kernel(cc: str, dirs: list[Path], tag: str) -> Path:
-    with tempfile.TemporaryDirectory() as tmp:
-        src = Path(tmp) / "pointloc.c"
-        src.write_text(C_KERNEL)
-        so = Path(tmp) / "pointloc.so"
-        subprocess.run([cc, "-O3", "-shared", "-fPIC", "-o", str(so), str(src)],
-                       check=True, capture_output=True, timeout=60)
-        for d in dirs:  # the cache if writable, else a per-user temp directory
-            try:
-                d.mkdir(parents=True, exist_ok=True)
-                out = d / f"pointloc-{tag}.so"
-                tmp_out = d / f".pointloc-{tag}.{os.getpid()}.tmp"
-                shutil.copy(so, tmp_out)
-                os.replace(tmp_out, out)
-                return out
-            except OSError:
-                continue
-    raise OSError("no writable directory for the point-location kernel")
-
 
 class Partition:
     """A set of critical regions with affine laws; point location and evaluation.
@@ -519,225 +414,3 @@ class Partition:
     def region_rows(self, r: int):
         o0, o1 = self.offsets[r], self.offsets[r + 1]
         return self.A[o0:o1], self.b[o0:o1]
-
-    # persistence ----------------------------------------------------------------
-    def save(self, path: Path) -> None:
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        act = np.full((self.n_regions, max([len(a) for a in self.active] + [1])), -1, np.int32)
-        for i, a in enumerate(self.active):
-            act[i, :len(a)] = a
-        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-        with open(tmp, "wb") as fh:
-            np.savez_compressed(fh, d=self.d, nu=self.nu, n_out=self.n_out,
-                                theta_lo=self.theta_lo, theta_hi=self.theta_hi, A=self.A,
-                                b=self.b, offsets=self.offsets, K=self.K, k=self.k, active=act,
-                                info=json.dumps(self.info))
-        os.replace(tmp, path)
-
-    @classmethod
-    def load(cls, path: Path, kernel="auto") -> Partition:
-        z = np.load(Path(path), allow_pickle=False)
-        act = [tuple(int(v) for v in row if v >= 0) for row in z["active"]]
-        return cls(int(z["d"]), int(z["nu"]), int(z["n_out"]), z["theta_lo"], z["theta_hi"],
-                   z["A"], z["b"], z["offsets"], z["K"], z["k"], act,
-                   json.loads(str(z["info"])), kernel=kernel)
-
-
-# --------------------------------------------------------------------------- the build
-
-
-@dataclass
-class BuildSettings:
-    max_regions: int = 5000
-    time_limit: float = 60.0  # s
-    samples: int = 20000  # Monte Carlo points per gap check / feasible-share estimate
-    max_gap_passes: int = 10
-    seed: int = 0
-
-    def key_fields(self) -> dict:
-        return {"samples": self.samples, "seed": self.seed}
-
-
-@dataclass
-class _Builder:
-    qp: ParametricQP
-    settings: BuildSettings
-    regions: list = field(default_factory=list)
-    known: dict = field(default_factory=dict)
-
-    def __post_init__(self):
-        qp = self.qp
-        d = qp.d
-        self.lo, self.hi = qp.theta_lo, qp.theta_hi
-        self.scale = float(np.min(self.hi - self.lo)) / 2
-        self.box_A = np.vstack([np.eye(d), -np.eye(d)])
-        self.box_b = np.concatenate([self.hi, -self.lo])
-        self.r_min = 1e-7 * self.scale
-        self.online = OnlineQP(qp)
-        self.t0 = time.perf_counter()
-        self.reason = None
-        self.n_qp = self.n_lp = 0
-        self._loc = None
-
-    # limits
-    def out_of_limits(self) -> bool:
-        s = self.settings
-        if len(self.regions) >= s.max_regions:
-            self.reason = f"region limit {s.max_regions} reached"
-        elif time.perf_counter() - self.t0 > s.time_limit:
-            self.reason = f"time limit {s.time_limit:g} s reached"
-        return self.reason is not None
-
-    def partition(self, kernel="numpy") -> Partition:
-        qp = self.qp
-        R = len(self.regions)
-        if R:
-            A = np.vstack([r.A for r in self.regions])
-            b = np.concatenate([r.b for r in self.regions])
-            offsets = np.concatenate([[0], np.cumsum([len(r.b) for r in self.regions])])
-            K = np.stack([r.K for r in self.regions])
-            k = np.stack([r.k for r in self.regions])
-        else:
-            A, b, offsets = np.zeros((0, qp.d)), np.zeros(0), np.zeros(1, int)
-            K, k = np.zeros((0, qp.nu, qp.d)), np.zeros((0, qp.nu))
-        return Partition(qp.d, qp.nu, qp.n_out, qp.theta_lo, qp.theta_hi, A, b, offsets, K, k,
-                         [r.active for r in self.regions], {}, kernel=kernel)
-
-    def located(self, theta) -> bool:
-        if self._loc is None or self._loc.n_regions != len(self.regions):
-            self._loc = self.partition()
-        return self._loc.locate(theta) >= 0
-
-    def add_from_point(self, theta) -> int | None:
-        """Solve at θ and add its critical region; returns its index (None: infeasible/degenerate)."""
-        self.n_qp += 1
-        res = self.online.solve(theta)
-        if not res.success:
-            return None
-        act = self.online.active_rows(res)
-        if act in self.known:
-            return self.known[act]
-        reg = critical_region(self.qp, act, self.box_A, self.box_b, self.r_min)
-        self.n_lp += 1
-        if reg is None or (reg.A @ theta - reg.b).max() > 1e-6 * max(1.0, self.scale):
-            return None
-        self.known[act] = len(self.regions)
-        self.regions.append(reg)
-        self.queue.append(len(self.regions) - 1)
-        return len(self.regions) - 1
-
-    def explore(self):
-        lo, hi = self.lo, self.hi
-        while self.queue and not self.out_of_limits():
-            reg = self.regions[self.queue.popleft()]
-            for i in np.flatnonzero(~reg.is_box):
-                if self.out_of_limits():
-                    break
-                a, beta = reg.A[i], reg.b[i]
-                others = np.delete(np.arange(len(reg.b)), i)
-                pt, r_f = chebyshev(reg.A[others], reg.b[others], eq=(a, beta), r_max=self.scale)
-                self.n_lp += 1
-                if pt is None or r_f <= self.r_min:
-                    continue
-                step = max(1e-8 * self.scale, min(1e-5 * self.scale, 0.1 * r_f))
-                s = pt + step * a
-                if np.any(s < lo) or np.any(s > hi) or self.located(s):
-                    continue
-                if self.add_from_point(s) is None:
-                    # a degenerate landing point: try a few nearby points on the same side
-                    rng = np.random.default_rng(len(self.regions) * 7919 + int(i))
-                    for _ in range(3):
-                        s2 = pt + step * (2 * a + 0.5 * rng.standard_normal(len(a)))
-                        if np.all(s2 >= lo) and np.all(s2 <= hi) and not self.located(s2):
-                            if self.add_from_point(s2) is not None:
-                                break
-
-    def run(self) -> Partition:
-        s = self.settings
-        self.queue = deque()
-        rng = np.random.default_rng(s.seed)
-        d = self.qp.d
-        sample = rng.uniform(self.lo, self.hi, size=(s.samples, d))
-        feasible = np.zeros(s.samples, bool)
-        for j in range(s.samples):
-            feasible[j] = self.online.solve(sample[j]).success
-        self.n_qp += s.samples
-        seeds = [0.5 * (self.lo + self.hi)] + list(sample[feasible][:20])
-        for th in seeds:
-            if self.add_from_point(th) is not None:
-                break
-        passes, gaps_left = 0, int(feasible.sum())
-        while not self.out_of_limits():
-            self.explore()
-            if self.reason is not None:
-                break
-            part = self.partition()
-            regions = part.locate_batch(sample)
-            gaps = np.flatnonzero(feasible & (regions < 0))
-            gaps_left = len(gaps)
-            if not gaps_left or passes >= s.max_gap_passes:
-                break
-            passes += 1
-            for j in gaps:
-                if self.located(sample[j]):
-                    continue
-                self.add_from_point(sample[j])
-                if self.out_of_limits():
-                    break
-        part = self.partition()
-        regions = part.locate_batch(sample)
-        covered = int((feasible & (regions >= 0)).sum())
-        n_feas = int(feasible.sum())
-        share = n_feas / s.samples
-        complete = self.reason is None and covered == n_feas
-        if self.reason is None and covered < n_feas:
-            self.reason = f"{n_feas - covered} feasible sample(s) still uncovered after {passes} gap passes"
-        part.info = {
-            "complete": complete, "reason": self.reason, "n_regions": part.n_regions,
-            "offline_time_s": time.perf_counter() - self.t0,
-            "feasible_share": share,
-            "feasible_share_stderr": float(np.sqrt(max(share * (1 - share), 0.0) / s.samples)),
-            "coverage": covered / n_feas if n_feas else 0.0,
-            "samples": s.samples, "gap_passes": passes, "qp_solves": self.n_qp,
-            "lp_solves": self.n_lp, "max_regions": s.max_regions, "time_limit": s.time_limit,
-            "algorithm": ALGORITHM_VERSION, "d": self.qp.d, "n_U": self.qp.nu,
-            "n_constraints": self.qp.q,
-        }
-        return part
-
-
-def build_partition(qp: ParametricQP, settings: BuildSettings | None = None, *,
-                    cache_dir: Path | str | None = None, use_cache: bool = True,
-                    kernel: str = "auto") -> Partition:
-    """The explicit solution of ``qp`` over its box: from the disk cache when there, else built
-    (and then cached). ``info["source"]`` says which ("cache" | "computed")."""
-    settings = settings or BuildSettings()
-    key = qp.key(**settings.key_fields())
-    cache_dir = Path(cache_dir).expanduser() if cache_dir else default_cache_dir()
-    path = cache_dir / "mpqp" / f"{key[:24]}.npz"
-    if use_cache and path.exists():
-        t0 = time.perf_counter()
-        try:
-            part = Partition.load(path, kernel=kernel)
-            ok = part.info.get("complete") or (
-                settings.max_regions <= part.info.get("max_regions", 0)
-                and settings.time_limit <= part.info.get("time_limit", 0.0))
-            if ok:
-                part.info.update(source="cache", cache_path=str(path), key=key,
-                                 load_time_s=time.perf_counter() - t0)
-                return part
-        except (OSError, ValueError, KeyError):
-            pass  # unreadable or stale: rebuild
-    part = _Builder(qp, settings).run()
-    part.info.update(key=key)
-    if use_cache:
-        try:
-            part.save(path)
-            part.info["cache_path"] = str(path)
-        except OSError as exc:
-            part.info["cache_error"] = str(exc)
-    part.info["source"] = "computed"
-    final = Partition(part.d, part.nu, part.n_out, part.theta_lo, part.theta_hi, part.A, part.b,
-                      part.offsets, part.K, part.k, part.active, part.info, kernel=kernel)
-    return final

@@ -50,12 +50,12 @@ def sigma_data(log) -> dict:
 
 def lemma1_phi0(scn: dict, plant) -> tuple[float, str] | None:
     """``φ(0)`` of (4.13) from the scenario's controller constants, and the norm."""
-    from rampc_cli.controllers.eampc import EampcConfig, EampcController
+    from rampc_cli.controllers.eampc import EampcConfig, EampcController, migrate_legacy
 
     c = scn.get("controller", {})
     if c.get("type") != "eampc":
         return None
-    cfg = EampcConfig.model_validate({**c, "solver": "online"})
+    cfg = EampcConfig.model_validate({**migrate_legacy(c), "solver": "online"})
     ctrl = EampcController(cfg, plant)
     return ctrl.tight.phi(0.0), cfg.norm
 
