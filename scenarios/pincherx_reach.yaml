@@ -51,25 +51,22 @@ controller:
     P: [1.0, 1.0, 1.0]
   stage_cost: sum       # (4.9) as printed
   # f ≡ 0 in the model; l_x and f_max are the budget for the mismatch σ_k estimates
-  # (servo lag, vibration, quantisation): Tφ(T) = 0.068, Λ = 3.09, ε_10 = 105 mm, so
-  # X̄ = {x1, x2 ∈ (−195, 195), x3 ∈ (159.4, 284.4)} mm (absolute) at every node.
+  # (servo lag, vibration, quantisation): Tφ(T) = 0.068, Λ = 3.09, ε_10 = 105.0 mm ((4.21)
+  # as printed), so X̄ = {x1, x2 ∈ (−195, 195), x3 ∈ (159.4, 284.4)} mm (absolute) at every node.
   l_x: 0.01             # 1/s
   f_max: 2.0            # mm/s
   norm: inf
   tightening: theory    # (4.21) as printed
   node_sets: uniform
   terminal_set: tightened
-  # The explicit partition of this mp-QP (θ = (x, σ) ∈ R⁶, 30 inputs) is the product of
-  # three per-axis partitions, ~10⁴–10⁵ regions: out of reach in seconds. It is explored
-  # around the target (θ = 0) up to 300 regions (a region limit, not a time limit, so the
-  # partition — and the logged solve path — is the same on every machine) and cached; DAQP
-  # solves the same QP outside the explored regions (an event says when the path changes).
+  # The mp-QP (θ = (x, σ) ∈ R⁶, 30 inputs) decouples per axis (B = I, diagonal Q, R, P,
+  # per-axis boxes): rampc finds that from the matrices and builds three partitions of
+  # θ_i = (x_i, σ_i) ∈ R², 21 regions each (their product has 9261), complete, in ~0.1 s.
+  # Every update is explicit; DAQP would solve the same QP only outside the parameter box.
   solver: auto
   explicit:
     x_box: {lower: [-60.0, -60.0, -60.0], upper: [60.0, 60.0, 60.0]}
     sigma_box: {lower: [-5.0, -5.0, -5.0], upper: [5.0, 5.0, 5.0]}
-    max_regions: 300
-    time_limit: 60.0
     samples: 2000
 
 noise:

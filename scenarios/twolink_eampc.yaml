@@ -6,8 +6,8 @@
 name: twolink_eampc
 description: >
   Two-link arm in Hamiltonian form [θ; p], EAMPC with N = 40, T = 0.1 s, Γ = 0.1; the
-  explicit partition of the 80-variable, 8-parameter mp-QP is explored only within its
-  limits, DAQP solves the QP wherever θ falls outside the explored regions.
+  80-variable, 8-parameter mp-QP decouples into one 2-parameter mp-QP per joint momentum,
+  each solved explicitly and completely.
 seed: 0
 duration: 12.0
 
@@ -39,14 +39,13 @@ controller:
   tightening: none
   state_constraints: false
   terminal_set: none
-  solver: auto          # explicit where explored, DAQP elsewhere (an event says which)
+  solver: auto          # explicit; DAQP only outside the parameter box (an event says so)
   explicit:
     # θ = (θ, p, σ_θ, σ_p): X for (θ, p); σ_θ = θ̇ within ±5 rad/s, σ_p within ±10 N·m
     sigma_box: {lower: [-5.0, -5.0, -10.0, -10.0], upper: [5.0, 5.0, 10.0, 10.0]}
-    # the full partition is out of reach: stop at 600 regions (~8 s once, then cached). A
-    # region limit, not a time limit, so the partition is the same on every machine.
-    max_regions: 600
-    time_limit: 120.0
+    # With inputs-only constraints the mp-QP decouples (found from the matrices): per joint
+    # j the 40 torques of j, θ_j = (p_j, σ_p,j); the angles and σ_θ do not enter the law.
+    # Two partitions (35 and 495 regions), complete, ~3 s once, then cached.
     samples: 20000
 
 noise:

@@ -19,6 +19,7 @@ from rampc_cli.runner import execute
 from rampc_cli.scenario import load_scenario
 from rampc_cli.solvers import mpqp_build
 from rampc_cli.solvers.mpqp import Partition
+from rampc_cli.solvers.mpqp_blocks import BlockPartition, split
 from rampc_cli.solvers.mpqp_build import BuildSettings, build_partition
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -41,12 +42,33 @@ def cache_dir(tmp_path_factory):
 @pytest.fixture(scope="module")
 def poly2(cache_dir):
     """The poly2_eampc controller (tightening: example, the problem whose 143 regions PPOPT
-    confirmed) with its partition built once into a fresh cache."""
-    scn = scenario(POLY2, "controller.tightening=example")
+    confirmed) with its whole 4-parameter partition (separable: false) built once into a
+    fresh cache."""
+    scn = scenario(POLY2, "controller.tightening=example", "controller.explicit.separable=false")
     plant = scn.plant.build()
     ctrl = scn.controller.build(plant)
     assert ctrl.partition.info["source"] == "computed"
+    assert isinstance(ctrl.partition, Partition)
     return scn, plant, ctrl
+
+
+def _explicit_equals_online(part, online, qp, n=20000, seed=12345):
+    """Explicit law vs DAQP on ``n`` uniform parameters: same feasibility, plans to 1e-9."""
+    rng = np.random.default_rng(seed)
+    thetas = rng.uniform(part.theta_lo, part.theta_hi, size=(n, part.d))
+    regions, U0 = part.evaluate_batch(thetas)
+    n_feasible = 0
+    for th, rb, u0b in zip(thetas, regions, U0):
+        res = online.solve(th)
+        r, U = part.evaluate(th, hint=-1)
+        assert res.success == (r >= 0), f"feasibility disagrees at θ={th.tolist()}"
+        assert r == rb
+        if res.success:
+            n_feasible += 1
+            assert np.max(np.abs(U - res.U)) < 1e-9
+            assert np.max(np.abs(u0b - res.U[:qp.n_out])) < 1e-9
+            assert qp.violation(th, U) < 1e-7
+    return n_feasible
 
 
 # --------------------------------------------------------------------------- tightening
@@ -140,23 +162,42 @@ def test_condensed_problem3_matches_direct_prediction(poly2):
 
 def test_explicit_equals_online_on_random_parameters(poly2):
     _, _, ctrl = poly2
-    part, online = ctrl.partition, ctrl.online
+    part = ctrl.partition
     assert part.info["complete"] and part.n_regions == 143  # PPOPT's count for this problem
-    rng = np.random.default_rng(12345)
-    thetas = rng.uniform(part.theta_lo, part.theta_hi, size=(20000, part.d))
-    regions, U0 = part.evaluate_batch(thetas)
-    n_feasible = 0
-    for th, rb, u0b in zip(thetas, regions, U0):
-        res = online.solve(th)
-        r, U = part.evaluate(th, hint=-1)
-        assert res.success == (r >= 0), f"feasibility disagrees at θ={th.tolist()}"
-        assert r == rb
-        if res.success:
-            n_feasible += 1
-            assert np.max(np.abs(U - res.U)) < 1e-9
-            assert np.max(np.abs(u0b - res.U[:2])) < 1e-9
-            assert ctrl.qp.violation(th, U) < 1e-7
-    assert n_feasible >= 8000
+    assert _explicit_equals_online(part, ctrl.online, ctrl.qp) >= 8000
+
+
+def test_separable_poly2_blocks_are_found_from_the_matrices_and_agree(poly2):
+    """poly2's mp-QP decouples per state (B, Q, R, P diagonal, box constraints): two blocks
+    θ = (x1, σ1), (x2, σ2) whose partitions multiply to the same 143 regions; the blockwise
+    law equals the online QP on 20 000 parameters."""
+    scn, plant, whole = poly2
+    ctrl = scn.controller.model_copy(update={"explicit": scn.controller.explicit.model_copy(
+        update={"separable": True})}).build(plant)
+    part = ctrl.partition
+    assert isinstance(part, BlockPartition)
+    assert [b.p.tolist() for b in part.blocks] == [[0, 2], [1, 3]]
+    assert [b.u.tolist() for b in part.blocks] == [[0, 2, 4, 6], [1, 3, 5, 7]]
+    assert part.info["complete"] and part.info["product_regions"] == 143
+    assert _explicit_equals_online(part, ctrl.online, ctrl.qp) >= 8000
+    # a coupling entry in H makes it one block again (detection looks at the numbers)
+    from dataclasses import replace
+
+    H = ctrl.qp.H.copy()
+    H[0, 1] = H[1, 0] = 1e-3
+    assert len(split(replace(ctrl.qp, H=H))) == 1
+
+
+def test_theory_problem_region_count_by_two_independent_builds(cache_dir):
+    """tightening: theory (the default) is another mp-QP; its count is re-established by two
+    independent explorations: the whole 4-parameter build and the product of the two 2-D
+    blocks must agree (PPOPT's 143 was for the example problem)."""
+    scn = scenario(POLY2, "controller.explicit.separable=false")
+    plant = scn.plant.build()
+    whole = scn.controller.build(plant).partition
+    blocks = scenario(POLY2).controller.build(plant).partition
+    assert whole.info["complete"] and blocks.info["complete"]
+    assert whole.n_regions == blocks.info["product_regions"] == 143
 
 
 def test_point_location_returns_the_region_whose_inequalities_hold(poly2):
@@ -182,8 +223,8 @@ def test_point_location_returns_the_region_whose_inequalities_hold(poly2):
 
 def test_second_build_loads_the_cached_partition(poly2, cache_dir, monkeypatch):
     _, _, ctrl = poly2
-    files = list((cache_dir / "mpqp").glob("*.npz"))
-    assert len(files) == 1
+    entry = Path(ctrl.partition.info["cache_path"])
+    assert entry.parent == cache_dir / "mpqp" and entry.exists()
 
     def no_rebuild(self):
         raise AssertionError("the partition was recomputed instead of loaded")
@@ -230,22 +271,27 @@ def _run(tmp_path, path, *sets):
 
 
 def test_poly2_eampc_short_run_without_violation(poly2, cache_dir, tmp_path):
-    out, log = _run(tmp_path, POLY2, "duration=1.0", "controller.tightening=example")
+    """The shipped scenario (theory tightening, separable law): built on the first run, loaded
+    on the second; every update explicit, nothing violated."""
+    _run(tmp_path / "first", POLY2, "duration=0.1")
+    out, log = _run(tmp_path, POLY2, "duration=1.0")
     m = out.metrics
-    assert m["updates"] == 20 and m["fallbacks"] == 0
+    assert m["updates"] == 20 and m["fallbacks"] == 0 and m["explicit_share"] == 1.0
     assert all(v == 0.0 for k, v in m.items() if k.startswith("max_violation."))
     paths = log.field("/controller/status", "path")
-    assert set(paths) == {"explicit"}
+    assert set(paths) == {"explicit"} and set(log.field("/controller/status", "region")) == {"known"}
     assert min(log.field("/controller/region", "region")) >= 0
     events = " ".join(e["message"] for e in log.messages["/controller/event"])
-    assert "regions, loaded from cache" in events and "feasible share" in events
+    assert "2 independent blocks, regions 11 (θ[0, 2]), 13 (θ[1, 3]) (product 143), loaded from cache" in events
+    assert "feasible share" in events and "worst case per update" in events and "complete" in events
+    assert not [e for e in log.messages["/controller/event"] if e["level"] == "warning"]
     # σ_0 = f(x_0) (ε_0 = 0) and the logged estimate follows (4.11)–(4.12)
     _, sig = log.series("/estimator/sigma", "sigma")
     _, x = log.series("/truth/x", "x")
     x0 = x[0]
     assert np.allclose(sig[0], [0.1 * x0[0] ** 2 - 0.25 * x0[1], 0.5 * x0[0] - 0.1 * x0[1] ** 3])
-    # the run stays in the tightened set ‖x‖∞ ≤ 3.52 at the samples
-    assert np.abs(x).max() <= 3.524 + 1e-9
+    # from x0 = (3.5, −3.5) the samples move inside X̄_N = {‖x‖∞ ≤ 3.378}
+    assert np.abs(x[1:]).max() <= 3.378
     json.dumps(m)  # metrics stay JSON-able
 
 

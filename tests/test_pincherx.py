@@ -402,6 +402,10 @@ def test_pincherx_reach_runs_to_the_stop_rule_with_the_3d_recording(tmp_path):
     log = read_mcap(run_dir / "log.mcap")
     events = log.field("/controller/event", "message")
     assert any(e.startswith("stop rule met") for e in events), events
+    # the separable law: three complete per-axis partitions, every update explicit, no warning
+    assert any("3 independent blocks" in e and e.endswith("complete") for e in events), events
+    assert not [e for e in log.messages["/controller/event"] if e["level"] == "warning"]
+    assert set(log.field("/controller/status", "path")) == {"explicit"}
     _, q = log.series("/arm/joints", "q")
     _, q_star = log.series("/arm/joints", "q_target")
     _, q_true = log.series("/arm/joints", "q_true")
@@ -412,6 +416,7 @@ def test_pincherx_reach_runs_to_the_stop_rule_with_the_3d_recording(tmp_path):
     metrics = json.loads((run_dir / "metrics.json").read_text())
     viol = {k: v for k, v in metrics.items() if k.startswith("max_violation")}
     assert len(viol) == 6 and all(v == 0.0 for v in viol.values()), viol  # workspace and U
+    assert metrics["explicit_share"] == 1.0
     _, p = log.series("/arm/position", "p")
     assert np.linalg.norm(p[-1] - plant.target) < 0.5  # mm
     rrd = run_dir / "recording.rrd"
@@ -426,8 +431,8 @@ def test_pincherx_reach_runs_to_the_stop_rule_with_the_3d_recording(tmp_path):
 
 
 def test_pincherx_reach_is_deterministic_across_fresh_partition_builds(tmp_path):
-    """The explicit partition is built to a region limit, not a time limit, so two machines
-    (here: two empty caches) log the same signals and the same solve paths."""
+    """The explicit partition is complete (no region or time limit decides it), so two
+    machines (here: two empty caches) log the same signals and the same solve paths."""
     logs = []
     for i in range(2):
         env = {**os.environ, "RAMPC_CACHE_DIR": str(tmp_path / f"cache{i}")}

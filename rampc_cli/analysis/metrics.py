@@ -14,7 +14,8 @@
 - ``solve_time_ms``: median / p95 / max of the controller's solve times, and
   ``solve_time_s.total`` their sum (Table 4.2's "time");
 - ``updates`` (controller steps), ``fallbacks`` (steps whose ``u`` did not come from a
-  successful solve), ``final_state_norm``.
+  successful solve), ``final_state_norm``; for explicit controllers ``explicit_share`` (the
+  share of updates served by the explicit law) and ``grown_regions``.
 """
 
 from __future__ import annotations
@@ -110,4 +111,7 @@ def compute_metrics(log: RunLog) -> dict:
     paths = log.field("/controller/status", "path")
     out["updates"] = len(paths)
     out["fallbacks"] = sum(1 for p in paths if p not in OK_PATHS)
+    if "explicit" in paths or scn.get("controller", {}).get("type") == "eampc":
+        out["explicit_share"] = paths.count("explicit") / len(paths) if paths else 0.0
+        out["grown_regions"] = sum(1 for m in log.messages.get("/controller/status", []) if m.get("region") == "grown")
     return out

@@ -40,7 +40,9 @@ Config keys use the dissertation's letters, one meaning each: ``T`` the sampling
 keys are refused with the new name (:func:`migrate_legacy` converts a stored run's dict).
 
 **Solvers** (``solver``): ``explicit`` — the offline partition of :mod:`rampc_cli.solvers.mpqp`
-evaluated by point location; ``online`` — the same QP solved by DAQP every step; ``auto`` —
+evaluated by point location (blockwise when the matrices decouple,
+:mod:`rampc_cli.solvers.mpqp_blocks`; ``explicit.grow`` adds the critical region of every new
+θ met online to the partition and its cache, :func:`rampc_cli.solvers.mpqp_build.grow`); ``online`` — the same QP solved by DAQP every step; ``auto`` —
 explicit where the partition has a region at ``θ``, DAQP otherwise (outside the parameter
 box, in a part the build did not reach, or when the build stopped at its limits; an event
 says so). When no solution exists the previous plan shifted by one step is applied
@@ -49,8 +51,10 @@ says so). When no solution exists the previous plan shifted by one step is appli
 
 Logged per step (``Command.info``): ``/estimator/sigma`` {sigma}, ``/estimator/epsilon``
 {epsilon} (the estimator error ``ε_k``), ``/estimator/x_hat`` {x_hat}, ``/controller/region``
-{region} (−1 when not explicit), ``/controller/status`` {status, success, iterations,
-path: explicit | online | shifted_fallback | terminal_law}, ``/controller/cost``,
+{region} (−1 when not explicit; for a separable law the mixed-radix number of the blocks'
+region ids), ``/controller/status`` {status, success, iterations, path: explicit | online |
+shifted_fallback | terminal_law, region: known | grown | none (was θ's region in the
+partition, added by ``explicit.grow`` at this step, or neither)}, ``/controller/cost``,
 ``/controller/solve_time`` (point location + law evaluation, or the DAQP call),
 ``/controller/prediction``. The true ``f(x_k)`` is not logged by the controller (it must
 not see the truth): :mod:`rampc_cli.analysis.figures.eampc` computes it from ``/truth/x``.
@@ -71,7 +75,8 @@ from rampc_cli.controllers.costs import QuadraticCostConfig
 from rampc_cli.interfaces import Command
 from rampc_cli.plants.base import Box, Plant
 from rampc_cli.solvers.mpqp import OnlineQP, ParametricQP, Partition
-from rampc_cli.solvers.mpqp_build import BuildSettings, build_partition
+from rampc_cli.solvers.mpqp_blocks import BlockPartition, build_explicit
+from rampc_cli.solvers.mpqp_build import BuildSettings, grow
 
 MAX_SWITCH_EVENTS = 10  # explicit ↔ online changes reported as events per run (all are in the status)
 
@@ -207,6 +212,7 @@ class ExplicitConfig(Strict):
     time_limit: PositiveFloat = Field(default=60.0, description="stop exploring after this wall time, s")
     samples: PositiveInt = Field(default=20000, description="Monte Carlo points for the gap check and the feasible-share estimate")
     cache: bool = Field(default=True, description="reuse/store the partition on disk, keyed by a hash of the problem")
+    separable: bool = Field(default=True, description="detect independent blocks from the matrices (cost, dynamics, constraints) and build one small partition per block")
     grow: bool = Field(default=False, description="outside the known regions: solve online, add that θ's critical region to the partition and the disk cache (partial enumeration)")
 
 
@@ -384,9 +390,11 @@ class EampcController:
         self._t_grid = np.arange(self.N + 1) * self.T
         self.partition: Partition | None = None
         self.build_events: list[tuple[str, str]] = []
-        eps = self.tight.eps
+        eps = self.tight.eps if cfg.tightening != "none" else self.tight.eps_of("theory")
         eps_txt = (", ".join(f"{e:.4g}" for e in eps) if len(eps) <= 11 else
                    ", ".join(f"{e:.4g}" for e in eps[:3]) + f", …, ε_{self.N}={eps[-1]:.4g}")
+        if cfg.tightening == "none":
+            eps_txt += " (what (4.21) would give; not applied)"
         self.build_events.append(("info", (
             f"EAMPC: N={self.N}, T={self.T:g}, Γ={cfg.Gamma:g}, l_x={l_x:g}, f_max={f_max:g}, "
             f"max‖Bu‖={bu_max:g} ({cfg.norm}-norm); Tφ(T)={self.T * self.tight.phi(self.T):.4g}, "
@@ -408,22 +416,84 @@ class EampcController:
         ex = self.cfg.explicit
         settings = BuildSettings(max_regions=ex.max_regions, time_limit=ex.time_limit,
                                  samples=ex.samples)
-        part = build_partition(self.qp, settings, use_cache=ex.cache)
+        part = build_explicit(self.qp, settings, separable=ex.separable, use_cache=ex.cache)
         self.partition = part
-        i = part.info
-        src = (f"loaded from cache in {i.get('load_time_s', 0) * 1e3:.1f} ms (built in "
-               f"{i['offline_time_s']:.2f} s)" if i.get("source") == "cache"
-               else f"built in {i['offline_time_s']:.2f} s")
-        msg = (f"explicit partition: {i['n_regions']} regions, {src}; feasible share of the "
-               f"parameter box {i['feasible_share']:.3f} ± {i['feasible_share_stderr']:.3f} "
-               f"(Monte Carlo, {i['samples']} samples), coverage {i['coverage']:.4f}; "
-               f"point location: {part.kernel}")
-        if i["complete"]:
-            self.build_events.append(("info", msg + "; complete"))
-        else:
-            fb = ("the online DAQP QP is used where no region holds θ" if self.cfg.solver == "auto"
-                  else "outside it the shifted previous plan is applied")
-            self.build_events.append(("warning", f"{msg}; INCOMPLETE ({i['reason']}): {fb}"))
+        if isinstance(part, BlockPartition):
+            self._block_online = [OnlineQP(b.qp) for b in part.blocks]
+        if part.info.get("cache_warning"):
+            self.build_events.append(("warning", part.info["cache_warning"]))
+        self.build_events.append(self._complexity_event())
+
+    def complexity(self) -> dict:
+        """What the explicit law costs and covers (the start-up event, ``figure partition``)."""
+        part, i = self.partition, self.partition.info
+        blocks = i.get("blocks") or []
+        return {"n_regions": part.n_regions, "product_regions": i.get("product_regions", part.n_regions),
+                "blocks": blocks, "free_parameters": i.get("free_parameters", []),
+                "coverage": i["coverage"], "feasible_share": i["feasible_share"],
+                "feasible_share_stderr": i["feasible_share_stderr"], "samples": i["samples"],
+                "complete": i["complete"], "reason": i.get("reason"),
+                "worst_case_ops": part.worst_case_ops(), "offline_time_s": i["offline_time_s"],
+                "source": i.get("source"), "load_time_s": i.get("load_time_s"),
+                "kernel": part.kernel}
+
+    def _complexity_event(self) -> tuple[str, str]:
+        c = self.complexity()
+        per = ", ".join(f"{b['n_regions']}" + (f" (θ{b['theta']})" if len(c["blocks"]) > 1 else "")
+                        for b in c["blocks"])
+        lay = (f"{len(c['blocks'])} independent blocks, regions {per}"
+               f" (product {c['product_regions']})" if len(c["blocks"]) > 1 else f"{c['n_regions']} regions")
+        if c["free_parameters"]:
+            lay += f"; θ{c['free_parameters']} do not enter the law"
+        src = (f"loaded from cache in {(c['load_time_s'] or 0) * 1e3:.1f} ms (built in "
+               f"{c['offline_time_s']:.2f} s)" if c["source"] == "cache"
+               else f"built in {c['offline_time_s']:.2f} s")
+        ops = c["worst_case_ops"]
+        msg = (f"explicit partition: {lay}, {src}; feasible share of the parameter box "
+               f"{c['feasible_share']:.3f} ± {c['feasible_share_stderr']:.3f} (Monte Carlo, "
+               f"{c['samples']} samples), coverage of it {c['coverage']:.4f}; worst case per "
+               f"update {ops['multiply_adds']} multiply-adds + {ops['comparisons']} comparisons; "
+               f"point location: {c['kernel']}")
+        if c["complete"]:
+            return "info", msg + "; complete"
+        if self.cfg.explicit.grow:
+            return "info", (f"{msg}; partial ({c['reason']}): grown online where the system goes "
+                            "(explicit.grow), DAQP at new parameters")
+        fb = ("the online DAQP QP is used where no region holds θ" if self.cfg.solver == "auto"
+              else "outside it the shifted previous plan is applied")
+        return "warning", (f"{msg}; INCOMPLETE ({c['reason']}): {fb}; raise "
+                           "controller.explicit.max_regions/time_limit, or set explicit.grow: true")
+
+    def _grow(self, theta):
+        """θ is in no known region: solve online, add the critical region(s) found (per block
+        for a separable law). Returns ``(U, online result or None, grown)``."""
+        part = self.partition
+        if isinstance(part, BlockPartition):
+            U = np.empty(self.qp.nu)
+            grown, iters, dt = False, 0, 0.0
+            for j, (blk, sub) in enumerate(zip(part.blocks, part.parts)):
+                th = theta[blk.p]
+                r, Ub = sub.evaluate(th)
+                if r < 0:
+                    new, res = grow(sub, blk.qp, th, self._block_online[j])
+                    if res is None:
+                        return None, None, False
+                    iters, dt = iters + res.iterations, dt + res.solve_time
+                    grown |= new is not sub
+                    part.replace_part(j, new)
+                    Ub = res.U
+                U[blk.u] = Ub
+            info = part.info
+            info["n_regions"] = part.n_regions
+            for b, sub in zip(info.get("blocks", []), part.parts):
+                b["n_regions"] = sub.n_regions
+            from rampc_cli.solvers.mpqp import OnlineResult
+
+            return U, OnlineResult(U, True, "optimal", iters, dt, np.zeros(0)), grown
+        new, res = grow(part, self.qp, theta, self.online)
+        grown = new is not part
+        self.partition = new
+        return (res.U if res is not None else None), res, grown
 
     def reset(self, seed: int | None = None) -> None:
         self.estimator.reset()
@@ -448,14 +518,23 @@ class EampcController:
         theta = np.concatenate([y, sigma])
         events = list(self.build_events) if self._k == 0 else []
         region, res, status, success, iters = -1, None, "optimal", True, 0
-        path = None
+        path, source = None, "none"
         t0 = time.perf_counter()
         if self.partition is not None and self.cfg.solver in ("explicit", "auto"):
             region, U = self.partition.evaluate(theta)
             if region >= 0:
-                path = "explicit"
+                path, source = "explicit", "known"
         solve_time = time.perf_counter() - t0
-        if path is None and self.cfg.solver in ("online", "auto"):
+        if path is None and self.partition is not None and self.cfg.explicit.grow:
+            t1 = time.perf_counter()
+            Ug, res, grown = self._grow(theta)
+            solve_time += time.perf_counter() - t1
+            status = res.status if res is not None else "infeasible"
+            success = res is not None
+            if res is not None:
+                iters = res.iterations
+                U, path, source = Ug, "online", ("grown" if grown else "none")
+        elif path is None and self.cfg.solver in ("online", "auto"):
             res = self.online.solve(theta)
             solve_time += res.solve_time
             status, success, iters = res.status, res.success, res.iterations
@@ -491,7 +570,7 @@ class EampcController:
             "/controller/cost": {"cost": self.qp.cost(theta, U)},
             "/controller/solve_time": {"solve_time": solve_time},
             "/controller/status": {"status": status, "success": bool(success),
-                                   "iterations": int(iters), "path": path},
+                                   "iterations": int(iters), "path": path, "region": source},
             "/controller/prediction": {"t": (t + self._t_grid).tolist(), "x": x_pred.tolist(),
                                        "u": Useq.tolist()},
         }

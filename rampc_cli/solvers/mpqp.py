@@ -414,3 +414,20 @@ class Partition:
     def region_rows(self, r: int):
         o0, o1 = self.offsets[r], self.offsets[r + 1]
         return self.A[o0:o1], self.b[o0:o1]
+
+    # growth and cost ------------------------------------------------------------
+    def with_region(self, reg: Region) -> Partition:
+        """A new partition with ``reg`` appended (its law and rows; the info carried over)."""
+        off = np.append(self.offsets, self.offsets[-1] + len(reg.b))
+        return Partition(self.d, self.nu, self.n_out, self.theta_lo, self.theta_hi,
+                         np.vstack([self.A, reg.A]), np.concatenate([self.b, reg.b]), off,
+                         np.concatenate([self.K, reg.K[None]]), np.vstack([self.k, reg.k[None]]),
+                         [*self.active, reg.active], self.info, self.tol, self.kernel)
+
+    def worst_case_ops(self, n_out: int | None = None) -> dict:
+        """Worst-case arithmetic of one evaluation (every region scanned, θ in the last one):
+        ``d`` multiply–adds and one compare per row, then ``d`` multiply–adds per output."""
+        n_out = self.n_out if n_out is None else n_out
+        rows = int(self.offsets[-1])
+        return {"multiply_adds": rows * self.d + n_out * self.d, "comparisons": rows,
+                "rows": rows, "regions": self.n_regions}

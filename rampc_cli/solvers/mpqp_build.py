@@ -288,3 +288,25 @@ def build_partition(qp: ParametricQP, settings: BuildSettings | None = None, *,
     part.info["source"] = "computed"
     return Partition(part.d, part.nu, part.n_out, part.theta_lo, part.theta_hi, part.A, part.b,
                      part.offsets, part.K, part.k, part.active, part.info, kernel=kernel)
+
+
+def grow(part: Partition, qp: ParametricQP, theta, online: OnlineQP):
+    """Partial enumeration (Pannocchia, Rawlings, Wright 2007): solve at ``θ`` online and, when
+    its active set gives a full-dimensional critical region holding ``θ``, return
+    ``(partition with that region, online result)``; ``(part, result)`` when no region could
+    be formed (degenerate), ``(part, None)`` when infeasible. The grown partition is written
+    back to the cache entry it came from (``info["cache_path"]``)."""
+    res = online.solve(theta)
+    if not res.success:
+        return part, None
+    reg = region_at(qp, theta, online.active_rows(res))
+    if reg is None:
+        return part, res
+    new = part.with_region(reg)
+    new.info = {**part.info, "n_regions": new.n_regions, "grown": part.info.get("grown", 0) + 1}
+    if new.info.get("cache_path"):
+        try:
+            mpqp_cache.save(new, Path(new.info["cache_path"]))
+        except OSError as exc:
+            new.info["cache_error"] = str(exc)
+    return new, res
