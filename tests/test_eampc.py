@@ -349,3 +349,35 @@ def test_shipped_eampc_scenarios_validate():
         assert scn.name == name
     with pytest.raises(Exception, match="sigma_box"):
         scenario(POLY2, "controller.explicit.sigma_box={lower: [0], upper: [1]}")
+
+
+# --------------------------------------------------------------------------- grow
+
+
+@pytest.mark.parametrize("separable", ["false", "true"])
+def test_grow_makes_the_second_run_fully_explicit(tmp_path, monkeypatch, separable):
+    """explicit.grow (partial enumeration): a one-region partition grows the critical regions
+    of the θ the first run meets; the second run (same cache) is 100 % explicit, with the
+    same inputs as the first (the grown law is the online optimum)."""
+    monkeypatch.setenv("RAMPC_CACHE_DIR", str(tmp_path / "cache"))
+    sets = ("duration=1.0", f"controller.explicit.separable={separable}", "controller.explicit.grow=true",
+            "controller.explicit.max_regions=1", "controller.explicit.samples=500")
+    first, log1 = _run(tmp_path / "a", POLY2, *sets)
+    second, log2 = _run(tmp_path / "b", POLY2, *sets)
+    assert first.metrics["grown_regions"] > 0 and first.metrics["explicit_share"] < 1.0
+    assert "grown" in log1.field("/controller/status", "region")
+    assert first.metrics["fallbacks"] == 0
+    assert second.metrics["explicit_share"] == 1.0 and second.metrics["grown_regions"] == 0
+    assert np.allclose(log1.series("/plant/u", "u")[1], log2.series("/plant/u", "u")[1], atol=1e-8)
+    events = " ".join(log2.field("/controller/event", "message"))
+    assert "grown online where the system goes" in events
+
+
+def test_twolink_grow_second_run_is_fully_explicit(tmp_path, monkeypatch):
+    monkeypatch.setenv("RAMPC_CACHE_DIR", str(tmp_path / "cache"))
+    path = ROOT / "scenarios" / "twolink_eampc.yaml"
+    sets = ("duration=2.0", "controller.explicit.separable=false", "controller.explicit.grow=true",
+            "controller.explicit.max_regions=1", "controller.explicit.samples=300")
+    _run(tmp_path / "a", path, *sets)
+    second, _ = _run(tmp_path / "b", path, *sets)
+    assert second.metrics["explicit_share"] == 1.0

@@ -277,14 +277,15 @@ def build_partition(qp: ParametricQP, settings: BuildSettings | None = None, *,
             warning = f"cache entry {path} unreadable ({exc}); rebuilt"
     part = _Builder(qp, settings, progress=progress).run()
     part.info.update(key=key)
-    if warning:
-        part.info["cache_warning"] = warning
     if use_cache:
         try:
-            mpqp_cache.save(part, path)
             part.info["cache_path"] = str(path)
+            mpqp_cache.save(part, path)
         except OSError as exc:
+            part.info.pop("cache_path")
             part.info["cache_error"] = str(exc)
+    if warning:
+        part.info["cache_warning"] = warning
     part.info["source"] = "computed"
     return Partition(part.d, part.nu, part.n_out, part.theta_lo, part.theta_hi, part.A, part.b,
                      part.offsets, part.K, part.k, part.active, part.info, kernel=kernel)
