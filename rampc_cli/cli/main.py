@@ -294,10 +294,12 @@ def sweep(scenario, seeds, grid, executor, workers, address, name, resume, out, 
 
 def _register_commands() -> None:
     from rampc_cli.cli.emulate import emulate
+    from rampc_cli.cli.export import export
     from rampc_cli.cli.figure import figure
 
     cli.add_command(figure)
     cli.add_command(emulate)
+    cli.add_command(export)
 
 
 _register_commands()
