@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import re
 from pathlib import Path
+from string import Template
 
 import numpy as np
 
@@ -66,7 +67,7 @@ def write_c(part, out_dir: Path, name: str = "rampc_law", source: str = "", tol:
         body.append(_array("double", f"B{j}_LAW", law, len(tidx) + 1))
         body.append(_array("int", f"B{j}_THETA", tidx, 12))
         body.append(_array("int", f"B{j}_U", uidx, 12))
-    body.append("""
+    body.append(Template("""
 typedef struct {
     int d, R, n_u;
     const int* theta;   /* indices into theta */
@@ -76,8 +77,8 @@ typedef struct {
     const double* law;  /* (R, n_u, d+1): K, k */
 } block_t;
 
-static const block_t BLOCKS[%(NB)d] = {
-%(blocks)s
+static const block_t BLOCKS[${NB}] = {
+${blocks}
 };
 
 static int inside(const block_t* B, int r, const double* th) {
@@ -85,7 +86,7 @@ static int inside(const block_t* B, int r, const double* th) {
         const double* row = B->rows + (long)i * (B->d + 1);
         double s = row[B->d];
         for (int j = 0; j < B->d; ++j) s += row[j] * th[j];
-        if (s > %(tol)s) return 0;
+        if (s > ${tol}) return 0;
     }
     return 1;
 }
@@ -97,9 +98,9 @@ static int locate(const block_t* B, const double* th, int hint) {
     return -1;
 }
 
-int %(name)s_evaluate(const double* theta, double* u, int* hint) {
-    double th[%(max_d)d];
-    for (int b = 0; b < %(NB)d; ++b) {
+int ${name}_evaluate(const double* theta, double* u, int* hint) {
+    double th[${max_d}];
+    for (int b = 0; b < ${NB}; ++b) {
         const block_t* B = &BLOCKS[b];
         for (int j = 0; j < B->d; ++j) th[j] = theta[B->theta[j]];
         int r = locate(B, th, hint ? hint[b] : -1);
@@ -116,12 +117,12 @@ int %(name)s_evaluate(const double* theta, double* u, int* hint) {
     return 0;
 }
 
-int %(name)s_n_theta(void) { return %(UP)s_N_THETA; }
-int %(name)s_n_u(void) { return %(UP)s_N_U; }
-int %(name)s_n_blocks(void) { return %(UP)s_N_BLOCKS; }
-""" % {"NB": NB, "max_d": max_d, "name": name, "UP": up, "tol": repr(float(tol)),
+int ${name}_n_theta(void) { return ${UP}_N_THETA; }
+int ${name}_n_u(void) { return ${UP}_N_U; }
+int ${name}_n_blocks(void) { return ${UP}_N_BLOCKS; }
+""").substitute({"NB": NB, "max_d": max_d, "name": name, "UP": up, "tol": repr(float(tol)),
        "blocks": ",\n".join(f"    {{{len(t)}, {sub.n_regions}, {len(u)}, B{j}_THETA, B{j}_U, B{j}_ROWS, "
-                            f"B{j}_OFF, B{j}_LAW}}" for j, (t, u, sub, _) in enumerate(blocks))})
+                            f"B{j}_OFF, B{j}_LAW}}" for j, (t, u, sub, _) in enumerate(blocks))}))
     ops = part.worst_case_ops()
     header = f"""/* {name}.h — explicit MPC law exported by rampc. C99, no dependencies. */
 #ifndef {up}_H
