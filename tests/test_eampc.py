@@ -381,3 +381,30 @@ def test_twolink_grow_second_run_is_fully_explicit(tmp_path, monkeypatch):
     _run(tmp_path / "a", path, *sets)
     second, _ = _run(tmp_path / "b", path, *sets)
     assert second.metrics["explicit_share"] == 1.0
+
+
+# --------------------------------------------------------------------------- reports
+
+
+def test_figure_partition_prints_the_complexity_report(cache_dir, tmp_path):
+    from click.testing import CliRunner
+
+    from rampc_cli.cli.main import cli
+
+    res = CliRunner().invoke(cli, ["figure", "partition", str(POLY2), "--out", str(tmp_path / "p.png"),
+                                   "--axes", "0,2"])
+    assert res.exit_code == 0, res.output
+    out = res.output
+    assert "block 0: θ[0, 2], 4 decisions, 11 regions" in out and "block 1: θ[1, 3], 4 decisions, 13 regions" in out
+    assert "product partition 143" in out and "of the box" in out
+    assert "worst case per evaluation: 212 multiply-adds + 104 comparisons" in out
+    assert "share of updates served explicitly: n/a" in out and (tmp_path / "p.png").is_file()
+
+
+def test_progress_bar_only_on_a_terminal(capsys):
+    from rampc_cli.solvers.mpqp_build import _progress
+
+    assert _progress("x", None) is None  # pytest's stderr is not a terminal
+    bar = _progress("x", True)
+    assert bar is not None and bar.desc == "x"
+    bar.close()

@@ -105,8 +105,10 @@ def states(run, out):
               help="The two components of θ = (x, σ) on the axes (0-based).")
 @click.option("--fix", default="", help="Values of all of θ (the axes' entries are ignored); default 0.")
 @click.option("--grid", default=300, show_default=True, help="Grid points per axis.")
-def partition(scenario, out, ax_idx, fix, grid):
-    """A 2-D slice of the explicit partition of an EAMPC SCENARIO."""
+@click.option("--run", "run", default=None, type=click.Path(exists=True),
+              help="A run of this scenario: report the share of its updates served explicitly.")
+def partition(scenario, out, ax_idx, fix, grid, run):
+    """A 2-D slice of the explicit partition of an EAMPC SCENARIO, and its complexity report."""
     from rampc_cli.analysis.figures.eampc import plot_partition
     from rampc_cli.yamlio import ScenarioError
 
@@ -117,7 +119,12 @@ def partition(scenario, out, ax_idx, fix, grid):
         sys.exit(2)
     try:
         axes = tuple(int(v) for v in ax_idx.split(","))
-        path, summary = plot_partition(scn, Path(out), axes, fix, grid)
-    except ValueError as exc:
+        share = None
+        if run is not None:
+            import json
+
+            share = json.loads((_run_dir(run) / "metrics.json").read_text()).get("explicit_share")
+        path, summary = plot_partition(scn, Path(out), axes, fix, grid, explicit_share=share)
+    except (ValueError, OSError) as exc:
         raise click.ClickException(str(exc)) from None
     _report(path, summary)

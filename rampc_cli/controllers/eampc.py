@@ -451,7 +451,8 @@ class EampcController:
         ops = c["worst_case_ops"]
         msg = (f"explicit partition: {lay}, {src}; feasible share of the parameter box "
                f"{c['feasible_share']:.3f} ± {c['feasible_share_stderr']:.3f} (Monte Carlo, "
-               f"{c['samples']} samples), coverage of it {c['coverage']:.4f}; worst case per "
+               f"{c['samples']} samples), coverage of it {c['coverage']:.4f} (the law is defined on "
+               f"{c['feasible_share'] * c['coverage']:.1%} of the box); worst case per "
                f"update {ops['multiply_adds']} multiply-adds + {ops['comparisons']} comparisons; "
                f"point location: {c['kernel']}")
         if c["complete"]:

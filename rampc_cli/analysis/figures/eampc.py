@@ -9,7 +9,10 @@
 - ``rampc figure states RUN --out f.png``: states and inputs (Fig 4.4 / 4.5 / 5.2).
 - ``rampc figure partition SCENARIO --out f.png``: a 2-D slice of the explicit partition
   (regions coloured, infeasible parameters white) in two components of ``θ = (x, σ)``,
-  the others fixed (``--fix``); built or loaded from the cache like a run does.
+  the others fixed (``--fix``); built or loaded from the cache like a run does. Prints the
+  complexity report: regions per block, coverage of the declared box, worst-case
+  operations, build time, and (``--run RUN``) the share of that run's updates served
+  explicitly.
 """
 
 from __future__ import annotations
@@ -108,7 +111,8 @@ def parse_fix(fix: str, d: int) -> np.ndarray:
     return vals
 
 
-def plot_partition(scn, out: Path, axes: tuple[int, int] = (0, 1), fix: str = "", grid: int = 300) -> tuple[Path, str]:
+def plot_partition(scn, out: Path, axes: tuple[int, int] = (0, 1), fix: str = "", grid: int = 300,
+                   explicit_share: float | None = None) -> tuple[Path, str]:
     """A 2-D slice of the explicit partition of an EAMPC scenario ``scn`` (a :class:`Scenario`)
     in the components ``axes`` of θ = (x, σ), the others fixed at ``fix``; returns the PNG and
     a one-line summary."""
@@ -136,18 +140,41 @@ def plot_partition(scn, out: Path, axes: tuple[int, int] = (0, 1), fix: str = ""
     img = np.where(reg >= 0, np.vectorize(lambda r: remap.get(r, -1))(reg), np.nan)
     fig, ax = plt.subplots(figsize=(6.5, 5.5))
     rng = np.random.default_rng(0)
-    cmap = matplotlib.colors.ListedColormap(rng.uniform(0.25, 0.95, size=(max(len(shown), 1), 3)))
-    cmap.set_bad("white")
+    cmap = matplotlib.colors.ListedColormap(rng.uniform(0.25, 0.95, size=(max(len(shown), 1), 3))).with_extremes(bad="white")
     ax.pcolormesh(G0, G1, np.ma.masked_invalid(img), cmap=cmap, shading="auto")
     names = [*(f"x{i + 1}" for i in range(plant.n)), *(f"σ{i + 1}" for i in range(plant.n))]
     ax.set_xlabel(names[i0])
     ax.set_ylabel(names[i1])
-    i = part.info
-    ax.set_title(f"{scn.name}: {len(shown)} of {i['n_regions']} regions in this slice "
-                 f"({'complete' if i['complete'] else 'incomplete'})", fontsize="medium")
+    c = ctrl.complexity()
+    ax.set_title(f"{scn.name}: {len(shown)} regions in this slice; {c['n_regions']} stored in "
+                 f"{len(c['blocks'])} block(s) ({'complete' if c['complete'] else 'incomplete'})",
+                 fontsize="medium")
     fig.tight_layout()
     fig.savefig(out, dpi=120)
     plt.close(fig)
-    return Path(out), (f"partition: {i['n_regions']} regions, offline {i['offline_time_s']:.2f} s "
-                       f"({i.get('source')}), feasible share {i['feasible_share']:.3f} ± "
-                       f"{i['feasible_share_stderr']:.3f} (Monte Carlo, {i['samples']} samples)")
+    return Path(out), complexity_report(c, explicit_share)
+
+
+def complexity_report(c: dict, explicit_share: float | None = None) -> str:
+    """The honest summary of an explicit law (:meth:`EampcController.complexity`)."""
+    lines = []
+    for j, b in enumerate(c["blocks"]):
+        lines.append(f"block {j}: θ{b['theta']}, {b['n_U']} decisions, {b['n_regions']} regions, "
+                     f"coverage {b['coverage']:.4f}, {'complete' if b['complete'] else 'incomplete'}, "
+                     f"built in {b['offline_time_s']:.2f} s")
+    if c["free_parameters"]:
+        lines.append(f"θ{c['free_parameters']} do not enter the law")
+    box = c["feasible_share"] * c["coverage"]
+    lines.append(f"regions: {c['n_regions']} stored (product partition {c['product_regions']}); "
+                 f"feasible share of the declared box {c['feasible_share']:.3f} ± "
+                 f"{c['feasible_share_stderr']:.3f}, law defined on {box:.1%} of the box "
+                 f"(coverage of the feasible part {c['coverage']:.4f}, Monte Carlo, {c['samples']} samples)"
+                 + ("" if c["complete"] else f"; INCOMPLETE: {c['reason']}"))
+    ops = c["worst_case_ops"]
+    lines.append(f"worst case per evaluation: {ops['multiply_adds']} multiply-adds + "
+                 f"{ops['comparisons']} comparisons ({ops['rows']} rows); build time "
+                 f"{c['offline_time_s']:.2f} s ({c['source']})")
+    lines.append("share of updates served explicitly: "
+                 + (f"{explicit_share:.1%} (in the run given)" if explicit_share is not None
+                    else "n/a (give --run RUN for a run's share)"))
+    return "\n".join(lines)
