@@ -1,4 +1,10 @@
-"""EAMPC benchmarks (Yang 2021 Ch. 4): the explicit law against DAQP, and Table 4.2.
+"""EAMPC benchmarks (Yang 2021 Ch. 4): partition builds, the explicit law against DAQP, and Table 4.2.
+
+Part 0 — partition build time and regions, BEFORE (the partitioner of commit 669337b, loaded
+from git into this process) and AFTER (today's), in the same run: poly2's whole 4-parameter
+mp-QP (the same 143 regions; example and theory tightening), poly2 as two separable
+blocks, twolink and pincherx (before: their scenarios' region limits, 600 and 300, partial;
+after: separable, complete). Medians of ``--repeat`` builds (no cache).
 
 Part 1 — the poly2 mp-QP of ``scenarios/poly2_eampc.yaml``, in this process:
 
@@ -16,7 +22,13 @@ solve time per step, and the whole ``controller.step`` wall time per step and in
 (measured by wrapping the controller in a second, unlogged pass). Also the dissertation's
 literal cost (4.9) (``stage_cost=sum``) and the online-QP EAMPC.
 
-    /work/venv/bin/python benchmarks/bench_eampc.py [--queries 20000] [--batch 200000] [--json out.json]
+    .venv/bin/python benchmarks/bench_eampc.py [--queries 20000] [--batch 200000] [--repeat 3] [--json out.json]
+
+Part 3 — closed loop, explicit against online (DAQP), for pincherx_reach and poly2_eampc:
+controller step median and total, solver time median and total.
+
+The cache is a fresh temporary directory (RAMPC_CACHE_DIR), so nothing is shared with
+other runs.
 
 Timings are wall clock on a shared machine: medians are the figures to quote.
 """
@@ -25,7 +37,10 @@ from __future__ import annotations
 
 import argparse
 import gc
+import importlib.util
 import json
+import os
+import subprocess
 import sys
 import tempfile
 import time
@@ -41,6 +56,10 @@ from rampc_cli.record.sink import NullSink  # noqa: E402
 from rampc_cli.runner import StopFlag, build, closed_loop, execute  # noqa: E402
 from rampc_cli.scenario import load_scenario  # noqa: E402
 from rampc_cli.solvers.mpqp import Partition  # noqa: E402
+from rampc_cli.solvers.mpqp_blocks import build_explicit  # noqa: E402
+from rampc_cli.solvers.mpqp_build import BuildSettings, build_partition  # noqa: E402
+
+BEFORE_COMMIT = "669337b"  # the partitioner before issue 12 (geometric, HiGHS LPs, numpy location)
 
 DISSERTATION = {"EAMPC": (5.78, 363.96, 25), "online MPC": (52.99, 69.04, 20)}
 
@@ -102,8 +121,79 @@ def run_case(path, out_dir, *sets) -> dict:
             "paths": {p: paths.count(p) for p in sorted(set(paths))}}
 
 
+def load_before():
+    """The mpqp module of :data:`BEFORE_COMMIT`, imported from ``git show`` (self-contained)."""
+    src = subprocess.run(["git", "show", f"{BEFORE_COMMIT}:rampc_cli/solvers/mpqp.py"], cwd=ROOT,
+                         capture_output=True, text=True, check=True).stdout
+    path = Path(tempfile.mkdtemp(prefix="rampc-bench-")) / "mpqp_before.py"
+    path.write_text(src)
+    spec = importlib.util.spec_from_file_location("mpqp_before", path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules["mpqp_before"] = mod  # dataclasses look their module up there
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _qp(name, *sets):
+    scn = load_scenario(str(ROOT / "scenarios" / f"{name}.yaml"), ["controller.solver=online", *sets])
+    return scn.controller.build(scn.plant.build()).qp, scn.controller.explicit
+
+
+def part0(args) -> dict:
+    old = load_before()
+    res = {}
+
+    def median_build(fn, reps):
+        times, part = [], None
+        for _ in range(reps):
+            t0 = time.perf_counter()
+            part = fn()
+            times.append(time.perf_counter() - t0)
+        return float(np.median(times)), part
+
+    cases = [("poly2 whole, example (PPOPT: 143)", "poly2_eampc", ("controller.tightening=example",), None, args.repeat),
+             ("poly2 whole, theory", "poly2_eampc", (), None, args.repeat),
+             ("twolink", "twolink_eampc", (), 600, 1),
+             ("pincherx", "pincherx_reach", (), 300, 1)]
+    for label, name, sets, old_limit, reps in cases:
+        qp, ex = _qp(name, *sets)
+        lim = old_limit or ex.max_regions
+        old_qp = old.ParametricQP(qp.H, qp.F, qp.Y, qp.lb, qp.ub, qp.C, qp.S, qp.c_lo, qp.c_hi,
+                                  qp.theta_lo, qp.theta_hi, n_out=qp.n_out)
+        s_old = old.BuildSettings(max_regions=lim, time_limit=ex.time_limit, samples=ex.samples)
+        t_old, p_old = median_build(lambda q=old_qp, st=s_old: old.build_partition(q, st, use_cache=False), reps)
+        s_new = BuildSettings(max_regions=ex.max_regions, time_limit=ex.time_limit, samples=ex.samples)
+        row = {"before_s": t_old, "before_regions": p_old.n_regions,
+               "before_complete": p_old.info["complete"], "before_coverage": p_old.info["coverage"]}
+        if old_limit is None:  # the same whole problem, same limits: a like-for-like ratio
+            t_new, p_new = median_build(lambda q=qp, st=s_new: build_partition(q, st, use_cache=False, progress=False), reps)
+            row.update(after_whole_s=t_new, after_whole_regions=p_new.n_regions,
+                       after_whole_complete=p_new.info["complete"], whole_ratio=t_old / t_new)
+        t_blk, p_blk = median_build(lambda q=qp, st=s_new: build_explicit(q, st, use_cache=False, progress=False), reps)
+        row.update(after_separable_s=t_blk, after_separable_regions=p_blk.n_regions,
+                   after_blocks=[b["n_regions"] for b in p_blk.info["blocks"]],
+                   after_product_regions=p_blk.info.get("product_regions", p_blk.n_regions),
+                   after_separable_complete=p_blk.info["complete"],
+                   after_separable_coverage=p_blk.info["coverage"], separable_ratio=t_old / t_blk)
+        res[label] = row
+    return res
+
+
+def print_part0(r0):
+    print(f"== Part 0: partition build, before (commit {BEFORE_COMMIT}) vs after, same run, no cache")
+    for label, r in r0.items():
+        state = "complete" if r["before_complete"] else f"partial, coverage {r['before_coverage']:.4f}"
+        print(f"{label}: before {r['before_s']:.3f} s, {r['before_regions']} regions ({state})")
+        if "after_whole_s" in r:
+            print(f"    after, whole problem: {r['after_whole_s']:.3f} s, {r['after_whole_regions']} regions "
+                  f"-> {r['whole_ratio']:.1f}x faster")
+        print(f"    after, separable: {r['after_separable_s']:.3f} s, blocks {r['after_blocks']} "
+              f"(product {r['after_product_regions']}), "
+              f"{'complete' if r['after_separable_complete'] else 'partial'} -> {r['separable_ratio']:.1f}x")
+
+
 def part1(args) -> dict:
-    scn = load_scenario(str(ROOT / "scenarios" / "poly2_eampc.yaml"))
+    scn = load_scenario(str(ROOT / "scenarios" / "poly2_eampc.yaml"), ["controller.explicit.separable=false"])
     plant = scn.plant.build()
     ctrl = scn.controller.build(plant)
     part, online = ctrl.partition, ctrl.online
@@ -118,9 +208,9 @@ def part1(args) -> dict:
     ctrl.reset()
     traj, x = [], np.array(scn.plant.x0, float)
     for k in range(100):
-        cmd = ctrl.step(k * scn.controller.period, x)
+        cmd = ctrl.step(k * scn.controller.T, x)
         traj.append(np.r_[x, cmd.info["/estimator/sigma"]["sigma"]])
-        x = x + scn.controller.period * plant.f_numpy(x, cmd.u)  # a cheap surrogate plant
+        x = x + scn.controller.T * plant.f_numpy(x, cmd.u)  # a cheap surrogate plant
     traj = np.array(traj * max(1, args.queries // 100))
     numpy_part = Partition(part.d, part.nu, part.n_out, part.theta_lo, part.theta_hi, part.A,
                            part.b, part.offsets, part.K, part.k, part.active, part.info,
@@ -144,6 +234,19 @@ def part1(args) -> dict:
             p.evaluate_batch(feas)
             best = min(best, time.perf_counter() - t0)
         res[name] = {"per_query_us": best / len(feas) * 1e6, "n": len(feas)}
+    # the separable (blockwise) law of the shipped scenario, on the same parameters
+    scn_b = load_scenario(str(ROOT / "scenarios" / "poly2_eampc.yaml"))
+    bp = scn_b.controller.build(scn_b.plant.build()).partition
+    [bp.evaluate(t, hint=-1) for t in thetas[:200]]
+    res["blocks_cold"] = stats_us(time_each(lambda t: bp.evaluate(t, hint=-1), thetas))
+    res["blocks_trajectory_hint"] = stats_us(time_each(bp.evaluate, traj))
+    best = np.inf
+    for _ in range(3):
+        t0 = time.perf_counter()
+        bp.evaluate_batch(feas)
+        best = min(best, time.perf_counter() - t0)
+    res["blocks_batch"] = {"per_query_us": best / len(feas) * 1e6, "n": len(feas)}
+    res["blocks"] = [b["n_regions"] for b in bp.info["blocks"]]
     # agreement on the batch, as a sanity check of what was timed
     _, U0 = part.evaluate_batch(feas[:2000])
     err = max(np.max(np.abs(U0[i] - online.solve(t).U[:2])) for i, t in enumerate(feas[:2000]))
@@ -151,17 +254,52 @@ def part1(args) -> dict:
     return res
 
 
+def part3() -> dict:
+    """Closed loop, explicit against online, for pincherx_reach and poly2_eampc."""
+    out = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        for name in ("pincherx_reach", "poly2_eampc"):
+            path = ROOT / "scenarios" / f"{name}.yaml"
+            e = run_case(path, tmp)
+            o = run_case(path, tmp, "controller.solver=online")
+            out[name] = {"explicit": e, "online": o}
+    return out
+
+
+def print_part3(r3):
+    print("\n== Part 3: closed loop, explicit vs online (DAQP), controller.step wall time")
+    for name, r in r3.items():
+        e, o = r["explicit"], r["online"]
+        print(f"{name}: {e['updates']} updates; explicit step median {e['step_ms_median']:.4f} ms, "
+              f"total {e['step_s_total'] * 1e3:.2f} ms, solver median {e['solve_ms_median'] * 1e3:.1f} µs "
+              f"(paths {e['paths']}); online step median {o['step_ms_median']:.4f} ms, total "
+              f"{o['step_s_total'] * 1e3:.2f} ms, solver median {o['solve_ms_median'] * 1e3:.1f} µs; "
+              f"ratio online/explicit: step {o['step_ms_median'] / e['step_ms_median']:.2f}x, "
+              f"solver {o['solve_ms_median'] / e['solve_ms_median']:.2f}x; same total cost: "
+              f"{e['total_cost']:.6g} vs {o['total_cost']:.6g}")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--queries", type=int, default=20000)
     ap.add_argument("--batch", type=int, default=200000)
     ap.add_argument("--json", type=Path)
+    ap.add_argument("--repeat", type=int, default=3, help="builds per poly2 case in part 0 (median)")
     ap.add_argument("--skip-closed-loop", action="store_true")
+    ap.add_argument("--skip-builds", action="store_true")
     args = ap.parse_args(argv)
+    os.environ["RAMPC_CACHE_DIR"] = tempfile.mkdtemp(prefix="rampc-bench-cache-")
+    out = {}
+    if not args.skip_builds:
+        out["builds"] = part0(args)
+        print_part0(out["builds"])
+        print()
 
     r1 = part1(args)
     p = r1["partition"]
-    print("== poly2 mp-QP (scenarios/poly2_eampc.yaml): d = 4 parameters, 8 decisions, 32 constraints")
+    print("== Part 1: poly2 mp-QP (scenarios/poly2_eampc.yaml, theory tightening): d = 4 parameters, "
+          "8 decisions, 32 constraints; whole partition (separable: false) and the separable law")
     print(f"partition: {p['n_regions']} regions, offline {p['offline_time_s']:.2f} s "
           f"({p['source']}{', loaded in %.1f ms' % (p['load_time_s'] * 1e3) if p.get('load_time_s') else ''}), "
           f"feasible share {p['feasible_share']:.3f} ± {p['feasible_share_stderr']:.3f} "
@@ -181,7 +319,11 @@ def main(argv=None):
     print(f"speed-up vs DAQP (median): per query {d / r1['explicit_c_cold']['median_us']:.1f}×, "
           f"batched {d / r1['explicit_c_batch']['per_query_us']:.1f}×; "
           f"max |u_explicit − u_DAQP| = {r1['max_abs_diff_explicit_vs_daqp']:.1e}")
-    out = {"mpqp": r1}
+    print(f"separable law (blocks {r1['blocks']}): random θ {r1['blocks_cold']['median_us']:.2f} µs, "
+          f"closed-loop θ with hint {r1['blocks_trajectory_hint']['median_us']:.2f} µs, batched "
+          f"{r1['blocks_batch']['per_query_us'] * 1e3:.0f} ns/query "
+          f"(DAQP/blocks per query {d / r1['blocks_cold']['median_us']:.1f}x)")
+    out["mpqp"] = r1
 
     if not args.skip_closed_loop:
         with tempfile.TemporaryDirectory() as tmp:
@@ -189,14 +331,18 @@ def main(argv=None):
             cases = [run_case(ROOT / "scenarios" / "poly2_eampc.yaml", tmp),
                      run_case(ROOT / "scenarios" / "poly2_nmpc.yaml", tmp),
                      run_case(ROOT / "scenarios" / "poly2_eampc.yaml", tmp, "controller.stage_cost=sum"),
-                     run_case(ROOT / "scenarios" / "poly2_eampc.yaml", tmp, "controller.solver=online")]
+                     run_case(ROOT / "scenarios" / "poly2_eampc.yaml", tmp, "controller.solver=online"),
+                     run_case(ROOT / "scenarios" / "poly2_eampc.yaml", tmp, "controller.tightening=example"),
+                     run_case(ROOT / "scenarios" / "poly2_eampc.yaml", tmp, "controller.tightening=example",
+                              "controller.stage_cost=sum")]
         e, n = cases[0], cases[1]
         print("\n== Table 4.2 (Yang 2021) side by side — poly2, T = 0.05 s, N = 4, 5 s (100 steps)")
         print(f"{'':<34}{'controller time':>16}{'total cost':>12}{'steps':>7}   {'per step':>10}")
         for k, (tt, c, s) in DISSERTATION.items():
             print(f"{'dissertation ' + k:<34}{tt:>15.2f}s{c:>12.2f}{s:>7}")
-        labels = ["rampc EAMPC (explicit, riemann)", "rampc NMPC (IPOPT, true model)",
-                  "rampc EAMPC, (4.9) as printed", "rampc EAMPC, online DAQP"]
+        labels = ["rampc EAMPC theory (4.21), riemann", "rampc NMPC (IPOPT, true model)",
+                  "rampc EAMPC theory, (4.9) as printed", "rampc EAMPC theory, online DAQP",
+                  "rampc EAMPC example (§4.7), riemann", "rampc EAMPC example, (4.9) printed"]
         for lab, c in zip(labels, cases):
             print(f"{lab:<34}{c['step_s_total']:>15.4f}s{c['total_cost']:>12.4f}{c['updates']:>7}"
                   f"   {c['step_ms_median']:>7.3f} ms  (solver {c['solve_ms_median']:.4f} ms, "
@@ -207,6 +353,8 @@ def main(argv=None):
               f"{(e['total_cost'] / n['total_cost'] - 1) * 100:+.1f}% "
               f"(dissertation: {52.99 / 5.78:.1f}× faster at {363.96 / 69.04:.1f}× the cost)")
         out["table_4_2"] = {"dissertation": DISSERTATION, "cases": cases}
+        out["closed_loop"] = part3()
+        print_part3(out["closed_loop"])
     if args.json:
         args.json.write_text(json.dumps(out, indent=2))
         print(f"json: {args.json}")

@@ -1,4 +1,9 @@
-"""Explicit solution of a multiparametric QP: critical regions, point location, disk cache.
+"""Explicit solution of a multiparametric QP: the problem, its critical regions, point location.
+
+The build lives in :mod:`rampc_cli.solvers.mpqp_build`, the disk cache in
+:mod:`rampc_cli.solvers.mpqp_cache`, the C kernel in :mod:`rampc_cli.solvers.mpqp_kernel`,
+separable problems in :mod:`rampc_cli.solvers.mpqp_blocks`, the C export in
+:mod:`rampc_cli.solvers.mpqp_export`.
 
 The problem (condensed; parameter ``θ ∈ Θ = [θ_lo, θ_hi] ⊂ R^d``, decision ``U ∈ R^{n_U}``)::
 
@@ -22,20 +27,22 @@ solutions agree to solver precision; the partition's union is the feasible param
 Tøndel, Johansen 2006): start at a feasible θ, solve the QP there with DAQP, read the
 optimal active set from its multipliers, build the region, remove redundant rows
 (``daqp.minrep``), then for every facet not on the boundary of Θ take its Chebyshev centre
-(an LP, HiGHS through ``scipy.optimize.linprog``), step a small distance across it and
+(an LP, solved exactly by DAQP's proximal LP mode), step a small distance across it and
 repeat from there (skipping points already covered, infeasible points and known active
 sets). Facet stepping can miss a region when a facet is shared by several neighbours or
 a neighbour is thinner than the step; a **Monte Carlo gap check** closes that hole: after
-the queue empties, ``samples`` uniform points of Θ are solved online, every feasible one
-not covered seeds a new exploration, until a pass finds no gap (``complete``). The same
+the queue empties, the ``samples`` uniform points of Θ that no region holds are solved
+online, every feasible one seeds a new exploration, until a pass finds no gap
+(``complete``). The same
 pass estimates the **feasible share** of Θ (Monte Carlo, with its standard error). A
 region limit and a wall-time limit stop the build early (``complete = False``, with the
 reason); a partial partition is still exact where it has regions.
 
 **Point location**: every region's non-redundant rows ``[a | −b]`` (unit normals, Θ's own
 rows included where they are facets) are stacked; ``θ`` is in region ``r`` iff all its rows
-give ``aᵀθ − b ≤ tol``. A small C kernel (compiled with the system C compiler on first use
-and cached; called through ``ctypes``) scans the regions with early exit, trying the
+give ``aᵀθ − b ≤ tol``. A small C kernel (:mod:`rampc_cli.solvers.mpqp_kernel`: compiled
+with the system C compiler into a private, hash-checked cache directory; called through
+``ctypes``) scans the regions with early exit, trying the
 previous step's region first: on poly2 (143–169 regions) a query costs ~2 µs from Python
 (mostly the ``ctypes`` call) and ~50 ns in a batch. Without a compiler (or with
 ``RAMPC_NO_C_KERNEL=1``) the same test is vectorised numpy over every row, ~10 µs per
@@ -43,15 +50,13 @@ query — no faster than DAQP on a problem this small. :meth:`Partition.evaluate
 locates and evaluates many parameters in one call. (A binary search tree over the
 hyperplanes would pay off only for far larger partitions than the ones built here.)
 
-Checked against the online QP: on poly2 the partition has 169 regions with the
-dissertation's cost (4.9) — the count PPOPT's geometric algorithm reports for it — and 143
-with the Riemann-weighted cost; explicit and DAQP plans agree to ~1e-14 with identical
-feasibility on 20 000 random parameters (``tests/test_eampc.py``).
-
-**Cache**: the partition is stored as ``.npz`` under ``cache_dir`` (default
-``$RAMPC_CACHE_DIR``, else ``$XDG_CACHE_HOME/rampc``, else ``~/.cache/rampc``), keyed by a
-SHA-256 of the problem data and the algorithm settings; a complete partition is reused for
-any limits, a partial one only if the new limits are no larger than those it was built with.
+Checked against the online QP: on poly2 with §4.7's tightening (``tightening: example``)
+the partition has 169 regions with the dissertation's cost (4.9) — the count PPOPT's
+geometric algorithm reports for it — and 143 with the Riemann-weighted cost; the theory
+tightening (the default) also gives 143, established by two independent builds (the whole
+4-parameter problem and the product of its two separable blocks, 11 × 13). Explicit and
+DAQP plans agree to 1e-9 (in practice ~1e-14) with identical feasibility on 20 000 random
+parameters (``tests/test_eampc.py``).
 """
 
 from __future__ import annotations

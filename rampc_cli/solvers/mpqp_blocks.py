@@ -102,7 +102,31 @@ class BlockPartition:
         self.info = info
         self.kernel = parts[0].kernel if parts else "numpy"
         self._U = np.zeros(self.nu)
-        self._radix = np.cumprod([1] + [max(p.n_regions, 1) for p in parts[:-1]])
+        self._hints = np.full(len(parts), -1, np.int32)
+        self._prepare()
+
+    def _prepare(self) -> None:
+        """Mixed radix of the region ids; the one-call C descriptor of all blocks."""
+        self._radix = np.cumprod([1] + [max(p.n_regions, 1) for p in self.parts[:-1]])
+        self._lib = None
+        if self.parts and all(p._lib is not None for p in self.parts) and max(len(b.p) for b in self.blocks) <= 64:
+            import ctypes
+
+            self._keep = [(np.ascontiguousarray(b.p, np.int32), np.ascontiguousarray(b.u, np.int32))
+                          for b in self.blocks]
+            ptrs = []
+            for (tidx, uidx), part in zip(self._keep, self.parts):
+                ptrs += [part.Ab.ctypes.data, part.offsets.ctypes.data, part.KK.ctypes.data,
+                         tidx.ctypes.data, uidx.ctypes.data]
+            self._ptrs = np.array(ptrs, np.uintp)
+            self._dims = np.array([[p.n_regions, len(b.p), len(b.u)] for b, p in zip(self.blocks, self.parts)],
+                                  np.int32).reshape(-1)
+            self._theta = np.zeros(self.d)
+            vp = ctypes.c_void_p
+            self._lib = self.parts[0]._lib
+            self._args = (len(self.parts), vp(self._ptrs.ctypes.data), vp(self._dims.ctypes.data),
+                          vp(self._theta.ctypes.data), self.parts[0].tol, vp(self._hints.ctypes.data),
+                          vp(self._U.ctypes.data))
 
     @property
     def n_regions(self) -> int:
@@ -110,9 +134,18 @@ class BlockPartition:
 
     def replace_part(self, b: int, part: Partition) -> None:
         self.parts[b] = part
-        self._radix = np.cumprod([1] + [max(p.n_regions, 1) for p in self.parts[:-1]])
+        self._prepare()
 
     def evaluate(self, theta, hint: int | None = None):
+        """``(region, U)``; ``hint=-1`` starts every block cold, else each block tries the
+        region it had at the previous call first."""
+        if hint == -1:
+            self._hints[:] = -1
+        if self._lib is not None:
+            self._theta[:] = theta
+            if self._lib.rampc_evaluate_blocks(*self._args) != 0:
+                return -1, None
+            return int(self._hints @ self._radix), self._U.copy()
         theta = np.asarray(theta, float)
         r_tot = 0
         for j, (blk, part) in enumerate(zip(self.blocks, self.parts)):

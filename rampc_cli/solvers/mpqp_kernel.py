@@ -62,6 +62,33 @@ int rampc_evaluate(const double* Ab, const int* off, int R, int d, const double*
     if (r >= 0) law(KK, r, nu, d, nu, th, U);
     return r;
 }
+/* Separable law: block b reads theta[tidx[j]], writes U[uidx[i]]; ptrs holds per block
+   (Ab, off, KK, tidx, uidx), dims (R, d, nu); hints in/out (the region of each block). */
+int rampc_evaluate_blocks(int NB, void* const* ptrs, const int* dims, const double* theta,
+                          double tol, int* hints, double* U) {
+    double th[64];
+    for (int b = 0; b < NB; ++b) {
+        const double* Ab = (const double*)ptrs[5 * b];
+        const int* off = (const int*)ptrs[5 * b + 1];
+        const double* KK = (const double*)ptrs[5 * b + 2];
+        const int* tidx = (const int*)ptrs[5 * b + 3];
+        const int* uidx = (const int*)ptrs[5 * b + 4];
+        int R = dims[3 * b], d = dims[3 * b + 1], nu = dims[3 * b + 2];
+        if (d > 64) return -2;
+        for (int j = 0; j < d; ++j) th[j] = theta[tidx[j]];
+        int r = rampc_locate(Ab, off, R, d, th, tol, hints[b]);
+        if (r < 0) { hints[b] = -1; return -1; }
+        hints[b] = r;
+        const double* K = KK + (size_t)r * nu * (d + 1);
+        for (int i = 0; i < nu; ++i) {
+            const double* row = K + (size_t)i * (d + 1);
+            double s = row[d];
+            for (int j = 0; j < d; ++j) s += row[j] * th[j];
+            U[uidx[i]] = s;
+        }
+    }
+    return 0;
+}
 void rampc_evaluate_batch(const double* Ab, const int* off, int R, int d, const double* KK,
                           int nu, int nout, const double* TH, int B, double tol,
                           int* regions, double* U) {
@@ -150,6 +177,8 @@ def _bind(path: Path):
     lib.rampc_evaluate.restype = ci
     lib.rampc_evaluate_batch.argtypes = [vp, vp, ci, ci, vp, ci, ci, vp, ci, cd, vp, vp]
     lib.rampc_evaluate_batch.restype = None
+    lib.rampc_evaluate_blocks.argtypes = [ci, vp, vp, vp, cd, vp, vp]
+    lib.rampc_evaluate_blocks.restype = ci
     return lib
 
 
