@@ -408,3 +408,20 @@ def test_progress_bar_only_on_a_terminal(capsys):
     bar = _progress("x", True)
     assert bar is not None and bar.desc == "x"
     bar.close()
+
+
+def test_an_older_runs_controller_dict_is_migrated_not_reinterpreted():
+    """Runs recorded before the renames (period, gamma, tightening: uniform) still rebuild
+    (figure sigma): ``migrate_legacy`` maps them to what those runs computed."""
+    from rampc_cli.analysis.figures.eampc import lemma1_phi0
+    from rampc_cli.controllers.eampc import EampcConfig, migrate_legacy
+
+    old = {"type": "eampc", "horizon": 0.2, "period": 0.05, "gamma": 0.04,
+           "cost": {"Q": [0.25, 0.25], "R": [0.25, 0.25], "P": [0.25, 0.25]},
+           "l_x": 2.5, "f_max": 12.5, "tightening": "uniform",
+           "explicit": {"cache_dir": "/somewhere", "samples": 100}}
+    cfg = EampcConfig.model_validate(migrate_legacy(old))
+    assert (cfg.T, cfg.Gamma, cfg.tightening, cfg.node_sets) == (0.05, 0.04, "example", "uniform")
+    plant = scenario(POLY2).plant.build()
+    phi0, norm = lemma1_phi0({"controller": old}, plant)
+    assert phi0 == pytest.approx(56.25 * 0.002) and norm == "inf"  # φ(0) = l_x(f_max+‖Bu‖)ΓT

@@ -151,3 +151,18 @@ def test_scenario_chosen_cache_is_refused(tmp_path):
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     assert "cache_dir" in proc.stdout + proc.stderr and "RAMPC_CACHE_DIR" in proc.stdout + proc.stderr
     assert not chosen.exists()
+
+
+def test_a_nan_parameter_is_in_no_region(qp, tmp_path):
+    """A NaN measurement must not be located (C: ``!(s <= tol)``; numpy: NaN compares false)."""
+    part = build_partition(qp, SETTINGS, cache_dir=tmp_path)
+    th = 0.5 * (part.theta_lo + part.theta_hi)
+    assert part.evaluate(th, hint=-1)[0] >= 0
+    th[1] = np.nan
+    assert part.evaluate(th, hint=-1) == (-1, None)
+    assert part.locate_batch(th[None])[0] == -1
+    from rampc_cli.solvers.mpqp import Partition
+
+    ref = Partition(part.d, part.nu, part.n_out, part.theta_lo, part.theta_hi, part.A, part.b,
+                    part.offsets, part.K, part.k, part.active, part.info, kernel="numpy")
+    assert ref.evaluate(th, hint=-1) == (-1, None)

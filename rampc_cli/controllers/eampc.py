@@ -77,6 +77,7 @@ from rampc_cli.plants.base import Box, Plant
 from rampc_cli.solvers.mpqp import OnlineQP, ParametricQP, Partition
 from rampc_cli.solvers.mpqp_blocks import BlockPartition, build_explicit
 from rampc_cli.solvers.mpqp_build import BuildSettings, grow
+from rampc_cli.solvers.mpqp_kernel import STATUS as kernel_status
 
 MAX_SWITCH_EVENTS = 10  # explicit ↔ online changes reported as events per run (all are in the status)
 
@@ -455,6 +456,9 @@ class EampcController:
                f"{c['feasible_share'] * c['coverage']:.1%} of the box); worst case per "
                f"update {ops['multiply_adds']} multiply-adds + {ops['comparisons']} comparisons; "
                f"point location: {c['kernel']}")
+        note = kernel_status.get("note") or ""
+        if "refused" in note or "unusable" in note:
+            msg += f" ({note})"
         if c["complete"]:
             return "info", msg + "; complete"
         if self.cfg.explicit.grow:

@@ -86,7 +86,7 @@ static int inside(const block_t* B, int r, const double* th) {
         const double* row = B->rows + (long)i * (B->d + 1);
         double s = row[B->d];
         for (int j = 0; j < B->d; ++j) s += row[j] * th[j];
-        if (s > ${tol}) return 0;
+        if (!(s <= ${tol})) return 0;  /* NaN never inside */
     }
     return 1;
 }

@@ -30,13 +30,13 @@ from rampc_cli.solvers.cachedir import default_cache_dir
 
 C_KERNEL = r"""
 #include <stddef.h>
-/* Region r holds theta iff every row [a | -b] of it gives a.theta - b <= tol. */
+/* Region r holds theta iff every row [a | -b] of it gives a.theta - b <= tol (NaN: no). */
 static int inside(const double* Ab, const int* off, int r, int d, const double* th, double tol) {
     for (int i = off[r]; i < off[r + 1]; ++i) {
         const double* row = Ab + (size_t)i * (d + 1);
         double s = row[d];
         for (int j = 0; j < d; ++j) s += row[j] * th[j];
-        if (s > tol) return 0;
+        if (!(s <= tol)) return 0;  /* a NaN θ is in no region */
     }
     return 1;
 }
