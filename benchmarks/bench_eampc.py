@@ -247,6 +247,18 @@ def part1(args) -> dict:
         best = min(best, time.perf_counter() - t0)
     res["blocks_batch"] = {"per_query_us": best / len(feas) * 1e6, "n": len(feas)}
     res["blocks"] = [b["n_regions"] for b in bp.info["blocks"]]
+    # pincherx's separable law (3 blocks, θ ∈ R⁶, 30 decisions) against DAQP on the whole QP
+    scn_p = load_scenario(str(ROOT / "scenarios" / "pincherx_reach.yaml"))
+    cp = scn_p.controller.build(scn_p.plant.build())
+    pp = cp.partition
+    cand_p = rng.uniform(pp.theta_lo, pp.theta_hi, size=(3 * args.queries, pp.d))
+    th_p = cand_p[pp.locate_batch(cand_p) >= 0][:args.queries]
+    [pp.evaluate(t, hint=-1) for t in th_p[:200]]
+    [cp.online.solve(t) for t in th_p[:200]]
+    res["pincherx_blocks_cold"] = stats_us(time_each(lambda t: pp.evaluate(t, hint=-1), th_p))
+    res["pincherx_daqp"] = stats_us(time_each(cp.online.solve, th_p))
+    res["pincherx_max_abs_diff"] = float(max(np.max(np.abs(pp.evaluate(t, hint=-1)[1] - cp.online.solve(t).U))
+                                             for t in th_p[:2000]))
     # agreement on the batch, as a sanity check of what was timed
     _, U0 = part.evaluate_batch(feas[:2000])
     err = max(np.max(np.abs(U0[i] - online.solve(t).U[:2])) for i, t in enumerate(feas[:2000]))
@@ -323,6 +335,11 @@ def main(argv=None):
           f"closed-loop θ with hint {r1['blocks_trajectory_hint']['median_us']:.2f} µs, batched "
           f"{r1['blocks_batch']['per_query_us'] * 1e3:.0f} ns/query "
           f"(DAQP/blocks per query {d / r1['blocks_cold']['median_us']:.1f}x)")
+    print(f"pincherx separable law (3 blocks of θ ∈ R², 30 decisions): random θ "
+          f"{r1['pincherx_blocks_cold']['median_us']:.2f} µs vs DAQP on the whole QP "
+          f"{r1['pincherx_daqp']['median_us']:.2f} µs "
+          f"({r1['pincherx_daqp']['median_us'] / r1['pincherx_blocks_cold']['median_us']:.1f}x); "
+          f"max |U_explicit − U_DAQP| = {r1['pincherx_max_abs_diff']:.1e}")
     out["mpqp"] = r1
 
     if not args.skip_closed_loop:
