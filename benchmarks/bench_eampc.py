@@ -104,12 +104,16 @@ def controller_step_times(scn) -> np.ndarray:
     return np.asarray(times, float) / 1e9
 
 
-def run_case(path, out_dir, *sets) -> dict:
+def run_case(path, out_dir, *sets, loops: int = 5) -> dict:
+    """One logged run (metrics, solve times) and ``loops`` unlogged closed loops timing every
+    ``controller.step``: per-step figures are medians over all steps of all loops, totals the
+    median of the loops' totals."""
     scn = load_scenario(str(path), list(sets))
     outcome = execute(scn, out_dir, rerun="off")
     log = read_mcap(outcome.run_dir.mcap)
     _, st = log.series("/controller/solve_time", "solve_time")
-    step = controller_step_times(scn)
+    runs = [controller_step_times(scn) for _ in range(loops)]
+    step = np.concatenate(runs)
     m = outcome.metrics
     paths = log.field("/controller/status", "path")
     return {"scenario": scn.name, "sets": list(sets), "status": outcome.status, "run": str(outcome.run_dir.path),
@@ -117,7 +121,7 @@ def run_case(path, out_dir, *sets) -> dict:
             "max_violation": max(v for k, v in m.items() if k.startswith("max_violation.")),
             "solve_ms_median": float(np.median(st) * 1e3), "solve_s_total": float(st.sum()),
             "step_ms_median": float(np.median(step) * 1e3), "step_ms_mean": float(step.mean() * 1e3),
-            "step_s_total": float(step.sum()),
+            "step_s_total": float(np.median([r.sum() for r in runs])),
             "paths": {p: paths.count(p) for p in sorted(set(paths))}}
 
 
