@@ -60,9 +60,12 @@ class Scenario(Strict):
         if not problems:  # what needs the plant assumes the sizes fit (a tube design builds it)
             for path in paths:
                 problems += problems_of(getattr(self, path), path, "plant_problems", p)
-        period = getattr(self.controller, "period", 0.0)
+        key = getattr(self.controller, "period_key", "period")
+        period = getattr(self.controller, key, 0.0)
         if period > self.duration:
-            problems.append(f"[controller.period] δ = {period} s exceeds the duration {self.duration} s")
+            symbol = "δ" if key == "period" else key
+            problems.append(f"[controller.{key}] {symbol} = {period} s exceeds the duration "
+                            f"{self.duration} s")
         if problems:
             raise ValueError("\n".join(problems))
         return self

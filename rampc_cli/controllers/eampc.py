@@ -1,6 +1,6 @@
 """Controller ``eampc``: explicit adaptive MPC (Yang 2021, Chapter 4; SPEC §4).
 
-For a control-affine plant ``ẋ = f(x) + B u`` sampled every ``T`` (``period``):
+For a control-affine plant ``ẋ = f(x) + B u`` sampled every ``T``:
 
 **Estimator** (4.11)–(4.12), ``Γ ∈ (0, 1)``, ``x̂_0 = x_0``::
 
@@ -8,7 +8,7 @@ For a control-affine plant ``ẋ = f(x) + B u`` sampled every ``T`` (``period``)
 
 (``x_k`` is the measurement ``y``; the controller never sees the true state.)
 
-**FHOCP** (Problem 3), parameters ``θ = (x_k, σ_k)``, ``N = horizon / period`` steps::
+**FHOCP** (Problem 3), parameters ``θ = (x_k, σ_k)``, ``N = horizon / T`` steps::
 
     x̄^{i+1} = x̄^i + B T ū^i + T σ_k,  x̄^0 = x_k
     J = Σ_{i<N} w (x̄^iᵀQx̄^i + ū^iᵀRū^i) + x̄^NᵀPx̄^N,   x̄^i ∈ X̄_i (i = 1..N),  ū^i ∈ U
@@ -18,19 +18,31 @@ the rectangle rule for ``∫ℓ dt + V_f``, the cost ``nmpc`` minimises and ``ra
 The model is Euler with the drift frozen at ``σ_k`` — the approximation EAMPC makes and
 bounds (Lemma 1); the QP itself is solved exactly.
 
-**Tightening** (4.13), (4.19)–(4.21) with the erratum of SPEC §6, in the chosen ``norm``::
+**Tightening** (4.13), (4.19)–(4.21), in the chosen ``norm``::
 
     φ(τ) = l_x (f_max + max_U‖Bu‖)(τ + ΓT),   Λ = T(Γ l_x + Γ + l_x)(f_max + max_U‖Bu‖)
-    γ_j = Tφ(T) + j T Λ,   ε_i = Σ_{j<i} γ_j,   X̄_i = X ⊖ B(ε_i)
+    γ_j = Tφ(T) + j T Λ,   X̄_i = X ⊖ B(ε_i)
+    theory  (default, (4.21) as printed):  ε_i = (i+1)Tφ(T) + Σ_{p<i} pTΛ = Tφ(T) + Σ_{j<i} γ_j
+    example (§4.7's numbers, heuristic):   ε_i = Σ_{j<i} γ_j   (drops the margin Tφ(T))
 
-``f_max = l_x max_X ‖x‖`` (4.7) unless given. A box minus a ball of radius ε (∞- or 2-norm)
-is the box shrunk by ε on every side. ``tightening: uniform`` uses the tightest ``X̄_N`` at
-every node (what §4.7 does), ``per_step`` uses ``X̄_i`` at node ``i``, ``none`` uses ``X``.
-Node 0 (the measurement) is never constrained; node ``N`` is also in ``X_f``
+for i = 1..N (node 0, the measurement, is never constrained: ε_0 = 0). ``theory`` is what
+Theorem 1 (4.17) (``X̄_1 = X ⊖ 2B(Tφ)``) and Lemma 3 need — given constants that hold,
+it keeps x(t) ∈ X between the samples; ``example`` reproduces 4.85, 4.56, 4.12, 3.52 on
+poly2 but tightens too little by Tφ(T) (the state may leave X between samples by up to
+that), so it is a heuristic; ``none`` uses ``X`` (no guarantee). ``f_max = l_x max_X ‖x‖``
+(4.7) unless given. A box minus a ball of radius ε (∞- or 2-norm) is the box shrunk by ε
+on every side. ``node_sets: uniform`` uses the tightest ``X̄_N`` at every node (what §4.7
+does), ``per_step`` uses ``X̄_i`` at node ``i``. Node ``N`` is also in ``X_f``
 (``terminal_set``: ``tightened`` = ``X̄_N``, ``X``, ``none`` or a box).
 
+Config keys use the dissertation's letters, one meaning each: ``T`` the sampling period,
+``Gamma`` the estimator gain Γ (γ_j are the bounds (4.20)); the old ``period``/``gamma``
+keys are refused with the new name (:func:`migrate_legacy` converts a stored run's dict).
+
 **Solvers** (``solver``): ``explicit`` — the offline partition of :mod:`rampc_cli.solvers.mpqp`
-evaluated by point location; ``online`` — the same QP solved by DAQP every step; ``auto`` —
+evaluated by point location (blockwise when the matrices decouple,
+:mod:`rampc_cli.solvers.mpqp_blocks`; ``explicit.grow`` adds the critical region of every new
+θ met online to the partition and its cache, :func:`rampc_cli.solvers.mpqp_build.grow`); ``online`` — the same QP solved by DAQP every step; ``auto`` —
 explicit where the partition has a region at ``θ``, DAQP otherwise (outside the parameter
 box, in a part the build did not reach, or when the build stopped at its limits; an event
 says so). When no solution exists the previous plan shifted by one step is applied
@@ -39,8 +51,10 @@ says so). When no solution exists the previous plan shifted by one step is appli
 
 Logged per step (``Command.info``): ``/estimator/sigma`` {sigma}, ``/estimator/epsilon``
 {epsilon} (the estimator error ``ε_k``), ``/estimator/x_hat`` {x_hat}, ``/controller/region``
-{region} (−1 when not explicit), ``/controller/status`` {status, success, iterations,
-path: explicit | online | shifted_fallback | terminal_law}, ``/controller/cost``,
+{region} (−1 when not explicit; for a separable law the mixed-radix number of the blocks'
+region ids), ``/controller/status`` {status, success, iterations, path: explicit | online |
+shifted_fallback | terminal_law, region: known | grown | none (was θ's region in the
+partition, added by ``explicit.grow`` at this step, or neither)}, ``/controller/cost``,
 ``/controller/solve_time`` (point location + law evaluation, or the DAQP call),
 ``/controller/prediction``. The true ``f(x_k)`` is not logged by the controller (it must
 not see the truth): :mod:`rampc_cli.analysis.figures.eampc` computes it from ``/truth/x``.
@@ -54,13 +68,16 @@ from dataclasses import dataclass
 from typing import ClassVar, Literal, Union
 
 import numpy as np
-from pydantic import Field, PositiveFloat, PositiveInt
+from pydantic import Field, PositiveFloat, PositiveInt, model_validator
 
 from rampc_cli.config import BoxSpec, HorizonPeriod, Strict
 from rampc_cli.controllers.costs import QuadraticCostConfig
 from rampc_cli.interfaces import Command
 from rampc_cli.plants.base import Box, Plant
-from rampc_cli.solvers.mpqp import BuildSettings, OnlineQP, ParametricQP, Partition, build_partition
+from rampc_cli.solvers.mpqp import OnlineQP, ParametricQP, Partition
+from rampc_cli.solvers.mpqp_blocks import BlockPartition, build_explicit
+from rampc_cli.solvers.mpqp_build import BuildSettings, grow
+from rampc_cli.solvers.mpqp_kernel import STATUS as kernel_status
 
 MAX_SWITCH_EVENTS = 10  # explicit ↔ online changes reported as events per run (all are in the status)
 
@@ -122,6 +139,12 @@ class Tightening:
     T: float
     Gamma: float
     N: int
+    rule: str = "theory"  # theory | example | none
+
+    @property
+    def guaranteed(self) -> bool:
+        """Only the printed (4.21) backs Theorem 1; ``example``/``none`` are heuristics."""
+        return self.rule == "theory"
 
     def phi(self, tau: float) -> float:
         return self.l_x * (self.f_max + self.bu_max) * (tau + self.Gamma * self.T)
@@ -134,17 +157,54 @@ class Tightening:
     def gammas(self) -> np.ndarray:
         return self.T * self.phi(self.T) + np.arange(self.N) * self.T * self.Lambda
 
+    def eps_of(self, rule: str) -> np.ndarray:
+        """``ε_0..ε_N`` under ``rule`` (ε_0 = 0: node 0 is not constrained)."""
+        s = np.concatenate([[0.0], np.cumsum(self.gammas)])
+        if rule == "theory":  # (4.21) as printed: (i+1)Tφ + Σ_{p<i} pTΛ
+            s[1:] += self.T * self.phi(self.T)
+        elif rule == "none":
+            s[:] = 0.0
+        return s
+
     @property
     def eps(self) -> np.ndarray:
-        """``ε_i = Σ_{j<i} γ_j``, i = 0..N (SPEC §6 erratum of (4.21))."""
-        return np.concatenate([[0.0], np.cumsum(self.gammas)])
+        """The radii the FHOCP uses (``rule``)."""
+        return self.eps_of(self.rule)
 
 
 # --------------------------------------------------------------------------- config
 
+LEGACY_KEYS = {"period": "T", "gamma": "Gamma"}
+LEGACY_WHY = {"period": "EAMPC's sampling period is T; `period` is δ in nmpc",
+              "gamma": "the estimator gain is Γ; γ_j are the bounds (4.20)"}
+
+
+def migrate_legacy(cfg: dict) -> dict:
+    """A stored (older) EAMPC controller dict in today's keys: ``period`` → ``T``,
+    ``gamma`` → ``Gamma``, ``tightening: uniform|per_step`` → ``example`` + ``node_sets``
+    (what those runs computed), ``explicit.cache_dir`` dropped."""
+    cfg = dict(cfg)
+    for old, new in LEGACY_KEYS.items():
+        if old in cfg:
+            cfg[new] = cfg.pop(old)
+    if cfg.get("tightening") in ("uniform", "per_step"):
+        cfg["node_sets"], cfg["tightening"] = cfg["tightening"], "example"
+    if isinstance(cfg.get("explicit"), dict):
+        cfg["explicit"] = {k: v for k, v in cfg["explicit"].items() if k != "cache_dir"}
+    return cfg
+
+
 
 class ExplicitConfig(Strict):
-    """The offline explicit solution: parameter box, limits, cache."""
+    """The offline explicit solution: parameter box, limits, cache (location: $RAMPC_CACHE_DIR)."""
+
+    @model_validator(mode="before")
+    @classmethod
+    def _no_cache_dir(cls, data):
+        if isinstance(data, dict) and "cache_dir" in data:
+            raise ValueError("[cache_dir] a scenario cannot choose where rampc writes: set the "
+                             "environment variable RAMPC_CACHE_DIR instead (default ~/.cache/rampc)")
+        return data
 
     x_box: BoxSpec | None = Field(default=None, description="box of x_k in θ (default: the plant's X)")
     sigma_box: BoxSpec | None = Field(
@@ -153,7 +213,8 @@ class ExplicitConfig(Strict):
     time_limit: PositiveFloat = Field(default=60.0, description="stop exploring after this wall time, s")
     samples: PositiveInt = Field(default=20000, description="Monte Carlo points for the gap check and the feasible-share estimate")
     cache: bool = Field(default=True, description="reuse/store the partition on disk, keyed by a hash of the problem")
-    cache_dir: str | None = Field(default=None, description="cache directory (default $RAMPC_CACHE_DIR or ~/.cache/rampc)")
+    separable: bool = Field(default=True, description="detect independent blocks from the matrices (cost, dynamics, constraints) and build one small partition per block")
+    grow: bool = Field(default=False, description="outside the known regions: solve online, add that θ's critical region to the partition and the disk cache (partial enumeration)")
 
 
 class EampcConfig(HorizonPeriod):
@@ -161,17 +222,20 @@ class EampcConfig(HorizonPeriod):
 
     type: Literal["eampc"] = "eampc"
     symbols: ClassVar[tuple[str, str]] = ("T", "N·T")
+    period_key: ClassVar[str] = "T"
     horizon: PositiveFloat = Field(description="prediction horizon N·T in s (§4.7: 4 × 0.05 = 0.2)")
-    period: PositiveFloat = Field(description="sampling period T in s (§4.7: 0.05)")
-    gamma: float = Field(gt=0.0, lt=1.0, description="estimator gain Γ ∈ (0, 1) of (4.11) (§4.7: 0.04)")
+    T: PositiveFloat = Field(description="sampling period T in s (§4.7: 0.05)")
+    Gamma: float = Field(gt=0.0, lt=1.0, description="estimator gain Γ ∈ (0, 1) of (4.11) (§4.7: 0.04)")
     cost: QuadraticCostConfig = Field(description="stage and terminal weights Q, R, P of (4.9) (references must be 0)")
     stage_cost: Literal["sum", "riemann"] = Field(
         default="sum", description="sum: J = Σ ℓ + V_f as (4.9); riemann: J = Σ T·ℓ + V_f ≈ ∫ℓ dt + V_f")
     l_x: PositiveFloat | None = Field(default=None, description="Lipschitz constant of f (4.6) in `norm` (default: the plant's constants.l_x)")
     f_max: PositiveFloat | None = Field(default=None, description="bound on ‖f(x)‖ over X (4.7) (default l_x · max_X ‖x‖)")
     norm: Literal["inf", "2"] = Field(default="inf", description="norm of the balls B(ε) and of the bounds (§4.7 uses inf)")
-    tightening: Literal["uniform", "per_step", "none"] = Field(
-        default="uniform", description="uniform: X̄_N at every node (§4.7); per_step: X̄_i at node i; none: X")
+    tightening: Literal["theory", "example", "none"] = Field(
+        default="theory", description="theory: ε_i of (4.21) as printed (guaranteed); example: §4.7's numbers, without the margin Tφ(T) (heuristic); none: X")
+    node_sets: Literal["uniform", "per_step"] = Field(
+        default="uniform", description="uniform: X̄_N at every node (§4.7); per_step: X̄_i at node i")
     terminal_set: Union[Literal["tightened", "X", "none"], BoxSpec] = Field(
         default="tightened", description="X_f at node N: tightened (X̄_N), X, none, or a box")
     state_constraints: bool = Field(default=True, description="impose x̄^i ∈ X̄_i at nodes 1..N")
@@ -179,6 +243,18 @@ class EampcConfig(HorizonPeriod):
     solver: Literal["explicit", "online", "auto"] = Field(
         default="auto", description="explicit: partition only; online: DAQP every step; auto: explicit, DAQP outside the partition")
     explicit: ExplicitConfig = Field(default_factory=ExplicitConfig, description="offline partition options")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _renamed_keys(cls, data):
+        if isinstance(data, dict):
+            for old, new in LEGACY_KEYS.items():
+                if old in data:
+                    raise ValueError(f"[{old}] renamed: write `{new}:` ({LEGACY_WHY[old]})")
+            if data.get("tightening") in ("uniform", "per_step"):
+                raise ValueError(f"[tightening] `{data['tightening']}` moved to `node_sets:`; "
+                                 "tightening is now theory (4.21, default) | example (§4.7) | none")
+        return data
 
     def size_problems(self, n: int, m: int) -> list[str]:
         problems = super().size_problems(n, m)  # cost, terminal_set, explicit.x_box/sigma_box
@@ -214,7 +290,7 @@ def node_bounds(cfg: EampcConfig, X: Box, tight: Tightening):
     eps = tight.eps
     if cfg.state_constraints:
         for i in range(1, N + 1):
-            e = {"uniform": eps[N], "per_step": eps[i], "none": 0.0}[cfg.tightening]
+            e = eps[N] if cfg.node_sets == "uniform" else eps[i]
             lo[i - 1], hi[i - 1] = X.lower + e, X.upper - e
     if cfg.terminal_set == "tightened":
         flo, fhi = X.lower + eps[N], X.upper - eps[N]
@@ -230,14 +306,14 @@ def node_bounds(cfg: EampcConfig, X: Box, tight: Tightening):
         i = int(bad[0]) + 1
         raise ValueError(f"the tightened state set at node {i} is empty (ε = {eps}; X = "
                          f"[{X.lower.tolist()}, {X.upper.tolist()}]): reduce T, l_x, f_max or N, "
-                         "or choose tightening: none")
+                         "or choose tightening: none (no guarantee)")
     return lo, hi
 
 
 def problem3(cfg: EampcConfig, plant: Plant, Bu: np.ndarray, tight: Tightening,
              theta_lo, theta_hi) -> tuple[ParametricQP, dict]:
     """Condense Problem 3 into the mp-QP of :mod:`rampc_cli.solvers.mpqp` in ``θ = (x_k, σ_k)``."""
-    n, m, N, T = plant.n, plant.m, cfg.N, cfg.period
+    n, m, N, T = plant.n, plant.m, cfg.N, cfg.T
     d, nu = 2 * n, N * m
     Q, R, P = _weights(cfg, n, m)
     w = 1.0 if cfg.stage_cost == "sum" else T
@@ -282,7 +358,7 @@ class EampcController:
             raise ValueError(f"EAMPC needs a control-affine plant ẋ = f(x) + B u with constant B; "
                              f"plant '{plant.name}' does not expose `drift` and `input_matrix`")
         self.cfg, self.plant = cfg, plant
-        self.n, self.m, self.N, self.T = plant.n, plant.m, cfg.N, cfg.period
+        self.n, self.m, self.N, self.T = plant.n, plant.m, cfg.N, cfg.T
         self.Bu = np.asarray(Bu, float)
         if hasattr(plant, "drift_numpy"):
             self._drift = plant.drift_numpy
@@ -294,7 +370,8 @@ class EampcController:
         X, U = plant.X, plant.U
         f_max = cfg.f_max if cfg.f_max is not None else l_x * max_norm_over_box(np.eye(self.n), X.lower, X.upper, cfg.norm)
         bu_max = max_norm_over_box(self.Bu, U.lower, U.upper, cfg.norm)
-        self.tight = Tightening(float(l_x), float(f_max), bu_max, self.T, cfg.gamma, self.N)
+        self.tight = Tightening(float(l_x), float(f_max), bu_max, self.T, cfg.Gamma, self.N,
+                                cfg.tightening)
         ex = cfg.explicit
         xb = ex.x_box or Box(X.lower, X.upper)
         sb = ex.sigma_box
@@ -304,18 +381,22 @@ class EampcController:
         theta_hi = np.concatenate([np.asarray(xb.upper, float), s_hi])
         self.qp, self.cond = problem3(cfg, plant, self.Bu, self.tight, theta_lo, theta_hi)
         self.online = OnlineQP(self.qp)
-        self.estimator = DiscreteAdaptiveEstimator(self._drift, self.Bu, self.T, cfg.gamma)
+        self.estimator = DiscreteAdaptiveEstimator(self._drift, self.Bu, self.T, cfg.Gamma)
         self.B_pinv = np.linalg.pinv(self.Bu)
         self._t_grid = np.arange(self.N + 1) * self.T
         self.partition: Partition | None = None
         self.build_events: list[tuple[str, str]] = []
-        eps = self.tight.eps
+        eps = self.tight.eps if cfg.tightening != "none" else self.tight.eps_of("theory")
         eps_txt = (", ".join(f"{e:.4g}" for e in eps) if len(eps) <= 11 else
                    ", ".join(f"{e:.4g}" for e in eps[:3]) + f", …, ε_{self.N}={eps[-1]:.4g}")
+        if cfg.tightening == "none":
+            eps_txt += " (what (4.21) would give; not applied)"
         self.build_events.append(("info", (
-            f"EAMPC: N={self.N}, T={self.T:g}, Γ={cfg.gamma:g}, l_x={l_x:g}, f_max={f_max:g}, "
+            f"EAMPC: N={self.N}, T={self.T:g}, Γ={cfg.Gamma:g}, l_x={l_x:g}, f_max={f_max:g}, "
             f"max‖Bu‖={bu_max:g} ({cfg.norm}-norm); Tφ(T)={self.T * self.tight.phi(self.T):.4g}, "
-            f"Λ={self.tight.Lambda:.4g}; ε_i = [{eps_txt}]; tightening={cfg.tightening}")))
+            f"Λ={self.tight.Lambda:.4g}; ε_i = [{eps_txt}]; tightening={cfg.tightening} "
+            f"({'(4.21) as printed: guaranteed if the constants hold' if self.tight.guaranteed else 'heuristic: no inter-sample guarantee'}), "
+            f"node_sets={cfg.node_sets}")))
         if cfg.solver == "explicit":
             self._build_partition()
         elif cfg.solver == "auto":
@@ -331,22 +412,88 @@ class EampcController:
         ex = self.cfg.explicit
         settings = BuildSettings(max_regions=ex.max_regions, time_limit=ex.time_limit,
                                  samples=ex.samples)
-        part = build_partition(self.qp, settings, cache_dir=ex.cache_dir, use_cache=ex.cache)
+        part = build_explicit(self.qp, settings, separable=ex.separable, use_cache=ex.cache)
         self.partition = part
-        i = part.info
-        src = (f"loaded from cache in {i.get('load_time_s', 0) * 1e3:.1f} ms (built in "
-               f"{i['offline_time_s']:.2f} s)" if i.get("source") == "cache"
-               else f"built in {i['offline_time_s']:.2f} s")
-        msg = (f"explicit partition: {i['n_regions']} regions, {src}; feasible share of the "
-               f"parameter box {i['feasible_share']:.3f} ± {i['feasible_share_stderr']:.3f} "
-               f"(Monte Carlo, {i['samples']} samples), coverage {i['coverage']:.4f}; "
-               f"point location: {part.kernel}")
-        if i["complete"]:
-            self.build_events.append(("info", msg + "; complete"))
-        else:
-            fb = ("the online DAQP QP is used where no region holds θ" if self.cfg.solver == "auto"
-                  else "outside it the shifted previous plan is applied")
-            self.build_events.append(("warning", f"{msg}; INCOMPLETE ({i['reason']}): {fb}"))
+        if isinstance(part, BlockPartition):
+            self._block_online = [OnlineQP(b.qp) for b in part.blocks]
+        if part.info.get("cache_warning"):
+            self.build_events.append(("warning", part.info["cache_warning"]))
+        self.build_events.append(self._complexity_event())
+
+    def complexity(self) -> dict:
+        """What the explicit law costs and covers (the start-up event, ``figure partition``)."""
+        part, i = self.partition, self.partition.info
+        blocks = i.get("blocks") or []
+        return {"n_regions": part.n_regions, "product_regions": i.get("product_regions", part.n_regions),
+                "blocks": blocks, "free_parameters": i.get("free_parameters", []),
+                "coverage": i["coverage"], "feasible_share": i["feasible_share"],
+                "feasible_share_stderr": i["feasible_share_stderr"], "samples": i["samples"],
+                "complete": i["complete"], "reason": i.get("reason"),
+                "worst_case_ops": part.worst_case_ops(), "offline_time_s": i["offline_time_s"],
+                "source": i.get("source"), "load_time_s": i.get("load_time_s"),
+                "kernel": part.kernel}
+
+    def _complexity_event(self) -> tuple[str, str]:
+        c = self.complexity()
+        per = ", ".join(f"{b['n_regions']}" + (f" (θ{b['theta']})" if len(c["blocks"]) > 1 else "")
+                        for b in c["blocks"])
+        lay = (f"{len(c['blocks'])} independent blocks, regions {per}"
+               f" (product {c['product_regions']})" if len(c["blocks"]) > 1 else f"{c['n_regions']} regions")
+        if c["free_parameters"]:
+            lay += f"; θ{c['free_parameters']} do not enter the law"
+        src = (f"loaded from cache in {(c['load_time_s'] or 0) * 1e3:.1f} ms (built in "
+               f"{c['offline_time_s']:.2f} s)" if c["source"] == "cache"
+               else f"built in {c['offline_time_s']:.2f} s")
+        ops = c["worst_case_ops"]
+        msg = (f"explicit partition: {lay}, {src}; feasible share of the parameter box "
+               f"{c['feasible_share']:.3f} ± {c['feasible_share_stderr']:.3f} (Monte Carlo, "
+               f"{c['samples']} samples), coverage of it {c['coverage']:.4f} (the law is defined on "
+               f"{c['feasible_share'] * c['coverage']:.1%} of the box); worst case per "
+               f"update {ops['multiply_adds']} multiply-adds + {ops['comparisons']} comparisons; "
+               f"point location: {c['kernel']}")
+        note = kernel_status.get("note") or ""
+        if "refused" in note or "unusable" in note:
+            msg += f" ({note})"
+        if c["complete"]:
+            return "info", msg + "; complete"
+        if self.cfg.explicit.grow:
+            return "info", (f"{msg}; partial ({c['reason']}): grown online where the system goes "
+                            "(explicit.grow), DAQP at new parameters")
+        fb = ("the online DAQP QP is used where no region holds θ" if self.cfg.solver == "auto"
+              else "outside it the shifted previous plan is applied")
+        return "warning", (f"{msg}; INCOMPLETE ({c['reason']}): {fb}; raise "
+                           "controller.explicit.max_regions/time_limit, or set explicit.grow: true")
+
+    def _grow(self, theta):
+        """θ is in no known region: solve online, add the critical region(s) found (per block
+        for a separable law). Returns ``(U, online result or None, grown)``."""
+        part = self.partition
+        if isinstance(part, BlockPartition):
+            U = np.empty(self.qp.nu)
+            grown, iters, dt = False, 0, 0.0
+            for j, (blk, sub) in enumerate(zip(part.blocks, part.parts)):
+                th = theta[blk.p]
+                r, Ub = sub.evaluate(th)
+                if r < 0:
+                    new, res = grow(sub, blk.qp, th, self._block_online[j])
+                    if res is None:
+                        return None, None, False
+                    iters, dt = iters + res.iterations, dt + res.solve_time
+                    grown |= new is not sub
+                    part.replace_part(j, new)
+                    Ub = res.U
+                U[blk.u] = Ub
+            info = part.info
+            info["n_regions"] = part.n_regions
+            for b, sub in zip(info.get("blocks", []), part.parts):
+                b["n_regions"] = sub.n_regions
+            from rampc_cli.solvers.mpqp import OnlineResult
+
+            return U, OnlineResult(U, True, "optimal", iters, dt, np.zeros(0)), grown
+        new, res = grow(part, self.qp, theta, self.online)
+        grown = new is not part
+        self.partition = new
+        return (res.U if res is not None else None), res, grown
 
     def reset(self, seed: int | None = None) -> None:
         self.estimator.reset()
@@ -371,14 +518,23 @@ class EampcController:
         theta = np.concatenate([y, sigma])
         events = list(self.build_events) if self._k == 0 else []
         region, res, status, success, iters = -1, None, "optimal", True, 0
-        path = None
+        path, source = None, "none"
         t0 = time.perf_counter()
         if self.partition is not None and self.cfg.solver in ("explicit", "auto"):
             region, U = self.partition.evaluate(theta)
             if region >= 0:
-                path = "explicit"
+                path, source = "explicit", "known"
         solve_time = time.perf_counter() - t0
-        if path is None and self.cfg.solver in ("online", "auto"):
+        if path is None and self.partition is not None and self.cfg.explicit.grow:
+            t1 = time.perf_counter()
+            Ug, res, grown = self._grow(theta)
+            solve_time += time.perf_counter() - t1
+            status = res.status if res is not None else "infeasible"
+            success = res is not None
+            if res is not None:
+                iters = res.iterations
+                U, path, source = Ug, "online", ("grown" if grown else "none")
+        elif path is None and self.cfg.solver in ("online", "auto"):
             res = self.online.solve(theta)
             solve_time += res.solve_time
             status, success, iters = res.status, res.success, res.iterations
@@ -414,7 +570,7 @@ class EampcController:
             "/controller/cost": {"cost": self.qp.cost(theta, U)},
             "/controller/solve_time": {"solve_time": solve_time},
             "/controller/status": {"status": status, "success": bool(success),
-                                   "iterations": int(iters), "path": path},
+                                   "iterations": int(iters), "path": path, "region": source},
             "/controller/prediction": {"t": (t + self._t_grid).tolist(), "x": x_pred.tolist(),
                                        "u": Useq.tolist()},
         }
