@@ -17,10 +17,10 @@ LAYERS = [
     {"plants", "dxl"},
     {"solvers"},
     {"controllers", "backends"},
-    {"registry", "scenario"},
+    {"registry", "scenario", "shipped"},
     {"record"},
     {"analysis"},
-    {"runner", "sweep"},
+    {"runner", "sweep", "api"},
     {"cli", "__main__"},
 ]
 RANK = {top: i for i, tops in enumerate(LAYERS) for top in tops}

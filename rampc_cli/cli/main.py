@@ -293,11 +293,13 @@ def sweep(scenario, seeds, grid, executor, workers, address, name, resume, out, 
 
 
 def _register_commands() -> None:
+    from rampc_cli.cli.data import export_data
     from rampc_cli.cli.emulate import emulate
     from rampc_cli.cli.figure import figure
 
     cli.add_command(figure)
     cli.add_command(emulate)
+    cli.add_command(export_data)
 
 
 _register_commands()

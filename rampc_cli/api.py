@@ -1,0 +1,244 @@
+"""rampc from Python: open a run or a sweep, run a scenario, get numpy arrays or DataFrames.
+
+>>> from rampc_cli.api import open_run, run_scenario
+>>> run = run_scenario("aircraft_nmpc", overrides={"controller.horizon": 0.5}, seed=3)
+>>> run.metrics["total_cost"]                 # the number `rampc show` prints
+>>> t, y = run.series("/plant/y", "y")        # t (k,), y (k, n): the measurements
+>>> df = run.frame("/truth/x")                # pandas (pip install "rampc[pandas]")
+
+Everything is read from the run's ``log.mcap`` (and ``manifest.json``), as ``rampc show``
+and ``rampc compare`` do: the values are the logged numbers, unchanged. Tables follow
+:mod:`rampc_cli.record.table` (vector fields as ``y[0]``, ``y[1]`` … with signal names and
+units).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rampc_cli.record.mcap_read import RunLog, read_mcap
+from rampc_cli.record.table import Table, topic_table
+
+__all__ = ["Run", "Sweep", "open_run", "open_sweep", "run_scenario", "PandasMissing"]
+
+
+class PandasMissing(ImportError):
+    """``Run.frame`` / ``Sweep.frame`` need pandas, an optional extra."""
+
+
+def _pandas():
+    try:
+        import pandas
+    except ImportError:
+        raise PandasMissing('DataFrames need pandas: pip install "rampc[pandas]" (or pip install '
+                            'pandas); Run.table(topic) and Run.series(topic, field) work '
+                            'without it') from None
+    return pandas
+
+
+def _run_dir(path: str | Path) -> Path:
+    p = Path(path)
+    if p.is_file() and p.suffix in (".mcap", ".json"):
+        p = p.parent
+    if not (p / "log.mcap").exists():
+        raise FileNotFoundError(f"{path}: not a run directory (no log.mcap in it)")
+    return p
+
+
+@dataclass
+class Run:
+    """One run directory, read from its ``log.mcap`` and ``manifest.json``."""
+
+    path: Path
+    log: RunLog = field(repr=False)
+
+    @property
+    def scenario(self) -> dict:
+        """The fully resolved scenario (every default, override and the seed)."""
+        return self.log.scenario
+
+    @cached_property
+    def manifest(self) -> dict:
+        """``manifest.json``: status, times, command line, versions ({} when absent)."""
+        p = self.path / "manifest.json"
+        return json.loads(p.read_text()) if p.exists() else {}
+
+    @property
+    def status(self) -> str:
+        return self.manifest.get("status", "unknown")
+
+    @cached_property
+    def metrics(self) -> dict:
+        """The run's metrics, computed from the MCAP (the numbers of ``rampc show``)."""
+        from rampc_cli.analysis.metrics import compute_metrics
+
+        return compute_metrics(self.log)
+
+    @property
+    def topics(self) -> list[str]:
+        """The MCAP topics (channels) of the run, sorted."""
+        return self.log.topics()
+
+    @property
+    def signals(self) -> dict:
+        """``{topic: {field: {"names", "unit", "description"}}}`` from the MCAP metadata."""
+        return self.log.signals
+
+    def series(self, topic: str, field: str) -> tuple[np.ndarray, np.ndarray]:
+        """``(t, values)`` of one field: ``t`` (k,) in simulated seconds, values stacked on
+        the first axis, e.g. ``series("/plant/y", "y")`` → ``(k,)``, ``(k, n)``.
+
+        For a topic whose ``t`` is a time grid (``/truth/segment``), the grids are joined:
+        ``series("/truth/segment", "x")`` is the dense true trajectory."""
+        if topic not in self.log.messages:
+            raise KeyError(f"no topic {topic!r} in {self.path}; topics: {', '.join(self.topics)}")
+        msgs = self.log.messages[topic]
+        if msgs and field not in msgs[0]:
+            raise KeyError(f"{topic} has no field {field!r}; fields: {', '.join(msgs[0])}")
+        if msgs and isinstance(msgs[0].get("t"), list) and field != "t":
+            t = np.concatenate([np.asarray(m["t"], float) for m in msgs])
+            parts = [np.asarray(m[field], float) for m in msgs]
+            v = np.concatenate(parts)
+            if len(v) != len(t):
+                raise ValueError(f"{topic}.{field} is not sampled on the grid t (use "
+                                 f"table/frame: one row per grid point, NaN where absent)")
+            return t, v
+        return self.log.series(topic, field)
+
+    def table(self, topic: str) -> Table:
+        """One topic as flat columns (numpy), without pandas."""
+        return topic_table(self.log, topic)
+
+    def frame(self, topic: str):
+        """One topic as a pandas DataFrame: a row per message (per grid point for
+        ``/truth/segment`` and ``/controller/prediction``), vector fields as ``y[0]`` …;
+        ``df.attrs["units"]`` and ``df.attrs["names"]`` map each column to its unit and the
+        plant's signal name."""
+        pd = _pandas()
+        tab = self.table(topic)
+        df = pd.DataFrame({c.name: c.values for c in tab.columns})
+        df.attrs.update(topic=topic, units={c.name: c.unit for c in tab.columns},
+                        names={c.name: c.signal for c in tab.columns})
+        return df
+
+    def trajectory(self) -> tuple[np.ndarray, np.ndarray]:
+        """The dense true state trajectory ``(t (k,), x (k, n))``."""
+        return self.log.trajectory()
+
+
+def open_run(path: str | Path) -> Run:
+    """Open a run directory (or its ``log.mcap``); raises FileNotFoundError."""
+    d = _run_dir(path)
+    return Run(d, read_mcap(d / "log.mcap"))
+
+
+@dataclass
+class Sweep:
+    """A sweep directory: its definition and one row per point (grid values, seed, status,
+    metrics recomputed from each point's MCAP, as ``rampc show`` does)."""
+
+    path: Path
+    definition: dict
+    status: str
+    rows: list[dict]
+
+    @property
+    def parameters(self) -> list[str]:
+        """The gridded scenario paths, e.g. ``["controller.horizon"]``."""
+        return [p for p, _ in self.definition.get("grid", [])]
+
+    @property
+    def metric_names(self) -> list[str]:
+        return list(dict.fromkeys(k for r in self.rows for k in r["metrics"]))
+
+    def run(self, point: str | int) -> Run:
+        """The run of one point, by name (``"p0007"``) or index."""
+        rec = self.rows[point] if isinstance(point, int) else next(
+            (r for r in self.rows if r["point"] == point), None)
+        if rec is None:
+            raise KeyError(f"{self.path}: no point {point!r}")
+        return open_run(rec["run_dir"])
+
+    def records(self) -> list[dict]:
+        """Flat rows: point, seed, each grid parameter, status, then every metric."""
+        out = []
+        for r in self.rows:
+            flat = {"point": r["point"], "seed": r["seed"], **r["grid"], "status": r["status"]}
+            flat.update({k: r["metrics"].get(k) for k in self.metric_names})
+            out.append(flat)
+        return out
+
+    def frame(self):
+        """Points × metrics as a pandas DataFrame (index: point name)."""
+        pd = _pandas()
+        return pd.DataFrame(self.records()).set_index("point")
+
+
+def open_sweep(path: str | Path) -> Sweep:
+    """Open a sweep directory (``sweep.json``); each completed point's metrics are
+    recomputed from its ``log.mcap``."""
+    p = Path(path)
+    if not (p / "sweep.json").exists():
+        raise FileNotFoundError(f"{path}: not a sweep directory (no sweep.json in it)")
+    state = json.loads((p / "sweep.json").read_text())
+    rows = []
+    for rec in state["points"]:
+        run_dir = Path(rec["run_dir"])
+        if not run_dir.is_absolute() and not run_dir.exists():
+            run_dir = p / rec["name"]
+        metrics = {}
+        if (run_dir / "log.mcap").exists() and rec["status"] == "completed":
+            metrics = open_run(run_dir).metrics
+        rows.append({"point": rec["name"], "seed": rec["seed"], "grid": dict(rec["grid"]),
+                     "status": rec["status"], "error": rec.get("error"), "metrics": metrics,
+                     "run_dir": str(run_dir)})
+    return Sweep(p, state["definition"], state.get("status", "unknown"), rows)
+
+
+def _override(path: str, value: Any) -> str:
+    """``--set PATH=VALUE`` text for a Python value (JSON is YAML)."""
+    return f"{path}={value if isinstance(value, str) else json.dumps(value)}"
+
+
+def run_scenario(scenario: str | Path | Mapping, overrides: Mapping[str, Any] | None = None,
+                 seed: int | None = None, duration: float | None = None, out: str | Path = "runs",
+                 rerun: str = "off") -> Run:
+    """Validate and run a scenario; return the finished :class:`Run`.
+
+    ``scenario``: a file, a shipped scenario's name (``"aircraft_nmpc"``) or a mapping with
+    the scenario's fields. ``overrides``: ``{"controller.horizon": 0.5, …}``, the same as
+    ``--set`` (a string value is parsed as YAML). The run directory is created under ``out``
+    as by ``rampc run``; ``rerun`` as ``--rerun`` (default ``off``). Raises
+    :class:`rampc_cli.yamlio.ScenarioError` for an invalid scenario and RuntimeError when
+    the run fails (the run directory and its ``error.txt`` stay)."""
+    import yaml
+
+    from rampc_cli.runner import execute
+    from rampc_cli.scenario import Scenario, load_scenario
+    from rampc_cli.shipped import find_scenario
+    from rampc_cli.yamlio import load_model
+
+    sets = [_override(k, v) for k, v in (overrides or {}).items()]
+    if isinstance(scenario, Mapping):
+        source = None
+        sets += [f"seed={seed}"] if seed is not None else []
+        sets += [f"duration={duration}"] if duration is not None else []
+        text = yaml.safe_dump(dict(scenario), sort_keys=False, allow_unicode=True)
+        scn = load_model(Scenario, text, "<mapping>", sets)
+    else:
+        source = str(find_scenario(scenario))
+        scn = load_scenario(source, sets, seed, duration)
+    outcome = execute(scn, Path(out), rerun=rerun, source=source,
+                      argv=[Path(sys.argv[0]).name, "(rampc_cli.api.run_scenario)"],
+                      warn=lambda msg: print(f"warning: {msg}", file=sys.stderr))
+    if outcome.status == "failed":
+        raise RuntimeError(f"the run failed: {outcome.error} (see {outcome.run_dir.path / 'error.txt'})")
+    return open_run(outcome.run_dir.path)

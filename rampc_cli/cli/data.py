@@ -1,0 +1,103 @@
+"""``rampc export-data``: a run's topics as Parquet or CSV tables (one file per topic).
+
+Tables follow :mod:`rampc_cli.record.table`: one row per message (per grid point for
+``/truth/segment`` and ``/controller/prediction``), vector fields flattened to ``y[0]``,
+``y[1]`` …. Parquet columns carry ``unit``, ``signal`` (the plant's name, e.g. ``x1``) and
+``description`` in their field metadata, the file the topic, run and resolved scenario;
+CSV has no metadata, so ``columns.json`` beside the files holds the same per column.
+Values are the MCAP's numbers, unchanged (CSV writes the shortest exact decimal form).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import click
+
+
+def _file_stem(topic: str) -> str:
+    return topic.strip("/").replace("/", ".") or "root"
+
+
+def write_parquet(table, path: Path, extra_meta: dict) -> None:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    fields, arrays = [], []
+    for c in table.columns:
+        arr = pa.array(c.values.tolist() if c.values.dtype == object else c.values)
+        meta = {"unit": c.unit, "signal": c.signal, "description": c.description}
+        fields.append(pa.field(c.name, arr.type, metadata={k: v for k, v in meta.items() if v}))
+        arrays.append(arr)
+    schema = pa.schema(fields, metadata={"topic": table.topic, **extra_meta})
+    pq.write_table(pa.Table.from_arrays(arrays, schema=schema), path)
+
+
+def write_csv(table, path: Path) -> None:
+    cols = [c.values.tolist() for c in table.columns]
+    with open(path, "w", newline="", encoding="utf-8") as f:
+        w = csv.writer(f)
+        w.writerow(table.names)
+        w.writerows(zip(*cols))
+
+
+def _topics_arg(values) -> list[str]:
+    out = []
+    for v in values:
+        out += [t.strip() for t in v.split(",") if t.strip()]
+    return [t if t.startswith("/") else "/" + t for t in out]
+
+
+@click.command(name="export-data")
+@click.argument("run", type=click.Path(exists=True))
+@click.option("--format", "form", type=click.Choice(["parquet", "csv"]), default="parquet",
+              show_default=True)
+@click.option("--topics", "topics", multiple=True, metavar="TOPIC[,TOPIC…]",
+              help="Only these topics (repeatable or comma-separated), e.g. /plant/y,/truth/x. "
+                   "Default: every topic.")
+@click.option("--out", "out_dir", type=click.Path(file_okay=False),
+              help="Directory for the files (default: RUN/data).")
+@click.option("--quiet", "-q", is_flag=True, help="Print only the output directory.")
+def export_data(run, form, topics, out_dir, quiet):
+    """A run's signals as tables: one Parquet (or CSV) file per topic in --out.
+
+    \b
+    Example:
+      rampc export-data runs/aircraft_nmpc/<run> --format parquet --out data/
+      python -c "import pyarrow.parquet as pq; print(pq.read_table('data/plant.y.parquet'))"
+    """
+    from rampc_cli.analysis.compare import resolve_run
+    from rampc_cli.record.mcap_read import read_mcap
+    from rampc_cli.record.table import topic_table
+
+    try:
+        d = resolve_run(run)
+    except FileNotFoundError as exc:
+        raise click.ClickException(str(exc)) from None
+    log = read_mcap(d / "log.mcap")
+    wanted = _topics_arg(topics) or log.topics()
+    missing = [t for t in wanted if t not in log.messages]
+    if missing:
+        raise click.ClickException(f"{d}: no topic {', '.join(missing)}; topics: {', '.join(log.topics())}")
+    out = Path(out_dir) if out_dir else d / "data"
+    out.mkdir(parents=True, exist_ok=True)
+    extra = {"run": str(d.resolve()), "scenario": json.dumps(log.scenario)}
+    columns = {}
+    for topic in wanted:
+        table = topic_table(log, topic)
+        path = out / f"{_file_stem(topic)}.{form}"
+        if form == "parquet":
+            write_parquet(table, path, extra)
+        else:
+            write_csv(table, path)
+        columns[topic] = {"file": path.name, "columns": {
+            c.name: {"unit": c.unit, "signal": c.signal, "description": c.description}
+            for c in table.columns}}
+        if not quiet:
+            click.echo(f"{topic:<26} {len(table):>7} rows  {len(table.columns):>3} columns  {path}")
+    if form == "csv":
+        (out / "columns.json").write_text(json.dumps(columns, indent=2, ensure_ascii=False) + "\n",
+                                          encoding="utf-8")
+    click.echo(str(out))
