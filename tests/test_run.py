@@ -4,6 +4,7 @@ import json
 import os
 import signal
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -232,3 +233,59 @@ def test_shipped_scenarios_validate_and_catalogue_lists_components():
     schema = json.loads(subprocess.run(rampc_cmd("schema"), capture_output=True, text=True,
                                        timeout=60).stdout)
     assert "controller" in schema["properties"]
+
+
+def installed_rampc() -> str:
+    """The console script pip installed (next to the interpreter), as a user types it."""
+    script = Path(sys.executable).parent / "rampc"
+    assert script.exists(), f"no installed console script at {script} (pip install -e .)"
+    return str(script)
+
+
+def test_shipped_scenarios_travel_outside_the_repo(tmp_path):
+    """From an empty directory: list, run by bare name, init a copy and run the copy."""
+    rampc = installed_rampc()
+    env = {**os.environ, "RAMPC_ARMED": "0"}
+    listing = subprocess.run([rampc, "list", "scenarios"], cwd=tmp_path, capture_output=True,
+                             text=True, timeout=60, env=env)
+    assert listing.returncode == 0, listing.stderr
+    shipped = sorted(p.stem for p in SCENARIOS.glob("*.yaml"))
+    assert [line.split()[0] for line in listing.stdout.splitlines()[1:]] == shipped
+    proc = subprocess.run([rampc, "run", "pincherx_reach", "--rerun", "off", "-q", "--duration", "1.5"],
+                          cwd=tmp_path, capture_output=True, text=True, timeout=300, env=env)
+    assert proc.returncode == 0, proc.stderr
+    run_dir = tmp_path / proc.stdout.strip().splitlines()[-1]
+    assert run_dir.parent == tmp_path / "runs" / "pincherx_reach"
+    manifest = json.loads((run_dir / "manifest.json").read_text())
+    assert Path(manifest["scenario_file"]).read_text() == (SCENARIOS / "pincherx_reach.yaml").read_text()
+    init = subprocess.run([rampc, "init", "my_reach", "--from", "pincherx_reach"], cwd=tmp_path,
+                          capture_output=True, text=True, timeout=60, env=env)
+    assert init.returncode == 0, init.stderr
+    copy = (tmp_path / "my_reach.yaml").read_text()
+    assert "name: my_reach" in copy and copy.count("\n") == (SCENARIOS / "pincherx_reach.yaml").read_text().count("\n")
+    again = subprocess.run([rampc, "init", "my_reach"], cwd=tmp_path, capture_output=True, text=True,
+                           timeout=60, env=env)
+    assert again.returncode == 2 and "--force" in again.stderr  # never overwrites silently
+    mine = subprocess.run([rampc, "run", "my_reach", "--rerun", "off", "-q", "--duration", "1.5"],
+                          cwd=tmp_path, capture_output=True, text=True, timeout=300, env=env)
+    assert mine.returncode == 0, mine.stderr  # the local file wins over the shipped names
+    assert (tmp_path / mine.stdout.strip().splitlines()[-1]).parent.name == "my_reach"
+    ours = read_mcap(run_dir / "log.mcap").messages["/plant/y"]
+    theirs = read_mcap(tmp_path / mine.stdout.strip().splitlines()[-1] / "log.mcap").messages["/plant/y"]
+    assert ours == theirs  # the copy is the same experiment
+    missing = subprocess.run([rampc, "run", "pincherx_rech"], cwd=tmp_path, capture_output=True,
+                             text=True, timeout=60, env=env)
+    assert missing.returncode == 2 and "pincherx_reach" in missing.stderr
+    assert "Traceback" not in missing.stderr
+
+
+def test_list_prints_one_components_fields_defaults_and_units():
+    proc = subprocess.run(rampc_cmd("list", "crane"), capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.startswith("plant crane:")
+    assert "x_max  [2.0, 1.0, 0.6, 2.0]" in proc.stdout and "[m, m/s, rad, rad/s]" in proc.stdout
+    same = subprocess.run(rampc_cmd("list", "plants", "crane"), capture_output=True, text=True,
+                          timeout=60)
+    assert same.stdout == proc.stdout
+    bad = subprocess.run(rampc_cmd("list", "plants", "cran"), capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and "known: aircraft" in bad.stderr

@@ -26,7 +26,7 @@ def cli():
 
 
 @cli.command()
-@click.argument("scenario", type=click.Path(exists=True, dir_okay=False))
+@click.argument("scenario")
 @click.option("--out", default="runs", show_default=True, type=click.Path(file_okay=False),
               help="Where run directories are created.")
 @click.option("--set", "sets", multiple=True, metavar="PATH=VALUE",
@@ -39,10 +39,20 @@ def cli():
 @click.option("--quiet", "-q", is_flag=True, help="Print only the run directory.")
 @click.option("--armed", is_flag=True, help="Allow a hardware backend to move the robot (torque on).")
 def run(scenario, out, sets, seed, duration, rerun, quiet, armed):
-    """Validate SCENARIO, run its closed loop and log it; prints the run directory last."""
+    """Validate SCENARIO, run its closed loop and log it; prints the run directory last.
+
+    SCENARIO is a file, or the name of a shipped scenario (`rampc list scenarios`).
+
+    \b
+    Examples:
+      rampc run pincherx_reach
+      rampc run scenarios/aircraft_nmpc.yaml --set controller.horizon=0.5 --seed 3
+      R=$(rampc run aircraft_nmpc -q --rerun off) && rampc show $R
+    """
     from rampc_cli.runner import execute
     from rampc_cli.yamlio import ScenarioError
 
+    scenario = scenario_file(scenario)
     try:
         scn = load_scenario(scenario, sets, seed, duration)
     except ScenarioError as err:
@@ -95,13 +105,18 @@ def report_events(mcap_path: Path, say, shown: int = 3) -> None:
 
 
 @cli.command()
-@click.argument("scenarios", nargs=-1, required=True, type=click.Path(exists=True, dir_okay=False))
+@click.argument("scenarios", nargs=-1, required=True)
 def validate(scenarios):
-    """Check scenario files; exit 0 when all are valid, 2 otherwise."""
+    """Check scenario files (or shipped names); exit 0 when all are valid, 2 otherwise.
+
+    \b
+    Example:
+      rampc validate scenarios/*.yaml
+    """
     from rampc_cli.yamlio import ScenarioError
 
     bad = 0
-    for path in scenarios:
+    for path in map(scenario_file, scenarios):
         try:
             scn = load_scenario(path)
             click.echo(f"ok: {path} ({scn.name}: {scn.plant.type} / {scn.controller.type})")
@@ -111,20 +126,26 @@ def validate(scenarios):
     sys.exit(EXIT_INVALID if bad else 0)
 
 
-KINDS = ("plants", "controllers", "disturbances", "noise", "backends", "costs")
-
-
 @cli.command(name="list")
-@click.argument("kind", required=False, type=click.Choice(KINDS))
-def list_(kind):
-    """The catalogue of components usable as `type:` in a scenario."""
-    from rampc_cli.registry import catalogue
+@click.argument("kind", required=False)
+@click.argument("name", required=False)
+def list_(kind, name):
+    """The catalogue of components usable as `type:` in a scenario; the shipped scenarios;
+    one component's fields, defaults and units.
 
-    for k in [kind] if kind else KINDS:
-        click.echo(f"{k}:")
-        for name, cls in catalogue(k).items():
-            summary = (cls.__doc__ or "").strip().splitlines()[0] if cls.__doc__ else ""
-            click.echo(f"  {name:<14} {summary}")
+    KIND is one of plants, controllers, disturbances, noise, backends, costs, scenarios
+    (singular works too); NAME a component of it. A component's name alone also works.
+
+    \b
+    Examples:
+      rampc list
+      rampc list scenarios
+      rampc list plants crane
+      rampc list eampc
+    """
+    from rampc_cli.cli.catalogue import list_command
+
+    list_command(kind, name)
 
 
 @cli.command()
@@ -146,11 +167,21 @@ def pid_alive(pid) -> bool:
 @cli.command()
 @click.argument("run_dir", type=click.Path(exists=True))
 def show(run_dir):
-    """One run's summary: status, scenario, metrics, channels."""
+    """One run's summary: status, scenario, metrics, channels (a sweep: its aggregate).
+
+    \b
+    Examples:
+      rampc show runs/aircraft_nmpc/20261212T075905Z-978e01
+      rampc show runs/horizon          # a sweep directory
+    """
     from rampc_cli.analysis.compare import fmt, resolve_run
     from rampc_cli.analysis.metrics import compute_metrics
     from rampc_cli.record.mcap_read import read_mcap
+    from rampc_cli.sweep import is_sweep, render_summary
 
+    if is_sweep(Path(run_dir)):
+        click.echo(render_summary(Path(run_dir)))
+        return
     d = Path(run_dir)
     d = d.parent if d.is_file() else d
     manifest = json.loads((d / "manifest.json").read_text()) if (d / "manifest.json").exists() else {}
@@ -292,7 +323,20 @@ def sweep(scenario, seeds, grid, executor, workers, address, name, resume, out, 
     sys.exit({"completed": 0, "interrupted": 130}.get(result.status, 1))
 
 
+def scenario_file(arg: str) -> str:
+    """A scenario argument as a file path: the file, or the shipped scenario of that name;
+    exits 2 with the known names otherwise."""
+    from rampc_cli.shipped import find_scenario
+
+    try:
+        return str(find_scenario(arg))
+    except FileNotFoundError as exc:
+        click.echo(f"error: {exc}", err=True)
+        sys.exit(EXIT_INVALID)
+
+
 def _register_commands() -> None:
+    from rampc_cli.cli.catalogue import init
     from rampc_cli.cli.data import export_data
     from rampc_cli.cli.emulate import emulate
     from rampc_cli.cli.figure import figure
@@ -300,6 +344,7 @@ def _register_commands() -> None:
     cli.add_command(figure)
     cli.add_command(emulate)
     cli.add_command(export_data)
+    cli.add_command(init)
 
 
 _register_commands()
