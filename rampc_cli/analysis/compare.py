@@ -1,4 +1,12 @@
-"""``rampc compare``: metrics side by side and overlay plots, read from each run's MCAP."""
+"""``rampc compare``: metrics side by side and overlay plots, read from each run's MCAP.
+
+Runs are labelled by what differs between their resolved scenarios (:func:`labels`): a
+component whose ``type`` differs is named by its type (``ampc`` vs ``nmpc``; the fields
+that come with the type are not listed), any other differing field as ``path=value``
+(``seed=3``, ``controller.horizon=0.5``). Overlays need runs of one plant with the same
+state and input dimensions (:func:`overlay_problem`); the table then still shows the
+metrics the runs share. The state and input plots draw each run's constraint box.
+"""
 
 from __future__ import annotations
 
@@ -42,17 +50,94 @@ def load_runs(args) -> list[LoadedRun]:
             status = json.loads((d / "manifest.json").read_text()).get("status", "unknown")
         runs.append(LoadedRun(d, log.scenario.get("name", d.parent.name), log,
                               compute_metrics(log), status))
-    names = [r.label for r in runs]
-    for r in runs:
-        if names.count(r.label) > 1:
-            r.label = f"{r.label}@{r.path.name.split('-')[-1]}"
+    for r, label in zip(runs, labels([r.log.scenario for r in runs])):
+        r.label = label
     return runs
 
 
+IGNORED = ("name", "description", "logging")  # never what an experiment varies
+
+
+def flatten(d, prefix: str = "") -> dict[str, object]:
+    """``{"controller.horizon": 1.5, …}`` of a nested mapping (lists are values)."""
+    out: dict[str, object] = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(flatten(v, key + "."))
+        else:
+            out[key] = v
+    return out
+
+
+def differences(scenarios: list[dict]) -> list[str]:
+    """The dotted paths whose values differ between the scenarios, in scenario order, with
+    the fields under a component whose ``type`` differs left out (they come with it)."""
+    flat = [flatten({k: v for k, v in s.items() if k not in IGNORED}) for s in scenarios]
+    keys = list(dict.fromkeys(k for f in flat for k in f))
+    diff = [k for k in keys if len({json.dumps(f[k], sort_keys=True) if k in f else "<absent>"
+                                    for f in flat}) > 1]
+    typed = [k[: -len("type")] for k in diff if k == "type" or k.endswith(".type")]
+    return [k for k in diff
+            if not any(k.startswith(p) and k != p + "type" for p in typed)]
+
+
+def _value_text(v) -> str:
+    text = json.dumps(v, ensure_ascii=False) if not isinstance(v, str) else v
+    return text if len(text) <= 24 else text[:23] + "…"
+
+
+def labels(scenarios: list[dict], most: int = 3) -> list[str]:
+    """A short label per run from what differs between the scenarios (module docstring);
+    runs of the same scenario are numbered (``aircraft_nmpc #2``)."""
+    names = [s.get("name", "run") for s in scenarios]
+    diff = differences(scenarios)
+    if not diff:
+        return names if len(set(names)) == len(names) else [f"{n} #{i + 1}" for i, n in enumerate(names)]
+    if len(diff) > most and len(set(names)) == len(names):
+        return names  # many differences: the scenario names say it better
+    out = []
+    for s in scenarios:
+        f = flatten(s)
+        parts = []
+        for k in diff[:most]:
+            v = f.get(k, "—")
+            parts.append(_value_text(v) if k == "type" or k.endswith(".type") else f"{k}={_value_text(v)}")
+        out.append(", ".join(parts) + (" …" if len(diff) > most else ""))
+    if len(set(out)) < len(out):
+        out = [f"{lab} #{i + 1}" for i, lab in enumerate(out)]
+    return out
+
+
+def _dims(r: LoadedRun) -> tuple[str, int, int]:
+    _, y = r.log.series("/truth/x", "x")
+    _, u = r.log.series("/plant/u", "u")
+    return (r.log.scenario.get("plant", {}).get("type", "?"), y.shape[1] if y.ndim == 2 else 0,
+            u.shape[1] if u.ndim == 2 else 0)
+
+
+def overlay_problem(runs: list[LoadedRun]) -> str | None:
+    """Why the runs cannot share state and input axes (different plants or dimensions),
+    or None."""
+    dims = [_dims(r) for r in runs]
+    if len(set(dims)) == 1:
+        return None
+    what = "; ".join(f"{r.label}: {p} (n={n}, m={m})" for r, (p, n, m) in zip(runs, dims))
+    kind = "plants" if len({d[0] for d in dims}) > 1 else "state or input dimensions"
+    return (f"cannot overlay runs of different {kind} ({what}): their states share no axes. "
+            f"Plot each with `rampc figure states RUN`; the table shows the metrics they share")
+
+
 def metric_keys(runs: list[LoadedRun]) -> list[str]:
+    """Every metric of any run; only the shared ones when the runs' plants differ (a state
+    metric such as ``rms.x1`` of an aircraft and of a crane are different quantities)."""
     keys: list[str] = []
     for r in runs:
         keys += [k for k in r.metrics if k not in keys]
+    if overlay_problem(runs):
+        keys = [k for k in keys if all(k in r.metrics for r in runs)]
+        per_state = ("rms.", "max_violation.", "rms_tracking.")
+        keys = [k for k in keys if not k.startswith(per_state)]
     return keys
 
 
@@ -92,8 +177,11 @@ def table_rows(runs: list[LoadedRun]) -> tuple[list[str], list[list[str]]]:
 
 def render(runs: list[LoadedRun], form: str) -> str:
     if form == "json":
-        return json.dumps({"runs": [{"label": r.label, "path": str(r.path), "status": r.status,
-                                     "metrics": r.metrics} for r in runs]}, indent=2)
+        diff = differences([r.log.scenario for r in runs])
+        return json.dumps({"differences": diff, "runs": [
+            {"label": r.label, "path": str(r.path), "status": r.status,
+             "differs": {k: flatten(r.log.scenario).get(k) for k in diff},
+             "metrics": r.metrics} for r in runs]}, indent=2)
     header, rows = table_rows(runs)
     if form == "markdown":
         lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
@@ -104,8 +192,23 @@ def render(runs: list[LoadedRun], form: str) -> str:
     return "\n".join([line(header), line(["-" * w for w in widths])] + [line(r) for r in rows])
 
 
+def _bounds(scn: dict):
+    """``((x_lower, x_upper), (u_lower, u_upper))`` of the scenario's plant, or None."""
+    try:
+        from rampc_cli.analysis.metrics import _plant
+
+        _, plant = _plant(scn)
+    except Exception:  # noqa: BLE001 - bounds are a nicety of the plot; the data stays
+        return None
+    return (plant.X.lower, plant.X.upper), (plant.U.lower, plant.U.upper)
+
+
 def plot(runs: list[LoadedRun], path: Path) -> Path:
-    """States (dense truth) and inputs (held) of every run on one time axis."""
+    """States (dense truth) and inputs (held) of every run on one time axis, with each run's
+    constraint bounds (dotted); raises ValueError for runs of different plants."""
+    problem = overlay_problem(runs)
+    if problem:
+        raise ValueError(problem)
     import matplotlib
 
     matplotlib.use("Agg")
@@ -131,6 +234,17 @@ def plot(runs: list[LoadedRun], path: Path) -> Path:
             for i in range(min(m, u.shape[1])):
                 axes[n + i].step(np.append(tu, t_end), np.append(u[:, i], u[-1, i]), ls,
                                  where="post", label=r.label)
+    drawn: set = set()
+    for j, r in enumerate(runs):
+        box = _bounds(r.log.scenario)
+        if box is None:
+            continue
+        for row, (lo, hi) in enumerate(list(zip(*box[0])) + list(zip(*box[1]))):
+            for v in (lo, hi):
+                if row < len(axes) and np.isfinite(v) and (row, float(v)) not in drawn:
+                    drawn.add((row, float(v)))
+                    axes[row].axhline(v, color="0.35", ls=":", lw=1,
+                                      label="constraint" if row == 0 and len(drawn) == 1 else None)
     for i in range(n):
         name = x_names[i] if i < len(x_names) else f"x{i + 1}"
         unit = x_units[i] if i < len(x_units) and x_units[i] else ""

@@ -227,10 +227,23 @@ def show(run_dir):
 def compare(runs, form, plot, metric):
     """Metrics of RUNS side by side (read from their MCAP logs), with the change to the first.
 
+    Runs are labelled by what differs between their scenarios (controller type, seed, a
+    --set value…). --plot overlays states and inputs with the constraint bounds; runs of
+    different plants are refused for the overlay (the table shows the metrics they share).
     A sweep directory gives, per grid point, mean / std / min / max of every metric over
     its seeds; --plot then draws METRIC against the gridded parameter (or, without a grid,
-    the spread of the states over the seeds)."""
-    from rampc_cli.analysis.compare import load_runs, render
+    the spread of the states over the seeds).
+
+    \b
+    Examples:
+      rampc compare runs/aircraft_ampc/<run> runs/aircraft_nmpc/<run> --plot fig23.png
+      rampc compare runs/horizon --metric total_cost --plot horizon.png
+    """
+    compare_command(runs, form, plot, metric)
+
+
+def compare_command(runs, form, plot, metric) -> None:
+    from rampc_cli.analysis.compare import load_runs, overlay_problem, render
     from rampc_cli.analysis.compare import plot as draw
     from rampc_cli.sweep import is_sweep, plot_sweep, render_summary
 
@@ -253,7 +266,14 @@ def compare(runs, form, plot, metric):
         click.echo(f"error: {exc}", err=True)
         sys.exit(EXIT_INVALID)
     click.echo(render(loaded, form))
+    problem = overlay_problem(loaded)
+    if problem and not plot:
+        click.echo("note: the runs are of different plants or dimensions; the table shows the "
+                   "metrics they share, without per-state ones", err=True)
     if plot and not sweeps:
+        if problem:
+            click.echo(f"error: {problem}", err=True)
+            sys.exit(EXIT_INVALID)
         click.echo(f"plot: {draw(loaded, Path(plot))}", err=form == "json")
 
 
