@@ -235,7 +235,7 @@ def plot(runs: list[LoadedRun], path: Path) -> Path:
                 axes[n + i].step(np.append(tu, t_end), np.append(u[:, i], u[-1, i]), ls,
                                  where="post", label=r.label)
     drawn: set = set()
-    for j, r in enumerate(runs):
+    for r in runs:
         box = _bounds(r.log.scenario)
         if box is None:
             continue
