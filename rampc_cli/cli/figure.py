@@ -13,7 +13,15 @@ from rampc_cli.scenario import load_scenario
 
 @click.group()
 def figure():
-    """Dissertation figures drawn from a run's MCAP (Figs 2.5, 3.3–3.5, 4.4–4.6, 5.2–5.3)."""
+    """Dissertation figures drawn from a run's MCAP (Figs 2.5, 3.3–3.5, 4.4–4.6, 5.2–5.3).
+
+    --out is the PNG to write (default: a file in the run directory; `figure lampc` writes
+    three: --out is their file stem or directory).
+
+    \b
+    Example:
+      rampc figure sigma runs/poly2_eampc/<run> --out fig46.png
+    """
 
 
 def _run_dir(run) -> Path:
@@ -31,6 +39,11 @@ def _log(run):
     return read_mcap(_run_dir(run) / "log.mcap")
 
 
+def _out(run, out, default: str) -> Path:
+    """``--out`` as given, else ``default`` in the run directory."""
+    return Path(out) if out else _run_dir(run) / default
+
+
 def _report(path, summary=None) -> None:
     if summary:
         click.echo(summary)
@@ -41,44 +54,93 @@ def _report(path, summary=None) -> None:
 @click.argument("run", type=click.Path(exists=True))
 @click.option("--at", "at", type=float, default=3.0, show_default=True,
               help="Re-plan time t_k [s] (the nearest logged one is used).")
-@click.option("--out", required=True, type=click.Path(dir_okay=False), help="PNG to write.")
+@click.option("--out", type=click.Path(dir_okay=False),
+              help="PNG to write (default: RUN/fig_uncertainty.png).")
 def uncertainty(run, at, out):
-    """Fig 2.5: radius of Ŵ_k(t) over the horizon at t_k against θ (ampc/minmax runs)."""
+    """Fig 2.5: radius of Ŵ_k(t) over the horizon at t_k against θ (ampc/minmax runs).
+
+    \b
+    Example:
+      rampc figure uncertainty runs/aircraft_ampc_statedep/<run> --at 3 --out fig25.png
+    """
     from rampc_cli.analysis.figures.ampc import plot_uncertainty
 
     try:
-        path, summary = plot_uncertainty(_log(run), at, Path(out))
+        path, summary = plot_uncertainty(_log(run), at, _out(run, out, "fig_uncertainty.png"))
     except ValueError as exc:
         raise click.ClickException(str(exc)) from None
     _report(path, summary)
 
 
+LAMPC_FIGURES = (("states", "fig3_3_states"), ("value", "fig3_4_value"),
+                 ("intervals", "fig3_5_intervals"))
+
+
+def lampc_targets(run_dir: Path, out: str | None) -> list[Path]:
+    """The three PNGs of ``figure lampc``: ``--out`` ending in ``.png`` is a file stem
+    (``fig3.png`` → ``fig3_states.png``, ``fig3_value.png``, ``fig3_intervals.png``), any
+    other ``--out`` a directory (created) for ``fig3_3_states.png`` …; default: RUN."""
+    if out and Path(out).suffix.lower() == ".png":
+        p = Path(out)
+        return [p.with_name(f"{p.stem}_{short}.png") for short, _ in LAMPC_FIGURES]
+    d = Path(out) if out else run_dir
+    return [d / f"{name}.png" for _, name in LAMPC_FIGURES]
+
+
 @figure.command()
 @click.argument("run", type=click.Path(exists=True))
-@click.option("--out", "out_dir", type=click.Path(file_okay=False), default=None,
-              help="Directory for the PNGs (default: the run directory).")
-def lampc(run, out_dir):
-    """Figs 3.3–3.5 (states/input, V(x̄(t_k)), intervals and horizons) of a LAMPC RUN."""
-    from rampc_cli.analysis.figures.lampc import format_summary, write_figures
+@click.option("--out", type=click.Path(),
+              help="A file stem (fig3.png → fig3_states.png, fig3_value.png, fig3_intervals.png) "
+                   "or a directory for fig3_3_states.png, fig3_4_value.png, fig3_5_intervals.png "
+                   "(default: the run directory).")
+def lampc(run, out):
+    """Figs 3.3–3.5 (states/input, V(x̄(t_k)), intervals and horizons) of a LAMPC RUN.
 
+    \b
+    Example:
+      rampc figure lampc runs/crane_lampc/<run> --out fig3.png
+    """
+    from rampc_cli.analysis.figures.lampc import (
+        format_summary,
+        lampc_summary,
+        plot_intervals,
+        plot_states,
+        plot_value,
+    )
+
+    run_dir = _run_dir(run)
+    targets = lampc_targets(run_dir, out)
+    if out and Path(out).is_file() and Path(out).suffix.lower() != ".png":
+        raise click.ClickException(f"--out {out}: a file that is not a .png; give a directory "
+                                   "or a file stem such as fig3.png")
     try:
-        paths, summary = write_figures(_run_dir(run), out_dir)
+        log = _log(run)
+        summary = lampc_summary(log)
+        targets[0].parent.mkdir(parents=True, exist_ok=True)
+        paths = [draw(log, target) for draw, target in zip((plot_states, plot_value, plot_intervals),
+                                                          targets)]
     except ValueError as exc:
         raise click.ClickException(str(exc)) from None
     click.echo(format_summary(summary))
     for p in paths:
-        click.echo(str(p))
+        click.echo(f"plot: {p}")
 
 
 @figure.command()
 @click.argument("run", type=click.Path(exists=True))
-@click.option("--out", required=True, type=click.Path(dir_okay=False), help="PNG to write.")
+@click.option("--out", type=click.Path(dir_okay=False),
+              help="PNG to write (default: RUN/fig_sigma.png).")
 def sigma(run, out):
-    """σ_k against the true f(x_k) (Fig 4.6 / 5.3) for an EAMPC RUN."""
+    """σ_k against the true f(x_k) (Fig 4.6 / 5.3) for an EAMPC RUN.
+
+    \b
+    Example:
+      rampc figure sigma runs/poly2_eampc/<run> --out fig46.png
+    """
     from rampc_cli.analysis.figures.eampc import plot_sigma
 
     try:
-        path, summary = plot_sigma(_log(run), Path(out))
+        path, summary = plot_sigma(_log(run), _out(run, out, "fig_sigma.png"))
     except ValueError as exc:
         raise click.ClickException(str(exc)) from None
     _report(path, summary)
@@ -86,21 +148,28 @@ def sigma(run, out):
 
 @figure.command()
 @click.argument("run", type=click.Path(exists=True))
-@click.option("--out", required=True, type=click.Path(dir_okay=False), help="PNG to write.")
+@click.option("--out", type=click.Path(dir_okay=False),
+              help="PNG to write (default: RUN/fig_states.png).")
 def states(run, out):
-    """States and inputs of RUN (Fig 4.4 / 4.5 / 5.2)."""
+    """States and inputs of RUN with the constraint bounds (Fig 4.4 / 4.5 / 5.2).
+
+    \b
+    Example:
+      rampc figure states runs/twolink_eampc/<run> --out fig52.png
+    """
     from rampc_cli.analysis.compare import load_runs, plot
 
     try:
         runs = load_runs([run])
     except FileNotFoundError as exc:
         raise click.ClickException(str(exc)) from None
-    _report(plot(runs, Path(out)))
+    _report(plot(runs, _out(run, out, "fig_states.png")))
 
 
 @figure.command()
 @click.argument("scenario", type=click.Path(exists=True, dir_okay=False))
-@click.option("--out", required=True, type=click.Path(dir_okay=False), help="PNG to write.")
+@click.option("--out", default="partition.png", show_default=True, type=click.Path(dir_okay=False),
+              help="PNG to write.")
 @click.option("--axes", "ax_idx", default="0,1", show_default=True,
               help="The two components of θ = (x, σ) on the axes (0-based).")
 @click.option("--fix", default="", help="Values of all of θ (the axes' entries are ignored); default 0.")
