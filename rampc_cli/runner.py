@@ -81,7 +81,8 @@ def build(scn: Scenario, plant=None) -> Components:
 def signal_info(plant) -> dict[str, dict[str, SignalInfo]]:
     xs = SignalInfo(plant.state_names, ",".join(plant.state_units))
     return {
-        "/plant/y": {"y": SignalInfo(plant.state_names, xs.unit, "measurement y = x + ω")},
+        "/plant/y": {"y": SignalInfo([f"{n} measured" for n in plant.state_names], xs.unit,
+                                     "measurement y = x + ω")},
         "/plant/u": {"u": SignalInfo(plant.input_names, ",".join(plant.input_units), "applied input")},
         "/truth/x": {"x": SignalInfo(plant.state_names, xs.unit, "true state")},
         "/truth/delta": {"delta": SignalInfo([f"Δ{i + 1}" for i in range(plant.n)], "", "true Δ(t, x)")},

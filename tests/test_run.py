@@ -289,3 +289,46 @@ def test_list_prints_one_components_fields_defaults_and_units():
     assert same.stdout == proc.stdout
     bad = subprocess.run(rampc_cmd("list", "plants", "cran"), capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and "known: aircraft" in bad.stderr
+
+
+def test_run_output_planned_and_simulated_time_quiet_and_verbose(tmp_path):
+    reach = subprocess.run(rampc_cmd("run", SCENARIOS / "pincherx_reach.yaml", "--out", tmp_path,
+                                     "--rerun", "off"), capture_output=True, text=True, timeout=300)
+    assert reach.returncode == 0, reach.stderr
+    lines = reach.stdout.splitlines()
+    assert "37.5 s simulated (planned)" in lines[0]
+    assert "at t = 8.25 s simulated of 37.5 s planned" in lines[1]  # the stop rule ended it
+    eampc = [rampc_cmd("run", SCENARIOS / "poly2_eampc.yaml", "--out", tmp_path, "--rerun", "off",
+                       "--duration", "0.5", *flag) for flag in ([], ["-v"], ["-q"])]
+    plain, verbose, quiet = (subprocess.run(c, capture_output=True, text=True, timeout=300) for c in eampc)
+    assert "(0.5 s simulated)" in plain.stdout
+    assert "info: explicit law: 143 regions" in plain.stdout and "complete" in plain.stdout
+    assert "Λ=" not in plain.stdout and "Λ=" in verbose.stdout  # theory constants: -v only
+    assert len(quiet.stdout.splitlines()) == 1 and quiet.stderr == ""
+    scn_yaml = (Path(quiet.stdout.strip()) / "scenario.yaml").read_text(encoding="utf-8")
+    assert "\\u" not in scn_yaml and "θ = (x_k, σ_k)" in scn_yaml  # UTF-8, not escapes
+
+
+def test_quiet_never_hides_an_error(tmp_path):
+    proc = subprocess.run(rampc_cmd("run", SCENARIOS / "pincherx_reach_hw.yaml", "--out", tmp_path,
+                                    "--rerun", "off", "-q", "--set", f"backend.port={tmp_path}/no-such-port"),
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 1
+    assert len(proc.stdout.splitlines()) == 1  # still only the run directory on stdout
+    assert "error:" in proc.stderr and "no-such-port" in proc.stderr
+
+
+def test_rerun_address_from_the_flag_or_the_environment(tmp_path):
+    env = {**os.environ, "RAMPC_RERUN_ADDR": "127.0.0.1:9"}  # the discard port: nobody listens
+    proc = subprocess.run(rampc_cmd("run", SCENARIOS / "aircraft_nmpc.yaml", "--out", tmp_path,
+                                    "--rerun", "connect", "-q", "--duration", "0.3"),
+                          capture_output=True, text=True, timeout=120, env=env)
+    assert proc.returncode == 0 and "no Rerun viewer at rerun+http://127.0.0.1:9/proxy" in proc.stderr
+    flag = subprocess.run(rampc_cmd("run", SCENARIOS / "aircraft_nmpc.yaml", "--out", tmp_path,
+                                    "--rerun", "connect", "-q", "--duration", "0.3",
+                                    "--rerun-addr", "127.0.0.1:7"), capture_output=True, text=True,
+                          timeout=120, env=env)
+    assert "127.0.0.1:7/proxy" in flag.stderr  # the flag wins over the environment
+    bad = subprocess.run(rampc_cmd("run", SCENARIOS / "aircraft_nmpc.yaml", "--rerun-addr", "nohost"),
+                         capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and "expected HOST:PORT" in bad.stderr

@@ -35,10 +35,15 @@ def cli():
 @click.option("--duration", type=float, help="Override the simulated duration [s].")
 @click.option("--rerun", type=click.Choice(["auto", "connect", "spawn", "save", "off"]),
               default="auto", show_default=True,
-              help="auto: stream to a viewer on :9876 if one listens, and save recording.rrd.")
-@click.option("--quiet", "-q", is_flag=True, help="Print only the run directory.")
+              help="auto: stream to a viewer (--rerun-addr) if one listens, and save recording.rrd.")
+@click.option("--rerun-addr", metavar="HOST:PORT", envvar="RAMPC_RERUN_ADDR", show_envvar=True,
+              help="The Rerun viewer to stream to (default 127.0.0.1:9876).")
+@click.option("--quiet", "-q", is_flag=True,
+              help="Print only the run directory (warnings and errors still go to stderr).")
+@click.option("--verbose", "-v", is_flag=True,
+              help="Also print the controller's theory constants and full start-up details.")
 @click.option("--armed", is_flag=True, help="Allow a hardware backend to move the robot (torque on).")
-def run(scenario, out, sets, seed, duration, rerun, quiet, armed):
+def run(scenario, out, sets, seed, duration, rerun, rerun_addr, quiet, verbose, armed):
     """Validate SCENARIO, run its closed loop and log it; prints the run directory last.
 
     SCENARIO is a file, or the name of a shipped scenario (`rampc list scenarios`).
@@ -60,33 +65,90 @@ def run(scenario, out, sets, seed, duration, rerun, quiet, armed):
     # the hardware backend enables torque only when this says 1: an exported variable left in
     # the shell cannot arm a run without the flag
     os.environ["RAMPC_ARMED"] = "1" if armed else "0"
+    set_rerun_addr(rerun_addr)
     say = (lambda *a, **k: None) if quiet else click.echo
-    warn = (lambda msg: None) if quiet else (lambda msg: click.echo(f"warning: {msg}", err=True))
+    warn = lambda msg: click.echo(f"warning: {msg}", err=True)  # noqa: E731 - also with -q
     say(f"rampc: {scn.name} — {scn.plant.type} / {scn.controller.type} / {scn.backend.type}, "
-        f"{scn.duration:g} s, seed {scn.seed}")
+        f"{scn.duration:g} s simulated (planned), seed {scn.seed}")
     outcome = execute(scn, Path(out), rerun=rerun, source=scenario, argv=["rampc", *sys.argv[1:]],
                       show_progress=not quiet and sys.stdout.isatty(), warn=warn)
     m = outcome.metrics
     if not quiet:
         if outcome.rerun_destination:
             say(f"rerun: {outcome.rerun_destination}")
-        say(f"status: {outcome.status} after {m.get('updates', 0)} updates in "
+        say(f"status: {outcome.status}{simulated_text(outcome.run_dir.path / 'log.mcap', scn.duration)}"
+            f" after {m.get('updates', 0)} updates in "
             f"{outcome.wall_time:.2f} s wall ({m.get('fallbacks', 0)} fallbacks)")
         if m.get("updates"):
             say(f"total cost ∫L dt = {m['total_cost']:.4g}; solve time median "
                 f"{m.get('solve_time_ms.median', float('nan')):.3f} ms, "
                 f"p95 {m.get('solve_time_ms.p95', float('nan')):.3f} ms")
-        report_events(outcome.run_dir.path / "log.mcap", say)
-        if outcome.error:
-            click.echo(f"error: {outcome.error} (details in {outcome.run_dir.path / 'error.txt'})",
-                       err=True)
+    report_events(outcome.run_dir.path / "log.mcap",
+                  say if not quiet else (lambda msg: click.echo(msg, err=True)), verbose=verbose,
+                  info=not quiet)
+    if outcome.error:  # never silenced
+        click.echo(f"error: {outcome.error} (details in {outcome.run_dir.path / 'error.txt'})",
+                   err=True)
     click.echo(str(outcome.run_dir.path))
     sys.exit({"completed": 0, "interrupted": 130}.get(outcome.status, 1))
 
 
-def report_events(mcap_path: Path, say, shown: int = 3) -> None:
-    """Echo the controller's start-up information (bounds, partition size…) and a digest of
-    the warnings and errors the run logged."""
+def set_rerun_addr(addr: str | None) -> None:
+    """Check --rerun-addr / $RAMPC_RERUN_ADDR (exit 2 when malformed) and hand it to the
+    Rerun sink, which may live in the logger process, through the environment."""
+    from rampc_cli.record.rerun_sink import ADDR_ENV, rerun_url
+
+    if not addr:
+        return
+    try:
+        rerun_url(addr)
+    except ValueError as exc:
+        click.echo(f"error: --rerun-addr: {exc}", err=True)
+        sys.exit(EXIT_INVALID)
+    os.environ[ADDR_ENV] = addr
+
+
+def simulated_text(mcap_path: Path, planned: float) -> str:
+    """`` at t = 8.25 s of 10 s planned`` when the run ended early, `` (10 s simulated)``
+    when it ran its course: the simulated time actually run, from the log."""
+    from rampc_cli.record.mcap_read import read_mcap
+
+    if not mcap_path.exists():
+        return ""
+    segs = read_mcap(mcap_path).messages.get("/truth/segment", [])
+    t_end = float(segs[-1]["t"][-1]) if segs and segs[-1]["t"] else 0.0
+    if abs(t_end - planned) <= 1e-9 * max(1.0, planned):
+        return f" ({planned:g} s simulated)"
+    return f" at t = {t_end:.4g} s simulated of {planned:g} s planned"
+
+
+# info events that state the theory's constants: shown with -v only
+THEORY_PREFIXES = ("EAMPC:", "AMPC bounds:", "min-max bounds:")
+
+
+def readable_info(message: str, verbose: bool) -> str | None:
+    """An info event as a line a user can act on; None to leave it for -v."""
+    import re
+
+    if verbose:
+        return message
+    if message.startswith(THEORY_PREFIXES):
+        return None
+    m = re.match(r"explicit partition: (\d+) regions, (loaded from cache|built)[^;]*;.*coverage "
+                 r"([0-9.]+);[^;]*; (complete|INCOMPLETE \(([^)]*)\)(.*))$", message)
+    if not m:
+        return message
+    src = "from the cache" if m[2] == "loaded from cache" else "built now"
+    if m[4] == "complete":
+        return f"explicit law: {m[1]} regions ({src}), complete: it covers every feasible (x, σ)"
+    return (f"explicit law: {m[1]} regions ({src}), incomplete ({m[5]}): it covers "
+            f"{float(m[3]):.0%} of the feasible (x, σ){m[6]} (details: -v)")
+
+
+def report_events(mcap_path: Path, say, shown: int = 3, verbose: bool = False,
+                  info: bool = True) -> None:
+    """Echo the controller's start-up information (partition size…; the theory constants
+    with ``verbose``), how the run ended, and a digest of the warnings and errors logged."""
     from rampc_cli.record.mcap_read import read_mcap
 
     if not mcap_path.exists():
@@ -95,10 +157,13 @@ def report_events(mcap_path: Path, say, shown: int = 3) -> None:
     events = list(zip(log.times.get("/controller/event", []), log.messages.get("/controller/event", [])))
     t_last = events[-1][0] if events else 0.0
     for t, e in events:  # start-up information, and how the run ended (e.g. a stop rule)
-        if e["level"] == "info" and (t == 0.0 or (t == t_last and t > 0)):
-            say(f"info: {e['message']}")
+        if info and e["level"] == "info" and (t == 0.0 or (t == t_last and t > 0)):
+            line = readable_info(e["message"], verbose)
+            if line:
+                say(f"info: {line}")
     for level in ("warning", "error"):
-        msgs = [e["message"] for _, e in events if e["level"] == level]
+        msgs = [readable_info(e["message"], verbose) or e["message"]
+                for _, e in events if e["level"] == level]
         if msgs:
             more = f" (+{len(msgs) - shown} more in /controller/event)" if len(msgs) > shown else ""
             say(f"{len(msgs)} {level}{'s' if len(msgs) > 1 else ''}: " + "; ".join(msgs[:shown]) + more)

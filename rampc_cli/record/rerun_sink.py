@@ -62,6 +62,24 @@ def _warn_stderr(msg: str) -> None:
     print(f"rampc: warning: {msg}", file=sys.stderr)
 
 
+ADDR_ENV = "RAMPC_RERUN_ADDR"
+
+
+def rerun_url(addr: str | None = None) -> str:
+    """The viewer's gRPC url from ``HOST:PORT`` (or a full ``rerun+http://…`` url); default
+    ``$RAMPC_RERUN_ADDR``, else 127.0.0.1:9876. Raises ValueError for a malformed address."""
+    addr = addr if addr is not None else os.environ.get(ADDR_ENV) or ""
+    addr = addr.strip()
+    if not addr:
+        return DEFAULT_URL
+    if "://" in addr:
+        return addr
+    host, sep, port = addr.rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise ValueError(f"Rerun address {addr!r}: expected HOST:PORT, e.g. 127.0.0.1:9876")
+    return f"rerun+http://{host}:{int(port)}/proxy"
+
+
 def _host_port(url: str) -> tuple[str, int]:
     u = urlparse(url)
     return u.hostname or "127.0.0.1", u.port or 9876
@@ -150,14 +168,16 @@ class RerunSink:
         self,
         mode: str,
         rrd_path: Path,
-        url: str = DEFAULT_URL,
+        url: str | None = None,
         warn: Callable[[str], None] = _warn_stderr,
     ):
+        """``url``: the viewer (default :func:`rerun_url`: ``$RAMPC_RERUN_ADDR`` or
+        127.0.0.1:9876)."""
         if mode not in MODES:
             raise ValueError(f"rerun mode must be one of {MODES}, got {mode!r}")
         self.mode = mode
         self.rrd_path = Path(rrd_path)
-        self.url = url
+        self.url = url or rerun_url()
         self.warn = warn
         self.destination = "off" if mode == "off" else "not opened"
         self._rec: rr.RecordingStream | None = None

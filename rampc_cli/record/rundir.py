@@ -87,8 +87,10 @@ class RunDir:
     metrics_path = property(lambda self: self.path / "metrics.json")
 
     def write_scenario(self, resolved: dict) -> None:
-        with open(self.path / "scenario.yaml", "w") as f:
-            yaml.safe_dump(resolved, f, sort_keys=False, default_flow_style=None, width=100)
+        """``scenario.yaml``: the resolved scenario as UTF-8 YAML (Δ stays Δ, not \\u0394)."""
+        with open(self.path / "scenario.yaml", "w", encoding="utf-8") as f:
+            yaml.safe_dump(resolved, f, sort_keys=False, default_flow_style=None, width=100,
+                           allow_unicode=True)
 
     def write_json(self, path: Path, data: dict) -> None:
         tmp = path.with_suffix(path.suffix + ".tmp")
