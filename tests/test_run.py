@@ -332,3 +332,23 @@ def test_rerun_address_from_the_flag_or_the_environment(tmp_path):
     bad = subprocess.run(rampc_cmd("run", SCENARIOS / "aircraft_nmpc.yaml", "--rerun-addr", "nohost"),
                          capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and "expected HOST:PORT" in bad.stderr
+
+
+def test_mcap_schemas_declare_dialect_required_fields_and_units(tmp_path):
+    _, run_dir = run_cli(tmp_path, "--rerun", "off", "-q", "--duration", "1")
+    with open(run_dir / "log.mcap", "rb") as f:
+        reader = make_reader(f)
+        checked = set()
+        for schema, channel, message in reader.iter_messages():
+            s = json.loads(schema.data)
+            msg = json.loads(message.data)
+            assert s["$schema"] == "https://json-schema.org/draft/2020-12/schema"
+            assert s["title"] == channel.topic
+            assert set(s["required"]) <= set(msg) and set(msg) <= set(s["properties"])
+            checked.add(channel.topic)
+            if channel.topic == "/plant/y":
+                assert s["properties"]["y"]["description"] == \
+                    "measurement y = x + ω: x1 measured [rad], x2 measured [rad/s]"
+            if channel.topic == "/truth/x":
+                assert s["properties"]["x"]["description"] == "true state: x1 [rad], x2 [rad/s]"
+    assert {"/plant/y", "/truth/x", "/controller/status", "/truth/segment"} <= checked

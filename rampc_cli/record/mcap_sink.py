@@ -1,8 +1,9 @@
 """The run's record: every signal as JSON messages in ``log.mcap`` (one channel per topic).
 
-Each channel carries a JSON Schema inferred from its first message (numbers, strings,
-booleans, vectors and matrices of numbers), so Foxglove and any MCAP reader can decode
-it. Metadata records: ``scenario`` (the resolved scenario as JSON), ``versions`` and
+Each channel carries a JSON Schema (draft 2020-12, ``$schema``) inferred from its first
+message (numbers, strings, booleans, vectors and matrices of numbers), every field
+``required``, the signal names and units in each field's ``description``, so Foxglove and
+any MCAP reader can decode it. Metadata records: ``scenario`` (the resolved scenario as JSON), ``versions`` and
 ``signals`` (names and units per topic field). Log time is simulated time in ns; the
 MCAP ``sequence`` is the controller step.
 
@@ -26,6 +27,35 @@ from mcap.writer import CompressionType, Writer
 from rampc_cli.record.sink import RunMeta, dumps
 
 COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
+
+
+JSON_SCHEMA_DIALECT = "https://json-schema.org/draft/2020-12/schema"
+BASE_FIELDS = {"t": "simulated time [s] (for a trajectory: its time grid)", "step": "controller step"}
+
+
+def _field_description(key: str, info: dict | None) -> str:
+    """``measurement y = x + ω: x1 measured [rad], x2 measured [rad/s]`` from the signal metadata."""
+    if info is None:
+        return BASE_FIELDS.get(key, "")
+    names = info.get("names") or []
+    units = [u.strip() for u in (info.get("unit") or "").split(",")]
+    units = units * len(names) if len(units) == 1 else units
+    parts = [f"{n} [{u}]" if u else n for n, u in zip(names, units + [""] * len(names))]
+    desc = info.get("description") or ""
+    return f"{desc}: {', '.join(parts)}" if desc and parts else desc or ", ".join(parts)
+
+
+def message_schema(topic: str, msg: dict, signals: dict | None = None) -> dict:
+    """The JSON Schema of a topic's messages: types from the first message, every field
+    ``required``, names and units in each field's ``description``."""
+    schema = {"$schema": JSON_SCHEMA_DIALECT, "title": topic, **json_schema_of(msg)}
+    fields = (signals or {}).get(topic, {})
+    for key, prop in schema.get("properties", {}).items():
+        desc = _field_description(key, fields.get(key))
+        if desc:
+            prop["description"] = desc
+    schema["required"] = list(msg)
+    return schema
 
 
 def json_schema_of(value: Any) -> dict:
@@ -52,6 +82,7 @@ class McapSink:
         self._file = None
         self._writer = None
         self._channels: dict[str, int] = {}
+        self._signals: dict = {}
         self._last_flush = 0.0
 
     def open(self, meta: RunMeta) -> None:
@@ -63,13 +94,14 @@ class McapSink:
         self._writer.add_metadata("versions", {k: str(v) for k, v in meta.versions.items()})
         signals = {topic: {f: {"names": s.names, "unit": s.unit, "description": s.description}
                            for f, s in fields.items()} for topic, fields in meta.signals.items()}
+        self._signals = signals
         self._writer.add_metadata("signals", {"json": json.dumps(signals)})
         self._last_flush = time.monotonic()
 
     def _channel(self, topic: str, msg: dict) -> int:
         sid = self._writer.register_schema(
             name="rampc" + topic.replace("/", "."), encoding=SchemaEncoding.JSONSchema,
-            data=json.dumps(json_schema_of(msg)).encode())
+            data=json.dumps(message_schema(topic, msg, self._signals), ensure_ascii=False).encode())
         cid = self._writer.register_channel(topic, MessageEncoding.JSON, sid)
         self._channels[topic] = cid
         return cid
