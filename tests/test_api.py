@@ -190,3 +190,14 @@ def test_export_data_csv_is_exact_and_selects_topics(tmp_path):
     bad = subprocess.run(rampc_cmd("export-data", run.path, "--topics", "/nope", "--out", out),
                          capture_output=True, text=True, timeout=120)
     assert bad.returncode == 1 and "no topic /nope" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_the_readme_section_is_this_example():
+    """Once README.md has its "Use from Python" section, its code is the example tested here."""
+    from conftest import ROOT
+
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    if "## Use from Python" not in readme:
+        pytest.skip("README.md has no 'Use from Python' section yet")
+    section = readme.split("## Use from Python", 1)[1]
+    assert EXAMPLE.strip() in section, "README's Python example differs from tests/test_api.py EXAMPLE"

@@ -95,3 +95,20 @@ def test_compare_of_a_non_run_is_a_clear_error(tmp_path, bad):
     (tmp_path / bad).mkdir()
     proc = subprocess.run(rampc_cmd("compare", tmp_path / bad), capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and "not a run directory" in proc.stderr
+
+
+def test_figure_lampc_out_is_a_file_stem_or_a_directory(tmp_path):
+    lampc = run(tmp_path, "crane_lampc")
+    stem = subprocess.run(rampc_cmd("figure", "lampc", lampc, "--out", tmp_path / "fig3.png"),
+                          capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert stem.returncode == 0, stem.stderr
+    assert not (tmp_path / "fig3.png").exists()  # neither a file nor a directory of that name
+    for part in ("states", "value", "intervals"):
+        assert (tmp_path / f"fig3_{part}.png").stat().st_size > 10_000
+    d = subprocess.run(rampc_cmd("figure", "lampc", lampc, "--out", tmp_path / "figs"),
+                       capture_output=True, text=True, timeout=300)
+    assert d.returncode == 0 and sorted(p.name for p in (tmp_path / "figs").iterdir()) == [
+        "fig3_3_states.png", "fig3_4_value.png", "fig3_5_intervals.png"]
+    sigma = subprocess.run(rampc_cmd("figure", "states", lampc), capture_output=True, text=True,
+                           timeout=300)
+    assert sigma.returncode == 0 and (tmp_path / lampc / "fig_states.png").exists()

@@ -251,3 +251,15 @@ def test_readme_command_runs(item, workdir):
         target = cwd / cmd.split(flag, 1)[1].split()[0]
         if target.suffix == ".png":
             assert not target.is_dir(), f"{item.id}: {target.name} is a directory"
+
+
+def test_a_failing_readme_command_fails_the_test(workdir):
+    """The harness itself: a README with a broken command is caught, at the right line."""
+    cwd, env = workdir
+    items = parse("text\n\n```bash\nrampc list\nrampc frobnicate now\n```\n| a | `rampc figure sigma RUN` | `poly2_eampc` |\n")
+    block = next(it for it in items if it.kind == "block")
+    proc = bash(block_script(block), cwd, env)
+    assert proc.returncode != 0
+    assert re.findall(r"^@@ (\d+)$", proc.stderr, re.M)[-1] == "1"  # the second line failed
+    table = next(it for it in items if it.kind == "table")
+    assert table.context == ["poly2_eampc"] and table.commands == ["rampc figure sigma RUN"]

@@ -352,3 +352,42 @@ def test_mcap_schemas_declare_dialect_required_fields_and_units(tmp_path):
             if channel.topic == "/truth/x":
                 assert s["properties"]["x"]["description"] == "true state: x1 [rad], x2 [rad/s]"
     assert {"/plant/y", "/truth/x", "/controller/status", "/truth/segment"} <= checked
+
+
+def all_commands():
+    import click
+
+    from rampc_cli.cli import cli
+
+    def walk(cmd, path):
+        yield path, cmd
+        if isinstance(cmd, click.Group):
+            for name, sub in cmd.commands.items():
+                yield from walk(sub, [*path, name])
+
+    return list(walk(cli, []))
+
+
+@pytest.mark.parametrize("path", [" ".join(p) or "(rampc)" for p, _ in all_commands()])
+def test_every_command_help_has_an_example(path):
+    from click.testing import CliRunner
+
+    from rampc_cli.cli import cli
+
+    args = [] if path == "(rampc)" else path.split()
+    res = CliRunner().invoke(cli, [*args, "--help"])
+    assert res.exit_code == 0, res.output
+    examples = [ln.strip() for ln in res.output.splitlines() if ln.strip().startswith("rampc ")]
+    assert any(ln.startswith(f"rampc {' '.join(args)}".rstrip()) for ln in examples), \
+        f"`rampc {path} --help` shows no example command line:\n{res.output}"
+
+
+def test_shell_completion_as_documented():
+    env = {**os.environ, "_RAMPC_COMPLETE": "bash_source"}
+    src = subprocess.run([installed_rampc()], capture_output=True, text=True, timeout=60, env=env)
+    assert src.returncode == 0 and "complete -o nosort -F _rampc_completion rampc" in src.stdout
+    env = {**os.environ, "_RAMPC_COMPLETE": "bash_complete", "COMP_WORDS": "rampc run pincherx_r",
+           "COMP_CWORD": "2"}
+    comp = subprocess.run([installed_rampc()], capture_output=True, text=True, timeout=60, env=env,
+                          cwd="/")
+    assert "plain,pincherx_reach" in comp.stdout.splitlines()  # shipped names complete

@@ -22,11 +22,29 @@ def invalid(err) -> None:
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(package_name="rampc")
 def cli():
-    """Robust adaptive MPC experiments: describe one in YAML, run it, compare runs."""
+    """Robust adaptive MPC experiments: describe one in YAML, run it, compare runs.
+
+    \b
+    Examples:
+      rampc run pincherx_reach              # a shipped scenario, by name
+      rampc list scenarios                  # what ships; `rampc init NAME` copies one
+      rampc compare RUN_A RUN_B --plot ab.png
+    Shell completion (bash): eval "$(_RAMPC_COMPLETE=bash_source rampc)"
+    """
+
+
+def complete_scenario(ctx, param, incomplete: str):
+    """Shell completion of a scenario argument: the shipped names, then .yaml files."""
+    from click.shell_completion import CompletionItem
+
+    from rampc_cli.shipped import shipped
+
+    items = [CompletionItem(n) for n in shipped() if n.startswith(incomplete)]
+    return items + [CompletionItem(incomplete, type="file")]
 
 
 @cli.command()
-@click.argument("scenario")
+@click.argument("scenario", shell_complete=complete_scenario)
 @click.option("--out", default="runs", show_default=True, type=click.Path(file_okay=False),
               help="Where run directories are created.")
 @click.option("--set", "sets", multiple=True, metavar="PATH=VALUE",
@@ -215,7 +233,12 @@ def list_(kind, name):
 
 @cli.command()
 def schema():
-    """Print the scenario JSON Schema (for editors and validators)."""
+    """Print the scenario JSON Schema (for editors and validators).
+
+    \b
+    Example:
+      rampc schema > rampc.schema.json   # then, in a scenario: # yaml-language-server: $schema=rampc.schema.json
+    """
     from rampc_cli.scenario import Scenario
 
     click.echo(json.dumps(Scenario.model_json_schema(), indent=2))
@@ -357,7 +380,13 @@ def compare_command(runs, form, plot, metric) -> None:
 @click.option("--duration", type=float, help="Override the simulated duration [s].")
 @click.option("--quiet", "-q", is_flag=True, help="Print only the sweep directory.")
 def sweep(scenario, seeds, grid, executor, workers, address, name, resume, out, sets, duration, quiet):
-    """Run SCENARIO over seeds × a parameter grid; prints the aggregate, then the sweep dir."""
+    """Run SCENARIO over seeds × a parameter grid; prints the aggregate, then the sweep dir.
+
+    \b
+    Examples:
+      rampc sweep scenarios/aircraft_ampc.yaml --seeds 0..63 --set noise.type=uniform_ball --set noise.radius=0.05
+      rampc sweep scenarios/crane_nmpc.yaml --seeds 0..15 --grid controller.horizon=0.65,1.3,1.95 --name horizon
+    """
     import signal
 
     from rampc_cli.sweep import parse_grid, parse_seeds, render_summary, run_sweep
@@ -420,6 +449,22 @@ def scenario_file(arg: str) -> str:
         sys.exit(EXIT_INVALID)
 
 
+# An example for the --help of commands whose module gives none (added as an epilog).
+EXAMPLES = {
+    ("emulate",): "rampc emulate pincherx            # prints /dev/pts/N first; leave it running",
+    ("figure", "partition"): "rampc figure partition scenarios/poly2_eampc.yaml --out fig45.png",
+}
+
+
+def _add_examples() -> None:
+    for path, example in EXAMPLES.items():
+        cmd = cli
+        for name in path:
+            cmd = cmd.commands[name]
+        if f"rampc {' '.join(path)}" not in (cmd.help or "") + (cmd.epilog or ""):
+            cmd.epilog = f"\b\nExample:\n  {example}"
+
+
 def _register_commands() -> None:
     from rampc_cli.cli.catalogue import init
     from rampc_cli.cli.data import export_data
@@ -433,6 +478,7 @@ def _register_commands() -> None:
 
 
 _register_commands()
+_add_examples()
 
 
 def main():
