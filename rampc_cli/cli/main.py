@@ -366,7 +366,7 @@ def compare_command(runs, form, plot, metric) -> None:
 
 
 @cli.command()
-@click.argument("scenario", type=click.Path(exists=True, dir_okay=False))
+@click.argument("scenario", shell_complete=complete_scenario)
 @click.option("--seeds", help="Seeds to run: A..B (inclusive) and/or a comma list, e.g. 0..63.")
 @click.option("--grid", "grid", multiple=True, metavar="PATH=V1,V2,...",
               help="Grid over a field, e.g. --grid controller.horizon=1.0,1.5 (repeatable: product).")
@@ -392,6 +392,7 @@ def sweep(scenario, seeds, grid, executor, workers, address, name, resume, out, 
     from rampc_cli.sweep import parse_grid, parse_seeds, render_summary, run_sweep
     from rampc_cli.yamlio import ScenarioError
 
+    scenario = scenario_file(scenario)  # a file or a shipped scenario's name
     try:
         seed_list, grid_list = parse_seeds(seeds), parse_grid(grid)
     except ValueError as exc:
