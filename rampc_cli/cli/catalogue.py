@@ -37,6 +37,11 @@ def _type_text(annotation) -> str:
         return f"{getattr(origin, '__name__', str(origin))}[{args}]"
     if annotation is type(None):
         return "null"
+    fields = getattr(annotation, "model_fields", None)
+    if fields is not None and "type" in fields and isinstance(fields["type"].default, str):
+        return f"{{type: {fields['type'].default}}}"  # a component: named by its `type:` tag
+    if fields is not None:
+        return "{" + ", ".join(fields) + "}"
     return getattr(annotation, "__name__", str(annotation))
 
 
@@ -50,7 +55,10 @@ def _default_text(field) -> str:
             value = field.default_factory()
         except TypeError:
             return "(computed)"
-        value = getattr(value, "type", None) and f"{{type: {value.type}}}" or value
+        if hasattr(value, "model_dump"):
+            import json
+
+            return json.dumps(value.model_dump(mode="json"), ensure_ascii=False)
         return str(value)
     return "(required)" if field.default is PydanticUndefined else repr(field.default)
 
@@ -73,9 +81,13 @@ def print_component(family: str, name: str, cls) -> None:
         click.echo("  (no fields besides type)")
         return
     w_name = max(len(r[0]) for r in rows)
-    w_default = min(max(len(r[2]) for r in rows), 28)
+    w_default = min(max(len(r[2]) for r in rows), 24)
     for fname, ftype, default, desc in rows:
-        click.echo(f"  {fname:<{w_name}}  {default:<{w_default}}  {ftype}")
+        if len(default) <= w_default:
+            click.echo(f"  {fname:<{w_name}}  {default:<{w_default}}  {ftype}")
+        else:  # a long default (a nested block): its type on a line of its own
+            click.echo(f"  {fname:<{w_name}}  {default}")
+            click.echo(f"  {'':<{w_name}}  type: {ftype}")
         if desc:
             click.echo(f"  {'':<{w_name}}  {desc}")
 
