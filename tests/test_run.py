@@ -4,6 +4,7 @@ import json
 import os
 import signal
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -232,3 +233,161 @@ def test_shipped_scenarios_validate_and_catalogue_lists_components():
     schema = json.loads(subprocess.run(rampc_cmd("schema"), capture_output=True, text=True,
                                        timeout=60).stdout)
     assert "controller" in schema["properties"]
+
+
+def installed_rampc() -> str:
+    """The console script pip installed (next to the interpreter), as a user types it."""
+    script = Path(sys.executable).parent / "rampc"
+    assert script.exists(), f"no installed console script at {script} (pip install -e .)"
+    return str(script)
+
+
+def test_shipped_scenarios_travel_outside_the_repo(tmp_path):
+    """From an empty directory: list, run by bare name, init a copy and run the copy."""
+    rampc = installed_rampc()
+    env = {**os.environ, "RAMPC_ARMED": "0"}
+    listing = subprocess.run([rampc, "list", "scenarios"], cwd=tmp_path, capture_output=True,
+                             text=True, timeout=60, env=env)
+    assert listing.returncode == 0, listing.stderr
+    shipped = sorted(p.stem for p in SCENARIOS.glob("*.yaml"))
+    assert [line.split()[0] for line in listing.stdout.splitlines()[1:]] == shipped
+    proc = subprocess.run([rampc, "run", "pincherx_reach", "--rerun", "off", "-q", "--duration", "1.5"],
+                          cwd=tmp_path, capture_output=True, text=True, timeout=300, env=env)
+    assert proc.returncode == 0, proc.stderr
+    run_dir = tmp_path / proc.stdout.strip().splitlines()[-1]
+    assert run_dir.parent == tmp_path / "runs" / "pincherx_reach"
+    manifest = json.loads((run_dir / "manifest.json").read_text())
+    assert Path(manifest["scenario_file"]).read_text() == (SCENARIOS / "pincherx_reach.yaml").read_text()
+    init = subprocess.run([rampc, "init", "my_reach", "--from", "pincherx_reach"], cwd=tmp_path,
+                          capture_output=True, text=True, timeout=60, env=env)
+    assert init.returncode == 0, init.stderr
+    copy = (tmp_path / "my_reach.yaml").read_text()
+    assert "name: my_reach" in copy and copy.count("\n") == (SCENARIOS / "pincherx_reach.yaml").read_text().count("\n")
+    again = subprocess.run([rampc, "init", "my_reach"], cwd=tmp_path, capture_output=True, text=True,
+                           timeout=60, env=env)
+    assert again.returncode == 2 and "--force" in again.stderr  # never overwrites silently
+    mine = subprocess.run([rampc, "run", "my_reach", "--rerun", "off", "-q", "--duration", "1.5"],
+                          cwd=tmp_path, capture_output=True, text=True, timeout=300, env=env)
+    assert mine.returncode == 0, mine.stderr  # the local file wins over the shipped names
+    assert (tmp_path / mine.stdout.strip().splitlines()[-1]).parent.name == "my_reach"
+    ours = read_mcap(run_dir / "log.mcap").messages["/plant/y"]
+    theirs = read_mcap(tmp_path / mine.stdout.strip().splitlines()[-1] / "log.mcap").messages["/plant/y"]
+    assert ours == theirs  # the copy is the same experiment
+    missing = subprocess.run([rampc, "run", "pincherx_rech"], cwd=tmp_path, capture_output=True,
+                             text=True, timeout=60, env=env)
+    assert missing.returncode == 2 and "pincherx_reach" in missing.stderr
+    assert "Traceback" not in missing.stderr
+
+
+def test_list_prints_one_components_fields_defaults_and_units():
+    proc = subprocess.run(rampc_cmd("list", "crane"), capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.startswith("plant crane:")
+    assert "x_max  [2.0, 1.0, 0.6, 2.0]" in proc.stdout and "[m, m/s, rad, rad/s]" in proc.stdout
+    same = subprocess.run(rampc_cmd("list", "plants", "crane"), capture_output=True, text=True,
+                          timeout=60)
+    assert same.stdout == proc.stdout
+    bad = subprocess.run(rampc_cmd("list", "plants", "cran"), capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and "known: aircraft" in bad.stderr
+
+
+def test_run_output_planned_and_simulated_time_quiet_and_verbose(tmp_path):
+    reach = subprocess.run(rampc_cmd("run", SCENARIOS / "pincherx_reach.yaml", "--out", tmp_path,
+                                     "--rerun", "off"), capture_output=True, text=True, timeout=300)
+    assert reach.returncode == 0, reach.stderr
+    lines = reach.stdout.splitlines()
+    assert "37.5 s simulated (planned)" in lines[0]
+    assert "at t = 8.25 s simulated of 37.5 s planned" in lines[1]  # the stop rule ended it
+    eampc = [rampc_cmd("run", SCENARIOS / "poly2_eampc.yaml", "--out", tmp_path, "--rerun", "off",
+                       "--duration", "0.5", *flag) for flag in ([], ["-v"], ["-q"])]
+    plain, verbose, quiet = (subprocess.run(c, capture_output=True, text=True, timeout=300) for c in eampc)
+    assert "(0.5 s simulated)" in plain.stdout
+    assert "info: explicit law: 2 blocks, 24 regions (11 + 13), " in plain.stdout and "complete" in plain.stdout
+    assert "Λ=" not in plain.stdout and "Λ=" in verbose.stdout  # theory constants: -v only
+    assert len(quiet.stdout.splitlines()) == 1 and quiet.stderr == ""
+    scn_yaml = (Path(quiet.stdout.strip()) / "scenario.yaml").read_text(encoding="utf-8")
+    assert "\\u" not in scn_yaml and "θ = (x_k, σ_k)" in scn_yaml  # UTF-8, not escapes
+
+
+def test_quiet_never_hides_an_error(tmp_path):
+    proc = subprocess.run(rampc_cmd("run", SCENARIOS / "pincherx_reach_hw.yaml", "--out", tmp_path,
+                                    "--rerun", "off", "-q", "--set", f"backend.port={tmp_path}/no-such-port"),
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 1
+    assert len(proc.stdout.splitlines()) == 1  # still only the run directory on stdout
+    assert "error:" in proc.stderr and "no-such-port" in proc.stderr
+
+
+def test_rerun_address_from_the_flag_or_the_environment(tmp_path):
+    env = {**os.environ, "RAMPC_RERUN_ADDR": "127.0.0.1:9"}  # the discard port: nobody listens
+    proc = subprocess.run(rampc_cmd("run", SCENARIOS / "aircraft_nmpc.yaml", "--out", tmp_path,
+                                    "--rerun", "connect", "-q", "--duration", "0.3"),
+                          capture_output=True, text=True, timeout=120, env=env)
+    assert proc.returncode == 0 and "no Rerun viewer at rerun+http://127.0.0.1:9/proxy" in proc.stderr
+    flag = subprocess.run(rampc_cmd("run", SCENARIOS / "aircraft_nmpc.yaml", "--out", tmp_path,
+                                    "--rerun", "connect", "-q", "--duration", "0.3",
+                                    "--rerun-addr", "127.0.0.1:7"), capture_output=True, text=True,
+                          timeout=120, env=env)
+    assert "127.0.0.1:7/proxy" in flag.stderr  # the flag wins over the environment
+    bad = subprocess.run(rampc_cmd("run", SCENARIOS / "aircraft_nmpc.yaml", "--rerun-addr", "nohost"),
+                         capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and "expected HOST:PORT" in bad.stderr
+
+
+def test_mcap_schemas_declare_dialect_required_fields_and_units(tmp_path):
+    _, run_dir = run_cli(tmp_path, "--rerun", "off", "-q", "--duration", "1")
+    with open(run_dir / "log.mcap", "rb") as f:
+        reader = make_reader(f)
+        checked = set()
+        for schema, channel, message in reader.iter_messages():
+            s = json.loads(schema.data)
+            msg = json.loads(message.data)
+            assert s["$schema"] == "https://json-schema.org/draft/2020-12/schema"
+            assert s["title"] == channel.topic
+            assert set(s["required"]) <= set(msg) and set(msg) <= set(s["properties"])
+            checked.add(channel.topic)
+            if channel.topic == "/plant/y":
+                assert s["properties"]["y"]["description"] == \
+                    "measurement y = x + ω: x1 measured [rad], x2 measured [rad/s]"
+            if channel.topic == "/truth/x":
+                assert s["properties"]["x"]["description"] == "true state: x1 [rad], x2 [rad/s]"
+    assert {"/plant/y", "/truth/x", "/controller/status", "/truth/segment"} <= checked
+
+
+def all_commands():
+    import click
+
+    from rampc_cli.cli import cli
+
+    def walk(cmd, path):
+        yield path, cmd
+        if isinstance(cmd, click.Group):
+            for name, sub in cmd.commands.items():
+                yield from walk(sub, [*path, name])
+
+    return list(walk(cli, []))
+
+
+@pytest.mark.parametrize("path", [" ".join(p) or "(rampc)" for p, _ in all_commands()])
+def test_every_command_help_has_an_example(path):
+    from click.testing import CliRunner
+
+    from rampc_cli.cli import cli
+
+    args = [] if path == "(rampc)" else path.split()
+    res = CliRunner().invoke(cli, [*args, "--help"])
+    assert res.exit_code == 0, res.output
+    examples = [ln.strip() for ln in res.output.splitlines() if ln.strip().startswith("rampc ")]
+    assert any(ln.startswith(f"rampc {' '.join(args)}".rstrip()) for ln in examples), \
+        f"`rampc {path} --help` shows no example command line:\n{res.output}"
+
+
+def test_shell_completion_as_documented():
+    env = {**os.environ, "_RAMPC_COMPLETE": "bash_source"}
+    src = subprocess.run([installed_rampc()], capture_output=True, text=True, timeout=60, env=env)
+    assert src.returncode == 0 and "complete -o nosort -F _rampc_completion rampc" in src.stdout
+    env = {**os.environ, "_RAMPC_COMPLETE": "bash_complete", "COMP_WORDS": "rampc run pincherx_r",
+           "COMP_CWORD": "2"}
+    comp = subprocess.run([installed_rampc()], capture_output=True, text=True, timeout=60, env=env,
+                          cwd="/")
+    assert "plain,pincherx_reach" in comp.stdout.splitlines()  # shipped names complete

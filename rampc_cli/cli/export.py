@@ -16,7 +16,12 @@ import click
 @click.option("--set", "sets", multiple=True, metavar="PATH=VALUE", help="Override a scenario field (repeatable).")
 def export(scenario, out_dir, name, sets):
     """Write the explicit law of an EAMPC SCENARIO as dependency-free C99 (blockwise when the
-    mp-QP is separable), with a README of its interface and worst-case operation count."""
+    mp-QP is separable), with a README of its interface and worst-case operation count.
+
+    \b
+    Example:
+      rampc export scenarios/pincherx_reach.yaml --out law/
+    """
     from rampc_cli.scenario import load_scenario
     from rampc_cli.solvers.mpqp_export import write_c
     from rampc_cli.yamlio import ScenarioError

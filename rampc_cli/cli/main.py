@@ -22,11 +22,29 @@ def invalid(err) -> None:
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(package_name="rampc")
 def cli():
-    """Robust adaptive MPC experiments: describe one in YAML, run it, compare runs."""
+    """Robust adaptive MPC experiments: describe one in YAML, run it, compare runs.
+
+    \b
+    Examples:
+      rampc run pincherx_reach              # a shipped scenario, by name
+      rampc list scenarios                  # what ships; `rampc init NAME` copies one
+      rampc compare RUN_A RUN_B --plot ab.png
+    Shell completion (bash): eval "$(_RAMPC_COMPLETE=bash_source rampc)"
+    """
+
+
+def complete_scenario(ctx, param, incomplete: str):
+    """Shell completion of a scenario argument: the shipped names, then .yaml files."""
+    from click.shell_completion import CompletionItem
+
+    from rampc_cli.shipped import shipped
+
+    items = [CompletionItem(n) for n in shipped() if n.startswith(incomplete)]
+    return items + [CompletionItem(incomplete, type="file")]
 
 
 @cli.command()
-@click.argument("scenario", type=click.Path(exists=True, dir_okay=False))
+@click.argument("scenario", shell_complete=complete_scenario)
 @click.option("--out", default="runs", show_default=True, type=click.Path(file_okay=False),
               help="Where run directories are created.")
 @click.option("--set", "sets", multiple=True, metavar="PATH=VALUE",
@@ -35,14 +53,29 @@ def cli():
 @click.option("--duration", type=float, help="Override the simulated duration [s].")
 @click.option("--rerun", type=click.Choice(["auto", "connect", "spawn", "save", "off"]),
               default="auto", show_default=True,
-              help="auto: stream to a viewer on :9876 if one listens, and save recording.rrd.")
-@click.option("--quiet", "-q", is_flag=True, help="Print only the run directory.")
+              help="auto: stream to a viewer (--rerun-addr) if one listens, and save recording.rrd.")
+@click.option("--rerun-addr", metavar="HOST:PORT", envvar="RAMPC_RERUN_ADDR", show_envvar=True,
+              help="The Rerun viewer to stream to (default 127.0.0.1:9876).")
+@click.option("--quiet", "-q", is_flag=True,
+              help="Print only the run directory (warnings and errors still go to stderr).")
+@click.option("--verbose", "-v", is_flag=True,
+              help="Also print the controller's theory constants and full start-up details.")
 @click.option("--armed", is_flag=True, help="Allow a hardware backend to move the robot (torque on).")
-def run(scenario, out, sets, seed, duration, rerun, quiet, armed):
-    """Validate SCENARIO, run its closed loop and log it; prints the run directory last."""
+def run(scenario, out, sets, seed, duration, rerun, rerun_addr, quiet, verbose, armed):
+    """Validate SCENARIO, run its closed loop and log it; prints the run directory last.
+
+    SCENARIO is a file, or the name of a shipped scenario (`rampc list scenarios`).
+
+    \b
+    Examples:
+      rampc run pincherx_reach
+      rampc run scenarios/aircraft_nmpc.yaml --set controller.horizon=0.5 --seed 3
+      R=$(rampc run aircraft_nmpc -q --rerun off) && rampc show $R
+    """
     from rampc_cli.runner import execute
     from rampc_cli.yamlio import ScenarioError
 
+    scenario = scenario_file(scenario)
     try:
         scn = load_scenario(scenario, sets, seed, duration)
     except ScenarioError as err:
@@ -50,33 +83,99 @@ def run(scenario, out, sets, seed, duration, rerun, quiet, armed):
     # the hardware backend enables torque only when this says 1: an exported variable left in
     # the shell cannot arm a run without the flag
     os.environ["RAMPC_ARMED"] = "1" if armed else "0"
+    set_rerun_addr(rerun_addr)
     say = (lambda *a, **k: None) if quiet else click.echo
-    warn = (lambda msg: None) if quiet else (lambda msg: click.echo(f"warning: {msg}", err=True))
+    warn = lambda msg: click.echo(f"warning: {msg}", err=True)  # noqa: E731 - also with -q
     say(f"rampc: {scn.name} — {scn.plant.type} / {scn.controller.type} / {scn.backend.type}, "
-        f"{scn.duration:g} s, seed {scn.seed}")
+        f"{scn.duration:g} s simulated (planned), seed {scn.seed}")
     outcome = execute(scn, Path(out), rerun=rerun, source=scenario, argv=["rampc", *sys.argv[1:]],
                       show_progress=not quiet and sys.stdout.isatty(), warn=warn)
     m = outcome.metrics
     if not quiet:
         if outcome.rerun_destination:
             say(f"rerun: {outcome.rerun_destination}")
-        say(f"status: {outcome.status} after {m.get('updates', 0)} updates in "
+        say(f"status: {outcome.status}{simulated_text(outcome.run_dir.path / 'log.mcap', scn.duration)}"
+            f" after {m.get('updates', 0)} updates in "
             f"{outcome.wall_time:.2f} s wall ({m.get('fallbacks', 0)} fallbacks)")
         if m.get("updates"):
             say(f"total cost ∫L dt = {m['total_cost']:.4g}; solve time median "
                 f"{m.get('solve_time_ms.median', float('nan')):.3f} ms, "
                 f"p95 {m.get('solve_time_ms.p95', float('nan')):.3f} ms")
-        report_events(outcome.run_dir.path / "log.mcap", say)
-        if outcome.error:
-            click.echo(f"error: {outcome.error} (details in {outcome.run_dir.path / 'error.txt'})",
-                       err=True)
+    report_events(outcome.run_dir.path / "log.mcap",
+                  say if not quiet else (lambda msg: click.echo(msg, err=True)), verbose=verbose,
+                  info=not quiet)
+    if outcome.error:  # never silenced
+        click.echo(f"error: {outcome.error} (details in {outcome.run_dir.path / 'error.txt'})",
+                   err=True)
     click.echo(str(outcome.run_dir.path))
     sys.exit({"completed": 0, "interrupted": 130}.get(outcome.status, 1))
 
 
-def report_events(mcap_path: Path, say, shown: int = 3) -> None:
-    """Echo the controller's start-up information (bounds, partition size…) and a digest of
-    the warnings and errors the run logged."""
+def set_rerun_addr(addr: str | None) -> None:
+    """Check --rerun-addr / $RAMPC_RERUN_ADDR (exit 2 when malformed) and hand it to the
+    Rerun sink, which may live in the logger process, through the environment."""
+    from rampc_cli.record.rerun_sink import ADDR_ENV, rerun_url
+
+    if not addr:
+        return
+    try:
+        rerun_url(addr)
+    except ValueError as exc:
+        click.echo(f"error: --rerun-addr: {exc}", err=True)
+        sys.exit(EXIT_INVALID)
+    os.environ[ADDR_ENV] = addr
+
+
+def simulated_text(mcap_path: Path, planned: float) -> str:
+    """`` at t = 8.25 s of 10 s planned`` when the run ended early, `` (10 s simulated)``
+    when it ran its course: the simulated time actually run, from the log."""
+    from rampc_cli.record.mcap_read import read_mcap
+
+    if not mcap_path.exists():
+        return ""
+    segs = read_mcap(mcap_path).messages.get("/truth/segment", [])
+    t_end = float(segs[-1]["t"][-1]) if segs and segs[-1]["t"] else 0.0
+    if abs(t_end - planned) <= 1e-9 * max(1.0, planned):
+        return f" ({planned:g} s simulated)"
+    return f" at t = {t_end:.4g} s simulated of {planned:g} s planned"
+
+
+# info events that state the theory's constants: shown with -v only
+THEORY_PREFIXES = ("EAMPC:", "AMPC bounds:", "min-max bounds:")
+
+
+def readable_info(message: str, verbose: bool) -> str | None:
+    """An info event as a line a user can act on; None to leave it for -v."""
+    import re
+
+    if verbose:
+        return message
+    if message.startswith(THEORY_PREFIXES):
+        return None
+    m = re.match(r"explicit partition: (?P<lay>.*?), (?P<src>loaded from cache|built in)[^;]*;.*"
+                 r"coverage of it (?P<cov>[0-9.]+).*; (?P<end>complete|partial \((?P<why>[^)]*)\).*|"
+                 r"INCOMPLETE \((?P<reason>[^)]*)\)(?P<rest>.*))$", message)
+    if not m:
+        return message
+    blocks = re.match(r"(\d+) independent blocks, regions (.*) \(product \d+\)$", m["lay"])
+    if blocks:
+        counts = [int(c) for c in re.findall(r"(\d+) \(θ", blocks[2])]
+        lay = f"{blocks[1]} blocks, {sum(counts)} regions ({' + '.join(map(str, counts))})"
+    else:
+        lay = m["lay"]
+    src = "from the cache" if m["src"] == "loaded from cache" else "built now"
+    if m["end"] == "complete":
+        return f"explicit law: {lay}, {src}, complete: it covers every feasible (x, σ)"
+    if m["why"] is not None:
+        return f"explicit law: {lay}, {src}, partial ({m['why']}): grown online where the system goes"
+    return (f"explicit law: {lay}, {src}, incomplete ({m['reason']}): it covers "
+            f"{float(m['cov']):.0%} of the feasible (x, σ){m['rest']} (details: -v)")
+
+
+def report_events(mcap_path: Path, say, shown: int = 3, verbose: bool = False,
+                  info: bool = True) -> None:
+    """Echo the controller's start-up information (partition size…; the theory constants
+    with ``verbose``), how the run ended, and a digest of the warnings and errors logged."""
     from rampc_cli.record.mcap_read import read_mcap
 
     if not mcap_path.exists():
@@ -85,23 +184,31 @@ def report_events(mcap_path: Path, say, shown: int = 3) -> None:
     events = list(zip(log.times.get("/controller/event", []), log.messages.get("/controller/event", [])))
     t_last = events[-1][0] if events else 0.0
     for t, e in events:  # start-up information, and how the run ended (e.g. a stop rule)
-        if e["level"] == "info" and (t == 0.0 or (t == t_last and t > 0)):
-            say(f"info: {e['message']}")
+        if info and e["level"] == "info" and (t == 0.0 or (t == t_last and t > 0)):
+            line = readable_info(e["message"], verbose)
+            if line:
+                say(f"info: {line}")
     for level in ("warning", "error"):
-        msgs = [e["message"] for _, e in events if e["level"] == level]
+        msgs = [readable_info(e["message"], verbose) or e["message"]
+                for _, e in events if e["level"] == level]
         if msgs:
             more = f" (+{len(msgs) - shown} more in /controller/event)" if len(msgs) > shown else ""
             say(f"{len(msgs)} {level}{'s' if len(msgs) > 1 else ''}: " + "; ".join(msgs[:shown]) + more)
 
 
 @cli.command()
-@click.argument("scenarios", nargs=-1, required=True, type=click.Path(exists=True, dir_okay=False))
+@click.argument("scenarios", nargs=-1, required=True)
 def validate(scenarios):
-    """Check scenario files; exit 0 when all are valid, 2 otherwise."""
+    """Check scenario files (or shipped names); exit 0 when all are valid, 2 otherwise.
+
+    \b
+    Example:
+      rampc validate scenarios/*.yaml
+    """
     from rampc_cli.yamlio import ScenarioError
 
     bad = 0
-    for path in scenarios:
+    for path in map(scenario_file, scenarios):
         try:
             scn = load_scenario(path)
             click.echo(f"ok: {path} ({scn.name}: {scn.plant.type} / {scn.controller.type})")
@@ -111,25 +218,36 @@ def validate(scenarios):
     sys.exit(EXIT_INVALID if bad else 0)
 
 
-KINDS = ("plants", "controllers", "disturbances", "noise", "backends", "costs")
-
-
 @cli.command(name="list")
-@click.argument("kind", required=False, type=click.Choice(KINDS))
-def list_(kind):
-    """The catalogue of components usable as `type:` in a scenario."""
-    from rampc_cli.registry import catalogue
+@click.argument("kind", required=False)
+@click.argument("name", required=False)
+def list_(kind, name):
+    """The catalogue of components usable as `type:` in a scenario; the shipped scenarios;
+    one component's fields, defaults and units.
 
-    for k in [kind] if kind else KINDS:
-        click.echo(f"{k}:")
-        for name, cls in catalogue(k).items():
-            summary = (cls.__doc__ or "").strip().splitlines()[0] if cls.__doc__ else ""
-            click.echo(f"  {name:<14} {summary}")
+    KIND is one of plants, controllers, disturbances, noise, backends, costs, scenarios
+    (singular works too); NAME a component of it. A component's name alone also works.
+
+    \b
+    Examples:
+      rampc list
+      rampc list scenarios
+      rampc list plants crane
+      rampc list eampc
+    """
+    from rampc_cli.cli.catalogue import list_command
+
+    list_command(kind, name)
 
 
 @cli.command()
 def schema():
-    """Print the scenario JSON Schema (for editors and validators)."""
+    """Print the scenario JSON Schema (for editors and validators).
+
+    \b
+    Example:
+      rampc schema > rampc.schema.json   # then, in a scenario: # yaml-language-server: $schema=rampc.schema.json
+    """
     from rampc_cli.scenario import Scenario
 
     click.echo(json.dumps(Scenario.model_json_schema(), indent=2))
@@ -146,11 +264,21 @@ def pid_alive(pid) -> bool:
 @cli.command()
 @click.argument("run_dir", type=click.Path(exists=True))
 def show(run_dir):
-    """One run's summary: status, scenario, metrics, channels."""
+    """One run's summary: status, scenario, metrics, channels (a sweep: its aggregate).
+
+    \b
+    Examples:
+      rampc show runs/aircraft_nmpc/20261212T075905Z-978e01
+      rampc show runs/horizon          # a sweep directory
+    """
     from rampc_cli.analysis.compare import fmt, resolve_run
     from rampc_cli.analysis.metrics import compute_metrics
     from rampc_cli.record.mcap_read import read_mcap
+    from rampc_cli.sweep import is_sweep, render_summary
 
+    if is_sweep(Path(run_dir)):
+        click.echo(render_summary(Path(run_dir)))
+        return
     d = Path(run_dir)
     d = d.parent if d.is_file() else d
     manifest = json.loads((d / "manifest.json").read_text()) if (d / "manifest.json").exists() else {}
@@ -196,10 +324,23 @@ def show(run_dir):
 def compare(runs, form, plot, metric):
     """Metrics of RUNS side by side (read from their MCAP logs), with the change to the first.
 
+    Runs are labelled by what differs between their scenarios (controller type, seed, a
+    --set value…). --plot overlays states and inputs with the constraint bounds; runs of
+    different plants are refused for the overlay (the table shows the metrics they share).
     A sweep directory gives, per grid point, mean / std / min / max of every metric over
     its seeds; --plot then draws METRIC against the gridded parameter (or, without a grid,
-    the spread of the states over the seeds)."""
-    from rampc_cli.analysis.compare import load_runs, render
+    the spread of the states over the seeds).
+
+    \b
+    Examples:
+      rampc compare runs/aircraft_ampc/<run> runs/aircraft_nmpc/<run> --plot fig23.png
+      rampc compare runs/horizon --metric total_cost --plot horizon.png
+    """
+    compare_command(runs, form, plot, metric)
+
+
+def compare_command(runs, form, plot, metric) -> None:
+    from rampc_cli.analysis.compare import load_runs, overlay_problem, render
     from rampc_cli.analysis.compare import plot as draw
     from rampc_cli.sweep import is_sweep, plot_sweep, render_summary
 
@@ -222,12 +363,19 @@ def compare(runs, form, plot, metric):
         click.echo(f"error: {exc}", err=True)
         sys.exit(EXIT_INVALID)
     click.echo(render(loaded, form))
+    problem = overlay_problem(loaded)
+    if problem and not plot:
+        click.echo("note: the runs are of different plants or dimensions; the table shows the "
+                   "metrics they share, without per-state ones", err=True)
     if plot and not sweeps:
+        if problem:
+            click.echo(f"error: {problem}", err=True)
+            sys.exit(EXIT_INVALID)
         click.echo(f"plot: {draw(loaded, Path(plot))}", err=form == "json")
 
 
 @cli.command()
-@click.argument("scenario", type=click.Path(exists=True, dir_okay=False))
+@click.argument("scenario", shell_complete=complete_scenario)
 @click.option("--seeds", help="Seeds to run: A..B (inclusive) and/or a comma list, e.g. 0..63.")
 @click.option("--grid", "grid", multiple=True, metavar="PATH=V1,V2,...",
               help="Grid over a field, e.g. --grid controller.horizon=1.0,1.5 (repeatable: product).")
@@ -241,12 +389,19 @@ def compare(runs, form, plot, metric):
 @click.option("--duration", type=float, help="Override the simulated duration [s].")
 @click.option("--quiet", "-q", is_flag=True, help="Print only the sweep directory.")
 def sweep(scenario, seeds, grid, executor, workers, address, name, resume, out, sets, duration, quiet):
-    """Run SCENARIO over seeds × a parameter grid; prints the aggregate, then the sweep dir."""
+    """Run SCENARIO over seeds × a parameter grid; prints the aggregate, then the sweep dir.
+
+    \b
+    Examples:
+      rampc sweep scenarios/aircraft_ampc.yaml --seeds 0..63 --set noise.type=uniform_ball --set noise.radius=0.05
+      rampc sweep scenarios/crane_nmpc.yaml --seeds 0..15 --grid controller.horizon=0.65,1.3,1.95 --name horizon
+    """
     import signal
 
     from rampc_cli.sweep import parse_grid, parse_seeds, render_summary, run_sweep
     from rampc_cli.yamlio import ScenarioError
 
+    scenario = scenario_file(scenario)  # a file or a shipped scenario's name
     try:
         seed_list, grid_list = parse_seeds(seeds), parse_grid(grid)
     except ValueError as exc:
@@ -292,7 +447,37 @@ def sweep(scenario, seeds, grid, executor, workers, address, name, resume, out, 
     sys.exit({"completed": 0, "interrupted": 130}.get(result.status, 1))
 
 
+def scenario_file(arg: str) -> str:
+    """A scenario argument as a file path: the file, or the shipped scenario of that name;
+    exits 2 with the known names otherwise."""
+    from rampc_cli.shipped import find_scenario
+
+    try:
+        return str(find_scenario(arg))
+    except FileNotFoundError as exc:
+        click.echo(f"error: {exc}", err=True)
+        sys.exit(EXIT_INVALID)
+
+
+# An example for the --help of commands whose module gives none (added as an epilog).
+EXAMPLES = {
+    ("emulate",): "rampc emulate pincherx            # prints /dev/pts/N first; leave it running",
+    ("figure", "partition"): "rampc figure partition scenarios/poly2_eampc.yaml --out fig45.png",
+}
+
+
+def _add_examples() -> None:
+    for path, example in EXAMPLES.items():
+        cmd = cli
+        for name in path:
+            cmd = cmd.commands[name]
+        if f"rampc {' '.join(path)}" not in (cmd.help or "") + (cmd.epilog or ""):
+            cmd.epilog = f"\b\nExample:\n  {example}"
+
+
 def _register_commands() -> None:
+    from rampc_cli.cli.catalogue import init
+    from rampc_cli.cli.data import export_data
     from rampc_cli.cli.emulate import emulate
     from rampc_cli.cli.export import export
     from rampc_cli.cli.figure import figure
@@ -300,9 +485,12 @@ def _register_commands() -> None:
     cli.add_command(figure)
     cli.add_command(emulate)
     cli.add_command(export)
+    cli.add_command(export_data)
+    cli.add_command(init)
 
 
 _register_commands()
+_add_examples()
 
 
 def main():
