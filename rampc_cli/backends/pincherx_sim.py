@@ -52,8 +52,6 @@ from rampc_cli.dxl.servo import ServoModel, rad_to_ticks, ticks_to_rad
 from rampc_cli.plants.base import saturate
 from rampc_cli.plants.pincherx.kinematics import ik_events
 
-JOINTS = ("waist", "shoulder", "elbow", "wrist_angle")
-
 
 class PincherxSimConfig(Strict):
     """PincherX-100 at servo level: 4 simulated XL430 servos, IK from the task-space command, FK of the encoders."""

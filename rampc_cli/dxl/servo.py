@@ -14,8 +14,8 @@ Model (per joint, angles in rad, 0 rad = 2048 ticks):
    frequency ``vibration_hz`` added to the horn angle, decaying with ``vibration_decay`` (s).
 4. **Encoder**: present position quantised to 4096 ticks per turn.
 
-Units of the control table: Profile Velocity 0.229 rev/min per unit, Profile
-Acceleration 214.577 rev/min² per unit (XL430-W250 e-manual); 0 means "no limit".
+Units of the control table (Profile Velocity 0.229 rev/min, Profile Acceleration
+214.577 rev/min² per unit; 0 means "no limit"): :mod:`rampc_cli.dxl.xl430`.
 """
 
 from __future__ import annotations
@@ -23,21 +23,17 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-TICKS_PER_REV = 4096
-RAD_PER_TICK = 2 * math.pi / TICKS_PER_REV
-CENTER_TICK = 2048
-VEL_UNIT = 0.229 * 2 * math.pi / 60  # rad/s per Profile Velocity unit
-ACC_UNIT = 214.577 * 2 * math.pi / 3600  # rad/s² per Profile Acceleration unit
-V_NO_LIMIT = 6.28  # rad/s, the XL430's no-load speed at 12 V (≈ 60 rev/min)
-A_NO_LIMIT = 1e3  # rad/s²
-
-
-def rad_to_ticks(q: float) -> int:
-    return int(round(q / RAD_PER_TICK)) + CENTER_TICK
-
-
-def ticks_to_rad(t: int) -> float:
-    return (t - CENTER_TICK) * RAD_PER_TICK
+from rampc_cli.dxl.xl430 import (  # noqa: F401 - the units, re-exported for the backends
+    A_NO_LIMIT,
+    ACC_UNIT,
+    CENTER_TICK,
+    RAD_PER_TICK,
+    TICKS_PER_REV,
+    V_NO_LIMIT,
+    VEL_UNIT,
+    rad_to_ticks,
+    ticks_to_rad,
+)
 
 
 @dataclass

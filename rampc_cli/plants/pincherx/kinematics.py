@@ -10,8 +10,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import least_squares, lsq_linear, minimize
 
-JOINT_NAMES = ("waist", "shoulder", "elbow", "wrist_angle")
-SERVO_IDS = (1, 2, 3, 4)  # the gripper is ID 5
+from rampc_cli.dxl import pincherx as bus
+
+JOINT_NAMES = bus.ARM_JOINTS  # the one list (servo IDs 1-4; the gripper is ID 5)
+SERVO_IDS = bus.ARM_IDS
 
 # URDF joint origins (mm) — see the module docstring for the source.
 WAIST_Z = 50.85
@@ -28,7 +30,7 @@ URDF_LIMITS = (np.array([-math.pi + 1e-5, math.radians(-111), math.radians(-121)
 TABLE_5_3_LIMITS = (np.array([-math.pi, math.radians(-111), math.radians(-121), -math.pi]),
                     np.array([math.pi, math.radians(107), math.radians(92), math.pi]))
 OMEGA_MAX = 6.28  # rad/s
-SLEEP_POSE = np.array([0.0, -1.88, 1.5, 0.8])
+SLEEP_POSE = np.array(bus.SLEEP_POSE[:4])
 WORKSPACE = ([-300.0, -300.0, 54.45], [300.0, 300.0, 389.45])  # SPEC §5, mm
 
 
