@@ -12,10 +12,12 @@ signals of its own: ``info["topics"]`` ({topic: message}, the state at the sampl
 written with ``/truth/x`` (and once more for the state the loop ends in),
 ``info["interval_topics"]`` (about the held interval) with ``/plant/u``. A backend that sets
 ``info["done"]`` (e.g. a stop rule; ``info["done_reason"]`` says why) ends the run early:
-an event records it and the run is ``completed``. SIGINT/SIGTERM
-end the loop after the current step; the files are finalised and the run is marked
-``interrupted``. Any exception marks it ``failed`` with the error in the manifest; the
-MCAP is finalised either way and ``metrics.json`` computed from it.
+an event records it and the run is ``completed`` with ``ending: stop_rule``. SIGINT/SIGTERM
+end the loop after the current step; the run is marked ``interrupted`` (a second signal
+during shutdown is recorded, not obeyed). Any exception marks it ``failed`` with the error in
+the manifest; a hardware fault ``aborted_safe`` (safe stop confirmed on every servo) or
+``failed``. The manifest is marked before the record is closed; the MCAP is finalised either
+way and ``metrics.json`` computed from it.
 """
 
 from __future__ import annotations
@@ -49,13 +51,20 @@ class RunOutcome:
 
 
 class StopFlag:
-    """Set by SIGINT/SIGTERM; the loop checks it once per step."""
+    """Set by SIGINT/SIGTERM; the loop checks it once per step. It stays installed until the
+    manifest is final, so a second signal during shutdown is recorded (``later``), never
+    raised: the run's record is always finished."""
 
     def __init__(self):
         self.signal: str | None = None
+        self.later: list[str] = []  # signals after the first (during shutdown)
 
     def __call__(self, signum, frame):
-        self.signal = signal.Signals(signum).name
+        name = signal.Signals(signum).name
+        if self.signal is None:
+            self.signal = name
+        else:
+            self.later.append(name)
 
 
 @dataclass
@@ -165,7 +174,7 @@ def execute(scn: Scenario, out: Path, *, rerun: str = "auto", show_progress: boo
             source: str | None = None, argv: list[str] | None = None, warn=None,
             run_dir: Path | None = None, logger: str = "process") -> RunOutcome:
     """Create the run directory (or use ``run_dir``), run the loop with MCAP (+ Rerun)
-    logging, finalise it."""
+    logging, finalise it. How the run ended is :func:`run_ending`."""
     warn = warn or (lambda msg: print(f"warning: {msg}", file=sys.stderr))
     rd = RunDir.at(run_dir) if run_dir is not None else RunDir.create(out, scn.name)
     resolved = scn.resolved()
@@ -178,70 +187,135 @@ def execute(scn: Scenario, out: Path, *, rerun: str = "auto", show_progress: boo
         for sig in (signal.SIGINT, signal.SIGTERM):
             restore[sig] = signal.signal(sig, stop)
     status, error, steps, bar, rerun_dest = "failed", None, 0, None, None
-    sinks = []
+    sinks, reached, hw = [], [0.0], None
     try:
-        plant = scn.plant.build()
-        sinks += make_sinks(scn, rd, rerun, logger, warn)
-        fan = Fanout(sinks)
-        fan.open(RunMeta(rd.run_id, scn.name, rd.path, resolved, manifest["versions"],
-                         signal_info(plant)))
-        comp = build(scn, plant)  # while a logger process starts up
-        for sink in sinks:
-            if hasattr(sink, "wait_ready"):
-                sink.wait_ready()
-        progress = None
-        if show_progress:
-            from tqdm import tqdm
+        try:
+            plant = scn.plant.build()
+            sinks += make_sinks(scn, rd, rerun, logger, warn)
+            fan = Fanout(sinks)
+            fan.open(RunMeta(rd.run_id, scn.name, rd.path, resolved, manifest["versions"],
+                             signal_info(plant)))
+            comp = build(scn, plant)  # while a logger process starts up
+            for sink in sinks:
+                if hasattr(sink, "wait_ready"):
+                    sink.wait_ready()
+            if show_progress:
+                from tqdm import tqdm
 
-            bar = tqdm(total=scn.duration, unit="s", desc=scn.name, delay=0.5, leave=False,
-                       bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.2f}/{total:.2f} s sim [{elapsed}<{remaining}]")
+                bar = tqdm(total=scn.duration, unit="s", desc=scn.name, delay=0.5, leave=False,
+                           bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.2f}/{total:.2f} s sim [{elapsed}<{remaining}]")
 
             def progress(t):
-                bar.n = t
-                bar.refresh() if bar.n >= bar.total else bar.update(0)
+                reached[0] = t  # the simulated time actually run
+                if bar is not None:
+                    bar.n = t
+                    bar.refresh() if bar.n >= bar.total else bar.update(0)
 
-        try:
-            def first_update():
-                manifest["startup_s"] = round(process_age(), 4)
+            try:
+                def first_update():
+                    manifest["startup_s"] = round(process_age(), 4)
 
-            steps = closed_loop(scn, comp, fan, stop, progress, first_update)
-            status = "interrupted" if stop.signal else "completed"
-            if stop.signal:
-                fan.write("/controller/event", 0.0, steps,
-                          {"level": "warning", "message": f"run interrupted by {stop.signal}"})
-        except Exception as exc:  # noqa: BLE001 - a failed run is an expected, logged event
-            error = f"{type(exc).__name__}: {exc}"
-            fan.write("/controller/event", 0.0, steps, {"level": "error", "message": error})
+                steps = closed_loop(scn, comp, fan, stop, progress, first_update)
+                if stop.signal:
+                    fan.write("/controller/event", reached[0], steps,
+                              {"level": "warning", "message": f"run interrupted by {stop.signal}"})
+            except Exception as exc:  # noqa: BLE001 - a failed run is an expected, logged event
+                error = f"{type(exc).__name__}: {exc}"
+                fan.write("/controller/event", reached[0], steps, {"level": "error", "message": error})
+                (rd.path / "error.txt").write_text(traceback.format_exc())
+            finally:
+                hw = close_backend(comp.backend, failed=error is not None)
+            status, ending = run_ending(scn, error, stop, reached[0], hw)
+            if hw is not None:
+                error = record_hardware_exit(fan, hw, reached[0], steps, error)
+        except Exception as exc:  # noqa: BLE001 - building failed: no loop ran
+            error = error or f"{type(exc).__name__}: {exc}"
             (rd.path / "error.txt").write_text(traceback.format_exc())
-        finally:
-            comp.backend.close()
-    except Exception as exc:  # noqa: BLE001 - building failed: no loop ran
-        error = f"{type(exc).__name__}: {exc}"
-        (rd.path / "error.txt").write_text(traceback.format_exc())
-    finally:
+            status, ending = run_ending(scn, error, stop, reached[0], hw)
+        # mark first, then close: a kill while the record is closed leaves the right status
+        manifest.update(status=status, ending=ending, error=error, interrupted_by=stop.signal,
+                        steps=steps, t_end=reached[0], duration_planned=scn.duration)
+        if hw is not None:
+            manifest["hardware"] = hw
+        rd.write_json(rd.manifest_path, manifest)
         if bar is not None:
             bar.close()
         try:
             Fanout(sinks).close()
         except Exception as exc:  # noqa: BLE001 - the record failed: say so, keep the rest
             error = error or f"logging failed: {exc}"
-            status = "failed"
-        finally:
-            for sig, handler in restore.items():
-                signal.signal(sig, handler)
-    for sink in sinks:
-        report = getattr(sink, "report", {})
-        rerun_dest = report.get("rerun") or rerun_dest
-        for w in report.get("warnings", []):
-            warn(w)
-    metrics = {}
-    if rd.mcap.exists():
-        log = read_mcap(rd.mcap)
-        if log.messages:
-            metrics = compute_metrics(log)
-        rd.write_json(rd.metrics_path, metrics)
-    wall = time.perf_counter() - t_wall
-    manifest.update(status=status, ended=utc_now(), wall_time_s=round(wall, 4), steps=steps,
-                    error=error, interrupted_by=stop.signal, rerun=rerun_dest)
-    rd.write_json(rd.manifest_path, manifest)
+            status = ending = "failed"
+        for sink in sinks:
+            report = getattr(sink, "report", {})
+            rerun_dest = report.get("rerun") or rerun_dest
+            for w in report.get("warnings", []):
+                warn(w)
+        metrics = {}
+        if rd.mcap.exists():
+            log = read_mcap(rd.mcap)
+            if log.messages:
+                metrics = compute_metrics(log)
+            rd.write_json(rd.metrics_path, metrics)
+        wall = time.perf_counter() - t_wall
+        manifest.update(status=status, ending=ending, ended=utc_now(), wall_time_s=round(wall, 4),
+                        error=error, rerun=rerun_dest)
+        if stop.later:
+            manifest["signals_during_shutdown"] = stop.later
+        rd.write_json(rd.manifest_path, manifest)
+    finally:  # the handlers stay until the manifest is final (a 2nd Ctrl-C cannot cut it short)
+        for sig, handler in restore.items():
+            signal.signal(sig, handler)
     return RunOutcome(rd, status, metrics, error, wall, rerun_dest)
+
+
+# --- how a run ended ---------------------------------------------------------------------
+
+ENDINGS = ("completed", "stop_rule", "interrupted", "failed", "aborted_safe")
+
+
+def run_ending(scn: Scenario, error, stop: StopFlag, t_reached: float, hw: dict | None):
+    """``(status, ending)``. ``ending`` is one of :data:`ENDINGS`; ``status`` is the same
+    except that a run ended by the plant's stop rule has status ``completed`` (it finished
+    its experiment). A hardware fault (``hw["fault"]``, from the backend's exit report)
+    ends ``aborted_safe`` when every servo confirmed the safe stop, else ``failed``."""
+    fault = (hw or {}).get("fault")
+    if fault:
+        status = "aborted_safe" if hw.get("safe") else "failed"
+    elif error:
+        status = "failed"
+    elif stop.signal:
+        status = "interrupted"
+    else:
+        status = "completed"
+    ending = "stop_rule" if status == "completed" and t_reached < scn.duration - 1e-9 else status
+    return status, ending
+
+
+def close_backend(backend, failed: bool) -> dict | None:
+    """Close the backend (``abort()`` after a failure, when it has one: a hardware backend
+    then makes the arm safe without moving it). Returns its exit report, if it gives one."""
+    closer = getattr(backend, "abort", None) if failed else None
+    report = (closer or backend.close)()
+    return report if isinstance(report, dict) else None
+
+
+def record_hardware_exit(sink, hw: dict, t: float, k: int, error: str | None) -> str | None:
+    """Log a hardware backend's exit report: ``/hardware/safe_stop`` (per servo: torque,
+    hardware error, result), ``/hardware/fault`` and a ``/controller/event``; return the
+    run's error (the fault, when it happened at the exit)."""
+    servos = hw.get("servos") or {}
+    ids = sorted(servos)
+    sink.write("/hardware/safe_stop", t, k, {
+        "ids": ids, "torque": [-1 if servos[i]["torque"] is None else servos[i]["torque"] for i in ids],
+        "hw_error": [-1 if servos[i]["hw_error"] is None else servos[i]["hw_error"] for i in ids],
+        "result": [servos[i]["result"] for i in ids], "safe": bool(hw.get("safe")),
+        "message": hw.get("exit") or ""})
+    fault = hw.get("fault")
+    if fault:
+        sink.write("/hardware/fault", t, k, {"message": fault})
+        if error is None:
+            error = f"HardwareError: {fault}; safe stop: {hw.get('exit')}"
+            sink.write("/controller/event", t, k, {"level": "error", "message": error})
+    level = "info" if hw.get("safe") else "error"
+    sink.write("/controller/event", t, k, {"level": level, "message": f"arm: {hw.get('exit')}"})
+    return error

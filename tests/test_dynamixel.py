@@ -319,29 +319,69 @@ def test_armed_run_through_the_cli_completes_and_leaves_torque_off(tmp_path):
     assert len(log.messages["/arm/joints"]) == 4 and "/arm/target" in log.messages
 
 
+def _hardware_record(run_dir: Path) -> dict:
+    """What a run left: manifest, /controller/event, /hardware/safe_stop, /hardware/fault."""
+    from rampc_cli.record.mcap_read import read_mcap
+
+    log = read_mcap(run_dir / "log.mcap")
+    return {"manifest": json.loads((run_dir / "manifest.json").read_text()),
+            "events": [(m["level"], m["message"]) for m in log.messages.get("/controller/event", [])],
+            "safe_stop": log.messages.get("/hardware/safe_stop", []),
+            "fault": [m["message"] for m in log.messages.get("/hardware/fault", [])]}
+
+
+# fault × outcome: (fault spec, extra --set, manifest status, text in the error or an event,
+# per-servo torque rampc recorded (-1: no reply), faults that must have fired)
+# Each servo sees 16 packets before the first cycle, 2 per cycle: after=17 fires in cycle 1;
+# with on_exit=rest, after=30 fires during the move back to rest (the run has 3 cycles).
+REST = ["controller.solver=online", "backend.on_exit=rest"]
+FAULT_TABLE = [
+    ("drop:id=3,after=17,count=2", FAST, "completed", "sync read succeeded on retry 2", [0] * 5),
+    ("crc:id=2,after=17,count=1", FAST, "completed", "sync read succeeded on retry 1", [0] * 5),
+    ("late:id=1,delay_ms=60,after=17,count=1", FAST, "completed", "sync read succeeded on retry 1", [0] * 5),
+    ("drop:id=3,after=17", FAST, "failed", "sync read of present positions failed 4 times", [0, 0, -1, 0, 0]),
+    ("crc:id=2,after=17", FAST, "failed", "sync read of present positions failed 4 times", [0, -1, 0, 0, 0]),
+    ("late:delay_ms=300,after=17", FAST, "aborted_safe", "sync read of present positions failed 4 times", [0] * 5),
+    ("vanish:id=4,after=17", FAST, "failed", "sync read of present positions failed 4 times", [0, 0, 0, -1, 0]),
+    ("overload:id=2,after=17", FAST, "aborted_safe", "hardware error: servo 2: overload error", [0] * 5),
+    ("vanish:id=4,after=30", REST, "failed", "moving back to the sleep pose failed", [0, 0, 0, -1, 0]),
+    ("overload:id=2,after=30", REST, "aborted_safe", "moving back to the sleep pose failed", [0] * 5),
+]
+
+
 @needs_sdk
-@pytest.mark.parametrize("fault, survives, expect", [
-    ("drop:id=3,after=17,count=2", True, "sync read succeeded on retry 2"),
-    ("crc:id=2,after=17,count=1", True, "sync read succeeded on retry 1"),
-    ("late:id=1,delay_ms=60,after=17,count=1", True, "sync read succeeded on retry 1"),
-    ("vanish:id=4,after=17", False, "sync read of present positions failed 4 times"),
-    ("overload:id=2,after=17", False, "hardware error: servo 2: overload error"),
-])
-def test_each_injected_fault_is_survived_or_ends_in_a_safe_stop(arm_at_q0, tmp_path, fault, survives, expect):
+@pytest.mark.parametrize("fault, sets, status, expect, torque", FAULT_TABLE,
+                         ids=[f"{f}-{'rest' if s is REST else 'off'}" for f, s, *_ in FAULT_TABLE])
+def test_each_injected_fault_ends_with_an_honest_status_record_and_torque_off(
+        arm_at_q0, tmp_path, fault, sets, status, expect, torque):
     emu, port = arm_at_q0(fault)
-    out = _run(port, tmp_path, duration=2.25, sets=FAST)
+    out = _run(port, tmp_path, duration=2.25, sets=sets)
     assert [e.kind for e in emu.events if e.kind.startswith("fault")], "the fault never fired"
-    assert all(emu.torque(i) == 0 for i in range(1, 6))  # torque off after the run, either way
-    messages = [m for _, m in _events(out.run_dir.path)]
-    if survives:
-        assert out.status == "completed", out.error
-        assert any(expect in m for m in messages), messages
+    assert all(emu.torque(i) == 0 for i in range(1, 6))  # torque off in the emulator, every case
+    rec = _hardware_record(out.run_dir.path)
+    m = rec["manifest"]
+    assert out.status == m["status"] == status, out.error
+    (stop,) = rec["safe_stop"]  # the per-servo result of the torque-off attempt is in the MCAP
+    assert stop["ids"] == [1, 2, 3, 4, 5] and stop["torque"] == torque
+    assert stop["safe"] == (torque == [0] * 5) == m["hardware"]["safe"]
+    assert {int(k): v["torque"] for k, v in m["hardware"]["servos"].items()} == {
+        i: (None if t == -1 else t) for i, t in zip(range(1, 6), torque)}
+    messages = [msg for _, msg in rec["events"]]
+    if status == "completed":
+        assert m["error"] is None and not rec["fault"] and m["ending"] == "completed"
+        assert any(expect in msg for msg in messages), messages
+        return
+    assert m["ending"] == status and expect in m["error"]
+    assert rec["fault"] and expect in rec["fault"][0]  # /hardware/fault
+    assert any(lv == "error" and expect in msg for lv, msg in rec["events"])  # /controller/event
+    if -1 in torque:  # honest: rampc could not see the torque state of the silent servo
+        silent = ",".join(str(i) for i, t in zip(range(1, 6), torque) if t == -1)
+        assert f"ID(s) {silent}: no reply to the torque check" in m["hardware"]["exit"]
+        assert "lost power" not in m["hardware"]["exit"]
     else:
-        assert out.status == "failed" and expect in out.error, out.error
-        assert "safe stop: torque off confirmed on ID(s)" in out.error
-        assert any(expect in m for m in messages)  # the reason is in the record too
-        if "vanish" in fault:
-            assert "ID(s) 4 did not confirm" in out.error
+        assert "torque off confirmed on ID(s) 1,2,3,4,5" in m["hardware"]["exit"]
+    if fault.startswith("overload"):
+        assert m["hardware"]["servos"]["2"]["hw_error"] == 0x20
 
 
 @needs_sdk
@@ -399,7 +439,7 @@ def test_a_servo_that_comes_back_rebooted_is_caught(arm_at_q0, tmp_path):
     emu, port = arm_at_q0("vanish:id=3,after=17,back_after=2")  # off the bus for 2 packets
     out = _run(port, tmp_path, duration=2.25, sets=FAST)
     assert any(e.kind == "back on the bus" for e in emu.events)
-    assert out.status == "failed" and "servo(s) 3 answer again but with torque off" in out.error
+    assert out.status == "aborted_safe" and "servo(s) 3 answer again but with torque off" in out.error
     assert all(emu.torque(i) == 0 for i in range(1, 6))
 
 

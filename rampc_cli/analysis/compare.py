@@ -39,7 +39,8 @@ def load_runs(args) -> list[LoadedRun]:
         log = read_mcap(d / "log.mcap")
         status = "unknown"
         if (d / "manifest.json").exists():
-            status = json.loads((d / "manifest.json").read_text()).get("status", "unknown")
+            mf = json.loads((d / "manifest.json").read_text())
+            status = mf.get("status", "unknown") + (f"/{mf['ending']}" if mf.get("ending", mf.get("status")) != mf.get("status") else "")
         runs.append(LoadedRun(d, log.scenario.get("name", d.parent.name), log,
                               compute_metrics(log), status))
     names = [r.label for r in runs]

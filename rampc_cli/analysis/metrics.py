@@ -13,6 +13,8 @@
   weights (``Q_ii ≠ 0``), when the cost has a reference ``x_ref``;
 - ``solve_time_ms``: median / p95 / max of the controller's solve times, and
   ``solve_time_s.total`` their sum (Table 4.2's "time");
+- ``duration``: the simulated time actually run (the end of the last held interval: less
+  than the scenario's when a stop rule, a signal or a failure ended the run);
 - ``updates`` (controller steps), ``fallbacks`` (steps whose ``u`` did not come from a
   successful solve), ``final_state_norm``.
 """
@@ -47,7 +49,7 @@ def compute_metrics(log: RunLog) -> dict:
     plant_cfg, plant = _plant(scn)
     segs = log.messages.get("/truth/segment", [])
     tu, u = log.series("/plant/u", "u")
-    out: dict = {"duration": float(scn.get("duration", 0.0))}
+    out: dict = {"duration": float(segs[-1]["t"][-1]) if segs else 0.0}  # simulated time run
 
     common = {k: catalogue("costs")[k]() for k in getattr(plant_cfg, "comparison_costs", ())}
     common_total = dict.fromkeys(common, 0.0)

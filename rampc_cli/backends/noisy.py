@@ -21,4 +21,9 @@ class NoisyBackend:
         return self._noisy(*self.inner.advance(u, until))
 
     def close(self):
-        self.inner.close()
+        return self.inner.close()  # a hardware backend's exit report
+
+    def __getattr__(self, name):  # e.g. abort(), report: the wrapped backend's own
+        if name == "inner":
+            raise AttributeError(name)
+        return getattr(self.inner, name)

@@ -38,7 +38,9 @@ def cli():
               help="auto: stream to a viewer on :9876 if one listens, and save recording.rrd.")
 @click.option("--quiet", "-q", is_flag=True, help="Print only the run directory.")
 @click.option("--armed", is_flag=True, help="Allow a hardware backend to move the robot (torque on).")
-def run(scenario, out, sets, seed, duration, rerun, quiet, armed):
+@click.option("--no-watchdog", is_flag=True,
+              help="Allow an armed run without the servos' Bus Watchdog (recorded in the manifest).")
+def run(scenario, out, sets, seed, duration, rerun, quiet, armed, no_watchdog):
     """Validate SCENARIO, run its closed loop and log it; prints the run directory last."""
     from rampc_cli.runner import execute
     from rampc_cli.yamlio import ScenarioError
@@ -50,6 +52,7 @@ def run(scenario, out, sets, seed, duration, rerun, quiet, armed):
     # the hardware backend enables torque only when this says 1: an exported variable left in
     # the shell cannot arm a run without the flag
     os.environ["RAMPC_ARMED"] = "1" if armed else "0"
+    os.environ["RAMPC_NO_WATCHDOG"] = "1" if no_watchdog else "0"
     say = (lambda *a, **k: None) if quiet else click.echo
     warn = (lambda msg: None) if quiet else (lambda msg: click.echo(f"warning: {msg}", err=True))
     say(f"rampc: {scn.name} — {scn.plant.type} / {scn.controller.type} / {scn.backend.type}, "
@@ -60,7 +63,8 @@ def run(scenario, out, sets, seed, duration, rerun, quiet, armed):
     if not quiet:
         if outcome.rerun_destination:
             say(f"rerun: {outcome.rerun_destination}")
-        say(f"status: {outcome.status} after {m.get('updates', 0)} updates in "
+        ending = outcome.run_dir.read_manifest().get("ending", outcome.status)
+        say(f"status: {outcome.status}{f' ({ending})' if ending != outcome.status else ''} after {m.get('updates', 0)} updates in "
             f"{outcome.wall_time:.2f} s wall ({m.get('fallbacks', 0)} fallbacks)")
         if m.get("updates"):
             say(f"total cost ∫L dt = {m['total_cost']:.4g}; solve time median "
@@ -155,6 +159,8 @@ def show(run_dir):
     d = d.parent if d.is_file() else d
     manifest = json.loads((d / "manifest.json").read_text()) if (d / "manifest.json").exists() else {}
     status = manifest.get("status", "unknown")
+    if manifest.get("ending", status) != status:
+        status += f" (ending: {manifest['ending']} at t = {manifest.get('t_end', float('nan')):g} s)"
     if status == "running" and not pid_alive(manifest.get("pid")):
         status = f"running (stale: process {manifest.get('pid')} is gone; the run was killed)"
     try:
