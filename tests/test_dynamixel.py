@@ -477,3 +477,58 @@ def test_missing_sdk_names_the_extra_to_install(monkeypatch):
     monkeypatch.setitem(sys.modules, "dynamixel_sdk", None)  # import fails as if not installed
     with pytest.raises(HardwareError, match=r"pip install 'rampc\[hardware\]'"):
         load_sdk()
+
+
+@needs_sdk
+def test_a_watchdog_trip_in_a_run_ends_aborted_safe_with_the_cause(arm_at_q0, tmp_path):
+    """The host stalls (SIGSTOP) longer than watchdog_ms = 1000: the servos stop and refuse
+    goals; after SIGCONT the run sees joints that do not follow, names the tripped Bus
+    Watchdog, turns torque off and ends aborted_safe (exit 1)."""
+    emu, port = arm_at_q0()
+    flag, env = _armed_cli()
+    proc = subprocess.Popen(rampc_cmd("run", HW_SCENARIO, *flag, "--set", f"backend.port={port}",
+                                      *[a for s in FAST for a in ("--set", s)],
+                                      "--rerun", "off", "--out", tmp_path),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        deadline = time.monotonic() + 60
+        while emu.seen.get(1, 0) < STARTUP_PACKETS + 3:  # cycle 1 written and read, cycle 2 written
+            assert proc.poll() is None and time.monotonic() < deadline
+            time.sleep(0.02)
+        proc.send_signal(signal.SIGSTOP)
+        time.sleep(1.6)
+        assert all(emu.register(i, 98) == 0xFF for i in range(1, 6))  # tripped while stalled
+        proc.send_signal(signal.SIGCONT)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 1, err
+    assert all(emu.torque(i) == 0 for i in range(1, 6))
+    rec = _hardware_record(Path(out.strip().splitlines()[-1]))
+    m = rec["manifest"]
+    assert m["status"] == m["ending"] == "aborted_safe" and "Bus Watchdog tripped" in m["error"]
+    assert rec["fault"] and "Bus Watchdog tripped" in rec["fault"][0]
+    assert rec["safe_stop"][0]["torque"] == [0] * 5
+
+
+@needs_sdk
+def test_armed_without_the_bus_watchdog_is_refused_unless_no_watchdog_is_given(tmp_path):
+    flag, env = _armed_cli()
+    args = ["--set", "backend.watchdog_ms=null", *[a for s in FAST for a in ("--set", s)],
+            "--rerun", "off", "--out", tmp_path, "--duration", "0.75"]
+    with ServoBusEmulator(q0=_q0()) as emu:
+        proc = subprocess.run(rampc_cmd("run", HW_SCENARIO, *flag, "--set", f"backend.port={emu.port}", *args),
+                              capture_output=True, text=True, timeout=120, env=env)
+        assert proc.returncode == 1 and "refusing an armed run with the Bus Watchdog off" in proc.stderr
+        assert "--no-watchdog" in proc.stderr
+        assert not [e for e in emu.events if e.kind.startswith("torque")]  # never enabled
+        proc = subprocess.run(rampc_cmd("run", HW_SCENARIO, *flag, "--no-watchdog",
+                                        "--set", f"backend.port={emu.port}", *args),
+                              capture_output=True, text=True, timeout=120, env=env)
+        assert proc.returncode == 0, proc.stderr
+        assert all(emu.torque(i) == 0 for i in range(1, 6))
+        assert all(emu.register(i, 98) == 0 for i in range(1, 6))  # the watchdog was never armed
+    m = json.loads((Path(proc.stdout.strip().splitlines()[-1]) / "manifest.json").read_text())
+    assert m["status"] == "completed" and m["hardware"]["no_watchdog"] is True
+    assert m["hardware"]["watchdog_ms"] is None and "--no-watchdog" in m["command"]

@@ -134,9 +134,9 @@ class SafeStop:
                 text = "return to the sleep pose aborted by Ctrl-C; "
             else:
                 self.fault = f"moving back to the sleep pose failed: {self.fault or exc}"
+                if self._safe_done:  # the fault's own safe stop ran (on_fault)
+                    return self.report["exit"]
                 text = f"going to rest failed ({exc}); "
-                if self._safe_done:  # the fault's own safe stop ran; its text is in exc
-                    return text.rstrip("; ")
         finally:
             if restore is not None:
                 signal.signal(signal.SIGINT, restore)

@@ -1,0 +1,119 @@
+"""How a run ended, recorded honestly: ``ending`` in the manifest (completed, stop_rule,
+interrupted, failed, aborted_safe), ``metrics.duration`` = the simulated time actually run,
+and a second signal during shutdown that cannot leave the manifest ``running``.
+
+Real signals to a real ``rampc run`` subprocess; MCAP files read back."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+from mcap.reader import make_reader
+
+from conftest import SCENARIOS, rampc_cmd
+from rampc_cli.record.mcap_read import read_mcap
+from rampc_cli.runner import execute
+from rampc_cli.scenario import load_scenario
+
+
+def wait_for(pred, timeout=60.0):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if pred():
+            return True
+        time.sleep(0.02)
+    return False
+
+
+def last_segment_end(run_dir: Path) -> float:
+    return float(read_mcap(run_dir / "log.mcap").messages["/truth/segment"][-1]["t"][-1])
+
+
+def test_a_stop_rule_run_records_its_ending_and_the_time_it_ran(tmp_path):
+    """pincherx_reach: 37.5 s planned, the stop rule ends it at 8.25 s."""
+    scn = load_scenario(str(SCENARIOS / "pincherx_reach.yaml"))
+    out = execute(scn, tmp_path, rerun="off", logger="inline")
+    d = out.run_dir.path
+    m = json.loads((d / "manifest.json").read_text())
+    metrics = json.loads((d / "metrics.json").read_text())
+    assert m["status"] == "completed" and m["ending"] == "stop_rule" and m["duration_planned"] == 37.5
+    assert m["t_end"] == pytest.approx(8.25) == last_segment_end(d)
+    assert metrics["duration"] == pytest.approx(8.25) and out.metrics["duration"] == metrics["duration"]
+    show = subprocess.run(rampc_cmd("show", d), capture_output=True, text=True, timeout=120)
+    assert show.returncode == 0 and "completed (ending: stop_rule at t = 8.25 s)" in show.stdout
+    cmp = subprocess.run(rampc_cmd("compare", d, d, "--format", "json"), capture_output=True, text=True,
+                         timeout=120)
+    assert cmp.returncode == 0, cmp.stderr
+    assert {r["status"] for r in json.loads(cmp.stdout)["runs"]} == {"completed/stop_rule"}
+
+
+def test_a_full_length_run_ends_completed_with_its_planned_duration(tmp_path):
+    scn = load_scenario(str(SCENARIOS / "aircraft_nmpc.yaml"), duration=1.0)
+    out = execute(scn, tmp_path, rerun="off", logger="inline")
+    m = out.run_dir.read_manifest()
+    assert (m["status"], m["ending"]) == ("completed", "completed")
+    assert m["t_end"] == pytest.approx(1.0) == out.metrics["duration"]
+
+
+def start_long_run(tmp_path):
+    proc = subprocess.Popen(rampc_cmd("run", SCENARIOS / "aircraft_nmpc.yaml", "--out", tmp_path,
+                                      "--rerun", "off", "--duration", "100000",
+                                      "--set", "logging.flush_interval=0.05"),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    runs = tmp_path / "aircraft_nmpc"
+    assert wait_for(lambda: runs.exists() and any(runs.iterdir()))
+    run_dir = next(runs.iterdir())
+    assert wait_for(lambda: (run_dir / "log.mcap").exists() and (run_dir / "log.mcap").stat().st_size > 20_000)
+    return proc, run_dir
+
+
+def check_interrupted(proc, run_dir, out, first: str) -> dict:
+    assert proc.returncode == 130
+    assert Path(out.strip().splitlines()[-1]) == run_dir
+    m = json.loads((run_dir / "manifest.json").read_text())
+    assert m["status"] == m["ending"] == "interrupted" and m["interrupted_by"] == first
+    with open(run_dir / "log.mcap", "rb") as f:  # finished: the strict reader opens it
+        make_reader(f).get_summary()
+    metrics = json.loads((run_dir / "metrics.json").read_text())
+    t_run = last_segment_end(run_dir)
+    assert 0 < t_run < 100000 and metrics["duration"] == pytest.approx(t_run) == m["t_end"]
+    return m
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_an_interrupted_run_reports_the_time_it_ran_not_the_planned_duration(tmp_path, sig):
+    proc, run_dir = start_long_run(tmp_path)
+    proc.send_signal(sig)
+    out, _ = proc.communicate(timeout=60)
+    m = check_interrupted(proc, run_dir, out, signal.Signals(sig).name)
+    assert "signals_during_shutdown" not in m
+
+
+def test_signals_during_shutdown_cannot_leave_the_manifest_running(tmp_path):
+    """Ctrl-C, then SIGINT/SIGTERM every few ms while the run shuts down (closing the
+    backend and the record, computing metrics): the manifest ends ``interrupted``."""
+    proc, run_dir = start_long_run(tmp_path)
+    proc.send_signal(signal.SIGINT)
+    manifest = run_dir / "manifest.json"
+
+    def final():
+        try:
+            return json.loads(manifest.read_text()).get("ended") is not None
+        except (OSError, ValueError):
+            return False
+
+    sent, end = 0, time.monotonic() + 60
+    while proc.poll() is None and not final() and time.monotonic() < end:
+        proc.send_signal((signal.SIGTERM, signal.SIGINT)[sent % 2])
+        sent += 1
+        time.sleep(0.003)
+    out, err = proc.communicate(timeout=60)
+    assert sent > 0 and "Traceback" not in err, err
+    m = check_interrupted(proc, run_dir, out, "SIGINT")
+    later = m["signals_during_shutdown"]  # they arrived, and were recorded, not obeyed
+    assert later and set(later) <= {"SIGINT", "SIGTERM"}
