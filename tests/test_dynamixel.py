@@ -127,9 +127,8 @@ def test_sdk_ping_broadcast_ping_and_absent_servo(bus):
     assert ph.ping(port, 1) == (1060, sdk.COMM_SUCCESS, 0)
     found, comm = ph.broadcastPing(port)
     assert comm == sdk.COMM_SUCCESS and found == {i: [1060, 52] for i in range(1, 6)}
-    t = time.perf_counter()
     _, comm, _ = ph.read4ByteTxRx(port, 9, 132)
-    assert comm == sdk.COMM_RX_TIMEOUT and time.perf_counter() - t > 0.03  # the SDK's ~34 ms
+    assert comm == sdk.COMM_RX_TIMEOUT  # how long the SDK waits: benchmarks/bench_dynamixel.py
 
 
 @needs_sdk
@@ -315,7 +314,9 @@ def test_armed_run_through_the_cli_completes_and_leaves_torque_off(tmp_path):
 
     log = read_mcap(run_dir / "log.mcap")
     timing = log.messages["/hardware/timing"]
-    assert len(timing) == 3 and all(0 < m["latency"] < 1.0 for m in timing)
+    assert len(timing) == 3  # the figures themselves: benchmarks/bench_dynamixel.py
+    # latency = read + compute + (IK and safety) + write: its parts never exceed it
+    assert all(m["latency"] >= m["read"] + m["compute"] + m["write"] - 1e-9 > 0 for m in timing)
     assert len(log.messages["/arm/joints"]) == 4 and "/arm/target" in log.messages
 
 
