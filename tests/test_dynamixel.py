@@ -172,6 +172,33 @@ def test_sdk_sync_write_moves_servos_and_sync_read_sees_it(bus):
     assert ph.read1ByteTxRx(port, 3, 122)[0] == 0  # not moving any more
 
 
+@needs_sdk
+def test_a_late_reply_does_not_hold_up_the_instructions_behind_it():
+    """A real servo executes what it receives on arrival; only its status packet is late.
+    (The emulator used to sleep through each late reply before reading the next packet, so
+    a torque-off sent after a burst of late replies took effect seconds later.)"""
+    with ServoBusEmulator(faults="late:delay_ms=2000") as emu:
+        port = sdk.PortHandler(emu.port)
+        assert port.openPort() and port.setBaudRate(1_000_000)
+        ph = sdk.PacketHandler(2.0)
+        for i in range(1, 6):
+            assert ph.write1ByteTxOnly(port, i, 64, 1) == sdk.COMM_SUCCESS  # torque on, replies late
+        assert _wait(lambda: all(emu.torque(i) == 1 for i in range(1, 6)), 1.5)  # not 5 × 2 s
+        assert port.getBytesAvailable() == 0  # the replies are still late
+        assert _wait(lambda: port.getBytesAvailable() >= 5 * 11, 10.0)  # then all five arrive
+        assert [e.kind for e in emu.events].count("fault late") == 5
+        port.closePort()
+
+
+def _wait(pred, timeout: float) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if pred():
+            return True
+        time.sleep(0.01)
+    return pred()
+
+
 # --- the backend against the emulator ---------------------------------------------------------
 
 def _events(run_dir: Path) -> list[tuple[str, str]]:

@@ -44,7 +44,8 @@ def pincherx(faults, seed, q0, vibration, quiet):
         rampc run scenarios/pincherx_reach_hw.yaml --armed --set backend.port=/dev/pts/5
         rampc emulate pincherx --faults 'vanish:id=4,after=200'   # a cable coming loose
 
-    Fault kinds: drop (reply lost), crc (reply corrupted), late (reply delay_ms late),
+    Fault kinds: drop (reply lost), crc (reply corrupted), late (reply delay_ms late; the
+    instructions themselves still execute on arrival),
     vanish (servo off the bus, power lost; back_after=N packets to return), overload
     (Hardware Error Status overload, torque off). Keys: id=3 or id=2+3 (default all),
     p (probability), after (packets seen first), count (max injections).

@@ -1,9 +1,11 @@
 """Run directories: ``runs/<scenario name>/<UTC time>-<short id>/``.
 
 Contents: ``scenario.yaml`` (fully resolved, with overrides and seed), ``manifest.json``
-(status ``running`` → ``completed`` | ``failed`` | ``interrupted``, times, command line,
-versions, git commit), ``log.mcap``, ``metrics.json`` and, when Rerun saves,
-``recording.rrd``. The manifest is rewritten atomically so a reader never sees half a file;
+(status ``running`` → ``completed`` | ``failed`` | ``interrupted`` | ``aborted_safe``;
+``ending``: the status, or ``stop_rule`` for a completed run the plant's stop rule ended;
+``t_end`` the simulated time reached, ``duration_planned``; ``hardware`` a hardware
+backend's exit report, per servo; times, command line, versions, git commit),
+``log.mcap``, ``metrics.json`` and, when Rerun saves, ``recording.rrd``. The manifest is rewritten atomically so a reader never sees half a file;
 a run killed with SIGKILL stays ``running`` with a ``pid`` that ``rampc show`` checks.
 """
 

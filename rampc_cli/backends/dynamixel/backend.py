@@ -1,4 +1,5 @@
-"""Backend ``dynamixel``: the real PincherX-100 over DYNAMIXEL servos (Protocol 2.0, U2D2).
+"""Backend ``dynamixel``: the real PincherX-100 over DYNAMIXEL servos (Protocol 2.0, U2D2):
+reset, the cycle, close (the bus I/O, safety checks and safe stop are its mixins).
 
 Gymnasium's shape, like ``sim``: ``reset(seed) -> (y, info)``, ``advance(u, until) ->
 (y, info)``, ``close()``. The controller works in task space (``x`` = gripper − target in mm,
@@ -56,20 +57,30 @@ power or rebooted), or when a joint stops following its goals (a miss of more th
 motion over ``follow_window`` cycles: blocked, limp, or its Bus Watchdog tripped — the
 message says which, from the torque, hardware-error and watchdog registers) — the arm is
 made safe as ``on_fault`` says (default ``torque_off``) and
-:class:`HardwareError` is raised, which the runner records as a failed run with the reason.
-Every exit path leaves torque off or the arm holding, as ``on_exit`` says: the runner calls
-``close()`` after a normal end, an exception or SIGINT/SIGTERM (which it turns into a
-stop after the current cycle); ``close`` is also registered with ``atexit``, and SIGHUP
-(terminal closed) is routed to the runner's SIGTERM handler. A SIGKILL runs no code: set
-``watchdog_ms`` to arm each servo's Bus Watchdog (control table 98, unit 20 ms), and the
-servos stop and hold on their own when no packet arrives within that time (it must exceed
-the control period, since the bus is quiet between the write and the read of a cycle).
+:class:`HardwareError` is raised. The safe stop then asks every servo for Torque Enable and
+Hardware Error Status (a read no other read resembles; a late reply is awaited once for
+0.6 s), so the exit report says per servo "torque off", "holding" or "no reply: torque
+state unknown" — never a guess. Every exit path makes the arm safe: the runner calls
+``close()`` after a normal end (``on_exit``) or SIGINT/SIGTERM (which it turns into a
+stop after the current cycle), and ``abort()`` after any failure (``on_fault``: the arm is
+never moved after a failure); ``close`` is also registered with ``atexit``, and SIGHUP
+(terminal closed) is routed to the runner's SIGTERM handler. Both return the exit report
+(:mod:`~rampc_cli.backends.dynamixel.safe_stop`): the runner logs it on
+``/hardware/safe_stop`` and ``/hardware/fault``, stores it as ``hardware`` in the manifest,
+and ends the run ``aborted_safe`` (a fault, every servo confirmed safe) or ``failed`` (a
+fault and a servo unconfirmed, or any other error) — a run whose move back to rest fails,
+or whose final torque check is not confirmed by every servo, is never ``completed``.
+
+A SIGKILL runs no code: set ``watchdog_ms`` to arm each servo's Bus Watchdog (control
+table 98, unit 20 ms), and the servos stop and hold on their own when no packet arrives
+within that time (it must exceed the control period, since the bus is quiet between the
+write and the read of a cycle). An armed run without it is refused unless ``rampc run
+--no-watchdog`` says so (``hardware.no_watchdog`` in the manifest).
 
 ``torque_off`` on a real PincherX lets the arm drop (the shoulder and elbow carry its
 weight): ``on_exit: rest`` first takes it back to the sleep pose (the checked, streamed
 path of the start move; Ctrl-C during it turns torque off at once), ``hold`` keeps it
-where it is. After a fault the arm is never moved: ``on_fault`` is ``torque_off`` or
-``hold``. ``close`` prints the outcome (``rampc: arm: …``) on stderr.
+where it is. ``close`` prints the outcome (``rampc: arm: …``) on stderr.
 
 The truth ``x`` in ``info`` is the measurement itself (there is no other), ``Δ`` is the
 model mismatch over the interval, ``(y_{k+1} − y_k − T u_k)/T``, as ``pincherx_sim``
