@@ -313,6 +313,8 @@ def test_run_without_armed_refuses_and_never_enables_torque(tmp_path):
     run_dir = Path(proc.stdout.strip().splitlines()[-1])
     manifest = json.loads((run_dir / "manifest.json").read_text())
     assert manifest["status"] == "failed" and "NotArmedError" in manifest["error"]
+    assert manifest["hardware"]["exit"] == "torque was never enabled (nothing moved)"
+    assert manifest["hardware"]["fault"] is None and manifest["hardware"]["servos"] == {}
 
 
 @needs_sdk
@@ -560,3 +562,50 @@ def test_armed_without_the_bus_watchdog_is_refused_unless_no_watchdog_is_given(t
     m = json.loads((Path(proc.stdout.strip().splitlines()[-1]) / "manifest.json").read_text())
     assert m["status"] == "completed" and m["hardware"]["no_watchdog"] is True
     assert m["hardware"]["watchdog_ms"] is None and "--no-watchdog" in m["command"]
+
+
+@needs_sdk
+def test_after_any_failure_the_arm_is_not_moved_and_torque_off_is_checked_per_servo(arm_at_q0):
+    """What the runner does after an exception in the loop (a controller error, say):
+    ``abort()`` — on_fault (torque off), never the move back to rest of on_exit."""
+    from rampc_cli.runner import build, close_backend
+    from rampc_cli.scenario import load_scenario
+
+    emu, port = arm_at_q0()
+    scn = load_scenario(str(HW_SCENARIO), [f"backend.port={port}", "backend.on_exit=rest"])
+    comp = build(scn)  # the backend as the runner holds it (inside the noise wrapper)
+    os.environ["RAMPC_ARMED"] = "1"
+    try:
+        comp.backend.reset(0)
+        before = [emu.register(i, 132) for i in range(1, 5)]
+        assert all(emu.torque(i) == 1 for i in range(1, 6))
+    finally:
+        os.environ.pop("RAMPC_ARMED", None)
+        report = close_backend(comp.backend, failed=True)
+    assert all(emu.torque(i) == 0 for i in range(1, 6))
+    after = [emu.register(i, 132) for i in range(1, 5)]
+    assert max(abs(a - b) for a, b in zip(after, before)) <= 2  # not taken to rest (ticks)
+    assert report["stop_mode"] == "torque_off" and report["safe"] is True and report["fault"] is None
+    assert [report["servos"][i]["torque"] for i in range(1, 6)] == [0] * 5
+    assert report["exit"] == "torque off confirmed on ID(s) 1,2,3,4,5"
+
+
+@needs_sdk
+def test_a_non_finite_input_is_a_fault_not_a_silent_hold(arm_at_q0):
+    from rampc_cli.backends.dynamixel import HardwareError
+    from rampc_cli.scenario import load_scenario
+
+    emu, port = arm_at_q0()
+    scn = load_scenario(str(HW_SCENARIO), [f"backend.port={port}"])
+    backend = scn.backend.build(scn.plant.build(), None, scn.plant.x0)
+    os.environ["RAMPC_ARMED"] = "1"
+    try:
+        backend.reset(0)
+        with pytest.raises(HardwareError, match="non-finite input u") as exc:
+            backend.advance(np.array([np.nan, 0.0, 0.0]), 0.75)
+        assert "safe stop: torque off confirmed on ID(s) 1,2,3,4,5" in str(exc.value)
+    finally:
+        os.environ.pop("RAMPC_ARMED", None)
+        report = backend.close()
+    assert report["fault"].endswith("non-finite input u = [nan, 0.0, 0.0]") and report["safe"]
+    assert all(emu.torque(i) == 0 for i in range(1, 6))

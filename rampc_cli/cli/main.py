@@ -176,6 +176,8 @@ def show(run_dir):
     scn = log.scenario
     click.echo(f"run:       {d}")
     click.echo(f"status:    {status}" + (f" — {manifest['error']}" if manifest.get("error") else ""))
+    if manifest.get("hardware"):  # a hardware backend's exit: per-servo torque check
+        click.echo(f"arm:       {manifest['hardware'].get('exit')}")
     click.echo(f"scenario:  {scn.get('name')} — {scn.get('description', '').strip()}")
     click.echo(f"setup:     {scn['plant']['type']} / {scn['controller']['type']} / "
                f"{scn['backend']['type']}, {scn.get('duration')} s, seed {scn.get('seed')}")

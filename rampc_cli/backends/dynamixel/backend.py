@@ -324,6 +324,8 @@ class DynamixelBackend(BusIO, SafetyChecks, SafeStop):
         events, self._pending_events = self._pending_events, []
         u_req = np.asarray(u, float).reshape(-1)
         u = u_req
+        if not np.all(np.isfinite(u_req)):
+            self._fail(f"t={self.t:.3f}s: the controller gave a non-finite input u = {u_req.tolist()}")
         if not plant.U.contains(u, tol=1e-9):
             events.append(("warning", f"t={self.t:.3f}s: input {u.tolist()} saturated to U"))
             u = plant.U.clip(u)

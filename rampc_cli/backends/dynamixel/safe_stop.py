@@ -166,7 +166,10 @@ class SafeStop:
 
     def _exit_safe(self) -> None:
         """The exit's safe stop (``close``): ``on_exit``, or ``on_fault`` after a failure."""
-        if self.port is None or not self._touched or self._safe_done or self._exiting:
+        if self.port is None or not self._touched:
+            self.report.update(exit="torque was never enabled (nothing moved)", safe=True)
+            return
+        if self._safe_done or self._exiting:
             return
         self._exiting = True
         if self._aborting or self.fault:
