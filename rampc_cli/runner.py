@@ -234,7 +234,7 @@ def execute(scn: Scenario, out: Path, *, rerun: str = "auto", show_progress: boo
             status, ending = run_ending(scn, error, stop, reached[0], hw)
         # mark first, then close: a kill while the record is closed leaves the right status
         manifest.update(status=status, ending=ending, error=error, interrupted_by=stop.signal,
-                        steps=steps, t_end=reached[0], duration_planned=scn.duration)
+                        steps=steps, t_end=round(reached[0], 9), duration_planned=scn.duration)
         if hw is not None:
             manifest["hardware"] = hw
         rd.write_json(rd.manifest_path, manifest)

@@ -57,7 +57,7 @@ def test_a_full_length_run_ends_completed_with_its_planned_duration(tmp_path):
     out = execute(scn, tmp_path, rerun="off", logger="inline")
     m = out.run_dir.read_manifest()
     assert (m["status"], m["ending"]) == ("completed", "completed")
-    assert m["t_end"] == pytest.approx(1.0) == out.metrics["duration"]
+    assert m["t_end"] == 1.0 == out.metrics["duration"]  # exactly (to 1 ns), not 0.9999999999999999
 
 
 def start_long_run(tmp_path):
@@ -81,7 +81,7 @@ def check_interrupted(proc, run_dir, out, first: str) -> dict:
         make_reader(f).get_summary()
     metrics = json.loads((run_dir / "metrics.json").read_text())
     t_run = last_segment_end(run_dir)
-    assert 0 < t_run < 100000 and metrics["duration"] == pytest.approx(t_run) == m["t_end"]
+    assert 0 < t_run < 100000 and metrics["duration"] == round(t_run, 9) == m["t_end"]
     return m
 
 

@@ -49,7 +49,8 @@ def compute_metrics(log: RunLog) -> dict:
     plant_cfg, plant = _plant(scn)
     segs = log.messages.get("/truth/segment", [])
     tu, u = log.series("/plant/u", "u")
-    out: dict = {"duration": float(segs[-1]["t"][-1]) if segs else 0.0}  # simulated time run
+    # the simulated time run (to 1 ns: a full run of 10 s ends at 9.99999999999998 in floats)
+    out: dict = {"duration": round(float(segs[-1]["t"][-1]), 9) if segs else 0.0}
 
     common = {k: catalogue("costs")[k]() for k in getattr(plant_cfg, "comparison_costs", ())}
     common_total = dict.fromkeys(common, 0.0)
