@@ -543,22 +543,21 @@ def test_a_watchdog_trip_in_a_run_ends_aborted_safe_with_the_cause(arm_at_q0, tm
 
 
 @needs_sdk
-def test_armed_without_the_bus_watchdog_is_refused_unless_no_watchdog_is_given(tmp_path):
+def test_armed_without_the_bus_watchdog_is_refused_unless_no_watchdog_is_given(arm_at_q0, tmp_path):
+    emu, port = arm_at_q0()
+    nowd = ["backend.watchdog_ms=null", *FAST]
+    out = _run(port, tmp_path, duration=0.75, sets=nowd)  # armed, no --no-watchdog
+    assert out.status == "failed" and "refusing an armed run with the Bus Watchdog off" in out.error
+    assert "--no-watchdog" in out.error
+    assert not [e for e in emu.events if e.kind.startswith("torque")]  # never enabled
     flag, env = _armed_cli()
-    args = ["--set", "backend.watchdog_ms=null", *[a for s in FAST for a in ("--set", s)],
-            "--rerun", "off", "--out", tmp_path, "--duration", "0.75"]
-    with ServoBusEmulator(q0=_q0()) as emu:
-        proc = subprocess.run(rampc_cmd("run", HW_SCENARIO, *flag, "--set", f"backend.port={emu.port}", *args),
-                              capture_output=True, text=True, timeout=120, env=env)
-        assert proc.returncode == 1 and "refusing an armed run with the Bus Watchdog off" in proc.stderr
-        assert "--no-watchdog" in proc.stderr
-        assert not [e for e in emu.events if e.kind.startswith("torque")]  # never enabled
-        proc = subprocess.run(rampc_cmd("run", HW_SCENARIO, *flag, "--no-watchdog",
-                                        "--set", f"backend.port={emu.port}", *args),
-                              capture_output=True, text=True, timeout=120, env=env)
-        assert proc.returncode == 0, proc.stderr
-        assert all(emu.torque(i) == 0 for i in range(1, 6))
-        assert all(emu.register(i, 98) == 0 for i in range(1, 6))  # the watchdog was never armed
+    proc = subprocess.run(rampc_cmd("run", HW_SCENARIO, *flag, "--no-watchdog", "--set", f"backend.port={port}",
+                                    *[a for s in nowd for a in ("--set", s)], "--rerun", "off",
+                                    "--out", tmp_path, "--duration", "0.75"),
+                          capture_output=True, text=True, timeout=120, env=env)
+    assert proc.returncode == 0, proc.stderr
+    assert all(emu.torque(i) == 0 for i in range(1, 6))
+    assert all(emu.register(i, 98) == 0 for i in range(1, 6))  # the watchdog was never armed
     m = json.loads((Path(proc.stdout.strip().splitlines()[-1]) / "manifest.json").read_text())
     assert m["status"] == "completed" and m["hardware"]["no_watchdog"] is True
     assert m["hardware"]["watchdog_ms"] is None and "--no-watchdog" in m["command"]

@@ -44,12 +44,15 @@ def test_a_stop_rule_run_records_its_ending_and_the_time_it_ran(tmp_path):
     assert m["status"] == "completed" and m["ending"] == "stop_rule" and m["duration_planned"] == 37.5
     assert m["t_end"] == pytest.approx(8.25) == last_segment_end(d)
     assert metrics["duration"] == pytest.approx(8.25) and out.metrics["duration"] == metrics["duration"]
-    show = subprocess.run(rampc_cmd("show", d), capture_output=True, text=True, timeout=120)
-    assert show.returncode == 0 and "completed (ending: stop_rule at t = 8.25 s)" in show.stdout
-    cmp = subprocess.run(rampc_cmd("compare", d, d, "--format", "json"), capture_output=True, text=True,
-                         timeout=120)
-    assert cmp.returncode == 0, cmp.stderr
-    assert {r["status"] for r in json.loads(cmp.stdout)["runs"]} == {"completed/stop_rule"}
+    from click.testing import CliRunner
+
+    from rampc_cli.cli.main import cli
+
+    show = CliRunner().invoke(cli, ["show", str(d)])
+    assert show.exit_code == 0 and "completed (ending: stop_rule at t = 8.25 s)" in show.output
+    cmp = CliRunner().invoke(cli, ["compare", str(d), str(d), "--format", "json"])
+    assert cmp.exit_code == 0, cmp.output
+    assert {r["status"] for r in json.loads(cmp.output)["runs"]} == {"completed/stop_rule"}
 
 
 def test_a_full_length_run_ends_completed_with_its_planned_duration(tmp_path):
@@ -85,12 +88,12 @@ def check_interrupted(proc, run_dir, out, first: str) -> dict:
     return m
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
-def test_an_interrupted_run_reports_the_time_it_ran_not_the_planned_duration(tmp_path, sig):
+def test_an_interrupted_run_reports_the_time_it_ran_not_the_planned_duration(tmp_path):
+    """(SIGINT and SIGTERM both interrupt: tests/test_run.py; here the time it ran.)"""
     proc, run_dir = start_long_run(tmp_path)
-    proc.send_signal(sig)
+    proc.send_signal(signal.SIGTERM)
     out, _ = proc.communicate(timeout=60)
-    m = check_interrupted(proc, run_dir, out, signal.Signals(sig).name)
+    m = check_interrupted(proc, run_dir, out, "SIGTERM")
     assert "signals_during_shutdown" not in m
 
 
