@@ -21,7 +21,8 @@ import pytest
 
 from conftest import SCENARIOS, rampc_cmd
 from rampc_cli.dxl import protocol as dxl
-from rampc_cli.dxl.emulator import ServoBusEmulator, parse_faults
+from rampc_cli.dxl.emulator import ServoBusEmulator
+from rampc_cli.dxl.faults import parse_faults
 
 try:
     import dynamixel_sdk as sdk

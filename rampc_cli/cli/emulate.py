@@ -7,12 +7,9 @@ import sys
 
 import click
 
-from rampc_cli.dxl.emulator import (
-    MODEL_XL430_W250,
-    ServoBusEmulator,
-    joint_angles_text,
-    parse_faults,
-)
+from rampc_cli.dxl.emulator import ServoBusEmulator, joint_angles_text
+from rampc_cli.dxl.faults import parse_faults
+from rampc_cli.dxl.xl430 import MODEL_NUMBER
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -75,7 +72,7 @@ def pincherx(faults, seed, q0, vibration, quiet):
     click.echo(port)
     sys.stdout.flush()
     if not quiet:
-        click.echo(f"emulating 5 XL430-W250 (model {MODEL_XL430_W250}) with IDs 1-5 on {port}; "
+        click.echo(f"emulating 5 XL430-W250 (model {MODEL_NUMBER}) with IDs 1-5 on {port}; "
                    f"joints {joint_angles_text(emu.servos)}", err=True)
         for f in fault_list:
             click.echo(f"fault: {f.describe()}", err=True)

@@ -41,9 +41,8 @@ from dataclasses import dataclass
 from rampc_cli.dxl import pincherx as px
 from rampc_cli.dxl import protocol as dxl
 from rampc_cli.dxl.emulated_servo import EmulatedServo
-from rampc_cli.dxl.faults import FAULT_KINDS, Fault, parse_faults  # noqa: F401 - re-exported
+from rampc_cli.dxl.faults import parse_faults
 from rampc_cli.dxl.servo import ServoModel
-from rampc_cli.dxl.xl430 import MODEL_NUMBER as MODEL_XL430_W250  # noqa: F401 - re-exported
 from rampc_cli.dxl.xl430 import RETURN_DELAY_UNIT_S, WATCHDOG_ERROR, WATCHDOG_UNIT_MS
 
 # --- the bus ----------------------------------------------------------------------------
