@@ -322,8 +322,10 @@ def test_run_without_armed_refuses_and_never_enables_torque(tmp_path):
 def test_armed_run_through_the_cli_completes_and_leaves_torque_off(tmp_path):
     flag, env = _armed_cli()
     with ServoBusEmulator() as emu:  # the sleep pose, as the arm powers up: it moves to q0 first
+        # retries=10: on a loaded 2-core machine the emulator thread can miss the SDK's 34 ms
+        # reply window a few times in a row (an honest failure now, no longer hidden)
         proc = subprocess.run(rampc_cmd("run", HW_SCENARIO, *flag, "--set", f"backend.port={emu.port}",
-                                        "--rerun", "off", "--out", tmp_path, "--duration", "2.25"),
+                                        "--set", "backend.retries=10", "--rerun", "off", "--out", tmp_path, "--duration", "2.25"),
                               capture_output=True, text=True, timeout=120, env=env)
         assert proc.returncode == 0, proc.stderr
         assert all(emu.torque(i) == 0 for i in range(1, 6))  # on_exit: rest, then torque off
@@ -332,7 +334,8 @@ def test_armed_run_through_the_cli_completes_and_leaves_torque_off(tmp_path):
     from rampc_cli.plants.pincherx.kinematics import SLEEP_POSE
 
     assert np.allclose(q_end, [rad_to_ticks(q) for q in SLEEP_POSE], atol=3)  # back at rest
-    assert "rampc: arm: moved to the sleep pose" in proc.stderr
+    assert "rampc: arm: moved to the sleep pose" in proc.stderr  # once, on stderr
+    assert proc.stderr.count("rampc: arm:") == 1
     assert "torque off confirmed on ID(s) 1,2,3,4,5" in proc.stderr
     run_dir = Path(proc.stdout.strip().splitlines()[-1])
     assert json.loads((run_dir / "manifest.json").read_text())["status"] == "completed"

@@ -97,6 +97,7 @@ import atexit
 import math
 import signal
 import statistics
+import sys
 import threading
 import time
 
@@ -436,6 +437,8 @@ class DynamixelBackend(BusIO, SafetyChecks, SafeStop):
             self._closed = True
             self._exit_safe()
             self.report["fault"] = self.fault
+            if self._touched:  # once, whatever ended the run (quiet or not: it is about the arm)
+                print(f"rampc: arm: {self.report['exit']}", file=sys.stderr)
             self.report.update(self.timing_report())
             if self.port is not None:
                 try:

@@ -12,7 +12,6 @@ servo answered when asked after the stop; ``torque`` is ``None`` when it did not
 from __future__ import annotations
 
 import signal
-import sys
 import threading
 
 from rampc_cli.backends.dynamixel.arming import HardwareError
@@ -181,4 +180,3 @@ class SafeStop:
         self._safe_done = True
         if not self.report.get("safe") and self.fault is None:
             self.fault = "the safe stop at the end of the run was not confirmed by every servo"
-        print(f"rampc: arm: {self.report['exit']}", file=sys.stderr)
