@@ -18,6 +18,7 @@ from __future__ import annotations
 import time
 
 from rampc_cli.dxl import protocol as dxl
+from rampc_cli.dxl import xl430 as xl
 from rampc_cli.dxl.servo import ServoModel
 from rampc_cli.dxl.xl430 import (
     ADDR,
@@ -32,6 +33,11 @@ from rampc_cli.dxl.xl430 import (
     rad_to_ticks,
     ticks_to_rad,
 )
+
+
+def _span(r) -> set[int]:
+    """The byte addresses of a field."""
+    return set(range(r.addr, r.addr + r.size))
 
 
 def _ro_mask() -> bytearray:
@@ -83,11 +89,11 @@ class EmulatedServo:
 
     @property
     def id(self) -> int:
-        return self.table[7]
+        return self.table[xl.ID]
 
     @property
     def torque(self) -> bool:
-        return bool(self.table[64])
+        return bool(self.table[xl.TORQUE.addr])
 
     def _load_defaults(self, dxl_id: int, eeprom_too: bool) -> None:
         for r in TABLE:
@@ -138,11 +144,11 @@ class EmulatedServo:
 
     def check_watchdog(self, now: float) -> bool:
         """Trip the Bus Watchdog when due; True when it tripped now."""
-        wd = self.table[98]
+        wd = self.table[xl.WATCHDOG.addr]
         if (self.torque and not self.watchdog_tripped and 0 < wd <= 127
                 and now - self.t_last_packet > wd * WATCHDOG_UNIT_MS / 1000):
             self.watchdog_tripped = True
-            self.table[98] = WATCHDOG_ERROR  # -1: Bus Watchdog Error
+            self.table[xl.WATCHDOG.addr] = WATCHDOG_ERROR  # -1: Bus Watchdog Error
             # stop here: profile velocity/acceleration applied as 0 (immediate stop)
             self.model.goal = self.model.q_profile
             self.model.v_profile = 0.0
@@ -152,8 +158,8 @@ class EmulatedServo:
 
     def hardware_fault(self, bits: int) -> None:
         """A hardware error (e.g. overload): torque off, alert bit on every status."""
-        self.table[70] |= bits
-        self.table[64] = 0
+        self.table[xl.HW_ERROR.addr] |= bits
+        self.table[xl.TORQUE.addr] = 0
         self.model.goal = self.model.q_profile = self.model.q
         self.model.v_profile = 0.0
 
@@ -165,7 +171,7 @@ class EmulatedServo:
 
     @property
     def alert(self) -> int:
-        return dxl.ERR_ALERT if self.table[70] else 0
+        return dxl.ERR_ALERT if self.table[xl.HW_ERROR.addr] else 0
 
     # --- instructions -------------------------------------------------------------------
     def read(self, addr: int, length: int) -> tuple[int, bytes]:
@@ -189,21 +195,21 @@ class EmulatedServo:
             if r.access == "R":
                 continue
             value = int.from_bytes(new[r.addr:r.addr + r.size], "little", signed=r.signed)
-            if r.addr == 98 and self.watchdog_tripped and value != 0:
+            if r.addr == xl.WATCHDOG.addr and self.watchdog_tripped and value != 0:
                 return dxl.ERR_DATA_RANGE | self.alert
-            if r.addr in (100, 104, 116) and self.watchdog_tripped:
+            if r.addr in (xl.GOAL_PWM.addr, xl.GOAL_VEL.addr, xl.GOAL_POS.addr) and self.watchdog_tripped:
                 return dxl.ERR_DATA_RANGE | self.alert
             if r.lo is not None and not (r.lo <= value <= r.hi):
                 if r.addr != 116:
                     return dxl.ERR_DATA_RANGE | self.alert
-            if r.addr == 11 and value not in (0, 1, 3, 4, 5, 16):
+            if r.addr == xl.OPERATING_MODE.addr and value not in xl.OPERATING_MODES:
                 return dxl.ERR_DATA_RANGE | self.alert
-            if r.addr == 116 and self.get("Operating Mode") == 3:
-                lo = int.from_bytes(new[52:56], "little")
-                hi = int.from_bytes(new[48:52], "little")
+            if r.addr == xl.GOAL_POS.addr and self.get("Operating Mode") == xl.POSITION_MODE:
+                lo = int.from_bytes(new[xl.MIN_POS.addr:xl.MIN_POS.addr + 4], "little")
+                hi = int.from_bytes(new[xl.MAX_POS.addr:xl.MAX_POS.addr + 4], "little")
                 if not (lo <= value <= hi):
                     return dxl.ERR_DATA_LIMIT | self.alert
-            if r.addr == 64 and value == 1 and self.table[70]:
+            if r.addr == xl.TORQUE.addr and value == 1 and self.table[xl.HW_ERROR.addr]:
                 return dxl.ERR_RESULT_FAIL | self.alert  # no torque while a hardware error stands
         was_torque = self.torque
         old_goal = self.get("Goal Position")
@@ -214,16 +220,16 @@ class EmulatedServo:
     def _side_effects(self, addr: int, end: int, was_torque: bool, old_goal: int) -> None:
         touched = set(range(addr, end))
         m = self.model
-        if touched & {108, 109, 110, 111, 112, 113, 114, 115}:
+        if touched & (_span(xl.PROFILE_ACC) | _span(xl.PROFILE_VEL)):
             m.set_profile(self.get("Profile Velocity"), self.get("Profile Acceleration"))
-        if 64 in touched and self.torque and not was_torque:
+        if xl.TORQUE.addr in touched and self.torque and not was_torque:
             # torque on: the profile starts from where the horn is, toward Goal Position
             m.q_profile, m.v_profile = m.q, 0.0
             m.set_goal(self._ticks_to_q(self.get("Goal Position")))
-        if 64 in touched and was_torque and not self.torque:
+        if xl.TORQUE.addr in touched and was_torque and not self.torque:
             m.goal = m.q_profile = m.q
             m.v_profile = 0.0
-        if touched & {116, 117, 118, 119} and self.torque:
+        if touched & _span(xl.GOAL_POS) and self.torque:
             m.set_goal(self._ticks_to_q(self.get("Goal Position")))
-        if 98 in touched and self.table[98] == 0:
+        if xl.WATCHDOG.addr in touched and self.table[xl.WATCHDOG.addr] == 0:
             self.watchdog_tripped = False

@@ -40,6 +40,7 @@ from dataclasses import dataclass
 
 from rampc_cli.dxl import pincherx as px
 from rampc_cli.dxl import protocol as dxl
+from rampc_cli.dxl import xl430 as xl
 from rampc_cli.dxl.emulated_servo import EmulatedServo
 from rampc_cli.dxl.faults import parse_faults
 from rampc_cli.dxl.servo import ServoModel
@@ -152,7 +153,7 @@ class ServoBusEmulator:
 
     def torque(self, dxl_id: int) -> int:
         with self._lock:
-            return self.servo(dxl_id).table[64]
+            return self.servo(dxl_id).table[xl.TORQUE.addr]
 
     def register(self, dxl_id: int, name_or_addr) -> int:
         with self._lock:
@@ -204,7 +205,7 @@ class ServoBusEmulator:
 
     @staticmethod
     def _wd_ms(s: EmulatedServo) -> int:
-        return WATCHDOG_UNIT_MS * (s.table[98] if s.table[98] != WATCHDOG_ERROR else 0)
+        return WATCHDOG_UNIT_MS * (s.table[xl.WATCHDOG.addr] if s.table[xl.WATCHDOG.addr] != WATCHDOG_ERROR else 0)
 
     def _advance(self, now: float) -> None:
         dt = now - self._t_last
@@ -262,7 +263,7 @@ class ServoBusEmulator:
             if f.kind == "vanish" and f.eligible(s.id, seen):
                 f.injected += 1
                 s.vanished = True
-                s.table[64] = 0  # power lost: the motor is free
+                s.table[xl.TORQUE.addr] = 0  # power lost: the motor is free
                 s.model.goal = s.model.q_profile = s.model.q
                 if f.back_after is not None:
                     self.vanished_at[s.id] = seen + f.back_after
@@ -295,7 +296,7 @@ class ServoBusEmulator:
                     s.refresh(now)
                     err, data = s.read(addr, length)
                     replies.append((s, dxl.status_packet(s.id, err, data)))
-                return [r for r in replies if r[0].table[68] >= 1] if unicast else []
+                return [r for r in replies if r[0].table[xl.STATUS_RETURN.addr] >= 1] if unicast else []
             if inst == dxl.WRITE:
                 addr, data = dxl.parse_write(pkt.params)
                 for s in live:
@@ -306,7 +307,7 @@ class ServoBusEmulator:
                         self._event("write refused", s.id,
                                     f"addr {addr} ({len(data)} B): {dxl.describe_error(err)}")
                     replies.append((s, dxl.status_packet(s.id, err)))
-                return [r for r in replies if r[0].table[68] >= 2] if unicast else []
+                return [r for r in replies if r[0].table[xl.STATUS_RETURN.addr] >= 2] if unicast else []
             if inst == dxl.SYNC_WRITE:
                 addr, length, blocks = dxl.parse_sync_write(pkt.params)
                 for s in live:
@@ -320,7 +321,7 @@ class ServoBusEmulator:
             if inst == dxl.SYNC_READ:
                 addr, length, ids = dxl.parse_sync_read(pkt.params)
                 for s in live:  # `live` is in the packet's ID order
-                    if s.table[68] < 1:
+                    if s.table[xl.STATUS_RETURN.addr] < 1:
                         continue
                     s.refresh(now)
                     err, data = s.read(addr, length)
@@ -345,7 +346,7 @@ class ServoBusEmulator:
             self._event("torque " + ("on" if s.torque else "off"), s.id)
 
     def _send(self, s: EmulatedServo, reply: bytes) -> None:
-        delay = RETURN_DELAY_UNIT_S * s.table[9]
+        delay = RETURN_DELAY_UNIT_S * s.table[xl.RETURN_DELAY.addr]
         for f in self.faults:
             if f.kind not in ("drop", "crc", "late") or not f.eligible(s.id, self.seen.get(s.id, 0)):
                 continue
@@ -379,7 +380,7 @@ class ServoBusEmulator:
             pass
 
     def summary(self) -> str:
-        torque = ", ".join(f"{s.id}:{s.table[64]}" for s in self.servos)
+        torque = ", ".join(f"{s.id}:{s.table[xl.TORQUE.addr]}" for s in self.servos)
         kinds: dict[str, int] = {}
         for ev in self.events:
             if ev.kind.startswith("fault"):

@@ -122,5 +122,7 @@ PROFILE_ACC = REG[ADDR["Profile Acceleration"]]
 PROFILE_VEL = REG[ADDR["Profile Velocity"]]
 GOAL_POS = REG[ADDR["Goal Position"]]
 PRESENT_POS = REG[ADDR["Present Position"]]
+ID = ADDR["ID"]
 POSITION_MODE = 3  # Operating Mode (11): position control
+OPERATING_MODES = (0, 1, 3, 4, 5, 16)  # current, velocity, position, extended position, current-based position, PWM
 WATCHDOG_ERROR = 0xFF  # Bus Watchdog (98) reads -1 after it tripped
