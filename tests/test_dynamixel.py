@@ -612,3 +612,37 @@ def test_a_non_finite_input_is_a_fault_not_a_silent_hold(arm_at_q0):
         report = backend.close()
     assert report["fault"].endswith("non-finite input u = [nan, 0.0, 0.0]") and report["safe"]
     assert all(emu.torque(i) == 0 for i in range(1, 6))
+
+
+@needs_sdk
+def test_a_second_ctrl_c_during_the_return_to_rest_turns_torque_off_at_once(arm_at_q0, tmp_path):
+    """The README's promise: Ctrl-C stops after the cycle and the arm heads back to rest;
+    a second Ctrl-C during that move turns torque off where the arm is. The run is still
+    ``interrupted`` (the user's choice, not a fault), its record complete."""
+    from rampc_cli.dxl.servo import rad_to_ticks
+    from rampc_cli.plants.pincherx.kinematics import SLEEP_POSE
+
+    emu, port = arm_at_q0()
+    flag, env = _armed_cli()
+    proc = subprocess.Popen(rampc_cmd("run", HW_SCENARIO, *flag, "--set", f"backend.port={port}",
+                                      *[a for s in REST for a in ("--set", s)],
+                                      "--rerun", "off", "--out", tmp_path),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        assert _wait(lambda: emu.seen.get(1, 0) >= STARTUP_PACKETS + 2, 60)
+        proc.send_signal(signal.SIGINT)
+        n0 = emu.seen[1]
+        assert _wait(lambda: emu.seen.get(1, 0) >= n0 + 2 + 8, 30)  # the cycle ended; 4 rest steps
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, err
+    assert all(emu.torque(i) == 0 for i in range(1, 6))
+    sleep = [rad_to_ticks(q) for q in SLEEP_POSE]
+    assert max(abs(emu.register(i, 132) - sleep[i - 1]) for i in range(1, 5)) > 50  # stopped short
+    m = json.loads((Path(out.strip().splitlines()[-1]) / "manifest.json").read_text())
+    assert m["status"] == m["ending"] == "interrupted" and m["error"] is None
+    assert m["hardware"]["exit"].startswith("return to the sleep pose aborted by SIGINT; torque off confirmed")
+    assert m["hardware"]["safe"] is True and m["hardware"]["fault"] is None

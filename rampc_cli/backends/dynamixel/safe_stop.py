@@ -115,14 +115,15 @@ class SafeStop:
         return ("hold: " if mode == "hold" else "") + text
 
     def _go_to_rest(self) -> str:
-        """on_exit = rest: back to the sleep pose (Ctrl-C aborts), then torque off. A move
-        that fails is a fault of the run (:attr:`fault`)."""
+        """on_exit = rest: back to the sleep pose (Ctrl-C or SIGTERM aborts it), then torque
+        off. A move that fails is a fault of the run (:attr:`fault`)."""
         from rampc_cli.plants.pincherx.kinematics import SLEEP_POSE
 
         aborted = []
-        restore = None
+        restore = {}
         if threading.current_thread() is threading.main_thread():
-            restore = signal.signal(signal.SIGINT, lambda s, f: aborted.append(s))
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                restore[sig] = signal.signal(sig, lambda s, f: aborted.append(s))
         try:
             if self.cfg.watchdog_ms:
                 self._broadcast(xl.WATCHDOG.addr, 1, 0)  # the move may outlast a quiet controller
@@ -130,15 +131,15 @@ class SafeStop:
             text = f"moved to the sleep pose in {took:.2f} s; "
         except Exception as exc:  # noqa: BLE001 - whatever happened, torque goes off now
             if aborted:
-                text = "return to the sleep pose aborted by Ctrl-C; "
+                text = f"return to the sleep pose aborted by {signal.Signals(aborted[0]).name}; "
             else:
                 self.fault = f"moving back to the sleep pose failed: {self.fault or exc}"
                 if self._safe_done:  # the fault's own safe stop ran (on_fault)
                     return self.report["exit"]
                 text = f"going to rest failed ({exc}); "
         finally:
-            if restore is not None:
-                signal.signal(signal.SIGINT, restore)
+            for sig, handler in restore.items():
+                signal.signal(sig, handler)
         return text + self._make_safe("torque_off")
 
     def _route_signals(self) -> None:
