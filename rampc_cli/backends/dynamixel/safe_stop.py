@@ -108,7 +108,7 @@ class SafeStop:
             else:
                 parts.append(f"{who}: {result}")
         text = "; ".join(parts) if parts else "no servo asked"
-        errors = [f"ID {i}: hardware error {describe_hw_error(s['hw_error'])}"
+        errors = [f"ID {i} reports {describe_hw_error(s['hw_error'])}"
                   for i, s in servos.items() if s["hw_error"]]
         if errors:
             text += f" ({'; '.join(errors)})"
