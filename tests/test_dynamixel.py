@@ -353,6 +353,17 @@ def test_armed_run_through_the_cli_completes_and_leaves_torque_off(tmp_path):
     assert len(log.messages["/arm/joints"]) == 4 and "/arm/target" in log.messages
 
 
+def _run_cli(port: str, tmp_path: Path, *, duration: float, sets=()):
+    """`rampc run --armed` in its own process, as a user runs it (the emulator thread then
+    never waits for this process's interpreter lock: its replies keep their timing)."""
+    flag, env = _armed_cli()
+    proc = subprocess.run(rampc_cmd("run", HW_SCENARIO, *flag, "--set", f"backend.port={port}",
+                                    *[a for s in sets for a in ("--set", s)], "--rerun", "off",
+                                    "--out", tmp_path, "--duration", str(duration)),
+                          capture_output=True, text=True, timeout=180, env=env)
+    return proc, Path(proc.stdout.strip().splitlines()[-1])
+
+
 def _hardware_record(run_dir: Path) -> dict:
     """What a run left: manifest, /controller/event, /hardware/safe_stop, /hardware/fault."""
     from rampc_cli.record.mcap_read import read_mcap
@@ -390,12 +401,13 @@ FAULT_TABLE = [
 def test_each_injected_fault_ends_with_an_honest_status_record_and_torque_off(
         arm_at_q0, tmp_path, fault, sets, status, expect, torque):
     emu, port = arm_at_q0(fault)
-    out = _run(port, tmp_path, duration=2.25, sets=sets)
+    proc, run_dir = _run_cli(port, tmp_path, duration=2.25, sets=sets)
     assert [e.kind for e in emu.events if e.kind.startswith("fault")], "the fault never fired"
     assert all(emu.torque(i) == 0 for i in range(1, 6))  # torque off in the emulator, every case
-    rec = _hardware_record(out.run_dir.path)
+    rec = _hardware_record(run_dir)
     m = rec["manifest"]
-    assert out.status == m["status"] == status, out.error
+    assert m["status"] == status, m["error"]
+    assert proc.returncode == (0 if status == "completed" else 1)
     (stop,) = rec["safe_stop"]  # the per-servo result of the torque-off attempt is in the MCAP
     assert stop["ids"] == [1, 2, 3, 4, 5] and stop["torque"] == torque
     assert stop["safe"] == (torque == [0] * 5) == m["hardware"]["safe"]
@@ -472,9 +484,10 @@ def test_ctrl_c_stops_after_the_cycle_and_leaves_torque_off(arm_at_q0, tmp_path)
 @needs_sdk
 def test_a_servo_that_comes_back_rebooted_is_caught(arm_at_q0, tmp_path):
     emu, port = arm_at_q0("vanish:id=3,after=17,back_after=2")  # off the bus for 2 packets
-    out = _run(port, tmp_path, duration=2.25, sets=FAST)
+    proc, run_dir = _run_cli(port, tmp_path, duration=2.25, sets=FAST)
     assert any(e.kind == "back on the bus" for e in emu.events)
-    assert out.status == "aborted_safe" and "servo(s) 3 answer again but with torque off" in out.error
+    m = json.loads((run_dir / "manifest.json").read_text())
+    assert m["status"] == "aborted_safe" and "servo(s) 3 answer again but with torque off" in m["error"]
     assert all(emu.torque(i) == 0 for i in range(1, 6))
 
 
