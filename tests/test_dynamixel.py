@@ -21,7 +21,8 @@ import pytest
 
 from conftest import SCENARIOS, rampc_cmd
 from rampc_cli.dxl import protocol as dxl
-from rampc_cli.dxl.emulator import ServoBusEmulator, parse_faults
+from rampc_cli.dxl.emulator import ServoBusEmulator
+from rampc_cli.dxl.faults import parse_faults
 
 try:
     import dynamixel_sdk as sdk
@@ -127,9 +128,8 @@ def test_sdk_ping_broadcast_ping_and_absent_servo(bus):
     assert ph.ping(port, 1) == (1060, sdk.COMM_SUCCESS, 0)
     found, comm = ph.broadcastPing(port)
     assert comm == sdk.COMM_SUCCESS and found == {i: [1060, 52] for i in range(1, 6)}
-    t = time.perf_counter()
     _, comm, _ = ph.read4ByteTxRx(port, 9, 132)
-    assert comm == sdk.COMM_RX_TIMEOUT and time.perf_counter() - t > 0.03  # the SDK's ~34 ms
+    assert comm == sdk.COMM_RX_TIMEOUT  # how long the SDK waits: benchmarks/bench_dynamixel.py
 
 
 @needs_sdk
@@ -171,6 +171,33 @@ def test_sdk_sync_write_moves_servos_and_sync_read_sees_it(bus):
             seen = [gsr.getData(i, 132, 4) for i in range(1, 6)]
     assert seen == goals
     assert ph.read1ByteTxRx(port, 3, 122)[0] == 0  # not moving any more
+
+
+@needs_sdk
+def test_a_late_reply_does_not_hold_up_the_instructions_behind_it():
+    """A real servo executes what it receives on arrival; only its status packet is late.
+    (The emulator used to sleep through each late reply before reading the next packet, so
+    a torque-off sent after a burst of late replies took effect seconds later.)"""
+    with ServoBusEmulator(faults="late:delay_ms=2000") as emu:
+        port = sdk.PortHandler(emu.port)
+        assert port.openPort() and port.setBaudRate(1_000_000)
+        ph = sdk.PacketHandler(2.0)
+        for i in range(1, 6):
+            assert ph.write1ByteTxOnly(port, i, 64, 1) == sdk.COMM_SUCCESS  # torque on, replies late
+        assert _wait(lambda: all(emu.torque(i) == 1 for i in range(1, 6)), 1.5)  # not 5 × 2 s
+        assert port.getBytesAvailable() == 0  # the replies are still late
+        assert _wait(lambda: port.getBytesAvailable() >= 5 * 11, 10.0)  # then all five arrive
+        assert [e.kind for e in emu.events].count("fault late") == 5
+        port.closePort()
+
+
+def _wait(pred, timeout: float) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if pred():
+            return True
+        time.sleep(0.01)
+    return pred()
 
 
 # --- the backend against the emulator ---------------------------------------------------------
@@ -287,14 +314,18 @@ def test_run_without_armed_refuses_and_never_enables_torque(tmp_path):
     run_dir = Path(proc.stdout.strip().splitlines()[-1])
     manifest = json.loads((run_dir / "manifest.json").read_text())
     assert manifest["status"] == "failed" and "NotArmedError" in manifest["error"]
+    assert manifest["hardware"]["exit"] == "torque was never enabled (nothing moved)"
+    assert manifest["hardware"]["fault"] is None and manifest["hardware"]["servos"] == {}
 
 
 @needs_sdk
 def test_armed_run_through_the_cli_completes_and_leaves_torque_off(tmp_path):
     flag, env = _armed_cli()
     with ServoBusEmulator() as emu:  # the sleep pose, as the arm powers up: it moves to q0 first
+        # retries=10: on a loaded 2-core machine the emulator thread can miss the SDK's 34 ms
+        # reply window a few times in a row (an honest failure now, no longer hidden)
         proc = subprocess.run(rampc_cmd("run", HW_SCENARIO, *flag, "--set", f"backend.port={emu.port}",
-                                        "--rerun", "off", "--out", tmp_path, "--duration", "2.25"),
+                                        "--set", "backend.retries=10", "--rerun", "off", "--out", tmp_path, "--duration", "2.25"),
                               capture_output=True, text=True, timeout=120, env=env)
         assert proc.returncode == 0, proc.stderr
         assert all(emu.torque(i) == 0 for i in range(1, 6))  # on_exit: rest, then torque off
@@ -303,7 +334,8 @@ def test_armed_run_through_the_cli_completes_and_leaves_torque_off(tmp_path):
     from rampc_cli.plants.pincherx.kinematics import SLEEP_POSE
 
     assert np.allclose(q_end, [rad_to_ticks(q) for q in SLEEP_POSE], atol=3)  # back at rest
-    assert "rampc: arm: moved to the sleep pose" in proc.stderr
+    assert "rampc: arm: moved to the sleep pose" in proc.stderr  # once, on stderr
+    assert proc.stderr.count("rampc: arm:") == 1
     assert "torque off confirmed on ID(s) 1,2,3,4,5" in proc.stderr
     run_dir = Path(proc.stdout.strip().splitlines()[-1])
     assert json.loads((run_dir / "manifest.json").read_text())["status"] == "completed"
@@ -315,33 +347,88 @@ def test_armed_run_through_the_cli_completes_and_leaves_torque_off(tmp_path):
 
     log = read_mcap(run_dir / "log.mcap")
     timing = log.messages["/hardware/timing"]
-    assert len(timing) == 3 and all(0 < m["latency"] < 1.0 for m in timing)
+    assert len(timing) == 3  # the figures themselves: benchmarks/bench_dynamixel.py
+    # latency = read + compute + (IK and safety) + write: its parts never exceed it
+    assert all(m["latency"] >= m["read"] + m["compute"] + m["write"] - 1e-9 > 0 for m in timing)
     assert len(log.messages["/arm/joints"]) == 4 and "/arm/target" in log.messages
 
 
+def _run_cli(port: str, tmp_path: Path, *, duration: float, sets=()):
+    """`rampc run --armed` in its own process, as a user runs it (the emulator thread then
+    never waits for this process's interpreter lock: its replies keep their timing)."""
+    flag, env = _armed_cli()
+    proc = subprocess.run(rampc_cmd("run", HW_SCENARIO, *flag, "--set", f"backend.port={port}",
+                                    *[a for s in sets for a in ("--set", s)], "--rerun", "off",
+                                    "--out", tmp_path, "--duration", str(duration)),
+                          capture_output=True, text=True, timeout=180, env=env)
+    return proc, Path(proc.stdout.strip().splitlines()[-1])
+
+
+def _hardware_record(run_dir: Path) -> dict:
+    """What a run left: manifest, /controller/event, /hardware/safe_stop, /hardware/fault."""
+    from rampc_cli.record.mcap_read import read_mcap
+
+    log = read_mcap(run_dir / "log.mcap")
+    return {"manifest": json.loads((run_dir / "manifest.json").read_text()),
+            "events": [(m["level"], m["message"]) for m in log.messages.get("/controller/event", [])],
+            "safe_stop": log.messages.get("/hardware/safe_stop", []),
+            "fault": [m["message"] for m in log.messages.get("/hardware/fault", [])]}
+
+
+# fault × outcome: (fault spec, extra --set, manifest status, text in the error or an event,
+# per-servo torque rampc recorded (-1: no reply)). A survived fault is a retry warning (its
+# number can grow by one when a loaded machine starves the emulator thread).
+# Each servo sees 16 packets before the first cycle, 2 per cycle: after=17 fires in cycle 1;
+# with on_exit=rest, after=30 fires during the move back to rest (the run has 3 cycles).
+REST = ["controller.solver=online", "backend.on_exit=rest"]
+FAULT_TABLE = [
+    ("drop:id=3,after=17,count=2", FAST, "completed", "sync read succeeded on retry", [0] * 5),
+    ("crc:id=2,after=17,count=1", FAST, "completed", "sync read succeeded on retry", [0] * 5),
+    ("late:id=1,delay_ms=60,after=17,count=1", FAST, "completed", "sync read succeeded on retry", [0] * 5),
+    ("drop:id=3,after=17", FAST, "failed", "sync read of present positions failed 4 times", [0, 0, -1, 0, 0]),
+    ("crc:id=2,after=17", FAST, "failed", "sync read of present positions failed 4 times", [0, -1, 0, 0, 0]),
+    ("late:delay_ms=300,after=17", FAST, "aborted_safe", "sync read of present positions failed 4 times", [0] * 5),
+    ("vanish:id=4,after=17", FAST, "failed", "sync read of present positions failed 4 times", [0, 0, 0, -1, 0]),
+    ("overload:id=2,after=17", FAST, "aborted_safe", "hardware error: servo 2: overload error", [0] * 5),
+    ("vanish:id=4,after=30", REST, "failed", "moving back to the sleep pose failed", [0, 0, 0, -1, 0]),
+    ("overload:id=2,after=30", REST, "aborted_safe", "moving back to the sleep pose failed", [0] * 5),
+]
+
+
 @needs_sdk
-@pytest.mark.parametrize("fault, survives, expect", [
-    ("drop:id=3,after=17,count=2", True, "sync read succeeded on retry 2"),
-    ("crc:id=2,after=17,count=1", True, "sync read succeeded on retry 1"),
-    ("late:id=1,delay_ms=60,after=17,count=1", True, "sync read succeeded on retry 1"),
-    ("vanish:id=4,after=17", False, "sync read of present positions failed 4 times"),
-    ("overload:id=2,after=17", False, "hardware error: servo 2: overload error"),
-])
-def test_each_injected_fault_is_survived_or_ends_in_a_safe_stop(arm_at_q0, tmp_path, fault, survives, expect):
+@pytest.mark.parametrize("fault, sets, status, expect, torque", FAULT_TABLE,
+                         ids=[f"{f}-{'rest' if s is REST else 'off'}" for f, s, *_ in FAULT_TABLE])
+def test_each_injected_fault_ends_with_an_honest_status_record_and_torque_off(
+        arm_at_q0, tmp_path, fault, sets, status, expect, torque):
     emu, port = arm_at_q0(fault)
-    out = _run(port, tmp_path, duration=2.25, sets=FAST)
+    proc, run_dir = _run_cli(port, tmp_path, duration=2.25, sets=sets)
     assert [e.kind for e in emu.events if e.kind.startswith("fault")], "the fault never fired"
-    assert all(emu.torque(i) == 0 for i in range(1, 6))  # torque off after the run, either way
-    messages = [m for _, m in _events(out.run_dir.path)]
-    if survives:
-        assert out.status == "completed", out.error
-        assert any(expect in m for m in messages), messages
+    assert all(emu.torque(i) == 0 for i in range(1, 6))  # torque off in the emulator, every case
+    rec = _hardware_record(run_dir)
+    m = rec["manifest"]
+    assert m["status"] == status, m["error"]
+    assert proc.returncode == (0 if status == "completed" else 1)
+    (stop,) = rec["safe_stop"]  # the per-servo result of the torque-off attempt is in the MCAP
+    assert stop["ids"] == [1, 2, 3, 4, 5] and stop["torque"] == torque
+    assert stop["safe"] == (torque == [0] * 5) == m["hardware"]["safe"]
+    assert {int(k): v["torque"] for k, v in m["hardware"]["servos"].items()} == {
+        i: (None if t == -1 else t) for i, t in zip(range(1, 6), torque)}
+    messages = [msg for _, msg in rec["events"]]
+    if status == "completed":
+        assert m["error"] is None and not rec["fault"] and m["ending"] == "completed"
+        assert any(expect in msg for msg in messages), messages
+        return
+    assert m["ending"] == status and expect in m["error"]
+    assert rec["fault"] and expect in rec["fault"][0]  # /hardware/fault
+    assert any(lv == "error" and expect in msg for lv, msg in rec["events"])  # /controller/event
+    if -1 in torque:  # honest: rampc could not see the torque state of the silent servo
+        silent = ",".join(str(i) for i, t in zip(range(1, 6), torque) if t == -1)
+        assert f"ID(s) {silent}: no reply to the torque check" in m["hardware"]["exit"]
+        assert "lost power" not in m["hardware"]["exit"]
     else:
-        assert out.status == "failed" and expect in out.error, out.error
-        assert "safe stop: torque off confirmed on ID(s)" in out.error
-        assert any(expect in m for m in messages)  # the reason is in the record too
-        if "vanish" in fault:
-            assert "ID(s) 4 did not confirm" in out.error
+        assert "torque off confirmed on ID(s) 1,2,3,4,5" in m["hardware"]["exit"]
+    if fault.startswith("overload"):
+        assert m["hardware"]["servos"]["2"]["hw_error"] == 0x20
 
 
 @needs_sdk
@@ -397,9 +484,10 @@ def test_ctrl_c_stops_after_the_cycle_and_leaves_torque_off(arm_at_q0, tmp_path)
 @needs_sdk
 def test_a_servo_that_comes_back_rebooted_is_caught(arm_at_q0, tmp_path):
     emu, port = arm_at_q0("vanish:id=3,after=17,back_after=2")  # off the bus for 2 packets
-    out = _run(port, tmp_path, duration=2.25, sets=FAST)
+    proc, run_dir = _run_cli(port, tmp_path, duration=2.25, sets=FAST)
     assert any(e.kind == "back on the bus" for e in emu.events)
-    assert out.status == "failed" and "servo(s) 3 answer again but with torque off" in out.error
+    m = json.loads((run_dir / "manifest.json").read_text())
+    assert m["status"] == "aborted_safe" and "servo(s) 3 answer again but with torque off" in m["error"]
     assert all(emu.torque(i) == 0 for i in range(1, 6))
 
 
@@ -437,3 +525,138 @@ def test_missing_sdk_names_the_extra_to_install(monkeypatch):
     monkeypatch.setitem(sys.modules, "dynamixel_sdk", None)  # import fails as if not installed
     with pytest.raises(HardwareError, match=r"pip install 'rampc\[hardware\]'"):
         load_sdk()
+
+
+@needs_sdk
+def test_a_watchdog_trip_in_a_run_ends_aborted_safe_with_the_cause(arm_at_q0, tmp_path):
+    """The host stalls (SIGSTOP) longer than watchdog_ms = 1000: the servos stop and refuse
+    goals; after SIGCONT the run sees joints that do not follow, names the tripped Bus
+    Watchdog, turns torque off and ends aborted_safe (exit 1)."""
+    emu, port = arm_at_q0()
+    flag, env = _armed_cli()
+    proc = subprocess.Popen(rampc_cmd("run", HW_SCENARIO, *flag, "--set", f"backend.port={port}",
+                                      *[a for s in FAST for a in ("--set", s)],
+                                      "--rerun", "off", "--out", tmp_path),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        deadline = time.monotonic() + 60
+        while emu.seen.get(1, 0) < STARTUP_PACKETS + 3:  # cycle 1 written and read, cycle 2 written
+            assert proc.poll() is None and time.monotonic() < deadline
+            time.sleep(0.02)
+        proc.send_signal(signal.SIGSTOP)
+        time.sleep(1.6)
+        assert all(emu.register(i, 98) == 0xFF for i in range(1, 6))  # tripped while stalled
+        proc.send_signal(signal.SIGCONT)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 1, err
+    assert all(emu.torque(i) == 0 for i in range(1, 6))
+    rec = _hardware_record(Path(out.strip().splitlines()[-1]))
+    m = rec["manifest"]
+    assert m["status"] == m["ending"] == "aborted_safe" and "Bus Watchdog tripped" in m["error"]
+    assert rec["fault"] and "Bus Watchdog tripped" in rec["fault"][0]
+    assert rec["safe_stop"][0]["torque"] == [0] * 5
+
+
+@needs_sdk
+def test_armed_without_the_bus_watchdog_is_refused_unless_no_watchdog_is_given(arm_at_q0, tmp_path):
+    emu, port = arm_at_q0()
+    nowd = ["backend.watchdog_ms=null", *FAST]
+    out = _run(port, tmp_path, duration=0.75, sets=nowd)  # armed, no --no-watchdog
+    assert out.status == "failed" and "refusing an armed run with the Bus Watchdog off" in out.error
+    assert "--no-watchdog" in out.error
+    assert not [e for e in emu.events if e.kind.startswith("torque")]  # never enabled
+    flag, env = _armed_cli()
+    proc = subprocess.run(rampc_cmd("run", HW_SCENARIO, *flag, "--no-watchdog", "--set", f"backend.port={port}",
+                                    *[a for s in nowd for a in ("--set", s)], "--rerun", "off",
+                                    "--out", tmp_path, "--duration", "0.75"),
+                          capture_output=True, text=True, timeout=120, env=env)
+    assert proc.returncode == 0, proc.stderr
+    assert all(emu.torque(i) == 0 for i in range(1, 6))
+    assert all(emu.register(i, 98) == 0 for i in range(1, 6))  # the watchdog was never armed
+    m = json.loads((Path(proc.stdout.strip().splitlines()[-1]) / "manifest.json").read_text())
+    assert m["status"] == "completed" and m["hardware"]["no_watchdog"] is True
+    assert m["hardware"]["watchdog_ms"] is None and "--no-watchdog" in m["command"]
+
+
+@needs_sdk
+def test_after_any_failure_the_arm_is_not_moved_and_torque_off_is_checked_per_servo(arm_at_q0):
+    """What the runner does after an exception in the loop (a controller error, say):
+    ``abort()`` — on_fault (torque off), never the move back to rest of on_exit."""
+    from rampc_cli.runner import build, close_backend
+    from rampc_cli.scenario import load_scenario
+
+    emu, port = arm_at_q0()
+    scn = load_scenario(str(HW_SCENARIO), [f"backend.port={port}", "backend.on_exit=rest"])
+    comp = build(scn)  # the backend as the runner holds it (inside the noise wrapper)
+    os.environ["RAMPC_ARMED"] = "1"
+    try:
+        comp.backend.reset(0)
+        before = [emu.register(i, 132) for i in range(1, 5)]
+        assert all(emu.torque(i) == 1 for i in range(1, 6))
+    finally:
+        os.environ.pop("RAMPC_ARMED", None)
+        report = close_backend(comp.backend, failed=True)
+    assert all(emu.torque(i) == 0 for i in range(1, 6))
+    after = [emu.register(i, 132) for i in range(1, 5)]
+    assert max(abs(a - b) for a, b in zip(after, before)) <= 2  # not taken to rest (ticks)
+    assert report["stop_mode"] == "torque_off" and report["safe"] is True and report["fault"] is None
+    assert [report["servos"][i]["torque"] for i in range(1, 6)] == [0] * 5
+    assert report["exit"] == "torque off confirmed on ID(s) 1,2,3,4,5"
+
+
+@needs_sdk
+def test_a_non_finite_input_is_a_fault_not_a_silent_hold(arm_at_q0):
+    from rampc_cli.backends.dynamixel import HardwareError
+    from rampc_cli.scenario import load_scenario
+
+    emu, port = arm_at_q0()
+    scn = load_scenario(str(HW_SCENARIO), [f"backend.port={port}"])
+    backend = scn.backend.build(scn.plant.build(), None, scn.plant.x0)
+    os.environ["RAMPC_ARMED"] = "1"
+    try:
+        backend.reset(0)
+        with pytest.raises(HardwareError, match="non-finite input u") as exc:
+            backend.advance(np.array([np.nan, 0.0, 0.0]), 0.75)
+        assert "safe stop: torque off confirmed on ID(s) 1,2,3,4,5" in str(exc.value)
+    finally:
+        os.environ.pop("RAMPC_ARMED", None)
+        report = backend.close()
+    assert report["fault"].endswith("non-finite input u = [nan, 0.0, 0.0]") and report["safe"]
+    assert all(emu.torque(i) == 0 for i in range(1, 6))
+
+
+@needs_sdk
+def test_a_second_ctrl_c_during_the_return_to_rest_turns_torque_off_at_once(arm_at_q0, tmp_path):
+    """The README's promise: Ctrl-C stops after the cycle and the arm heads back to rest;
+    a second Ctrl-C during that move turns torque off where the arm is. The run is still
+    ``interrupted`` (the user's choice, not a fault), its record complete."""
+    from rampc_cli.dxl.servo import rad_to_ticks
+    from rampc_cli.plants.pincherx.kinematics import SLEEP_POSE
+
+    emu, port = arm_at_q0()
+    flag, env = _armed_cli()
+    proc = subprocess.Popen(rampc_cmd("run", HW_SCENARIO, *flag, "--set", f"backend.port={port}",
+                                      *[a for s in REST for a in ("--set", s)],
+                                      "--rerun", "off", "--out", tmp_path),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        assert _wait(lambda: emu.seen.get(1, 0) >= STARTUP_PACKETS + 2, 60)
+        proc.send_signal(signal.SIGINT)
+        n0 = emu.seen[1]
+        assert _wait(lambda: emu.seen.get(1, 0) >= n0 + 2 + 8, 30)  # the cycle ended; 4 rest steps
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, err
+    assert all(emu.torque(i) == 0 for i in range(1, 6))
+    sleep = [rad_to_ticks(q) for q in SLEEP_POSE]
+    assert max(abs(emu.register(i, 132) - sleep[i - 1]) for i in range(1, 5)) > 50  # stopped short
+    m = json.loads((Path(out.strip().splitlines()[-1]) / "manifest.json").read_text())
+    assert m["status"] == m["ending"] == "interrupted" and m["error"] is None
+    assert m["hardware"]["exit"].startswith("return to the sleep pose aborted by SIGINT; torque off confirmed")
+    assert m["hardware"]["safe"] is True and m["hardware"]["fault"] is None

@@ -61,7 +61,9 @@ def complete_scenario(ctx, param, incomplete: str):
 @click.option("--verbose", "-v", is_flag=True,
               help="Also print the controller's theory constants and full start-up details.")
 @click.option("--armed", is_flag=True, help="Allow a hardware backend to move the robot (torque on).")
-def run(scenario, out, sets, seed, duration, rerun, rerun_addr, quiet, verbose, armed):
+@click.option("--no-watchdog", is_flag=True,
+              help="Allow an armed run without the servos' Bus Watchdog (recorded in the manifest).")
+def run(scenario, out, sets, seed, duration, rerun, rerun_addr, quiet, verbose, armed, no_watchdog):
     """Validate SCENARIO, run its closed loop and log it; prints the run directory last.
 
     SCENARIO is a file, or the name of a shipped scenario (`rampc list scenarios`).
@@ -84,6 +86,7 @@ def run(scenario, out, sets, seed, duration, rerun, rerun_addr, quiet, verbose, 
     # the shell cannot arm a run without the flag
     os.environ["RAMPC_ARMED"] = "1" if armed else "0"
     set_rerun_addr(rerun_addr)
+    os.environ["RAMPC_NO_WATCHDOG"] = "1" if no_watchdog else "0"
     say = (lambda *a, **k: None) if quiet else click.echo
     warn = lambda msg: click.echo(f"warning: {msg}", err=True)  # noqa: E731 - also with -q
     say(f"rampc: {scn.name} — {scn.plant.type} / {scn.controller.type} / {scn.backend.type}, "
@@ -94,7 +97,9 @@ def run(scenario, out, sets, seed, duration, rerun, rerun_addr, quiet, verbose, 
     if not quiet:
         if outcome.rerun_destination:
             say(f"rerun: {outcome.rerun_destination}")
-        say(f"status: {outcome.status}{simulated_text(outcome.run_dir.path / 'log.mcap', scn.duration)}"
+        ending = outcome.run_dir.read_manifest().get("ending", outcome.status)
+        say(f"status: {outcome.status}{f' ({ending})' if ending != outcome.status else ''}"
+            f"{simulated_text(outcome.run_dir.path / 'log.mcap', scn.duration)}"
             f" after {m.get('updates', 0)} updates in "
             f"{outcome.wall_time:.2f} s wall ({m.get('fallbacks', 0)} fallbacks)")
         if m.get("updates"):
@@ -283,6 +288,8 @@ def show(run_dir):
     d = d.parent if d.is_file() else d
     manifest = json.loads((d / "manifest.json").read_text()) if (d / "manifest.json").exists() else {}
     status = manifest.get("status", "unknown")
+    if manifest.get("ending", status) != status:
+        status += f" (ending: {manifest['ending']} at t = {manifest.get('t_end', float('nan')):g} s)"
     if status == "running" and not pid_alive(manifest.get("pid")):
         status = f"running (stale: process {manifest.get('pid')} is gone; the run was killed)"
     try:
@@ -298,6 +305,8 @@ def show(run_dir):
     scn = log.scenario
     click.echo(f"run:       {d}")
     click.echo(f"status:    {status}" + (f" — {manifest['error']}" if manifest.get("error") else ""))
+    if manifest.get("hardware"):  # a hardware backend's exit: per-servo torque check
+        click.echo(f"arm:       {manifest['hardware'].get('exit')}")
     click.echo(f"scenario:  {scn.get('name')} — {scn.get('description', '').strip()}")
     click.echo(f"setup:     {scn['plant']['type']} / {scn['controller']['type']} / "
                f"{scn['backend']['type']}, {scn.get('duration')} s, seed {scn.get('seed')}")
