@@ -27,9 +27,9 @@ controller:
   # over X × U: long far from the origin, shortest at rest. A larger ρ means longer
   # intervals and fewer samples (and a coarser LAM: it is explicit Euler with step Δt_i).
   rho: 0.9
-  # δ only floors Δt (Zeno exclusion, Δt ≥ log(1 + δ)/L_f = 1.0e-4 s); with this cost
-  # ρL/‖f‖ ≥ ρ ≫ δ, so the floor never binds. Small, as (3.14) asks.
-  delta: 1.0e-3
+  # δ of (3.14) only floors Δt (Zeno exclusion, Δt ≥ log(1 + δ)/L_f = 1.0e-4 s); with
+  # this cost ρL/‖f‖ ≥ ρ ≫ δ, so the floor never binds. Small, as (3.14) asks.
+  threshold_floor: 1.0e-3
   # N = 15 LAM steps: T_k ≈ 1.0–1.8 s, half to one swing period (2π/√g ≈ 2 s), enough
   # for the terminal cost to pull the trolley home; solves stay a few ms (benchmark).
   # Longer horizons (20, 30) gave no lower closed-loop cost on this run and slower solves.

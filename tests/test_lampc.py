@@ -15,6 +15,7 @@ from rampc_cli.record.mcap_read import read_mcap
 from rampc_cli.registry import PlantConfig
 from rampc_cli.runner import execute
 from rampc_cli.scenario import Scenario
+from rampc_cli.solvers.lam import LamSolve
 
 LAMPC = yaml.safe_load((SCENARIOS / "crane_lampc.yaml").read_text())
 BIG_X = [20.0, 20.0, 1.2, 20.0]  # wide enough that hand-picked tightenings stay nonempty
@@ -79,7 +80,7 @@ def test_theory_tightening_is_computed_and_empties_the_sets():
     x, u = np.vstack([x, corners[:, :4]]), np.vstack([u, corners[:, 4:]])  # the max is at a corner
     n += len(corners)
     f = np.asarray(plant.f.map(n)(x.T, u.T)).T
-    q = np.maximum(cfg.rho * (np.linalg.norm(x, axis=1) + np.abs(u[:, 0]) + 1), cfg.delta)
+    q = np.maximum(cfg.rho * (np.linalg.norm(x, axis=1) + np.abs(u[:, 0]) + 1), cfg.threshold_floor)
     dt = np.log1p(q) / ctrl.L_f
     eps = np.linalg.norm(f, axis=1) * dt * q + cfg.noise_bound * (1 + q)  # D(e^{L_f Δt}−1) + σe^{L_f Δt}
     assert eps.max() <= ctrl.theory_epsilon + 1e-9 and ctrl.theory_epsilon <= 1.001 * eps.max()
@@ -93,7 +94,7 @@ def test_lam_step_and_interval_follow_3_4_and_3_14():
     rng = np.random.default_rng(2)
     for _ in range(20):
         x, u = rng.uniform(-1, 1, 4) * [2, 1, 0.6, 2], rng.uniform(-0.5, 0.5, 1)
-        dt_exact = np.log(max(cfg.rho * (np.linalg.norm(x) + abs(u[0]) + 1), cfg.delta) + 1) / ctrl.L_f
+        dt_exact = np.log(max(cfg.rho * (np.linalg.norm(x) + abs(u[0]) + 1), cfg.threshold_floor) + 1) / ctrl.L_f
         assert float(ctrl.model.dt_exact(x, u)) == pytest.approx(dt_exact, rel=1e-12)
         # the smooth Δt is within the smoothing of the exact one, never below the floor
         dt_s = float(ctrl.model.dt(x, u))
@@ -102,7 +103,7 @@ def test_lam_step_and_interval_follow_3_4_and_3_14():
         assert np.allclose(step, x + plant.f_numpy(x, u) * dt_s, atol=1e-14)
     # with a quadratic cost the δ floor binds near the origin, and Δt stays ≥ log(1+δ)/L_f
     _, _, q = lampc(cost={"type": "quadratic", "Q": [1, 1, 1, 1], "R": [1], "P": [1, 1, 1, 1]},
-                    tightening="none", delta=0.01)
+                    tightening="none", threshold_floor=0.01)
     for x in (np.zeros(4), np.full(4, 1e-6), np.array([0.0, 0.0, 1e-3, 0.0])):
         assert float(q.model.dt(x, np.zeros(1))) >= q.dt_min
         assert float(q.model.dt_exact(x, np.zeros(1))) == pytest.approx(q.dt_min, rel=1e-9)
@@ -112,7 +113,7 @@ def test_run_intervals_samples_and_input_bounds(run):
     out, log = run
     tight = log.messages["/lampc/tightening"][0]
     L_f = CraneConfig(x0=[0, 0, 0, 0]).build().constants["L_f"]
-    floor = np.log1p(LAMPC["controller"]["delta"]) / L_f
+    floor = np.log1p(LAMPC["controller"]["threshold_floor"]) / L_f
     assert tight["dt_min"] == pytest.approx(floor, rel=1e-12) and tight["L_f"] == pytest.approx(L_f)
     steps = np.concatenate([np.asarray(s, float) for s in log.field("/lampc/steps", "dt")])
     assert steps.min() >= floor  # every Δt_i of every plan: no Zeno
@@ -180,8 +181,8 @@ def test_failed_solve_falls_back_to_the_shifted_plan(monkeypatch):
     U0 = np.asarray(first.info["/controller/prediction"]["u"])
     y1 = x0 + 0.01
     Xw, Uw = ctrl.warm_start(y1, U0)
-    monkeypatch.setattr(ctrl, "solve", lambda xbar, guess: (np.zeros_like(guess), np.nan, False,
-                                                              "Forced_Failure", 1, 0.0))
+    failed = LamSolve(np.zeros(ctrl.nlp.lbx.size), np.nan, False, "Forced_Failure", 1, 0.0, "sqp")
+    monkeypatch.setattr(ctrl, "solve", lambda t, xbar, guess: (failed, "sqp", []))
     second = ctrl.step(first.t_next, y1)
     st = second.info["/controller/status"]
     assert st["path"] == "shifted_fallback" and not st["success"]
@@ -209,3 +210,40 @@ def test_size_problems_name_the_field():
         Scenario.model_validate(bad)
     ok = {**LAMPC, "controller": {**LAMPC["controller"], "terminal_law": {"type": "linear", "K": [0, 0, 0, 0]}}}
     Scenario.model_validate(ok)
+
+
+def test_sqp_path_matches_ipopt_on_the_same_problem():
+    """The SQP (single shooting, DAQP) and IPOPT (multiple shooting) transcriptions of (3.5)
+    reach the same plan from the same candidate (3.11), and the SQP plan's states are the
+    LAM rollout of its inputs (feasible for IPOPT's equalities)."""
+    _, _, ctrl = lampc()
+    x0 = np.asarray(LAMPC["plant"]["x0"], float)
+    first = ctrl.step(0.0, x0)
+    assert first.info["/controller/status"]["path"] == "sqp"
+    U0 = np.asarray(first.info["/controller/prediction"]["u"])
+    for y in (x0 + 0.01, np.array([0.5, -0.3, 0.1, 0.2]), np.array([-0.2, 0.1, -0.05, 0.0])):
+        zw = ctrl.pack(*ctrl.warm_start(y, U0))
+        fast, ref = ctrl.nlp.solve_sqp(y, zw[ctrl.nlp.nz_x:]), ctrl.nlp.solve_ipopt(y, zw)
+        assert fast.success and ref.success
+        assert fast.cost == pytest.approx(ref.cost, rel=1e-5)
+        assert np.allclose(fast.z, ref.z, atol=1e-3)
+        assert ctrl.constraint_violation(fast.z, y) <= 1e-6
+
+
+def test_sqp_that_does_not_converge_is_rescued_by_ipopt():
+    _, _, fast = lampc(sqp_max_iter=1)
+    _, _, ref = lampc(solver="ipopt")
+    x0 = np.asarray(LAMPC["plant"]["x0"], float)
+    a, b = fast.step(0.0, x0), ref.step(0.0, x0)
+    st = a.info["/controller/status"]
+    assert st["path"] == "ipopt_rescue" and st["success"]
+    assert a.events and a.events[0][0] == "info" and "SQP" in a.events[0][1]
+    assert b.info["/controller/status"]["path"] == "nlp" and not b.events
+    assert np.array_equal(a.u, b.u)  # the rescue is the reference solve, from the same start
+    assert ref.nlp.sqp is None  # solver: ipopt builds no SQP
+
+
+def test_old_delta_key_is_rejected():
+    bad = {**LAMPC, "controller": {**LAMPC["controller"], "delta": 1e-3}}
+    with pytest.raises(ValueError, match="delta"):
+        Scenario.model_validate(bad)

@@ -25,7 +25,7 @@ from scipy.integrate import simpson
 from rampc_cli.record.mcap_read import RunLog
 from rampc_cli.registry import catalogue, cost_from_dict
 
-OK_PATHS = {"qp", "nlp", "explicit", "online"}
+OK_PATHS = {"qp", "nlp", "sqp", "ipopt_rescue", "explicit", "online"}
 
 
 def _plant(scn: dict):

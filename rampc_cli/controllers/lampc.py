@@ -44,7 +44,7 @@ whatever ``h``: the LAM step cannot decrease ``‖x‖`` there while ``L Δt > 0
 
 **Warm start and fallback** (3.11): from the previous applied plan ``û_k`` the candidate
 ``û_{k+1}^i = û_k^{i+1}`` (``i ≤ N−2``), ``û_{k+1}^{N−1} = h(x̂_{k+1}^{N−1})``, with the states
-rolled out on the LAM from ``x̄(t_{k+1})``. It is IPOPT's initial point and, when the
+rolled out on the LAM from ``x̄(t_{k+1})``. It is the solver's initial point and, when the
 solve fails, the applied plan (path ``shifted_fallback``, an event is logged). Its
 constraint violation for the new problem (``g`` against ``lbg = ubg = 0`` and the variable
 bounds, evaluated with the NLP's own functions) is logged as ``/lampc/warm_start`` —
@@ -63,13 +63,17 @@ The theory constants still use (3.14)'s ``Δt``, ``epsilon_k`` the applied inter
 cost in closed form where it has one (``flow_norm``: ``ρ(‖x‖ + ‖u‖ + 1)``, so ``‖f‖`` cancels
 and the ``δ`` floor is inactive whenever ``ρ > δ``), else ``ρL/√(‖f‖² + ε_s²)``.
 
-**Solver**: the NLP (multiple shooting on the LAM, decision variables ``x̂^0..x̂^N``,
-``û^0..û^{N−1}``, parameter ``x̄``) is built once with CasADi and solved by IPOPT.
-The dissertation used the global solver BARON; IPOPT is local.
+**Solver** (:mod:`rampc_cli.solvers.lam`, built once): ``solver: sqp`` (default) solves
+the single-shooting form by SQP (DAQP QPs, L-BFGS Hessian) from the candidate (3.11);
+when it does not pass its convergence test within ``sqp_max_iter`` iterations, IPOPT solves
+the multiple-shooting form from the same candidate (path ``ipopt_rescue``, an ``info``
+event). ``solver: ipopt`` is IPOPT on the multiple-shooting form only (the reference). The
+``δ`` of (3.14) is the key ``threshold_floor``. The dissertation used the global solver
+BARON; both are local.
 
 Logged per sample (``Command.info``): ``/controller/cost`` {cost}, ``/controller/solve_time``
-{solve_time}, ``/controller/status`` {status, success, iterations, path: ``nlp`` |
-``shifted_fallback`` | ``unsolved_clipped``}, ``/controller/prediction`` {t (cumulative LAM
+{solve_time}, ``/controller/status`` {status, success, iterations, path: ``sqp`` | ``nlp``
+(IPOPT) | ``ipopt_rescue`` | ``shifted_fallback`` | ``unsolved_clipped``}, ``/controller/prediction`` {t (cumulative LAM
 times from ``t_k``), x (N+1, n), u (N, m)}, ``/lampc/value`` {V: the NLP cost of the applied
 plan, ``V(x̄(t_k))`` when solved; V_exact: (3.3) of the same plan with exact norms and max},
 ``/lampc/interval`` {dt0, epsilon_k (Lemma 1's bound for
@@ -82,8 +86,6 @@ theory_epsilon, theory_L_s, dt_min = log(1 + δ)/L_f}.
 from __future__ import annotations
 
 import itertools
-import time
-from dataclasses import dataclass
 from typing import Annotated, Literal, Union
 
 import casadi as ca
@@ -95,6 +97,7 @@ from rampc_cli.config import BoxSpec, Strict, VectorOrMatrix, as_matrix, weight_
 from rampc_cli.controllers.costs import FlowNormCostConfig, QuadraticCostConfig
 from rampc_cli.interfaces import Command
 from rampc_cli.plants.base import Box, Plant
+from rampc_cli.solvers.lam import LamModel, LamNlp, LamSolve
 
 LampcCost = Annotated[Union[FlowNormCostConfig, QuadraticCostConfig], Field(discriminator="type")]
 
@@ -128,7 +131,8 @@ class LampcConfig(Strict):
     type: Literal["lampc"] = "lampc"
     N: PositiveInt = Field(description="LAM iterations per FHOCP (the horizon T_k varies)")
     rho: float = Field(gt=0.0, lt=1.0, description="ρ ∈ (0, 1) of the threshold (3.14)")
-    delta: PositiveFloat = Field(description="δ > 0 of (3.14): Δt_i ≥ log(1 + δ)/L_f")
+    threshold_floor: PositiveFloat = Field(
+        description="δ > 0 of (3.14), the floor of the threshold ρL/‖f‖: Δt_i ≥ log(1 + δ)/L_f")
     cost: LampcCost = Field(description="L and V_f: flow_norm (§3.5) or quadratic")
     noise_bound: NonNegativeFloat = Field(description="σ with ‖ω‖ ≤ σ (3.2), state units; enters ε")
     lipschitz: PositiveFloat | None = Field(
@@ -143,8 +147,12 @@ class LampcConfig(Strict):
         default=None, description="ablation only: Δt_i ≡ fixed_step s (periodic sampling, same cost and LAM); not Ch. 3")
     smoothing: PositiveFloat = Field(default=1e-2, description="ε_s of the smooth norm √(‖z‖²+ε_s²) − ε_s")
     theory_grid: PositiveInt = Field(default=6, description="grid points per coordinate for the theory ε, L_s")
+    solver: Literal["sqp", "ipopt"] = Field(
+        default="sqp", description="sqp: SQP (DAQP, L-BFGS) warm-started, IPOPT when it does not "
+        "converge; ipopt: IPOPT only (the reference)")
+    sqp_max_iter: PositiveInt = Field(default=50, description="SQP iteration budget per solve")
     max_iter: PositiveInt = Field(default=100, description="IPOPT iteration limit per solve")
-    tol: PositiveFloat = Field(default=1e-6, description="IPOPT tolerance")
+    tol: PositiveFloat = Field(default=1e-6, description="tolerance of IPOPT and of the SQP's convergence test")
 
     def size_problems(self, n: int, m: int) -> list[str]:
         problems = []
@@ -162,8 +170,9 @@ class LampcConfig(Strict):
                     problems.append(f"[controller.terminal_law.{name}] {why}")
         if isinstance(self.cost, QuadraticCostConfig) and self.cost.P == "riccati":
             problems.append("[controller.cost.P] lampc needs P given (or 'none'), not 'riccati'")
-        if self.rho <= self.delta:
-            problems.append(f"[controller.delta] δ = {self.delta} should be small against ρ = {self.rho} (SPEC §3)")
+        if self.rho <= self.threshold_floor:
+            problems.append(f"[controller.threshold_floor] δ = {self.threshold_floor} should be small "
+                            f"against ρ = {self.rho} (SPEC §3)")
         return problems
 
     def build(self, plant: Plant) -> LampcController:
@@ -212,31 +221,16 @@ def cost_parts(cost, n: int, m: int, flow_floor: float):
     return stage, terminal, ratio
 
 
-@dataclass
-class LamModel:
-    """CasADi functions of the LAM for one configuration (smooth and exact variants)."""
-
-    dt: ca.Function  # (x, u) -> Δt (smooth, the NLP's)
-    step: ca.Function  # (x, u) -> x + f Δt (smooth)
-    stage: ca.Function  # (x, u) -> L (smooth)
-    terminal: ca.Function  # x -> V_f (smooth)
-    dt_exact: ca.Function  # (x, u) -> Δt with exact norms and max
-    stage_exact: ca.Function  # (x, u) -> L with exact norms
-    terminal_exact: ca.Function  # x -> V_f with exact norms
-    eps_exact: ca.Function  # (x, u) -> ε(x, u) of Lemma 1 (exact)
-    ls_exact: ca.Function  # (x, u) -> vec ∂(f Δt)/∂x (exact)
-
-
 def lam_model(cfg: LampcConfig, plant: Plant, L_f: float) -> LamModel:
     n, m, es = plant.n, plant.m, cfg.smoothing
     x, u = ca.SX.sym("x", n), ca.SX.sym("u", m)
     fx = plant.f(x, u)
     stage, terminal, ratio = cost_parts(cfg.cost, n, m, es)
     sn, smax = smooth_norm(es), smooth_max(es)
-    dt = ca.log(smax(cfg.rho * ratio(x, u, fx, sn), cfg.delta) + 1.0) / L_f
+    dt = ca.log(smax(cfg.rho * ratio(x, u, fx, sn), cfg.threshold_floor) + 1.0) / L_f
     if cfg.fixed_step is not None:  # the periodic ablation: same cost, same Euler model
         dt = ca.SX(cfg.fixed_step)
-    dt_ex = ca.log(ca.fmax(cfg.rho * ratio(x, u, fx, exact_norm), cfg.delta) + 1.0) / L_f
+    dt_ex = ca.log(ca.fmax(cfg.rho * ratio(x, u, fx, exact_norm), cfg.threshold_floor) + 1.0) / L_f
     D = ca.norm_2(fx) * dt_ex
     eps = D * (ca.exp(L_f * dt_ex) - 1.0) + cfg.noise_bound * ca.exp(L_f * dt_ex)
     jac = ca.jacobian(fx * dt_ex, x)
@@ -331,7 +325,7 @@ class LampcController:
         if L_f is None:
             raise ValueError(f"plant {plant.name} has no constants.L_f: give controller.lipschitz")
         self.L_f = float(L_f)
-        self.dt_min = float(np.log1p(cfg.delta) / self.L_f)
+        self.dt_min = float(np.log1p(cfg.threshold_floor) / self.L_f)
         self.model = lam_model(cfg, plant, self.L_f)
         self.theory_epsilon, self.theory_L_s = theory_constants(self.model, plant, cfg.theory_grid)
         t = cfg.tightening
@@ -376,48 +370,16 @@ class LampcController:
         """The terminal law ``h(x) = sat_U(−K x)``."""
         return self.U.clip(-self.K @ np.asarray(x, float).reshape(self.n))
 
-    # -- the NLP --------------------------------------------------------------------------
+    # -- the NLP (rampc_cli.solvers.lam) ---------------------------------------------------
     def _build_nlp(self):
-        n, m, N, mdl = self.n, self.m, self.N, self.model
-        Xv, Uv, xbar = ca.SX.sym("X", n, N + 1), ca.SX.sym("U", m, N), ca.SX.sym("xbar", n)
-        J, J_ex, g, dts = 0, 0, [Xv[:, 0] - xbar], []
-        for i in range(N):
-            dt = mdl.dt(Xv[:, i], Uv[:, i])
-            dts.append(dt)
-            J += mdl.stage(Xv[:, i], Uv[:, i]) * dt
-            J_ex += mdl.stage_exact(Xv[:, i], Uv[:, i]) * mdl.dt_exact(Xv[:, i], Uv[:, i])
-            g.append(mdl.step(Xv[:, i], Uv[:, i]) - Xv[:, i + 1])
-        J += mdl.terminal(Xv[:, N])
-        J_ex += mdl.terminal_exact(Xv[:, N])
-        z = ca.vertcat(ca.vec(Xv), ca.vec(Uv))
-        g = ca.vertcat(*g)
-        opts = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes",
-                "ipopt.tol": self.cfg.tol, "ipopt.max_iter": self.cfg.max_iter}
-        self.solver = ca.nlpsol("lampc", "ipopt", {"x": z, "p": xbar, "f": J, "g": g}, opts)
-        self.g_fun = ca.Function("g", [z, xbar], [g])
-        self.J_fun = ca.Function("J", [z, xbar], [J])
-        self.J_exact_fun = ca.Function("J_exact", [z], [J_ex])
-        self.dt_fun = ca.Function("dts", [z], [ca.vertcat(*dts)])
-        self.nz_x = n * (N + 1)
-        self.lbg = np.zeros(g.shape[0])
-        self.ubg = np.zeros(g.shape[0])
-        self.lbx = np.concatenate([self.x_lo.reshape(-1), np.tile(self.U.lower, N)])
-        self.ubx = np.concatenate([self.x_hi.reshape(-1), np.tile(self.U.upper, N)])
-
-    def pack(self, X, U) -> np.ndarray:
-        return np.concatenate([np.asarray(X, float).reshape(-1), np.asarray(U, float).reshape(-1)])
-
-    def unpack(self, z) -> tuple[np.ndarray, np.ndarray]:
-        z = np.asarray(z, float).reshape(-1)
-        return z[: self.nz_x].reshape(self.N + 1, self.n), z[self.nz_x:].reshape(self.N, self.m)
-
-    def rollout(self, xbar, U) -> np.ndarray:
-        """LAM states from ``x̄`` under the inputs ``U`` (N, m)."""
-        X = np.empty((self.N + 1, self.n))
-        X[0] = xbar
-        for i in range(self.N):
-            X[i + 1] = np.asarray(self.model.step(X[i], U[i]), float).reshape(-1)
-        return X
+        cfg = self.cfg
+        self.nlp = nlp = LamNlp(self.model, self.N, self.x_lo, self.x_hi, self.U.lower, self.U.upper,
+                                tol=cfg.tol, max_iter=cfg.max_iter,
+                                sqp_max_iter=cfg.sqp_max_iter if cfg.solver == "sqp" else None)
+        self.g_fun, self.J_fun, self.J_exact_fun, self.dt_fun = nlp.g_fun, nlp.J_fun, nlp.J_exact_fun, nlp.dt_fun
+        self.lbg, self.ubg, self.lbx, self.ubx = nlp.lbg, nlp.ubg, nlp.lbx, nlp.ubx
+        self.pack, self.unpack, self.rollout = nlp.pack, nlp.unpack, nlp.rollout
+        self.constraint_violation = nlp.violation
 
     def warm_start(self, xbar, U_prev) -> tuple[np.ndarray, np.ndarray]:
         """The candidate (3.11): ``U_prev`` shifted by one LAM step, ``h`` appended, rolled
@@ -425,11 +387,9 @@ class LampcController:
         U = np.empty((self.N, self.m))
         U[:-1] = U_prev[1:]
         X = np.empty((self.N + 1, self.n))
-        X[0] = xbar
-        for i in range(self.N):
-            if i == self.N - 1:
-                U[i] = self.h(X[i])
-            X[i + 1] = np.asarray(self.model.step(X[i], U[i]), float).reshape(-1)
+        X[:-1] = self.rollout(xbar, U[:-1])
+        U[-1] = self.h(X[-2])
+        X[-1] = np.asarray(self.model.step(X[-2], U[-1]), float).reshape(-1)
         return X, U
 
     def law_rollout(self, xbar) -> tuple[np.ndarray, np.ndarray]:
@@ -442,22 +402,20 @@ class LampcController:
             X[i + 1] = np.asarray(self.model.step(X[i], U[i]), float).reshape(-1)
         return X, U
 
-    def constraint_violation(self, z, xbar) -> float:
-        """Largest violation of the problem at ``x̄`` by ``z``: ``g(z)`` against
-        ``lbg``/``ubg`` and ``z`` against ``lbx``/``ubx`` (0 when feasible)."""
-        g = np.asarray(self.g_fun(z, xbar), float).reshape(-1)
-        z = np.asarray(z, float).reshape(-1)
-        parts = [np.maximum(self.lbg - g, 0), np.maximum(g - self.ubg, 0),
-                 np.maximum(self.lbx - z, 0), np.maximum(z - self.ubx, 0)]
-        return float(max(p.max(initial=0.0) for p in parts))
-
-    def solve(self, xbar, guess):
-        t0 = time.perf_counter()
-        sol = self.solver(x0=guess, p=xbar, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg)
-        dt = time.perf_counter() - t0
-        st = self.solver.stats()
-        return (np.asarray(sol["x"], float).reshape(-1), float(sol["f"]), bool(st["success"]),
-                str(st["return_status"]), int(st.get("iter_count", 0)), dt)
+    def solve(self, t: float, xbar, zw) -> tuple[LamSolve, str, list]:
+        """Solve (3.5) from the initial point ``zw``: ``(result, path, events)``. ``solver:
+        sqp`` tries SQP first and, when it does not converge, IPOPT (path ``ipopt_rescue``,
+        an event); ``solver: ipopt`` runs IPOPT only (path ``nlp``)."""
+        if self.cfg.solver == "ipopt":
+            return self.nlp.solve_ipopt(xbar, zw), "nlp", []
+        fast = self.nlp.solve_sqp(xbar, zw[self.nlp.nz_x:])
+        if fast.success:
+            return fast, "sqp", []
+        res = self.nlp.solve_ipopt(xbar, zw)
+        res.solve_time += fast.solve_time
+        msg = (f"t={t:.3f}s: SQP {fast.status} after {fast.iterations} iterations; "
+               f"IPOPT from the same start: {res.status}")
+        return res, "ipopt_rescue", [("info", msg)]
 
     # -- the controller interface ---------------------------------------------------------
     def reset(self, seed: int | None = None) -> None:
@@ -466,7 +424,7 @@ class LampcController:
 
     def step(self, t: float, y: np.ndarray) -> Command:
         xbar = np.asarray(y, float).reshape(self.n)
-        info, events = {}, []
+        info = {}
         if self._U_prev is not None:
             Xw, Uw = self.warm_start(xbar, self._U_prev)
             zw = self.pack(Xw, Uw)
@@ -474,8 +432,8 @@ class LampcController:
         else:
             Xw, Uw = self.law_rollout(xbar)
             zw = self.pack(Xw, Uw)
-        z, cost, success, status, iters, solve_time = self.solve(xbar, zw)
-        path = "nlp"
+        res, path, events = self.solve(t, xbar, zw)
+        z, cost, success, status = res.z, res.cost, res.success, res.status
         if not success:
             if self._U_prev is not None:
                 z, path = zw, "shifted_fallback"
@@ -498,9 +456,9 @@ class LampcController:
         eps_k = float(np.linalg.norm(f0) * dt0 * (q0 - 1.0) + self.cfg.noise_bound * q0)
         info.update({
             "/controller/cost": {"cost": cost},
-            "/controller/solve_time": {"solve_time": solve_time},
-            "/controller/status": {"status": status, "success": success, "iterations": iters,
-                                   "path": path},
+            "/controller/solve_time": {"solve_time": res.solve_time},
+            "/controller/status": {"status": status, "success": success,
+                                   "iterations": res.iterations, "path": path},
             "/controller/prediction": {"t": t + np.concatenate([[0.0], np.cumsum(dts)]),
                                        "x": X, "u": U},
             "/lampc/value": {"V": cost, "V_exact": float(self.J_exact_fun(self.pack(X, U)))},

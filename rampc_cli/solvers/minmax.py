@@ -70,12 +70,12 @@ from __future__ import annotations
 import itertools
 import time
 
-import daqp
 import numpy as np
 import scipy.linalg as sla
 
+from rampc_cli.solvers.daqp_workspace import BIG, DaqpWorkspace, daqp_status
 from rampc_cli.solvers.ocp import OcpSpec, SolveResult
-from rampc_cli.solvers.qp import BIG, DAQP_STATUS, CondensedQP
+from rampc_cli.solvers.qp import CondensedQP
 
 
 def unit_directions(n: int) -> np.ndarray:
@@ -157,7 +157,7 @@ class MinmaxQP:
         self.v_lo = np.concatenate([np.maximum(ulo, -BIG), [0.0], np.zeros(ns)])
         self.v_hi = np.concatenate([np.minimum(uhi, BIG), [BIG], np.full(ns, BIG)])
         self.f_tail = np.concatenate([[1.0], np.full(ns, self.soft or 0.0)])
-        self._model = None
+        self._qp = DaqpWorkspace(self.Haug, self.A)
         self._carry = None  # unit directions (N, n) of the last worst case
         self.last = {}
 
@@ -273,17 +273,11 @@ class MinmaxQP:
             bu = np.concatenate([self.v_hi, sb_hi, np.full(S - 1, BIG)])
             bl = np.concatenate([self.v_lo, sb_lo, np.where(used, dc, -BIG)])
             t0 = time.perf_counter()
-            if self._model is None:
-                self._model = daqp.Model()
-                self._model.setup(self.Haug, f, self.A, bu, bl)
-            else:
-                self._model.update(f=f, A=self.A, bupper=bu, blower=bl)
-            z, _fval, flag, info = self._model.solve()
+            z, flag, iterations = self._qp.solve(f, bu, bl, A=self.A)
             t_solve += time.perf_counter() - t0
             n_solves += 1
             z = np.asarray(z, float)
             U, s = z[:nu], float(z[self.i_s])
-            flag = int(flag)
             if flag <= 0 or not uncertain:
                 break
             scen_max = self.cost(U, p0) + s
@@ -313,8 +307,8 @@ class MinmaxQP:
                      "violation": violation}
         return SolveResult(
             u_seq=U.reshape(N, self.m), x_pred=x_pred, cost=J0 + s, success=success,
-            status=DAQP_STATUS.get(flag, f"daqp_{flag}"),
-            iterations=int(info.get("iterations", 0)), solve_time=t_solve, path=self.path,
+            status=daqp_status(flag),
+            iterations=iterations, solve_time=t_solve, path=self.path,
             extra=dict(self.last),
         )
 

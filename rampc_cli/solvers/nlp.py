@@ -16,13 +16,14 @@ import numpy as np
 
 from rampc_cli.solvers.ocp import OcpSpec, SolveResult
 
-IPOPT_OPTIONS = {
-    "print_time": False,
-    "ipopt.print_level": 0,
-    "ipopt.sb": "yes",
-    "ipopt.tol": 1e-8,
-    "ipopt.max_iter": 200,
-}
+
+def ipopt_options(tol: float = 1e-8, max_iter: int = 200) -> dict:
+    """The IPOPT options of every rampc NLP (silent; MUMPS, the only linear solver here)."""
+    return {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes",
+            "ipopt.tol": tol, "ipopt.max_iter": max_iter}
+
+
+IPOPT_OPTIONS = ipopt_options()
 
 
 def rk4_interval(f: ca.Function, n: int, m: int, dt: float, substeps: int, stage):

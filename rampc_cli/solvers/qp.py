@@ -18,15 +18,13 @@ from __future__ import annotations
 import time
 
 import casadi as ca
-import daqp
 import numpy as np
 import scipy.linalg as sla
 
+from rampc_cli.solvers.daqp_workspace import BIG, DAQP_STATUS, DaqpWorkspace, daqp_status
 from rampc_cli.solvers.ocp import ExactDiscretisation, OcpSpec, SolveResult
 
-BIG = 1e30  # DAQP's infinity
-DAQP_STATUS = {1: "optimal", 2: "soft_optimal", -1: "infeasible", -2: "cycling",
-               -3: "unbounded", -4: "iteration_limit", -5: "nonconvex", -6: "initial_infeasible"}
+__all__ = ["BIG", "DAQP_STATUS", "CondensedQP"]
 
 
 class CondensedQP:
@@ -85,7 +83,7 @@ class CondensedQP:
         self.A_ineq = self.G[self.rows]
         self.u_lo = np.tile(spec.U.lower, N) if spec.U is not None else None
         self.u_hi = np.tile(spec.U.upper, N) if spec.U is not None else None
-        self._model = None
+        self._qp = DaqpWorkspace(self.H, self.A_ineq)
         self._chol = sla.cho_factor(self.H)
         self._zero_w = np.zeros(N * n)
 
@@ -117,16 +115,9 @@ class CondensedQP:
         if b_hi.size == 0:  # no constraint at all: the unconstrained optimum, −H⁻¹f
             Uopt = -sla.cho_solve(self._chol, f)
             return self._result(Uopt, p, True, "optimal", 0, time.perf_counter() - t0)
-        if self._model is None:
-            self._model = daqp.Model()
-            self._model.setup(self.H, f, self.A_ineq, b_hi, b_lo)
-        else:
-            self._model.update(f=f, bupper=b_hi, blower=b_lo)
-        Uopt, _fval, flag, info = self._model.solve()
+        Uopt, flag, iterations = self._qp.solve(f, b_hi, b_lo)
         dt = time.perf_counter() - t0
-        return self._result(np.asarray(Uopt, float), p, flag > 0,
-                            DAQP_STATUS.get(int(flag), f"daqp_{int(flag)}"),
-                            int(info.get("iterations", 0)), dt)
+        return self._result(np.asarray(Uopt, float), p, flag > 0, daqp_status(flag), iterations, dt)
 
     def _result(self, Uopt, p, success, status, iterations, dt) -> SolveResult:
         cost = float(0.5 * Uopt @ self.H @ Uopt + p @ self.F.T @ Uopt + 0.5 * p @ self.Y @ p)
