@@ -1,20 +1,26 @@
-"""Benchmark: LAMPC solve time per sample against the interval it plans for (issue 4).
+"""Benchmark: LAMPC's SQP fast path against IPOPT and a plain IPOPT script (issues 4, 13).
 
-On scenarios/crane_lampc.yaml (or ``--scenario``), for each of ``--repeats`` closed-loop
-runs (seeds 0, 1, …; no sinks, so only the controller and the simulator run) it records,
-per sample ``t_k``:
+For each configuration — the shipped ``scenarios/crane_lampc.yaml`` (N = 15, ε_s = 0.05)
+and the same scenario at the plain script's settings (N = 10, ε_s = 1e-4) — it:
 
-- the IPOPT solve time (``/controller/solve_time``) and the whole ``controller.step``
-  wall time (warm start (3.11), solve, bookkeeping);
-- the inter-sample interval ``Δt_0*`` the same solve produces (``t_{k+1} − t_k``).
+1. runs the closed loop with ``solver: sqp`` (default) and ``solver: ipopt`` (reference),
+   seeds 0..repeats−1, through the real runner (MCAP written, metrics read back): total
+   cost, final ‖x‖, fallbacks (paths not from a solve) and IPOPT rescues of the SQP;
+2. replays the measured states ``y_k`` of the SQP run (seed 0) through three solvers, each
+   warm-started from its own previous plan, **interleaved state by state** so machine
+   load hits all alike (first step left out of the statistics):
+   - ``rampc sqp``: ``controller.step`` (warm start (3.11), SQP, bookkeeping),
+   - ``rampc ipopt``: ``controller.step`` with ``solver: ipopt``,
+   - ``plain``: a plain CasADi + IPOPT single-shooting LAM NLP written out here by hand
+     (N = 10, smooth norms ε = 1e-4, IPOPT defaults silenced, previous solution shifted
+     as the initial guess): the simplest script a user would write (issue 13);
+   and reports step medians, p95, p99, the share of steps inside their own interval
+   ``Δt_0*``, p99 of step/``Δt_0*``, and the ratios of medians measured in this run.
 
-A self-triggered controller must finish computing inside the interval it plans for, so it
-reports the solve and step times (median, p95, max, in ms), the share of samples where
-they fit inside ``Δt_0*``, and the worst ratio time/``Δt_0*`` (with where it happened;
-the first, cold-started solve is reported apart). Wall times on a shared machine are noisy:
-read medians.
+Targets (issue 13): median(rampc sqp) ≤ 0.5 × median(plain); p99 ≤ 25 % of the interval;
+closed-loop cost within 1 % of the IPOPT path; fallbacks no more than IPOPT's.
 
-    python benchmarks/bench_lampc.py [--repeats 3] [--scenario scenarios/crane_lampc.yaml]
+    python benchmarks/bench_lampc.py [--repeats 2] [--json]
 """
 
 from __future__ import annotations
@@ -22,97 +28,174 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import tempfile
 import time
 from pathlib import Path
 
+import casadi as ca
 import numpy as np
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from rampc_cli.record.sink import NullSink  # noqa: E402
-from rampc_cli.runner import StopFlag, build, closed_loop  # noqa: E402
+from rampc_cli.record.mcap_read import read_mcap  # noqa: E402
+from rampc_cli.runner import build, execute  # noqa: E402
 from rampc_cli.scenario import Scenario  # noqa: E402
 
+SCENARIO = ROOT / "scenarios" / "crane_lampc.yaml"
+CONFIGS = {"shipped (N=15, eps_s=0.05)": {},
+           "plain's settings (N=10, eps_s=1e-4)": {"N": 10, "smoothing": 1e-4}}
 
-def one_run(scn: Scenario) -> dict[str, np.ndarray]:
+
+def scenario(base: dict, changes: dict, seed: int = 0) -> Scenario:
+    return Scenario.model_validate({**base, "seed": seed, "controller": {**base["controller"], **changes}})
+
+
+def plain_solver(plant, ctrl_cfg, N=10, eps=1e-4):
+    """A plain single-shooting LAM NLP for the crane (3.3)-(3.4), (3.14): L = ‖f‖(‖x‖+‖u‖+1),
+    V_f = w‖x‖, Δt = log(max(ρ(‖x‖+‖u‖+1), δ) + 1)/L_f, smooth norms and max, IPOPT."""
+    n, m = plant.n, plant.m
+    L_f, rho, floor = plant.constants["L_f"], ctrl_cfg.rho, ctrl_cfg.threshold_floor
+    w = ctrl_cfg.cost.terminal_weight
+
+    def nrm(z):
+        return ca.sqrt(ca.sumsqr(z) + eps ** 2) - eps
+
+    U, x0 = ca.SX.sym("U", m, N), ca.SX.sym("x0", n)
+    x, J, g = x0, 0, []
+    for i in range(N):
+        u = U[:, i]
+        fx = plant.f(x, u)
+        a = rho * (nrm(x) + nrm(u) + 1)
+        dt = ca.log(0.5 * (a + floor + ca.sqrt((a - floor) ** 2 + eps ** 2)) + 1) / L_f
+        J += nrm(fx) * (nrm(x) + nrm(u) + 1) * dt
+        x = x + fx * dt
+        g.append(x)
+    J += w * nrm(x)
+    S = ca.nlpsol("plain", "ipopt", {"x": ca.vec(U), "p": x0, "f": J, "g": ca.vertcat(*g)},
+                  {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes"})
+    bounds = dict(lbx=np.tile(plant.U.lower, N), ubx=np.tile(plant.U.upper, N),
+                  lbg=np.tile(plant.X.lower, N), ubg=np.tile(plant.X.upper, N))
+    state = {"U": np.zeros(N * m)}
+
+    def solve(y):
+        Uw = np.concatenate([state["U"][m:], state["U"][-m:]])
+        sol = S(x0=Uw, p=y, **bounds)
+        state["U"] = np.asarray(sol["x"]).reshape(-1)
+        return bool(S.stats()["success"])
+
+    return solve
+
+
+def closed_loop_metrics(base, changes, repeats, tmp: Path) -> dict:
+    out = {}
+    for solver in ("sqp", "ipopt"):
+        rows = []
+        for seed in range(repeats):
+            res = execute(scenario(base, {**changes, "solver": solver}, seed), tmp / f"{solver}{seed}",
+                          rerun="off")
+            m = res.metrics
+            paths = read_mcap(res.run_dir.mcap).field("/controller/status", "path")
+            rows.append({"total_cost": m["total_cost"], "final_state_norm": m["final_state_norm"],
+                         "fallbacks": m["fallbacks"], "rescues": paths.count("ipopt_rescue"),
+                         "updates": m["updates"], "run_dir": res.run_dir})
+        out[solver] = rows
+    return out
+
+
+def replay(base, changes) -> dict:
+    scn = scenario(base, changes)
     comp = build(scn)
-    rec = {"t": [], "solve": [], "step": [], "dt0": [], "path": []}
+    ys, ts = [], []
     step = comp.controller.step
 
-    def timed_step(t, y):
-        t0 = time.perf_counter()
-        cmd = step(t, y)
-        rec["step"].append(time.perf_counter() - t0)
-        rec["t"].append(t)
-        rec["solve"].append(cmd.info["/controller/solve_time"]["solve_time"])
-        rec["dt0"].append(cmd.info["/lampc/interval"]["dt0"])
-        rec["path"].append(cmd.info["/controller/status"]["path"])
-        return cmd
+    def rec(t, y):
+        ys.append(np.array(y, float))
+        ts.append(t)
+        return step(t, y)
 
-    comp.controller.step = timed_step
+    comp.controller.step = rec
+    from rampc_cli.record.sink import NullSink
+    from rampc_cli.runner import StopFlag, closed_loop
+
     closed_loop(scn, comp, NullSink(), StopFlag())
     comp.backend.close()
-    return {k: np.asarray(v) for k, v in rec.items()}
-
-
-def stats_ms(x: np.ndarray) -> dict:
-    return {"median": float(np.median(x) * 1e3), "p95": float(np.percentile(x, 95) * 1e3),
-            "max": float(x.max() * 1e3)}
-
-
-def fit(times: np.ndarray, dt0: np.ndarray, t: np.ndarray) -> dict:
-    ratio = times / dt0
-    k = int(np.argmax(ratio))
-    return {"fits_share": float(np.mean(times < dt0)), "worst_ratio": float(ratio[k]),
-            "worst_at_t": float(t[k]), "median_ratio": float(np.median(ratio))}
+    plant = comp.plant
+    fast = build(scn).controller
+    ref = build(scenario(base, {**changes, "solver": "ipopt"})).controller
+    plain = plain_solver(plant, scn.controller)
+    times = {"rampc sqp": [], "rampc ipopt": [], "plain": []}
+    dt0, plain_ok = [], 0
+    for t, y in zip(ts, ys):
+        t0 = time.perf_counter()
+        cmd = fast.step(t, y)
+        times["rampc sqp"].append(time.perf_counter() - t0)
+        dt0.append(cmd.t_next - t)
+        t0 = time.perf_counter()
+        ref.step(t, y)
+        times["rampc ipopt"].append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        plain_ok += plain(y)
+        times["plain"].append(time.perf_counter() - t0)
+    dt0 = np.asarray(dt0[1:])
+    out = {"steps": len(ts) - 1, "plain_success": plain_ok, "interval_min_ms": float(dt0.min() * 1e3)}
+    for k, v in times.items():
+        v = np.asarray(v[1:])
+        out[k] = {"median_ms": float(np.median(v) * 1e3), "p95_ms": float(np.percentile(v, 95) * 1e3),
+                  "p99_ms": float(np.percentile(v, 99) * 1e3), "max_ms": float(v.max() * 1e3),
+                  "fits_interval": float(np.mean(v < dt0)),
+                  "p99_share_of_interval": float(np.percentile(v / dt0, 99))}
+    med = {k: out[k]["median_ms"] for k in times}
+    out["ratio_sqp_vs_plain"] = med["rampc sqp"] / med["plain"]
+    out["ratio_sqp_vs_ipopt"] = med["rampc sqp"] / med["rampc ipopt"]
+    out["ratio_ipopt_vs_plain"] = med["rampc ipopt"] / med["plain"]
+    return out
 
 
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--scenario", default=str(ROOT / "scenarios" / "crane_lampc.yaml"))
+    ap.add_argument("--repeats", type=int, default=2, help="closed-loop seeds per solver")
     ap.add_argument("--json", action="store_true", help="print the result as JSON only")
     args = ap.parse_args(argv)
-    base = yaml.safe_load(Path(args.scenario).read_text())
-    runs = [one_run(Scenario.model_validate({**base, "seed": s})) for s in range(args.repeats)]
-    cold = np.array([r["solve"][0] for r in runs])
-    warm = {k: np.concatenate([r[k][1:] for r in runs]) for k in runs[0]}
-    allr = {k: np.concatenate([r[k] for r in runs]) for k in runs[0]}
-    out = {
-        "scenario": Path(args.scenario).name, "repeats": args.repeats,
-        "samples_per_run": [int(len(r["t"])) for r in runs],
-        "interval_ms": {**stats_ms(allr["dt0"]), "min": float(allr["dt0"].min() * 1e3)},
-        "solve_ms": stats_ms(allr["solve"]), "step_ms": stats_ms(allr["step"]),
-        "cold_first_solve_ms": [float(c * 1e3) for c in cold],
-        "solve_fits_interval": fit(allr["solve"], allr["dt0"], allr["t"]),
-        "step_fits_interval": fit(allr["step"], allr["dt0"], allr["t"]),
-        "warm_only": {"solve_ms": stats_ms(warm["solve"]),
-                      "solve_fits_interval": fit(warm["solve"], warm["dt0"], warm["t"]),
-                      "step_fits_interval": fit(warm["step"], warm["dt0"], warm["t"])},
-        "fallbacks": int(sum(p != "nlp" for p in allr["path"])),
-    }
+    base = yaml.safe_load(SCENARIO.read_text())
+    result = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, changes in CONFIGS.items():
+            cl = closed_loop_metrics(base, changes, args.repeats, Path(tmp) / str(len(result)))
+            for rows in cl.values():
+                for r in rows:
+                    r.pop("run_dir")
+            result[name] = {"closed_loop": cl, "replay": replay(base, changes)}
     if args.json:
-        print(json.dumps(out, indent=2))
-        return out
-    s, sf, st = out["solve_ms"], out["solve_fits_interval"], out["step_fits_interval"]
-    iv = out["interval_ms"]
-    print(f"{out['scenario']}: {args.repeats} runs (seeds 0..{args.repeats - 1}), "
-          f"{sum(out['samples_per_run'])} samples, {out['fallbacks']} fallbacks")
-    print(f"  interval Δt_0*  : min {iv['min']:.1f} ms, median {iv['median']:.1f} ms, max {iv['max']:.1f} ms")
-    print(f"  IPOPT solve     : median {s['median']:.2f} ms, p95 {s['p95']:.2f} ms, max {s['max']:.2f} ms")
-    print(f"  controller.step : median {out['step_ms']['median']:.2f} ms, p95 {out['step_ms']['p95']:.2f} ms, "
-          f"max {out['step_ms']['max']:.2f} ms")
-    print(f"  solve < Δt_0*   : {sf['fits_share']:.1%} of samples; ratio median {sf['median_ratio']:.3f}, "
-          f"worst {sf['worst_ratio']:.3f} (t_k = {sf['worst_at_t']:.3f} s)")
-    print(f"  step  < Δt_0*   : {st['fits_share']:.1%} of samples; worst ratio {st['worst_ratio']:.3f} "
-          f"(t_k = {st['worst_at_t']:.3f} s)")
-    w = out["warm_only"]
-    print(f"  without the cold first solve ({', '.join(f'{c:.1f}' for c in out['cold_first_solve_ms'])} ms): "
-          f"solve max {w['solve_ms']['max']:.2f} ms, fits {w['solve_fits_interval']['fits_share']:.1%}, "
-          f"worst ratio {w['solve_fits_interval']['worst_ratio']:.3f}")
-    return out
+        print(json.dumps(result, indent=2))
+        return result
+    import os
+
+    print(f"crane LAMPC, {os.cpu_count()} cores; closed loop: seeds 0..{args.repeats - 1}; "
+          "replay: the SQP run's states (seed 0), solvers interleaved per state")
+    for name, r in result.items():
+        print(f"\n== {name}")
+        for solver, rows in r["closed_loop"].items():
+            c = np.array([x["total_cost"] for x in rows])
+            fx = np.array([x["final_state_norm"] for x in rows])
+            print(f"  closed loop {solver:5s}: total cost {', '.join(f'{v:.6f}' for v in c)}; final ‖x‖ "
+                  f"{', '.join(f'{v:.5f}' for v in fx)}; fallbacks {sum(x['fallbacks'] for x in rows)}, "
+                  f"IPOPT rescues {sum(x['rescues'] for x in rows)}, updates {sum(x['updates'] for x in rows)}")
+        cs = np.array([x["total_cost"] for x in r["closed_loop"]["sqp"]])
+        ci = np.array([x["total_cost"] for x in r["closed_loop"]["ipopt"]])
+        print(f"  cost sqp/ipopt − 1: {', '.join(f'{v:+.2e}' for v in cs / ci - 1)}   (target |·| ≤ 1e-2)")
+        p = r["replay"]
+        print(f"  replay: {p['steps']} steps (first left out), shortest interval {p['interval_min_ms']:.1f} ms, "
+              f"plain IPOPT success {p['plain_success']}/{p['steps'] + 1}")
+        for k in ("rampc sqp", "rampc ipopt", "plain"):
+            s = p[k]
+            print(f"    {k:12s} median {s['median_ms']:6.3f} ms  p95 {s['p95_ms']:6.3f}  p99 {s['p99_ms']:6.3f}  "
+                  f"max {s['max_ms']:6.3f}  inside Δt_0*: {s['fits_interval']:.1%}  p99 of step/Δt_0*: "
+                  f"{s['p99_share_of_interval']:.3f}")
+        print(f"  ratios of medians (same run): sqp/plain {p['ratio_sqp_vs_plain']:.3f} (target ≤ 0.5), "
+              f"sqp/ipopt {p['ratio_sqp_vs_ipopt']:.3f}, rampc-ipopt/plain {p['ratio_ipopt_vs_plain']:.3f}")
+    return result
 
 
 if __name__ == "__main__":

@@ -221,7 +221,7 @@ def cost_parts(cost, n: int, m: int, flow_floor: float):
     return stage, terminal, ratio
 
 
-def lam_model(cfg: LampcConfig, plant: Plant, L_f: float) -> LamModel:
+def lam_model(cfg: LampcConfig, plant: Plant, L_f: float, K: np.ndarray) -> LamModel:
     n, m, es = plant.n, plant.m, cfg.smoothing
     x, u = ca.SX.sym("x", n), ca.SX.sym("u", m)
     fx = plant.f(x, u)
@@ -244,6 +244,9 @@ def lam_model(cfg: LampcConfig, plant: Plant, L_f: float) -> LamModel:
         terminal_exact=ca.Function("Vf_exact", [x], [terminal(x, exact_norm)]),
         eps_exact=ca.Function("eps_exact", [x, u], [eps]),
         ls_exact=ca.Function("ls_exact", [x, u], [ca.vec(jac)]),
+        flow=ca.Function("f", [x, u], [fx]),
+        law=ca.Function("h", [x], [ca.fmin(ca.fmax(-ca.mtimes(ca.DM(K), x), ca.DM(plant.U.lower)),
+                                           ca.DM(plant.U.upper))]),
     )
 
 
@@ -326,7 +329,8 @@ class LampcController:
             raise ValueError(f"plant {plant.name} has no constants.L_f: give controller.lipschitz")
         self.L_f = float(L_f)
         self.dt_min = float(np.log1p(cfg.threshold_floor) / self.L_f)
-        self.model = lam_model(cfg, plant, self.L_f)
+        self.K = terminal_gain(cfg, plant)
+        self.model = lam_model(cfg, plant, self.L_f, self.K)
         self.theory_epsilon, self.theory_L_s = theory_constants(self.model, plant, cfg.theory_grid)
         t = cfg.tightening
         if t == "theory":
@@ -336,7 +340,6 @@ class LampcController:
         else:
             self.epsilon, self.L_s, self.tightening_source = t.epsilon, t.L_s, "given"
         self.radii = tightening_radii(self.epsilon, self.L_s, N)
-        self.K = terminal_gain(cfg, plant)
         self.U = plant.U
         self._node_bounds()
         self._build_nlp()
@@ -425,15 +428,14 @@ class LampcController:
     def step(self, t: float, y: np.ndarray) -> Command:
         xbar = np.asarray(y, float).reshape(self.n)
         info = {}
-        if self._U_prev is not None:
-            Xw, Uw = self.warm_start(xbar, self._U_prev)
-            zw = self.pack(Xw, Uw)
-            info["/lampc/warm_start"] = {"violation": self.constraint_violation(zw, xbar)}
+        if self._U_prev is not None:  # the candidate (3.11) and its violation, one call
+            zw, viol = self.nlp.warm(xbar, self._U_prev.T)
+            zw = np.asarray(zw, float).reshape(-1)
+            info["/lampc/warm_start"] = {"violation": float(viol)}
         else:
-            Xw, Uw = self.law_rollout(xbar)
-            zw = self.pack(Xw, Uw)
+            zw = self.pack(*self.law_rollout(xbar))
         res, path, events = self.solve(t, xbar, zw)
-        z, cost, success, status = res.z, res.cost, res.success, res.status
+        z, cost, success, status, post = res.z, res.cost, res.success, res.status, res.post
         if not success:
             if self._U_prev is not None:
                 z, path = zw, "shifted_fallback"
@@ -445,15 +447,17 @@ class LampcController:
                 z, path = self.pack(self.rollout(xbar, U), U), "unsolved_clipped"
                 events.append(("error", f"t={t:.3f}s: solver {status} and no previous plan; "
                                         "applying its iterate clipped to U"))
-            cost = float(self.J_fun(z, xbar))
+            cost, post = float(self.J_fun(z, xbar)), None
         X, U = self.unpack(z)
-        U = np.clip(U, self.U.lower, self.U.upper)  # IPOPT may overshoot a bound by ~1e-8
-        dts = np.asarray(self.dt_fun(z), float).reshape(-1)
+        Uc = np.clip(U, self.U.lower, self.U.upper)  # IPOPT may overshoot a bound by ~1e-8
+        if post is None or not np.array_equal(Uc, U):
+            post = self.nlp.post(self.pack(X, Uc))
+        U = Uc
+        dts = np.asarray(post[0], float).reshape(-1)
         self._U_prev = U
         dt0 = float(dts[0])
-        f0 = self.plant.f_numpy(X[0], U[0])
         q0 = np.exp(self.L_f * dt0)
-        eps_k = float(np.linalg.norm(f0) * dt0 * (q0 - 1.0) + self.cfg.noise_bound * q0)
+        eps_k = float(float(post[2]) * dt0 * (q0 - 1.0) + self.cfg.noise_bound * q0)
         info.update({
             "/controller/cost": {"cost": cost},
             "/controller/solve_time": {"solve_time": res.solve_time},
@@ -461,7 +465,7 @@ class LampcController:
                                    "iterations": res.iterations, "path": path},
             "/controller/prediction": {"t": t + np.concatenate([[0.0], np.cumsum(dts)]),
                                        "x": X, "u": U},
-            "/lampc/value": {"V": cost, "V_exact": float(self.J_exact_fun(self.pack(X, U)))},
+            "/lampc/value": {"V": cost, "V_exact": float(post[1])},
             "/lampc/interval": {"dt0": dt0, "epsilon_k": eps_k},
             "/lampc/horizon": {"T": float(dts.sum())},
             "/lampc/steps": {"dt": dts},

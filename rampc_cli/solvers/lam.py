@@ -48,6 +48,8 @@ class LamModel:
     terminal_exact: ca.Function  # x -> V_f with exact norms
     eps_exact: ca.Function  # (x, u) -> ε(x, u) of Lemma 1 (exact)
     ls_exact: ca.Function  # (x, u) -> vec ∂(f Δt)/∂x (exact)
+    flow: ca.Function  # (x, u) -> f(x, u)
+    law: ca.Function  # x -> h(x), the terminal law (3.11) (inside U)
 
 
 @dataclass
@@ -61,6 +63,7 @@ class LamSolve:
     iterations: int
     solve_time: float  # s, wall clock, solver call only
     solver: str  # "ipopt" | "sqp"
+    post: tuple | None = None  # LamNlp.post of z, when the solver computed it already
 
 
 class LamNlp:
@@ -98,9 +101,47 @@ class LamNlp:
         self.u_lo, self.u_hi = np.tile(u_lo, N), np.tile(u_hi, N)
         # x̂^1..x̂^k from x̂^0 under û^0..û^{k−1}, one call (the LAM (3.4) accumulated)
         self.roll = {k: model.step.mapaccum(f"roll{k}", k) for k in {N, N - 1} if k > 0}
+        self._build_fused(z, xbar, g, ca.vertcat(*dts), J_ex)
         self.sqp = None
         if sqp_max_iter is not None:
             self._build_sqp(x_lo, x_hi, tol, sqp_max_iter)
+
+    def _build_fused(self, z, xbar, g, dts, J_ex):
+        """One CasADi call before and one after each solve (each Python call costs ~20 µs):
+
+        - ``warm(x̄, U_prev) -> (z_w, violation)``: the candidate (3.11) — ``U_prev``
+          shifted, ``h`` appended, rolled out on the LAM from ``x̄`` — and its largest
+          violation of the problem at ``x̄`` (as :meth:`violation`);
+        - ``post(z) -> (Δt_0..Δt_{N−1}, J_exact, ‖f(x̂^0, û^0)‖)``;
+        - ``post_u(x̄, U) -> (z, …post)`` with the states rolled out from the inputs.
+        """
+        n, m, N, model = self.n, self.m, self.N, self.model
+        Xv, Uv = ca.reshape(z[: self.nz_x], n, N + 1), ca.reshape(z[self.nz_x:], m, N)
+        f0 = ca.norm_2(model.flow(Xv[:, 0], Uv[:, 0]))
+        self.post = ca.Function("post", [z], [dts, J_ex, f0])
+
+        def viol(zz, xb):
+            gg = ca.substitute(g, ca.vertcat(z, xbar), ca.vertcat(zz, xb))
+            parts = [ca.fmax(ca.DM(self.lbg) - gg, 0), ca.fmax(gg - ca.DM(self.ubg), 0),
+                     ca.fmax(ca.DM(self.lbx) - zz, 0), ca.fmax(zz - ca.DM(self.ubx), 0)]
+            return ca.mmax(ca.vertcat(*parts))
+
+        xb, Up = ca.SX.sym("xbar", n), ca.SX.sym("U_prev", m, N)
+        x, X, U = xb, [xb], []
+        for i in range(N):
+            u = Up[:, i + 1] if i < N - 1 else model.law(x)
+            x = model.step(x, u)
+            X.append(x)
+            U.append(u)
+        zw = ca.vertcat(*X, *U)
+        self.warm = ca.Function("warm", [xb, Up], [zw, viol(zw, xb)])
+        Uu = ca.SX.sym("U", m, N)
+        x, X = xb, [xb]
+        for i in range(N):
+            x = model.step(x, Uu[:, i])
+            X.append(x)
+        zu = ca.vertcat(*X, ca.vec(Uu))
+        self.post_u = ca.Function("post_u", [xb, Uu], [zu, *self.post(zu)])
 
     def _build_sqp(self, x_lo, x_hi, tol, max_iter):
         n, m, N, model = self.n, self.m, self.N, self.model
@@ -116,7 +157,8 @@ class LamNlp:
         g = ca.vertcat(*nodes)[rows.tolist()] if len(rows) else ca.SX(0, 1)
         self.sqp_lbg, self.sqp_ubg = lo[rows], hi[rows]
         opts = {**SQP_QUIET, "qpsol": "daqp", "qpsol_options": {"error_on_fail": False},
-                "hessian_approximation": "limited-memory", "max_iter": max_iter,
+                "hessian_approximation": "limited-memory", "lbfgs_memory": max(10, N * m),
+                "max_iter": max_iter,
                 "tol_pr": tol, "tol_du": tol}
         self.sqp = ca.nlpsol("lampc_sqp", "sqpmethod",
                              {"x": ca.vec(Uv), "p": xbar, "f": J, "g": g}, opts)
@@ -150,7 +192,7 @@ class LamNlp:
 
     def solve_sqp(self, xbar, guess_U) -> LamSolve:
         """SQP (DAQP, L-BFGS) on the single-shooting form from the inputs ``guess_U`` (N, m);
-        the returned ``z`` holds the LAM rollout of the solution's inputs."""
+        the returned ``z`` holds the LAM rollout of the solution's inputs (one ``post_u``)."""
         if self.sqp is None:
             raise RuntimeError("LamNlp was built without the SQP path (sqp_max_iter=None)")
         t0 = time.perf_counter()
@@ -158,9 +200,9 @@ class LamNlp:
                        ubx=self.u_hi, lbg=self.sqp_lbg, ubg=self.sqp_ubg)
         dt = time.perf_counter() - t0
         st = self.sqp.stats()
-        U = np.asarray(sol["x"], float).reshape(self.N, self.m)
-        return LamSolve(self.pack(self.rollout(xbar, U), U), float(sol["f"]), bool(st["success"]),
-                        str(st["return_status"]), int(st.get("iter_count", 0)), dt, "sqp")
+        z, *post = self.post_u(xbar, sol["x"].reshape((self.m, self.N)))
+        return LamSolve(np.asarray(z, float).reshape(-1), float(sol["f"]), bool(st["success"]),
+                        str(st["return_status"]), int(st.get("iter_count", 0)), dt, "sqp", tuple(post))
 
     def violation(self, z, xbar) -> float:
         """Largest violation of the problem at ``x̄`` by ``z``: ``g(z)`` against
