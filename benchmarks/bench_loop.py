@@ -2,6 +2,10 @@
 
 Reports, as medians over repeats (machines here are small and noisy):
 - the per-update QP solve time (median, p95) and the whole controller.step;
+- controller.step against a bare DAQP solve of the same condensed QP on the same measured
+  states, interleaved state by state (issue 13): (a) ``daqp.Model.update`` + ``solve``
+  with the QP data precomputed, (b) the minimal script — the QP data from the state
+  (``f = F p``, the node bounds) + update + solve; ratios of medians from this run;
 - the loop's wall time against simulated time, with MCAP logging (×real time);
 - start-up time: process start → first controller update (`rampc run` in a subprocess);
 - logging overhead: the same loop with no sink / MCAP / MCAP + Rerun (.rrd), as ratios
@@ -62,6 +66,63 @@ def timed_loop(scn, make_sinks, tmp: Path):
     return wall, np.array(solve_times), np.array(steps_times)
 
 
+def step_vs_bare(scn, passes: int) -> dict:
+    """controller.step and bare DAQP on the states of one closed loop, interleaved."""
+    import daqp
+
+    comp = build(scn)
+    ts, ys = [], []
+    step = comp.controller.step
+
+    def rec(t, y):
+        ts.append(t)
+        ys.append(np.array(y, float))
+        return step(t, y)
+
+    comp.controller.step = rec
+    closed_loop(scn, comp, NullSink(), StopFlag())
+    ctrl = build(scn).controller
+    qp = ctrl.solver
+    BIG = 1e30
+    m = qp.m
+    Er, hi_r, lo_r = qp.E[qp.rows], qp.x_hi[qp.rows], qp.x_lo[qp.rows]
+    tail = np.concatenate([np.zeros(qp.N * qp.n), ctrl.x_ref, ctrl.u_ref])
+
+    def data(y):  # the minimal script's per-state work: the QP's data from the measurement
+        p = np.concatenate([y, tail])
+        Ep = Er @ p
+        return (qp.F @ p, np.concatenate([qp.u_hi, np.minimum(hi_r - Ep, BIG)]),
+                np.concatenate([qp.u_lo, np.maximum(lo_r - Ep, -BIG)]))
+
+    pre = [data(y) for y in ys]
+    ma, mb = daqp.Model(), daqp.Model()
+    for mdl in (ma, mb):
+        mdl.setup(qp.H, pre[0][0], qp.A_ineq, pre[0][1], pre[0][2])
+    t_step, t_a, t_b = [], [], []
+    clock = time.perf_counter
+    for _ in range(passes):
+        ctrl.reset()
+        for k, (t, y) in enumerate(zip(ts, ys)):
+            t0 = clock()
+            ctrl.step(t, y)
+            t1 = clock()
+            f, bh, bl = pre[k]
+            ma.update(f=f, bupper=bh, blower=bl)
+            ma.solve()
+            t2 = clock()
+            f, bh, bl = data(y)
+            mb.update(f=f, bupper=bh, blower=bl)
+            x = mb.solve()[0][:m]  # noqa: F841 — the input a script would apply
+            t3 = clock()
+            if k:  # the first step (cold DAQP workspace) left out
+                t_step.append(t1 - t0)
+                t_a.append(t2 - t1)
+                t_b.append(t3 - t2)
+    med = {k: float(np.median(v)) for k, v in (("step", t_step), ("a", t_a), ("b", t_b))}
+    return {"n": len(t_step), **{f"{k}_us": v * 1e6 for k, v in med.items()},
+            "ratio_a": med["step"] / med["a"], "ratio_b": med["step"] / med["b"]}
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeats", type=int, default=5)
@@ -97,6 +158,7 @@ def main():
                                  check=True)
             manifest = json.loads((Path(out.stdout.strip().splitlines()[-1]) / "manifest.json").read_text())
             startups.append(manifest["startup_s"])
+    sb = step_vs_bare(scn, args.repeats)
     solves, steps = np.concatenate(solves), np.concatenate(steps)
     base = np.median(walls["no sink"])
     print(f"scenario: {SCENARIO.name}, {scn.duration:g} s simulated, {len(solves) // args.repeats} "
@@ -105,6 +167,12 @@ def main():
           f"{np.percentile(solves, 95) * 1e3:.4f} ms   (target median ≤ 0.2 ms)")
     print(f"controller.step          median {np.median(steps) * 1e3:.4f} ms   p95 "
           f"{np.percentile(steps, 95) * 1e3:.4f} ms")
+    import os
+
+    print(f"same QP, same states, interleaved ({sb['n']} steps, {os.cpu_count()} cores): controller.step "
+          f"{sb['step_us']:.1f} µs; bare DAQP update+solve {sb['a_us']:.1f} µs → ×{sb['ratio_a']:.2f} "
+          f"(target ≤ 2); minimal script (QP data from y + update + solve) {sb['b_us']:.1f} µs → "
+          f"×{sb['ratio_b']:.2f}")
     for name, w in walls.items():
         med = np.median(w)
         print(f"loop {name:<22}  wall median {med * 1e3:8.2f} ms   {scn.duration / med:7.1f}× real "

@@ -117,7 +117,7 @@ class NmpcController:
 
     def step(self, t: float, y: np.ndarray) -> Command:
         u_seq, x_pred, res, path, events = self.plan(t, y)
-        u = u_seq[0] if self.U is None else self.U.clip(u_seq[0])
+        u = u_seq[0] if self.U is None else np.minimum(np.maximum(u_seq[0], self.U.lower), self.U.upper)
         info = {
             "/controller/cost": {"cost": res.cost},
             "/controller/solve_time": {"solve_time": res.solve_time},

@@ -86,6 +86,17 @@ class CondensedQP:
         self._qp = DaqpWorkspace(self.H, self.A_ineq)
         self._chol = sla.cho_factor(self.H)
         self._zero_w = np.zeros(N * n)
+        # per-solve work without allocation or fancy indexing: p's slices, E's constrained
+        # rows, the default node bounds on those rows, DAQP's bound vectors (input part fixed)
+        self._sw, self._sxr = slice(n, n + N * n), slice(n + N * n, 2 * n + N * n)
+        self._sur = slice(2 * n + N * n, 2 * n + N * n + m)
+        self.E_rows = np.ascontiguousarray(self.E[self.rows])
+        self._lo_rows, self._hi_rows = self.x_lo[self.rows], self.x_hi[self.rows]
+        k0 = 0 if self.u_lo is None else nu
+        self._bh, self._bl = np.empty(k0 + self.rows.size), np.empty(k0 + self.rows.size)
+        if k0:
+            self._bh[:k0], self._bl[:k0] = self.u_hi, self.u_lo
+        self._bh_x, self._bl_x = self._bh[k0:], self._bl[k0:]
 
     def params(self, x0, x_ref=None, u_ref=None, w=None) -> np.ndarray:
         n, m = self.n, self.m
@@ -99,29 +110,33 @@ class CondensedQP:
     def solve(self, x0, *, x_ref=None, u_ref=None, w=None, x_bounds=None,
               warm=None) -> SolveResult:
         """Solve for measured state ``x0``; ``x_bounds=(lo, hi)`` of shape (N, n) override X_i."""
-        p = self.params(x0, x_ref, u_ref, w)
+        p = np.empty(self.np)
+        p[:self.n] = np.asarray(x0, float).reshape(self.n)
+        p[self._sw] = 0.0 if w is None else np.asarray(w, float).reshape(-1)
+        p[self._sxr] = 0.0 if x_ref is None else x_ref
+        p[self._sur] = 0.0 if u_ref is None else u_ref
         f = self.F @ p
         if x_bounds is None:
-            lo, hi = self.x_lo, self.x_hi
+            lo_r, hi_r = self._lo_rows, self._hi_rows
         else:
-            lo, hi = (np.asarray(b, float).reshape(-1) for b in x_bounds)
-        Ep = self.E[self.rows] @ p
-        b_hi = np.minimum(hi[self.rows] - Ep, BIG)
-        b_lo = np.maximum(lo[self.rows] - Ep, -BIG)
-        if self.u_lo is not None:
-            b_hi = np.concatenate([self.u_hi, b_hi])
-            b_lo = np.concatenate([self.u_lo, b_lo])
+            lo_r, hi_r = (np.asarray(b, float).reshape(-1)[self.rows] for b in x_bounds)
+        Ep = self.E_rows @ p
+        b_hi, b_lo = self._bh, self._bl  # DAQP copies them into its workspace on update
+        np.minimum(np.subtract(hi_r, Ep, out=self._bh_x), BIG, out=self._bh_x)
+        np.maximum(np.subtract(lo_r, Ep, out=self._bl_x), -BIG, out=self._bl_x)
         t0 = time.perf_counter()
         if b_hi.size == 0:  # no constraint at all: the unconstrained optimum, −H⁻¹f
             Uopt = -sla.cho_solve(self._chol, f)
             return self._result(Uopt, p, True, "optimal", 0, time.perf_counter() - t0)
         Uopt, flag, iterations = self._qp.solve(f, b_hi, b_lo)
         dt = time.perf_counter() - t0
-        return self._result(np.asarray(Uopt, float), p, flag > 0, daqp_status(flag), iterations, dt)
+        return self._result(Uopt, p, flag > 0, daqp_status(flag), iterations, dt)
 
     def _result(self, Uopt, p, success, status, iterations, dt) -> SolveResult:
         cost = float(0.5 * Uopt @ self.H @ Uopt + p @ self.F.T @ Uopt + 0.5 * p @ self.Y @ p)
-        x_pred = np.vstack([p[:self.n], (self.G @ Uopt + self.E @ p).reshape(self.N, self.n)])
+        x_pred = np.empty((self.N + 1, self.n))
+        x_pred[0] = p[:self.n]
+        x_pred[1:] = (self.G @ Uopt + self.E @ p).reshape(self.N, self.n)
         return SolveResult(u_seq=Uopt.reshape(self.N, self.m), x_pred=x_pred, cost=cost,
                            success=success, status=status, iterations=iterations,
                            solve_time=dt, path=self.path)
