@@ -38,6 +38,18 @@ def _plant(scn: dict):
     return cfg, cfg.build()
 
 
+def _integrals(values: list[np.ndarray], times: list[np.ndarray]) -> np.ndarray:
+    """Simpson's rule on each segment, ``[simpson(v, x=t) for v, t in zip(values, times)]``;
+    segments of equal length go through one vectorised call (the same numbers, row by row)."""
+    out = np.empty(len(values))
+    by_len: dict[int, list[int]] = {}
+    for i, t in enumerate(times):
+        by_len.setdefault(len(t), []).append(i)
+    for idx in by_len.values():
+        out[idx] = simpson(np.stack([values[i] for i in idx]), x=np.stack([times[i] for i in idx]), axis=-1)
+    return out
+
+
 def compute_metrics(log: RunLog) -> dict:
     scn = log.scenario
     sig = log.signals
@@ -51,18 +63,22 @@ def compute_metrics(log: RunLog) -> dict:
 
     common = {k: catalogue("costs")[k]() for k in getattr(plant_cfg, "comparison_costs", ())}
     common_total = dict.fromkeys(common, 0.0)
-    total, t_all, x_all = 0.0, [], []
+    total, t_all, x_all, u_all = 0.0, [], [], []
     for seg, uk in zip(segs, u):
         ts, xs = np.asarray(seg["t"], float), np.asarray(seg["x"], float)
         if len(ts) < 2:
             continue
-        us = np.repeat(uk[None, :], len(ts), 0)
-        ell = cost_cfg.stage_numpy(xs, us, plant)
-        total += float(simpson(ell, x=ts))
-        for k, c in common.items():
-            common_total[k] += float(simpson(c.stage_numpy(xs, us, plant), x=ts))
         t_all.append(ts)
         x_all.append(xs)
+        u_all.append(np.repeat(uk[None, :], len(ts), 0))
+    if t_all:  # every segment's stage cost in one call, integrated per segment
+        X, U = np.concatenate(x_all), np.concatenate(u_all)
+        cuts = np.cumsum([len(ts) for ts in t_all])[:-1]
+        for v in _integrals(np.split(cost_cfg.stage_numpy(X, U, plant), cuts), t_all):
+            total += float(v)
+        for k, c in common.items():
+            for v in _integrals(np.split(c.stage_numpy(X, U, plant), cuts), t_all):
+                common_total[k] += float(v)
     out["total_cost"] = total
     for k, v in common_total.items():
         out[f"total_cost.{k}"] = v
@@ -71,7 +87,7 @@ def compute_metrics(log: RunLog) -> dict:
         span = t_cat[-1] - t_cat[0]
         names = x_names or [f"x{i + 1}" for i in range(x_cat.shape[1])]
         for i, name in enumerate(names):
-            ms = sum(float(simpson(xs[:, i] ** 2, x=ts)) for ts, xs in zip(t_all, x_all))
+            ms = sum(float(v) for v in _integrals([xs[:, i] ** 2 for xs in x_all], t_all))
             out[f"rms.{name}"] = float(np.sqrt(ms / span)) if span > 0 else 0.0
         x_ref = getattr(cost_cfg, "x_ref", None)
         if x_ref is not None and span > 0:
@@ -79,8 +95,8 @@ def compute_metrics(log: RunLog) -> dict:
             q = np.diag(Q) if Q.shape[0] == Q.shape[1] == len(names) else Q.reshape(-1)
             for i, name in enumerate(names):
                 if q[i] != 0:
-                    ms = sum(float(simpson((xs[:, i] - x_ref[i]) ** 2, x=ts))
-                             for ts, xs in zip(t_all, x_all))
+                    ms = sum(float(v) for v in _integrals([(xs[:, i] - x_ref[i]) ** 2 for xs in x_all],
+                                                          t_all))
                     out[f"rms_tracking.{name}"] = float(np.sqrt(ms / span))
         out["final_state_norm"] = float(np.linalg.norm(x_cat[-1]))
         x_max, x_min = scn["plant"].get("x_max"), scn["plant"].get("x_min")
