@@ -30,9 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rampc_cli.analysis.metrics import compute_metrics
 from rampc_cli.record.logger import LoggerClient
-from rampc_cli.record.mcap_read import read_mcap
 from rampc_cli.record.rundir import RunDir, utc_now
 from rampc_cli.record.sink import Fanout, RunMeta, SignalInfo, make_sink
 from rampc_cli.scenario import Scenario
@@ -236,6 +234,9 @@ def execute(scn: Scenario, out: Path, *, rerun: str = "auto", show_progress: boo
             warn(w)
     metrics = {}
     if rd.mcap.exists():
+        from rampc_cli.analysis.metrics import compute_metrics
+        from rampc_cli.record.mcap_read import read_mcap
+
         log = read_mcap(rd.mcap)
         if log.messages:
             metrics = compute_metrics(log)

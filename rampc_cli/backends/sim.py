@@ -16,7 +16,6 @@ from typing import Literal
 
 import numpy as np
 from pydantic import Field, PositiveFloat, PositiveInt
-from scipy.integrate import solve_ivp
 
 from rampc_cli.config import Strict
 from rampc_cli.plants.base import Plant, saturate
@@ -56,6 +55,8 @@ class SimBackend:
         return self.x.copy(), {"x": self.x.copy(), "delta": self.delta(0.0, self.x)}
 
     def advance(self, u, until: float):
+        from scipy.integrate import solve_ivp  # on first use: not on the way to the first update
+
         u, events = saturate(self.plant.U, u, self.t)
         f, delta = self._f, self.delta
         k = max(2, self.cfg.dense_points)

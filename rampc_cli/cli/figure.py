@@ -8,8 +8,6 @@ from pathlib import Path
 
 import click
 
-from rampc_cli.scenario import load_scenario
-
 
 @click.group()
 def figure():
@@ -108,6 +106,7 @@ def states(run, out):
 def partition(scenario, out, ax_idx, fix, grid):
     """A 2-D slice of the explicit partition of an EAMPC SCENARIO."""
     from rampc_cli.analysis.figures.eampc import plot_partition
+    from rampc_cli.scenario import load_scenario
     from rampc_cli.yamlio import ScenarioError
 
     try:

@@ -9,8 +9,6 @@ from pathlib import Path
 
 import click
 
-from rampc_cli.scenario import load_scenario
-
 EXIT_INVALID = 2
 
 
@@ -41,6 +39,7 @@ def cli():
 def run(scenario, out, sets, seed, duration, rerun, quiet, armed):
     """Validate SCENARIO, run its closed loop and log it; prints the run directory last."""
     from rampc_cli.runner import execute
+    from rampc_cli.scenario import load_scenario
     from rampc_cli.yamlio import ScenarioError
 
     try:
@@ -98,6 +97,7 @@ def report_events(mcap_path: Path, say, shown: int = 3) -> None:
 @click.argument("scenarios", nargs=-1, required=True, type=click.Path(exists=True, dir_okay=False))
 def validate(scenarios):
     """Check scenario files; exit 0 when all are valid, 2 otherwise."""
+    from rampc_cli.scenario import load_scenario
     from rampc_cli.yamlio import ScenarioError
 
     bad = 0
@@ -148,7 +148,6 @@ def pid_alive(pid) -> bool:
 def show(run_dir):
     """One run's summary: status, scenario, metrics, channels."""
     from rampc_cli.analysis.compare import fmt, resolve_run
-    from rampc_cli.analysis.metrics import compute_metrics
     from rampc_cli.record.mcap_read import read_mcap
 
     d = Path(run_dir)
@@ -179,7 +178,14 @@ def show(run_dir):
     if log.recovered:
         click.echo("log:       recovered from an unfinished MCAP (the writer was killed)")
     click.echo("metrics:")
-    for k, v in compute_metrics(log).items():
+    stored = d / "metrics.json"  # written by the runner from this very log when it completed
+    if manifest.get("status") == "completed" and stored.exists() and not log.recovered:
+        metrics = json.loads(stored.read_text())
+    else:  # an unfinished or killed run: compute them from what the log holds
+        from rampc_cli.analysis.metrics import compute_metrics
+
+        metrics = compute_metrics(log)
+    for k, v in metrics.items():
         click.echo(f"  {k:<26} {fmt(v)}")
     click.echo("channels:")
     for topic in log.topics():

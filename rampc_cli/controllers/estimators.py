@@ -37,12 +37,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import casadi as ca
 import numpy as np
 import scipy.linalg as sla
 
 from rampc_cli.controllers.uncertainty import upsilon
+from rampc_cli.lazy import lazy
 from rampc_cli.plants.base import Plant
+
+ca = lazy("casadi")
 
 
 @dataclass

@@ -88,7 +88,6 @@ from __future__ import annotations
 import itertools
 from typing import Annotated, Literal, Union
 
-import casadi as ca
 import numpy as np
 import scipy.linalg as sla
 from pydantic import Field, NonNegativeFloat, PositiveFloat, PositiveInt
@@ -96,8 +95,11 @@ from pydantic import Field, NonNegativeFloat, PositiveFloat, PositiveInt
 from rampc_cli.config import BoxSpec, Strict, VectorOrMatrix, as_matrix, weight_shape_problem
 from rampc_cli.controllers.costs import FlowNormCostConfig, QuadraticCostConfig
 from rampc_cli.interfaces import Command
+from rampc_cli.lazy import lazy
 from rampc_cli.plants.base import Box, Plant
 from rampc_cli.solvers.lam import LamModel, LamNlp, LamSolve
+
+ca = lazy("casadi")
 
 LampcCost = Annotated[Union[FlowNormCostConfig, QuadraticCostConfig], Field(discriminator="type")]
 

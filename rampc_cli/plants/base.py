@@ -11,8 +11,11 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-import casadi as ca
 import numpy as np
+
+from rampc_cli.lazy import lazy
+
+ca = lazy("casadi")
 
 
 @dataclass

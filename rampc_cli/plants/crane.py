@@ -43,12 +43,14 @@ from __future__ import annotations
 import itertools
 from typing import ClassVar, Literal
 
-import casadi as ca
 import numpy as np
 from pydantic import Field
 
 from rampc_cli.config import Strict, Vector
+from rampc_cli.lazy import lazy
 from rampc_cli.plants.base import Box, Plant
+
+ca = lazy("casadi")
 
 G = 9.81
 B_DAMP = 0.2

@@ -36,12 +36,14 @@ from __future__ import annotations
 
 from typing import ClassVar, Literal
 
-import casadi as ca
 import numpy as np
 from pydantic import Field
 
 from rampc_cli.config import Strict, Vector
+from rampc_cli.lazy import lazy
 from rampc_cli.plants.base import Box, ControlAffinePlant, control_affine_plant
+
+ca = lazy("casadi")
 
 B = np.array([[2.0, 0.0], [0.0, 1.0]])
 

@@ -51,12 +51,14 @@ from __future__ import annotations
 
 from typing import ClassVar, Literal
 
-import casadi as ca
 import numpy as np
 from pydantic import Field
 
 from rampc_cli.config import Strict, Vector
+from rampc_cli.lazy import lazy
 from rampc_cli.plants.base import Box, ControlAffinePlant, control_affine_plant
+
+ca = lazy("casadi")
 
 PARAMS = {"m1": 2.970, "m2": 0.540, "L1": 0.400, "L2": 0.355, "lm1": 0.124, "lm2": 0.146,
           "I1": 0.11175, "I2": 0.00708, "g": 9.81}

@@ -26,10 +26,12 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
-import casadi as ca
 import numpy as np
 
+from rampc_cli.lazy import lazy
 from rampc_cli.solvers.nlp import ipopt_options
+
+ca = lazy("casadi")
 
 SQP_QUIET = {"print_time": False, "print_header": False, "print_iteration": False,
              "print_status": False}

@@ -11,10 +11,12 @@ from __future__ import annotations
 
 import time
 
-import casadi as ca
 import numpy as np
 
+from rampc_cli.lazy import lazy
 from rampc_cli.solvers.ocp import OcpSpec, SolveResult
+
+ca = lazy("casadi")
 
 
 def ipopt_options(tol: float = 1e-8, max_iter: int = 200) -> dict:

@@ -17,12 +17,14 @@ from __future__ import annotations
 
 import time
 
-import casadi as ca
 import numpy as np
 import scipy.linalg as sla
 
+from rampc_cli.lazy import lazy
 from rampc_cli.solvers.daqp_workspace import BIG, DAQP_STATUS, DaqpWorkspace, daqp_status
 from rampc_cli.solvers.ocp import ExactDiscretisation, OcpSpec, SolveResult
+
+ca = lazy("casadi")
 
 __all__ = ["BIG", "DAQP_STATUS", "CondensedQP"]
 

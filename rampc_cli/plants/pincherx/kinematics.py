@@ -8,7 +8,10 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import least_squares, lsq_linear, minimize
+
+from rampc_cli.lazy import lazy
+
+optimize = lazy("scipy.optimize")  # imported on first use (not by `rampc validate`)
 
 JOINT_NAMES = ("waist", "shoulder", "elbow", "wrist_angle")
 SERVO_IDS = (1, 2, 3, 4)  # the gripper is ID 5
@@ -186,7 +189,7 @@ class PincherArm:
             best = None
             cons = [{"type": "eq", "fun": lambda q: self.fk(q) - p, "jac": self.jacobian}]
             for s in sols[order[:3]]:
-                res = minimize(lambda q: 0.5 * float(np.sum((q - q_seed) ** 2)), s,
+                res = optimize.minimize(lambda q: 0.5 * float(np.sum((q - q_seed) ** 2)), s,
                                jac=lambda q: q - q_seed, constraints=cons,
                                bounds=list(zip(self.q_lower, self.q_upper)), method="SLSQP",
                                options={"ftol": 1e-14, "maxiter": 200})
@@ -206,7 +209,7 @@ class PincherArm:
                 for pose in ((0.0, 0.0, 0.0), (-0.8, 0.3, 0.5), (0.5, -0.5, 0.0), (-1.2, 0.8, 0.4),
                              (0.8, -1.5, 1.0)):
                     seeds.append(np.clip(np.array([waist, *pose]), self.q_lower, self.q_upper))
-        near = min((least_squares(lambda q: self.fk(q) - p, s, jac=self.jacobian,
+        near = min((optimize.least_squares(lambda q: self.fk(q) - p, s, jac=self.jacobian,
                                   bounds=(self.q_lower, self.q_upper)) for s in seeds),
                    key=lambda r: r.cost)
         q = near.x
@@ -249,7 +252,7 @@ class PincherArm:
         rhs = np.concatenate([b, W @ d])
         dq0 = np.linalg.lstsq(A, rhs, rcond=None)[0]
         out = (dq0 < lb - 1e-12) | (dq0 > ub + 1e-12)
-        dq = lsq_linear(A, rhs, bounds=(lb, ub), method="bvls").x if out.any() else dq0
+        dq = optimize.lsq_linear(A, rhs, bounds=(lb, ub), method="bvls").x if out.any() else dq0
         dq = np.clip(dq, lb, ub)
         limited = tuple(JOINT_NAMES[i] for i in np.flatnonzero(out))
         return IKStep(q + dq, dq, float(np.linalg.norm(J @ dq - b)), s_min, float(lam), bool(singular),

@@ -138,11 +138,11 @@ import math
 from dataclasses import dataclass
 from typing import ClassVar, Literal
 
-import casadi as ca
 import numpy as np
 from pydantic import Field, PrivateAttr, model_validator
 
 from rampc_cli.config import BoxSpec, Strict, Vector
+from rampc_cli.lazy import lazy
 from rampc_cli.plants.base import Box, ControlAffinePlant
 from rampc_cli.plants.pincherx.kinematics import (
     OMEGA_MAX,
@@ -153,6 +153,8 @@ from rampc_cli.plants.pincherx.kinematics import (
     PincherArm,
     joint_goal,
 )
+
+ca = lazy("casadi")
 
 
 @dataclass

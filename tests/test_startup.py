@@ -1,0 +1,69 @@
+"""Commands that never compute import no heavy library (issue 13, item 4).
+
+``rampc --help``, ``list``, ``validate``, ``show`` and ``schema`` must not import CasADi,
+Rerun or matplotlib: checked on ``sys.modules`` of a fresh interpreter after the command
+ran (the timing itself is in benchmarks/bench_startup.py).
+"""
+
+import json
+import subprocess
+import sys
+
+import pytest
+import yaml
+
+from conftest import SCENARIOS
+from rampc_cli.runner import execute
+from rampc_cli.scenario import Scenario
+
+HEAVY = ("casadi", "rerun", "matplotlib")
+PROBE = """
+import json, sys
+watch = set(json.loads(sys.argv[2]))
+sys.argv = ["rampc", *json.loads(sys.argv[1])]
+from rampc_cli.cli import main
+try:
+    main()
+except SystemExit as e:
+    code = e.code
+else:
+    code = 0
+heavy = sorted({m.split(".")[0] for m in sys.modules} & watch)
+print("PROBE" + json.dumps({"code": code, "heavy": heavy}))
+"""
+
+
+def probe(*args) -> dict:
+    out = subprocess.run([sys.executable, "-c", PROBE, json.dumps([str(a) for a in args]), json.dumps(HEAVY)],
+                         capture_output=True, text=True, timeout=120)
+    line = [ln for ln in out.stdout.splitlines() if ln.startswith("PROBE")]
+    assert line, out.stderr
+    return json.loads(line[-1][5:])
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    data = yaml.safe_load((SCENARIOS / "crane_lampc.yaml").read_text())  # a flow-norm cost needs f
+    out = execute(Scenario.model_validate({**data, "duration": 0.5}), tmp_path_factory.mktemp("su"), rerun="off")
+    assert out.status == "completed", out.error
+    return out.run_dir.path
+
+
+@pytest.mark.parametrize("args", [("--help",), ("list",), ("schema",), ("run", "--help"),
+                                  ("validate", *sorted(SCENARIOS.glob("*.yaml")))])
+def test_light_commands_import_no_heavy_library(args):
+    r = probe(*args)
+    assert r["code"] == 0 and r["heavy"] == [], r
+
+
+def test_show_imports_no_heavy_library(run_dir):
+    r = probe("show", run_dir)
+    assert r["code"] == 0 and r["heavy"] == [], r
+
+
+def test_the_probe_sees_a_heavy_import(run_dir):
+    """The check can fail: ``run`` builds a plant, so CasADi is imported."""
+    data = yaml.safe_load((SCENARIOS / "crane_lampc.yaml").read_text())
+    r = probe("run", SCENARIOS / "crane_lampc.yaml", "--duration", "0.2", "--rerun", "off", "-q",
+              "--out", run_dir.parent / "probe")
+    assert data["plant"]["type"] == "crane" and r["code"] == 0 and "casadi" in r["heavy"], r
