@@ -99,6 +99,10 @@ class CondensedQP:
         if k0:
             self._bh[:k0], self._bl[:k0] = self.u_hi, self.u_lo
         self._bh_x, self._bl_x = self._bh[k0:], self._bl[k0:]
+        # the cost ½UᵀHU + pᵀFᵀU + ½pᵀYp as (U·H/2)·U + f·U + (p·Y/2)·p: ×½ is exact and
+        # pᵀFᵀ = (F p)ᵀ = f, so the same floating-point numbers with three products fewer
+        self._H_half, self._Y_half = 0.5 * self.H, 0.5 * self.Y
+        self._all_rows = self.rows.size == self.G.shape[0]  # then E p = E_rows p
 
     def params(self, x0, x_ref=None, u_ref=None, w=None) -> np.ndarray:
         n, m = self.n, self.m
@@ -129,16 +133,18 @@ class CondensedQP:
         t0 = time.perf_counter()
         if b_hi.size == 0:  # no constraint at all: the unconstrained optimum, −H⁻¹f
             Uopt = -sla.cho_solve(self._chol, f)
-            return self._result(Uopt, p, True, "optimal", 0, time.perf_counter() - t0)
+            return self._result(Uopt, p, f, None, True, "optimal", 0, time.perf_counter() - t0)
         Uopt, flag, iterations = self._qp.solve(f, b_hi, b_lo)
         dt = time.perf_counter() - t0
-        return self._result(Uopt, p, flag > 0, daqp_status(flag), iterations, dt)
+        return self._result(Uopt, p, f, Ep if self._all_rows else None, flag > 0, daqp_status(flag),
+                            iterations, dt)
 
-    def _result(self, Uopt, p, success, status, iterations, dt) -> SolveResult:
-        cost = float(0.5 * Uopt @ self.H @ Uopt + p @ self.F.T @ Uopt + 0.5 * p @ self.Y @ p)
+    def _result(self, Uopt, p, f, Ep, success, status, iterations, dt) -> SolveResult:
+        """``f = F p``; ``Ep = E p`` when already computed (else ``None``)."""
+        cost = float(Uopt @ self._H_half @ Uopt + f @ Uopt + p @ self._Y_half @ p)
         x_pred = np.empty((self.N + 1, self.n))
         x_pred[0] = p[:self.n]
-        x_pred[1:] = (self.G @ Uopt + self.E @ p).reshape(self.N, self.n)
+        x_pred[1:] = (self.G @ Uopt + (self.E @ p if Ep is None else Ep)).reshape(self.N, self.n)
         return SolveResult(u_seq=Uopt.reshape(self.N, self.m), x_pred=x_pred, cost=cost,
                            success=success, status=status, iterations=iterations,
                            solve_time=dt, path=self.path)
