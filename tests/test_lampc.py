@@ -247,3 +247,16 @@ def test_old_delta_key_is_rejected():
     bad = {**LAMPC, "controller": {**LAMPC["controller"], "delta": 1e-3}}
     with pytest.raises(ValueError, match="delta"):
         Scenario.model_validate(bad)
+
+
+def test_sqp_closed_loop_matches_the_ipopt_reference(run, tmp_path):
+    """The default SQP path and the IPOPT reference give the same closed loop on the
+    shipped scenario: total cost and final ‖x‖ within 1 %, no fallback on either."""
+    out, log = run
+    assert set(log.field("/controller/status", "path")) == {"sqp"}
+    ref = execute(Scenario.model_validate({**LAMPC, "controller": {**LAMPC["controller"], "solver": "ipopt"}}),
+                  tmp_path, rerun="off")
+    assert set(read_mcap(ref.run_dir.mcap).field("/controller/status", "path")) == {"nlp"}
+    for k in ("total_cost", "final_state_norm"):
+        assert out.metrics[k] == pytest.approx(ref.metrics[k], rel=1e-2), k
+    assert out.metrics["fallbacks"] == ref.metrics["fallbacks"] == 0
