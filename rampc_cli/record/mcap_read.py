@@ -26,7 +26,7 @@ import orjson
 MAGIC = b"\x89MCAP0\r\n"
 OP_FOOTER, OP_CHANNEL, OP_MESSAGE, OP_CHUNK, OP_METADATA, OP_DATA_END = 0x02, 0x04, 0x05, 0x06, 0x0C, 0x0F
 _OPLEN = struct.Struct("<BQ")
-_MSG = struct.Struct("<HIQQ")  # channel_id, sequence, log_time, publish_time
+_MSG = struct.Struct("<BQHIQ")  # opcode, length, then a message's channel_id, sequence, log_time
 _CHUNK = struct.Struct("<QQQII")  # start, end, uncompressed size, crc, compression length
 
 
@@ -158,15 +158,17 @@ def _string_map(mv, pos: int) -> tuple[dict, int]:
 def _records(mv, pos, end, topics, payloads, times, metadata) -> bool:
     """Walk the records in ``mv[pos:end]``; True when the data section ended cleanly.
     ``topics`` maps a channel id to its ``(payloads, log times)`` lists."""
-    unpack_oplen, unpack_msg = _OPLEN.unpack_from, _MSG.unpack_from
+    unpack_oplen, unpack_msg, get = _OPLEN.unpack_from, _MSG.unpack_from, topics.get
     while pos + 9 <= end:
-        op, length = unpack_oplen(mv, pos)
+        if pos + 23 <= end:  # long enough for a message header: read it in the same call
+            op, length, cid, _seq, log_time = unpack_msg(mv, pos)
+        else:
+            op, length = unpack_oplen(mv, pos)
         body, pos = pos + 9, pos + 9 + length
         if pos > end:
             return False  # torn tail
         if op == OP_MESSAGE:
-            cid, _seq, log_time, _pub = unpack_msg(mv, body)
-            lists = topics.get(cid)
+            lists = get(cid)
             if lists is not None:
                 lists[0].append(mv[body + 22:pos])
                 lists[1].append(log_time)
