@@ -223,7 +223,7 @@ def cost_parts(cost, n: int, m: int, flow_floor: float):
     return stage, terminal, ratio
 
 
-def lam_model(cfg: LampcConfig, plant: Plant, L_f: float, K: np.ndarray) -> LamModel:
+def lam_model(cfg: LampcConfig, plant: Plant, L_f: float) -> LamModel:
     n, m, es = plant.n, plant.m, cfg.smoothing
     x, u = ca.SX.sym("x", n), ca.SX.sym("u", m)
     fx = plant.f(x, u)
@@ -247,8 +247,6 @@ def lam_model(cfg: LampcConfig, plant: Plant, L_f: float, K: np.ndarray) -> LamM
         eps_exact=ca.Function("eps_exact", [x, u], [eps]),
         ls_exact=ca.Function("ls_exact", [x, u], [ca.vec(jac)]),
         flow=ca.Function("f", [x, u], [fx]),
-        law=ca.Function("h", [x], [ca.fmin(ca.fmax(-ca.mtimes(ca.DM(K), x), ca.DM(plant.U.lower)),
-                                           ca.DM(plant.U.upper))]),
     )
 
 
@@ -331,8 +329,7 @@ class LampcController:
             raise ValueError(f"plant {plant.name} has no constants.L_f: give controller.lipschitz")
         self.L_f = float(L_f)
         self.dt_min = float(np.log1p(cfg.threshold_floor) / self.L_f)
-        self.K = terminal_gain(cfg, plant)
-        self.model = lam_model(cfg, plant, self.L_f, self.K)
+        self.model = lam_model(cfg, plant, self.L_f)
         self.theory_epsilon, self.theory_L_s = theory_constants(self.model, plant, cfg.theory_grid)
         t = cfg.tightening
         if t == "theory":
@@ -342,6 +339,7 @@ class LampcController:
         else:
             self.epsilon, self.L_s, self.tightening_source = t.epsilon, t.L_s, "given"
         self.radii = tightening_radii(self.epsilon, self.L_s, N)
+        self.K = terminal_gain(cfg, plant)
         self.U = plant.U
         self._node_bounds()
         self._build_nlp()
@@ -373,7 +371,8 @@ class LampcController:
 
     def h(self, x) -> np.ndarray:
         """The terminal law ``h(x) = sat_U(−K x)``."""
-        return self.U.clip(-self.K @ np.asarray(x, float).reshape(self.n))
+        # contiguous: numpy's matmul sums in another order for a strided vector
+        return self.U.clip(-self.K @ np.ascontiguousarray(x, float).reshape(self.n))
 
     # -- the NLP (rampc_cli.solvers.lam) ---------------------------------------------------
     def _build_nlp(self):
@@ -430,8 +429,12 @@ class LampcController:
     def step(self, t: float, y: np.ndarray) -> Command:
         xbar = np.asarray(y, float).reshape(self.n)
         info = {}
-        if self._U_prev is not None:  # the candidate (3.11) and its violation, one call
-            zw, viol = self.nlp.warm(xbar, self._U_prev.T)
+        if self._U_prev is not None:  # the candidate (3.11) and its violation
+            U = np.empty((self.N, self.m))
+            U[:-1] = self._U_prev[1:]
+            X = self.rollout(xbar, U[:-1])
+            U[-1] = self.h(X[-1])
+            zw, viol = self.nlp.warm_tail(xbar, X.T, U.T)
             zw = np.asarray(zw, float).reshape(-1)
             info["/lampc/warm_start"] = {"violation": float(viol)}
         else:
@@ -451,15 +454,19 @@ class LampcController:
                                         "applying its iterate clipped to U"))
             cost, post = float(self.J_fun(z, xbar)), None
         X, U = self.unpack(z)
+        if post is None:
+            post = self.nlp.post(z)
+        dts = np.asarray(post[0], float).reshape(-1)  # of the solver's plan
         Uc = np.clip(U, self.U.lower, self.U.upper)  # IPOPT may overshoot a bound by ~1e-8
-        if post is None or not np.array_equal(Uc, U):
-            post = self.nlp.post(self.pack(X, Uc))
+        if np.array_equal(Uc, U):
+            V_exact, f0 = float(post[1]), np.asarray(post[2], float).reshape(-1)
+        else:  # (3.3) and Lemma 1 of the applied (clipped) plan
+            V_exact, f0 = float(self.J_exact_fun(self.pack(X, Uc))), self.plant.f_numpy(X[0], Uc[0])
         U = Uc
-        dts = np.asarray(post[0], float).reshape(-1)
         self._U_prev = U
         dt0 = float(dts[0])
         q0 = np.exp(self.L_f * dt0)
-        eps_k = float(float(post[2]) * dt0 * (q0 - 1.0) + self.cfg.noise_bound * q0)
+        eps_k = float(np.linalg.norm(f0) * dt0 * (q0 - 1.0) + self.cfg.noise_bound * q0)
         info.update({
             "/controller/cost": {"cost": cost},
             "/controller/solve_time": {"solve_time": res.solve_time},
@@ -467,7 +474,7 @@ class LampcController:
                                    "iterations": res.iterations, "path": path},
             "/controller/prediction": {"t": t + np.concatenate([[0.0], np.cumsum(dts)]),
                                        "x": X, "u": U},
-            "/lampc/value": {"V": cost, "V_exact": float(post[1])},
+            "/lampc/value": {"V": cost, "V_exact": V_exact},
             "/lampc/interval": {"dt0": dt0, "epsilon_k": eps_k},
             "/lampc/horizon": {"T": float(dts.sum())},
             "/lampc/steps": {"dt": dts},

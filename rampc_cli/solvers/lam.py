@@ -51,7 +51,6 @@ class LamModel:
     eps_exact: ca.Function  # (x, u) -> ε(x, u) of Lemma 1 (exact)
     ls_exact: ca.Function  # (x, u) -> vec ∂(f Δt)/∂x (exact)
     flow: ca.Function  # (x, u) -> f(x, u)
-    law: ca.Function  # x -> h(x), the terminal law (3.11) (inside U)
 
 
 @dataclass
@@ -109,34 +108,24 @@ class LamNlp:
             self._build_sqp(x_lo, x_hi, tol, sqp_max_iter)
 
     def _build_fused(self, z, xbar, g, dts, J_ex):
-        """One CasADi call before and one after each solve (each Python call costs ~20 µs):
+        """Few CasADi calls around each solve (each Python call costs ~20 µs):
 
-        - ``warm(x̄, U_prev) -> (z_w, violation)``: the candidate (3.11) — ``U_prev``
-          shifted, ``h`` appended, rolled out on the LAM from ``x̄`` — and its largest
-          violation of the problem at ``x̄`` (as :meth:`violation`);
-        - ``post(z) -> (Δt_0..Δt_{N−1}, J_exact, ‖f(x̂^0, û^0)‖)``;
+        - ``warm_tail(x̄, X (n×N), U (m×N)) -> (z, violation)``: the candidate (3.11) from
+          the LAM rollout ``X`` of ``U[:, :N−1]`` (:meth:`rollout`) and ``h`` (numpy, the
+          controller's) appended: its last state, packed, and its largest violation of the
+          problem at ``x̄`` (as :meth:`violation`);
+        - ``post(z) -> (Δt_0..Δt_{N−1}, J_exact, f(x̂^0, û^0))``;
         - ``post_u(x̄, U) -> (z, …post)`` with the states rolled out from the inputs.
         """
         n, m, N, model = self.n, self.m, self.N, self.model
         Xv, Uv = ca.reshape(z[: self.nz_x], n, N + 1), ca.reshape(z[self.nz_x:], m, N)
-        f0 = ca.norm_2(model.flow(Xv[:, 0], Uv[:, 0]))
-        self.post = ca.Function("post", [z], [dts, J_ex, f0])
-
-        def viol(zz, xb):
-            gg = ca.substitute(g, ca.vertcat(z, xbar), ca.vertcat(zz, xb))
-            parts = [ca.fmax(ca.DM(self.lbg) - gg, 0), ca.fmax(gg - ca.DM(self.ubg), 0),
-                     ca.fmax(ca.DM(self.lbx) - zz, 0), ca.fmax(zz - ca.DM(self.ubx), 0)]
-            return ca.mmax(ca.vertcat(*parts))
-
-        xb, Up = ca.SX.sym("xbar", n), ca.SX.sym("U_prev", m, N)
-        x, X, U = xb, [xb], []
-        for i in range(N):
-            u = Up[:, i + 1] if i < N - 1 else model.law(x)
-            x = model.step(x, u)
-            X.append(x)
-            U.append(u)
-        zw = ca.vertcat(*X, *U)
-        self.warm = ca.Function("warm", [xb, Up], [zw, viol(zw, xb)])
+        self.post = ca.Function("post", [z], [dts, J_ex, model.flow(Xv[:, 0], Uv[:, 0])])
+        xb, Xh, Uh = ca.SX.sym("xbar", n), ca.SX.sym("X", n, N), ca.SX.sym("U", m, N)
+        zw = ca.vertcat(ca.vec(Xh), model.step(Xh[:, N - 1], Uh[:, N - 1]), ca.vec(Uh))
+        gw = ca.substitute(g, ca.vertcat(z, xbar), ca.vertcat(zw, xb))
+        parts = [ca.fmax(ca.DM(self.lbg) - gw, 0), ca.fmax(gw - ca.DM(self.ubg), 0),
+                 ca.fmax(ca.DM(self.lbx) - zw, 0), ca.fmax(zw - ca.DM(self.ubx), 0)]
+        self.warm_tail = ca.Function("warm_tail", [xb, Xh, Uh], [zw, ca.mmax(ca.vertcat(*parts))])
         Uu = ca.SX.sym("U", m, N)
         x, X = xb, [xb]
         for i in range(N):
@@ -179,8 +168,10 @@ class LamNlp:
         U = np.asarray(U, float)
         if len(U) == 0:
             return xbar[None, :]
-        X = np.asarray(self.roll[len(U)](xbar, U.T), float)
-        return np.vstack([xbar, X.T])
+        out = np.empty((len(U) + 1, self.n))  # C order: its rows are contiguous vectors
+        out[0] = xbar
+        out[1:] = np.asarray(self.roll[len(U)](xbar, U.T), float).T
+        return out
 
     # -- solving ------------------------------------------------------------------------
     def solve_ipopt(self, xbar, guess_z) -> LamSolve:
