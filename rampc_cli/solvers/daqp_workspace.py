@@ -50,7 +50,7 @@ class DaqpWorkspace:
         else:
             self._model.update(f=f, A=A, bupper=bupper, blower=blower)
         x, _fval, flag, info = self._model.solve()
-        return x, int(flag), int(info.get("iterations", 0))
+        return x, flag, info["iterations"]
 
     def reset(self) -> None:
         """Forget the workspace (the next solve sets DAQP up cold)."""

@@ -103,6 +103,7 @@ class CondensedQP:
         # pᵀFᵀ = (F p)ᵀ = f, so the same floating-point numbers with three products fewer
         self._H_half, self._Y_half = 0.5 * self.H, 0.5 * self.Y
         self._all_rows = self.rows.size == self.G.shape[0]  # then E p = E_rows p
+        self._p, self._w_set = np.zeros(self.np), False  # p = [x̄; w; x_r; u_r], w = 0 unless set
 
     def params(self, x0, x_ref=None, u_ref=None, w=None) -> np.ndarray:
         n, m = self.n, self.m
@@ -116,9 +117,14 @@ class CondensedQP:
     def solve(self, x0, *, x_ref=None, u_ref=None, w=None, x_bounds=None,
               warm=None) -> SolveResult:
         """Solve for measured state ``x0``; ``x_bounds=(lo, hi)`` of shape (N, n) override X_i."""
-        p = np.empty(self.np)
+        p = self._p  # reused: nothing keeps it past this solve
         p[:self.n] = np.asarray(x0, float).reshape(self.n)
-        p[self._sw] = 0.0 if w is None else np.asarray(w, float).reshape(-1)
+        if w is not None:
+            p[self._sw] = np.asarray(w, float).reshape(-1)
+            self._w_set = True
+        elif self._w_set:
+            p[self._sw] = 0.0
+            self._w_set = False
         p[self._sxr] = 0.0 if x_ref is None else x_ref
         p[self._sur] = 0.0 if u_ref is None else u_ref
         f = self.F @ p
