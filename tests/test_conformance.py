@@ -359,7 +359,8 @@ def test_sink_round_trip(kind, tmp_path):
 
 def _smoke_duration(scn) -> float:
     """Three controller updates (LAMPC, self-triggered, has no period: 0.3 s)."""
-    return 3 * getattr(scn.controller, "period", 0.1)
+    c = scn.controller
+    return 3 * getattr(c, getattr(c, "period_key", "period"), 0.1)
 
 
 @pytest.fixture(scope="module")

@@ -29,7 +29,7 @@ from scipy.integrate import simpson
 from rampc_cli.record.mcap_read import RunLog
 from rampc_cli.registry import catalogue, cost_from_dict
 
-OK_PATHS = {"qp", "nlp", "explicit", "online"}
+OK_PATHS = {"qp", "nlp", "sqp", "ipopt_rescue", "explicit", "online"}
 
 
 def _plant(scn: dict):
@@ -40,6 +40,18 @@ def _plant(scn: dict):
 
     cfg = TypeAdapter(PlantConfig).validate_python(scn["plant"])
     return cfg, cfg.build()
+
+
+def _integrals(values: list[np.ndarray], times: list[np.ndarray]) -> np.ndarray:
+    """Simpson's rule on each segment, ``[simpson(v, x=t) for v, t in zip(values, times)]``;
+    segments of equal length go through one vectorised call (the same numbers, row by row)."""
+    out = np.empty(len(values))
+    by_len: dict[int, list[int]] = {}
+    for i, t in enumerate(times):
+        by_len.setdefault(len(t), []).append(i)
+    for idx in by_len.values():
+        out[idx] = simpson(np.stack([values[i] for i in idx]), x=np.stack([times[i] for i in idx]), axis=-1)
+    return out
 
 
 def compute_metrics(log: RunLog) -> dict:
@@ -57,18 +69,23 @@ def compute_metrics(log: RunLog) -> dict:
 
     common = {k: catalogue("costs")[k]() for k in getattr(plant_cfg, "comparison_costs", ())}
     common_total = dict.fromkeys(common, 0.0)
-    total, t_all, x_all = 0.0, [], []
+    total, t_all, x_all, u_all = 0.0, [], [], []
     for seg, uk in zip(segs, u):
         ts, xs = np.asarray(seg["t"], float), np.asarray(seg["x"], float)
         if len(ts) < 2:
             continue
-        us = np.repeat(uk[None, :], len(ts), 0)
-        if cost_cfg is not None:
-            total += float(simpson(cost_cfg.stage_numpy(xs, us, plant), x=ts))
-        for k, c in common.items():
-            common_total[k] += float(simpson(c.stage_numpy(xs, us, plant), x=ts))
         t_all.append(ts)
         x_all.append(xs)
+        u_all.append(np.repeat(uk[None, :], len(ts), 0))
+    if t_all:  # every segment's stage cost in one call, integrated per segment
+        X, U = np.concatenate(x_all), np.concatenate(u_all)
+        cuts = np.cumsum([len(ts) for ts in t_all])[:-1]
+        if cost_cfg is not None:
+            for v in _integrals(np.split(cost_cfg.stage_numpy(X, U, plant), cuts), t_all):
+                total += float(v)
+        for k, c in common.items():
+            for v in _integrals(np.split(c.stage_numpy(X, U, plant), cuts), t_all):
+                common_total[k] += float(v)
     if cost_cfg is not None:
         out["total_cost"] = total
     for k, v in common_total.items():
@@ -78,7 +95,7 @@ def compute_metrics(log: RunLog) -> dict:
         span = t_cat[-1] - t_cat[0]
         names = x_names or [f"x{i + 1}" for i in range(x_cat.shape[1])]
         for i, name in enumerate(names):
-            ms = sum(float(simpson(xs[:, i] ** 2, x=ts)) for ts, xs in zip(t_all, x_all))
+            ms = sum(float(v) for v in _integrals([xs[:, i] ** 2 for xs in x_all], t_all))
             out[f"rms.{name}"] = float(np.sqrt(ms / span)) if span > 0 else 0.0
         x_ref = getattr(cost_cfg, "x_ref", None)  # a quadratic cost's reference
         if x_ref is not None and span > 0:
@@ -86,8 +103,8 @@ def compute_metrics(log: RunLog) -> dict:
             q = np.diag(Q) if Q.shape[0] == Q.shape[1] == len(names) else Q.reshape(-1)
             for i, name in enumerate(names):
                 if q[i] != 0:
-                    ms = sum(float(simpson((xs[:, i] - x_ref[i]) ** 2, x=ts))
-                             for ts, xs in zip(t_all, x_all))
+                    ms = sum(float(v) for v in _integrals([(xs[:, i] - x_ref[i]) ** 2 for xs in x_all],
+                                                          t_all))
                     out[f"rms_tracking.{name}"] = float(np.sqrt(ms / span))
         out["final_state_norm"] = float(np.linalg.norm(x_cat[-1]))
         viol = plant.X.violation_per_coordinate(x_cat).max(axis=0)

@@ -9,8 +9,6 @@ from pathlib import Path
 
 import click
 
-from rampc_cli.scenario import load_scenario
-
 EXIT_INVALID = 2
 
 
@@ -75,6 +73,7 @@ def run(scenario, out, sets, seed, duration, rerun, rerun_addr, quiet, verbose, 
       R=$(rampc run aircraft_nmpc -q --rerun off) && rampc show $R
     """
     from rampc_cli.runner import execute
+    from rampc_cli.scenario import load_scenario
     from rampc_cli.yamlio import ScenarioError
 
     scenario = scenario_file(scenario)
@@ -210,6 +209,7 @@ def validate(scenarios):
     Example:
       rampc validate scenarios/*.yaml
     """
+    from rampc_cli.scenario import load_scenario
     from rampc_cli.yamlio import ScenarioError
 
     bad = 0
@@ -277,7 +277,6 @@ def show(run_dir):
       rampc show runs/horizon          # a sweep directory
     """
     from rampc_cli.analysis.compare import fmt, resolve_run
-    from rampc_cli.analysis.metrics import compute_metrics
     from rampc_cli.record.mcap_read import read_mcap
     from rampc_cli.sweep import is_sweep, render_summary
 
@@ -316,7 +315,14 @@ def show(run_dir):
     if log.recovered:
         click.echo("log:       recovered from an unfinished MCAP (the writer was killed)")
     click.echo("metrics:")
-    for k, v in compute_metrics(log).items():
+    stored = d / "metrics.json"  # written by the runner from this very log when it completed
+    if manifest.get("status") == "completed" and stored.exists() and not log.recovered:
+        metrics = json.loads(stored.read_text())
+    else:  # an unfinished or killed run: compute them from what the log holds
+        from rampc_cli.analysis.metrics import compute_metrics
+
+        metrics = compute_metrics(log)
+    for k, v in metrics.items():
         click.echo(f"  {k:<26} {fmt(v)}")
     click.echo("channels:")
     for topic in log.topics():

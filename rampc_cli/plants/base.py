@@ -12,11 +12,13 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import ClassVar
 
-import casadi as ca
 import numpy as np
 
 from rampc_cli.config import Strict, check_len
 from rampc_cli.interfaces import Box, TheoryConstants
+from rampc_cli.lazy import lazy
+
+ca = lazy("casadi")
 
 __all__ = ["Box", "ControlAffinePlant", "Plant", "PlantConfigBase", "SymmetricBoxPlantConfig",
            "TheoryConstants", "control_affine_plant", "linear_plant", "saturate"]

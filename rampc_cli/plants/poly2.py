@@ -36,11 +36,11 @@ from __future__ import annotations
 
 from typing import ClassVar, Literal
 
-import casadi as ca
 import numpy as np
 from pydantic import Field
 
 from rampc_cli.config import Vector
+from rampc_cli.lazy import lazy
 from rampc_cli.plants.base import (
     Box,
     ControlAffinePlant,
@@ -48,6 +48,8 @@ from rampc_cli.plants.base import (
     TheoryConstants,
     control_affine_plant,
 )
+
+ca = lazy("casadi")
 
 B = np.array([[2.0, 0.0], [0.0, 1.0]])
 
