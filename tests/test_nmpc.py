@@ -5,6 +5,7 @@ import pytest
 import scipy.linalg as sla
 from scipy.integrate import solve_ivp
 
+from conftest import SCENARIOS
 from rampc_cli.controllers.nmpc import NmpcConfig
 from rampc_cli.plants.aircraft import AircraftConfig
 from rampc_cli.solvers.ocp import ExactDiscretisation
@@ -76,3 +77,23 @@ def test_infeasible_solve_falls_back_to_shifted_plan():
     assert not status["success"] and status["path"] == "shifted_fallback"
     assert np.allclose(second.u, plan[2])
     assert second.events and second.events[0][0] == "warning"
+
+
+def test_warm_start_keeps_the_horizon_shapes_however_old_the_plan():
+    """issue 16: a plan more than N+1 steps old made the NLP warm start longer than the
+    horizon (CasADi: "Input 0 (x0) has mismatching shape")."""
+    from rampc_cli.scenario import load_scenario
+
+    scn = load_scenario(str(SCENARIOS / "crane_nmpc.yaml"))
+    ctrl = scn.controller.build(scn.plant.build())
+    N, n, m = ctrl.N, ctrl.plant.n, ctrl.plant.m
+    x_prev = np.arange((N + 1) * n, dtype=float).reshape(N + 1, n)
+    u_prev = np.arange(N * m, dtype=float).reshape(N, m)
+    for age in (0, 1, N - 1, N, N + 1, N + 2, 5 * N):
+        ctrl._plan = (0.0, u_prev, x_prev)
+        x, u = ctrl.shifted(age * ctrl.dt)
+        assert x.shape == (N + 1, n) and u.shape == (N, m), age
+        k = min(age, N)
+        assert np.array_equal(x[: N + 1 - k], x_prev[k:]) and np.all(x[N + 1 - k:] == x_prev[-1])
+    ctrl._plan = (0.0, u_prev, x_prev)
+    ctrl.plan(5 * N * ctrl.dt, np.asarray(scn.plant.x0, float))  # solves from the aged warm start

@@ -96,11 +96,7 @@ class NmpcController:
         """Solve the OCP from ``y``; on failure shift the last good plan. Returns
         ``(u_seq, x_pred, result, path, events)``. ``solve_kwargs`` go to the solver
         (e.g. the uncertainty sets of the min-max solver)."""
-        warm = None
-        if self._plan is not None and self.solver.path == "nlp":
-            k = int(round((t - self._plan[0]) / self.dt))
-            warm = (np.vstack([self._plan[2][k:], np.repeat(self._plan[2][-1:], k, 0)]),
-                    shifted_plan(self._plan[1], k))
+        warm = self.shifted(t) if self._plan is not None and self.solver.path == "nlp" else None
         res = self.solver.solve(y, x_ref=self.x_ref, u_ref=self.u_ref, w=w,
                                 x_bounds=x_bounds, warm=warm, **solve_kwargs)
         if res.success:
@@ -109,13 +105,20 @@ class NmpcController:
         if self._plan is not None:
             k = int(round((t - self._plan[0]) / self.dt))
             if k < self.N:
-                u_seq = shifted_plan(self._plan[1], k)
-                x_pred = np.vstack([self._plan[2][k:], np.repeat(self._plan[2][-1:], k, 0)])
+                x_pred, u_seq = self.shifted(t)
                 msg = (f"t={t:.3f}s: solver {res.status}; applying the plan of "
                        f"t={self._plan[0]:.3f}s shifted by {k} step(s)")
                 return u_seq, x_pred, res, "shifted_fallback", [("warning", msg)]
         msg = f"t={t:.3f}s: solver {res.status} and no previous plan left; applying its iterate clipped to U"
         return res.u_seq, res.x_pred, res, "unsolved_clipped", [("error", msg)]
+
+    def shifted(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """``(x_pred, u_seq)`` of the last good plan shifted to ``t``, the last node and input
+        repeated; always the horizon's shapes, however old the plan (a plan older than the
+        horizon is all repeats)."""
+        t0, u_prev, x_prev = self._plan
+        k = min(max(int(round((t - t0) / self.dt)), 0), self.N)
+        return (np.vstack([x_prev[k:], np.repeat(x_prev[-1:], k, 0)]), shifted_plan(u_prev, k))
 
     def step(self, t: float, y: np.ndarray) -> Command:
         u_seq, x_pred, res, path, events = self.plan(t, y)
