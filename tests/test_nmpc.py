@@ -67,7 +67,9 @@ def test_nlp_transcription_agrees_with_exact_qp():
 
 
 def test_infeasible_solve_falls_back_to_shifted_plan():
-    cfg = NmpcConfig(horizon=1.5, period=DT, cost=dict(Q=[1, 1], R=[0.01], P=[1, 1]))
+    """With hard constraints (``soft_constraints: null``) a failed solve applies the shifted plan."""
+    cfg = NmpcConfig(horizon=1.5, period=DT, cost=dict(Q=[1, 1], R=[0.01], P=[1, 1]),
+                     soft_constraints=None)
     ctrl = cfg.build(PLANT)
     first = ctrl.step(0.0, np.array([0.5, 0.5]))
     plan = np.asarray(first.info["/controller/prediction"]["u"])
@@ -97,3 +99,32 @@ def test_warm_start_keeps_the_horizon_shapes_however_old_the_plan():
         assert np.array_equal(x[: N + 1 - k], x_prev[k:]) and np.all(x[N + 1 - k:] == x_prev[-1])
     ctrl._plan = (0.0, u_prev, x_prev)
     ctrl.plan(5 * N * ctrl.dt, np.asarray(scn.plant.x0, float))  # solves from the aged warm start
+
+
+def test_nominal_mpc_never_applies_an_infeasible_iterate(tmp_path):
+    """issue 15: on aircraft_nmpc_tracking the hard QP is infeasible at times; the applied input
+    is then the ℓ1-softened optimum (path 'soft', logged as relaxed, with an event), never
+    DAQP's infeasible iterate, and every applied u lies in U."""
+    from rampc_cli.record.mcap_read import read_mcap
+    from rampc_cli.runner import execute
+    from rampc_cli.scenario import load_scenario
+
+    scn = load_scenario(str(SCENARIOS / "aircraft_nmpc_tracking.yaml"))
+    out = execute(scn, tmp_path, rerun="off", logger="inline")
+    assert out.status == "completed"
+    log = read_mcap(out.run_dir.mcap)
+    status = log.messages["/controller/status"]
+    paths = [s["path"] for s in status]
+    soft = [s for s in status if s["path"] == "soft"]
+    assert soft and set(paths) <= {"qp", "soft"}  # relaxed somewhere, never a raw iterate
+    assert all(s["relaxed"] and s["slack"] > 0 for s in soft)
+    warnings = [e for e in log.messages["/controller/event"] if "ℓ1-softened" in e["message"]]
+    assert len(warnings) == len(soft)
+    _, u = log.series("/plant/u", "u")
+    assert np.all(np.abs(u) <= 2.0 + 1e-9)
+    assert out.metrics["relaxed"] == len(soft) and out.metrics["fallbacks"] == 0
+    # the hard variant: the same scenario without softening falls back instead
+    hard = load_scenario(str(SCENARIOS / "aircraft_nmpc_tracking.yaml"),
+                         ["controller.soft_constraints=null"])
+    out_h = execute(hard, tmp_path, rerun="off", logger="inline")
+    assert out_h.metrics["relaxed"] == 0 and out_h.metrics["fallbacks"] > 0

@@ -30,6 +30,7 @@ from rampc_cli.record.mcap_read import RunLog
 from rampc_cli.registry import catalogue, cost_from_dict
 
 OK_PATHS = {"qp", "nlp", "sqp", "ipopt_rescue", "explicit", "online"}
+RELAXED_PATHS = {"soft"}  # an optimum of the ℓ1-softened problem: counted as relaxed, not a fallback
 
 
 def _plant(scn: dict):
@@ -128,7 +129,8 @@ def compute_metrics(log: RunLog) -> dict:
         out["solve_time_s.total"] = float(st.sum())
     paths = log.field("/controller/status", "path")
     out["updates"] = len(paths)
-    out["fallbacks"] = sum(1 for p in paths if p not in OK_PATHS)
+    out["fallbacks"] = sum(1 for p in paths if p not in OK_PATHS | RELAXED_PATHS)
+    out["relaxed"] = sum(1 for p in paths if p in RELAXED_PATHS)
     if "explicit" in paths or scn.get("controller", {}).get("type") == "eampc":
         out["explicit_share"] = paths.count("explicit") / len(paths) if paths else 0.0
         out["grown_regions"] = sum(1 for m in log.messages.get("/controller/status", []) if m.get("region") == "grown")

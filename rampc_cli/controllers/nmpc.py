@@ -71,6 +71,19 @@ class NmpcConfig(MpcConfigBase):
     """Nominal MPC baseline (Δ̂ ≡ 0): exact condensed QP or multiple-shooting NLP."""
 
     type: Literal["nmpc"] = "nmpc"
+    soft_constraints: PositiveFloat | None = Field(
+        default=1e3, description="QP path: when the hard problem is infeasible, solve it with the node "
+                                 "constraints softened by this exact ℓ1 penalty per unit violation and "
+                                 "apply that optimum (path 'soft', slack logged); null: hard (a failed "
+                                 "solve applies the shifted previous plan)")
+
+    def build_solver(self, plant: Plant, spec: OcpSpec | None = None):
+        from rampc_cli.solvers.qp import CondensedQP
+
+        solver = super().build_solver(plant, spec)
+        if isinstance(solver, CondensedQP):
+            solver.soft = self.soft_constraints
+        return solver
 
     def build(self, plant: Plant) -> NmpcController:
         return NmpcController(self, plant)
@@ -101,7 +114,10 @@ class NmpcController:
                                 x_bounds=x_bounds, warm=warm, **solve_kwargs)
         if res.success:
             self._plan = (t, res.u_seq, res.x_pred)
-            return res.u_seq, res.x_pred, res, res.path, []
+            events = [] if res.path != "soft" else [(
+                "warning", f"t={t:.3f}s: the hard problem is infeasible ({res.extra['hard_status']}); "
+                           f"applied the ℓ1-softened optimum (largest slack {res.extra['slack']:.3g})")]
+            return res.u_seq, res.x_pred, res, res.path, events
         if self._plan is not None:
             k = int(round((t - self._plan[0]) / self.dt))
             if k < self.N:
@@ -127,7 +143,9 @@ class NmpcController:
             "/controller/cost": {"cost": res.cost},
             "/controller/solve_time": {"solve_time": res.solve_time},
             "/controller/status": {"status": res.status, "success": res.success,
-                                   "iterations": res.iterations, "path": path},
+                                   "iterations": res.iterations, "path": path,
+                                   **({"relaxed": True, "slack": res.extra["slack"]}
+                                      if path == "soft" else {})},
             "/controller/prediction": {"t": t + self._t_grid, "x": x_pred, "u": u_seq},
         }
         return Command(u=u, t_next=t + self.dt, info=info, events=events)

@@ -34,7 +34,12 @@ class CondensedQP:
 
     path = "qp"
 
-    def __init__(self, spec: OcpSpec):
+    def __init__(self, spec: OcpSpec, soft: float | None = None):
+        """``soft = ρ``: when the hard problem fails, solve it again with every node row
+        softened by the exact ℓ1 penalty ρ (:mod:`rampc_cli.solvers.soft_qp`) and return that
+        optimum with ``path = "soft"`` and the largest slack in ``extra`` — never the failed
+        solver's iterate."""
+        self.soft, self._soft_qp = (None if soft is None else float(soft)), None
         plant = spec.plant
         if not plant.is_linear:
             raise ValueError(f"plant '{plant.name}' is not linear: use the NLP transcription")
@@ -142,8 +147,27 @@ class CondensedQP:
             return self._result(Uopt, p, f, None, True, "optimal", 0, time.perf_counter() - t0)
         Uopt, flag, iterations = self._qp.solve(f, b_hi, b_lo)
         dt = time.perf_counter() - t0
+        if flag <= 0 and self.soft is not None and self.rows.size:
+            return self._solve_soft(p, f, Ep, lo_r, hi_r, daqp_status(flag), dt)
         return self._result(Uopt, p, f, Ep if self._all_rows else None, flag > 0, daqp_status(flag),
                             iterations, dt)
+
+    def _solve_soft(self, p, f, Ep, lo_r, hi_r, hard_status, dt_hard) -> SolveResult:
+        """The ℓ1-softened problem of the same data (the hard one failed with ``hard_status``)."""
+        from rampc_cli.solvers.soft_qp import SoftRowsQP
+
+        if self._soft_qp is None:
+            self._soft_qp = SoftRowsQP(self.H, self.A_ineq, soft=self.soft)
+        nu = self.N * self.m
+        u_lo = self.u_lo if self.u_lo is not None else np.full(nu, -BIG)
+        u_hi = self.u_hi if self.u_hi is not None else np.full(nu, BIG)
+        r = self._soft_qp.solve(f, u_lo, u_hi, lo_r - Ep, hi_r - Ep)
+        res = self._result(r.v, p, f, Ep if self._all_rows else None, r.success,
+                           f"soft ({hard_status})" if r.success else r.status, r.iterations,
+                           dt_hard + r.solve_time)
+        res.path = "soft" if r.success else self.path
+        res.extra = {"slack": float(r.slack.max(initial=0.0)), "hard_status": hard_status}
+        return res
 
     def _result(self, Uopt, p, f, Ep, success, status, iterations, dt) -> SolveResult:
         """``f = F p``; ``Ep = E p`` when already computed (else ``None``)."""
