@@ -6,7 +6,8 @@ discriminated union on ``type:`` (``rampc list`` prints the catalogue, ``rampc s
 the JSON Schema). Cross-field checks run here, so a bad file never reaches the runner:
 every component's ``size_problems(n, m)`` and ``plant_problems(plant)`` (the same two
 hooks on every config, :class:`rampc_cli.config.Strict`; the plant's own include
-``x0 ∈ X``), and the first controller period against the duration.
+``x0 ∈ X``), the controller's needs against the plant's capabilities
+(:mod:`rampc_cli.capabilities`), and the first controller period against the duration.
 """
 
 from __future__ import annotations
@@ -19,8 +20,14 @@ from pydantic import Field, NonNegativeInt, PositiveFloat, StrictBool, model_val
 from rampc_cli.backends.disturbances import DisturbanceSpec, NoDisturbanceConfig
 from rampc_cli.backends.noise import NoNoiseConfig
 from rampc_cli.backends.sim import SimConfig
-from rampc_cli.config import Strict, problems_of
-from rampc_cli.registry import BackendConfig, ControllerConfig, NoiseConfig, PlantConfig
+from rampc_cli.config import Strict, problems_of, under
+from rampc_cli.registry import (
+    BackendConfig,
+    ControllerConfig,
+    NoiseConfig,
+    PlantConfig,
+    capability_problems,
+)
 from rampc_cli.yamlio import Problem, ScenarioError, load_model
 
 
@@ -57,9 +64,12 @@ class Scenario(Strict):
         paths = ("plant", "controller", "disturbance", "noise", "backend")
         for path in paths:
             problems += problems_of(getattr(self, path), path, "size_problems", n, m)
+        refused = under("controller", capability_problems(self.controller, p))  # capabilities.py
         if not problems:  # what needs the plant assumes the sizes fit (a tube design builds it)
             for path in paths:
-                problems += problems_of(getattr(self, path), path, "plant_problems", p)
+                if not (refused and path == "controller"):
+                    problems += problems_of(getattr(self, path), path, "plant_problems", p)
+        problems += refused
         period = getattr(self.controller, "period", 0.0)
         if period > self.duration:
             problems.append(f"[controller.period] δ = {period} s exceeds the duration {self.duration} s")

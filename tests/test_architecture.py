@@ -13,7 +13,7 @@ from pathlib import Path
 PKG = Path(__file__).resolve().parents[1] / "rampc_cli"
 
 LAYERS = [
-    {"config", "yamlio", "interfaces"},
+    {"config", "yamlio", "interfaces", "capabilities"},
     {"plants", "dxl"},
     {"solvers"},
     {"controllers", "backends"},

@@ -132,5 +132,5 @@ def test_nonlinear_plant_is_refused_at_validation():
     ms = copy.deepcopy(load("aircraft_multistage")["controller"])
     ms.update(cost=data["controller"]["cost"], horizon=0.2, period=0.05)
     data["controller"] = ms
-    with pytest.raises(ValidationError, match="multistage MPC is implemented for linear plants only"):
+    with pytest.raises(ValidationError, match="multistage needs a linear plant"):
         Scenario.model_validate(data)

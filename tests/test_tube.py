@@ -250,7 +250,7 @@ def test_nonlinear_plant_is_refused():
     tube["cost"] = data["controller"]["cost"]
     tube.update(horizon=0.2, period=0.05)
     data["controller"] = tube
-    with pytest.raises(ValidationError, match="tube MPC needs a linear plant"):
+    with pytest.raises(ValidationError, match="tube needs a linear plant"):
         Scenario.model_validate(data)
 
 

@@ -125,6 +125,10 @@ def list_(kind):
         for name, cls in catalogue(k).items():
             summary = (cls.__doc__ or "").strip().splitlines()[0] if cls.__doc__ else ""
             click.echo(f"  {name:<14} {summary}")
+    if not kind:
+        from rampc_cli.registry import compatibility_table
+
+        click.echo("\n".join(compatibility_table()))
 
 
 @cli.command()

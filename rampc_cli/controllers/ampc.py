@@ -31,11 +31,12 @@ cost_worst_found, violation}`` (violation: largest slack of a softened node cons
 from __future__ import annotations
 
 import math
-from typing import Literal
+from typing import ClassVar, Literal
 
 import numpy as np
 from pydantic import Field, NonNegativeFloat, NonNegativeInt, PositiveFloat, model_validator
 
+from rampc_cli.capabilities import Capability as C
 from rampc_cli.config import Strict
 from rampc_cli.controllers.nmpc import MpcConfigBase, NmpcController
 from rampc_cli.controllers.uncertainty import Bounds, DeltaConstants, PlantConstants, SetPredictor
@@ -71,6 +72,9 @@ class UncertaintyConfig(Strict):
 
 class MinmaxBase(MpcConfigBase):
     """Fields shared by ``ampc`` and ``minmax``: the uncertainty bounds and the min-max solver."""
+
+    needs: ClassVar[frozenset[C]] = frozenset({C.LINEAR, C.L_X})  # nlp: not implemented
+    solver_needs: ClassVar[dict] = {"nlp": None}
 
     uncertainty: UncertaintyConfig = Field(description="constants of Assumption 1 for Δ")
     constraints: Literal["set", "scenarios", "nominal"] = Field(

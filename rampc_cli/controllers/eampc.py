@@ -56,6 +56,7 @@ from typing import ClassVar, Literal, Union
 import numpy as np
 from pydantic import Field, PositiveFloat, PositiveInt
 
+from rampc_cli.capabilities import Capability as C
 from rampc_cli.config import BoxSpec, HorizonPeriod, Strict
 from rampc_cli.controllers.costs import QuadraticCostConfig
 from rampc_cli.interfaces import Command
@@ -160,6 +161,8 @@ class EampcConfig(HorizonPeriod):
     """Explicit adaptive MPC (Ch. 4): discrete estimator + mp-QP partition, online-QP fallback."""
 
     type: Literal["eampc"] = "eampc"
+    needs: ClassVar[frozenset[C]] = frozenset({C.CONTROL_AFFINE, C.L_X})
+    waivers: ClassVar[dict] = {C.L_X: "l_x"}  # a given l_x stands in for the plant's
     symbols: ClassVar[tuple[str, str]] = ("T", "N·T")
     horizon: PositiveFloat = Field(description="prediction horizon N·T in s (§4.7: 4 × 0.05 = 0.2)")
     period: PositiveFloat = Field(description="sampling period T in s (§4.7: 0.05)")

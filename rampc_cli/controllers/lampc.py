@@ -84,13 +84,14 @@ from __future__ import annotations
 import itertools
 import time
 from dataclasses import dataclass
-from typing import Annotated, Literal, Union
+from typing import Annotated, ClassVar, Literal, Union
 
 import casadi as ca
 import numpy as np
 import scipy.linalg as sla
 from pydantic import Field, NonNegativeFloat, PositiveFloat, PositiveInt
 
+from rampc_cli.capabilities import Capability as C
 from rampc_cli.config import BoxSpec, Strict, VectorOrMatrix, as_matrix, weight_shape_problem
 from rampc_cli.controllers.costs import FlowNormCostConfig, QuadraticCostConfig
 from rampc_cli.interfaces import Command
@@ -126,6 +127,8 @@ class LampcConfig(Strict):
     """LAMPC: Lebesgue-approximation MPC with self-triggered sampling (Yang 2021, Ch. 3)."""
 
     type: Literal["lampc"] = "lampc"
+    needs: ClassVar[frozenset[C]] = frozenset({C.L_F})
+    waivers: ClassVar[dict] = {C.L_F: "lipschitz"}  # a given L_f stands in for the plant's
     N: PositiveInt = Field(description="LAM iterations per FHOCP (the horizon T_k varies)")
     rho: float = Field(gt=0.0, lt=1.0, description="ρ ∈ (0, 1) of the threshold (3.14)")
     delta: PositiveFloat = Field(description="δ > 0 of (3.14): Δt_i ≥ log(1 + δ)/L_f")

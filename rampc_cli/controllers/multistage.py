@@ -18,11 +18,12 @@ from __future__ import annotations
 
 import itertools
 import math
-from typing import Literal, Union
+from typing import ClassVar, Literal, Union
 
 import numpy as np
 from pydantic import Field, PositiveFloat, model_validator
 
+from rampc_cli.capabilities import Capability as C
 from rampc_cli.config import Matrix
 from rampc_cli.controllers.ampc import UncertaintyConfig
 from rampc_cli.controllers.nmpc import MpcConfigBase, NmpcController
@@ -35,6 +36,7 @@ class MultistageConfig(MpcConfigBase):
     """Multi-stage MPC, robust horizon 1: branches at Ω's box vertices and centre (linear plants)."""
 
     type: Literal["multistage"] = "multistage"
+    needs: ClassVar[frozenset[C]] = frozenset({C.LINEAR, C.L_X})  # the NLP tree is not implemented
     uncertainty: UncertaintyConfig = Field(description="constants of Assumption 1 for Δ: Ω = B(θ), (2.6)")
     branches: Union[Literal["vertices"], Matrix] = Field(
         default="vertices", description="'vertices': centre + the 2ⁿ vertices of [−θ, θ]ⁿ ⊇ Ω; "
@@ -58,16 +60,6 @@ class MultistageConfig(MpcConfigBase):
             if bad:
                 return [f"[branches] every branch needs {n} entries (branch {bad[0]} has "
                         f"{len(self.branches[bad[0]])})"]
-        return []
-
-    def plant_problems(self, plant_cfg) -> list[str]:
-        held = super().plant_problems(plant_cfg)
-        if held:
-            return held
-        if not plant_cfg.linear:
-            return [f"[type] multistage MPC is implemented for linear plants only "
-                    f"('{plant_cfg.type}' is not; the NLP scenario tree is not implemented yet); "
-                    f"use nmpc"]
         return []
 
     def branch_offsets(self, plant: Plant) -> np.ndarray:

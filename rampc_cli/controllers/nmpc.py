@@ -13,11 +13,12 @@ Logged per update (``Command.info``): ``/controller/cost``, ``/controller/solve_
 
 from __future__ import annotations
 
-from typing import Literal, Union
+from typing import ClassVar, Literal, Union
 
 import numpy as np
 from pydantic import Field, PositiveFloat, PositiveInt, StrictBool
 
+from rampc_cli.capabilities import Capability as C
 from rampc_cli.config import BoxSpec, HorizonPeriod
 from rampc_cli.controllers.costs import QuadraticCostConfig
 from rampc_cli.interfaces import Command
@@ -27,6 +28,9 @@ from rampc_cli.solvers.ocp import OcpSpec, riccati_terminal_weight, shifted_plan
 
 class MpcConfigBase(HorizonPeriod):
     """Fields every sampled-data MPC shares: horizon, period, cost, constraints."""
+
+    needs: ClassVar[frozenset[C]] = frozenset()  # rampc_cli.capabilities
+    solver_needs: ClassVar[dict] = {"qp": frozenset({C.LINEAR})}
 
     horizon: PositiveFloat = Field(description="prediction horizon T in s (SPEC §5 aircraft: 1.5)")
     period: PositiveFloat = Field(description="MPC period δ in s; N = T/δ held inputs (aircraft: 0.1)")

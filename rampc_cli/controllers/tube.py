@@ -29,11 +29,12 @@ its feedback), ``/controller/prediction`` (the nominal plan ``z``, ``v``) and
 from __future__ import annotations
 
 import math
-from typing import Literal, Union
+from typing import ClassVar, Literal, Union
 
 import numpy as np
 from pydantic import Field, PositiveFloat, model_validator
 
+from rampc_cli.capabilities import Capability as C
 from rampc_cli.config import Matrix
 from rampc_cli.controllers.ampc import UncertaintyConfig
 from rampc_cli.controllers.nmpc import MpcConfigBase
@@ -53,6 +54,7 @@ class TubeConfig(MpcConfigBase):
     """Tube MPC (Mayne et al. 2005) with the RKKM mRPI outer approximation, linear plants."""
 
     type: Literal["tube"] = "tube"
+    needs: ClassVar[frozenset[C]] = frozenset({C.LINEAR, C.L_X})
     uncertainty: UncertaintyConfig = Field(description="constants of Assumption 1 for Δ: Ω = B(θ), (2.6)")
     feedback: Union[Literal["lqr"], Matrix] = Field(
         default="lqr", description="ancillary gain K (u = v + K(x − z)): 'lqr' of the nominal "
@@ -83,13 +85,10 @@ class TubeConfig(MpcConfigBase):
         return []
 
     def plant_problems(self, plant_cfg) -> list[str]:
-        """Checks that need the plant: linearity and non-empty tightened sets (hard)."""
+        """Checks that need the plant (linear: ``needs``): non-empty tightened sets (hard)."""
         held = super().plant_problems(plant_cfg)
         if held:
             return held
-        if not plant_cfg.linear:
-            return [f"[type] tube MPC needs a linear plant ('{plant_cfg.type}' is "
-                    f"not); use nmpc, or minmax/ampc on a linear plant"]
         try:
             design = TubeDesign.compute(self, plant_cfg.build())
         except ValueError as exc:

@@ -22,6 +22,7 @@ from typing import ClassVar, Literal
 import numpy as np
 from pydantic import Field
 
+from rampc_cli.capabilities import Capability as C
 from rampc_cli.config import Vector
 from rampc_cli.plants.base import Box, Plant, SymmetricBoxPlantConfig, TheoryConstants, linear_plant
 
@@ -40,6 +41,7 @@ class AircraftConfig(SymmetricBoxPlantConfig):
     n_states: ClassVar[int] = 2
     n_inputs: ClassVar[int] = 1
     linear: ClassVar[bool] = True
+    provides: ClassVar[frozenset[C]] = frozenset({C.LINEAR, C.L_X})
 
     def build(self) -> Plant:
         xm = np.asarray(self.x_max, float)

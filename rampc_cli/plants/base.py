@@ -15,6 +15,7 @@ from typing import ClassVar
 import casadi as ca
 import numpy as np
 
+from rampc_cli.capabilities import Capability
 from rampc_cli.config import Strict, check_len
 from rampc_cli.interfaces import Box, TheoryConstants
 
@@ -123,6 +124,7 @@ class PlantConfigBase(Strict):
     n_states: ClassVar[int]
     n_inputs: ClassVar[int]
     linear: ClassVar[bool] = False
+    provides: ClassVar[frozenset[Capability]] = frozenset()  # what controllers may rely on
     comparison_costs: ClassVar[tuple[str, ...]] = ()
 
     def build(self) -> Plant:

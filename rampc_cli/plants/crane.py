@@ -47,6 +47,7 @@ import casadi as ca
 import numpy as np
 from pydantic import Field
 
+from rampc_cli.capabilities import Capability as C
 from rampc_cli.config import Vector
 from rampc_cli.plants.base import Box, Plant, SymmetricBoxPlantConfig, TheoryConstants
 
@@ -86,6 +87,7 @@ class CraneConfig(SymmetricBoxPlantConfig):
     n_states: ClassVar[int] = 4
     n_inputs: ClassVar[int] = 1
     linear: ClassVar[bool] = False
+    provides: ClassVar[frozenset[C]] = frozenset({C.L_F})
     comparison_costs: ClassVar[tuple[str, ...]] = ("flow_norm",)  # the Ch. 3 yardstick
 
     def build(self) -> Plant:

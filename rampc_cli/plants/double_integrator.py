@@ -26,6 +26,7 @@ from typing import ClassVar, Literal
 import numpy as np
 from pydantic import Field, PositiveFloat
 
+from rampc_cli.capabilities import Capability as C
 from rampc_cli.config import Vector
 from rampc_cli.plants.base import Box, Plant, PlantConfigBase, TheoryConstants, linear_plant
 
@@ -45,6 +46,7 @@ class DoubleIntegratorConfig(PlantConfigBase):
     n_states: ClassVar[int] = 2
     n_inputs: ClassVar[int] = 1
     linear: ClassVar[bool] = True
+    provides: ClassVar[frozenset[C]] = frozenset({C.LINEAR, C.L_X})
 
     def boxes(self) -> tuple[Box, Box]:
         xm = np.array([self.position_limit, self.velocity_limit])

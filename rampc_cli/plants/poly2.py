@@ -40,6 +40,7 @@ import casadi as ca
 import numpy as np
 from pydantic import Field
 
+from rampc_cli.capabilities import Capability as C
 from rampc_cli.config import Vector
 from rampc_cli.plants.base import (
     Box,
@@ -63,6 +64,7 @@ class Poly2Config(SymmetricBoxPlantConfig):
     n_states: ClassVar[int] = 2
     n_inputs: ClassVar[int] = 2
     linear: ClassVar[bool] = False
+    provides: ClassVar[frozenset[C]] = frozenset({C.CONTROL_AFFINE, C.L_X})
 
     def build(self) -> ControlAffinePlant:
         xm = np.asarray(self.x_max, float)

@@ -55,6 +55,7 @@ import casadi as ca
 import numpy as np
 from pydantic import Field
 
+from rampc_cli.capabilities import Capability as C
 from rampc_cli.config import Vector
 from rampc_cli.plants.base import (
     Box,
@@ -102,6 +103,7 @@ class TwolinkConfig(SymmetricBoxPlantConfig):
     n_states: ClassVar[int] = 4
     n_inputs: ClassVar[int] = 2
     linear: ClassVar[bool] = False
+    provides: ClassVar[frozenset[C]] = frozenset({C.CONTROL_AFFINE, C.L_X})
 
     def build(self) -> ControlAffinePlant:
         xm = np.asarray(self.x_max, float)

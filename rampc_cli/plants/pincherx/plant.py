@@ -142,6 +142,7 @@ import casadi as ca
 import numpy as np
 from pydantic import Field, PrivateAttr, model_validator
 
+from rampc_cli.capabilities import Capability as C
 from rampc_cli.config import BoxSpec, Vector
 from rampc_cli.plants.base import Box, ControlAffinePlant, PlantConfigBase, TheoryConstants
 from rampc_cli.plants.pincherx.kinematics import (
@@ -225,6 +226,7 @@ class PincherxConfig(PlantConfigBase):
     n_states: ClassVar[int] = 3
     n_inputs: ClassVar[int] = 3
     linear: ClassVar[bool] = False
+    provides: ClassVar[frozenset[C]] = frozenset({C.CONTROL_AFFINE, C.L_X})
 
     _q_target: np.ndarray | None = PrivateAttr(default=None)
 
