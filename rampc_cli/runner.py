@@ -30,6 +30,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from rampc_cli.analysis.metrics import compute_metrics
+from rampc_cli.guarantees import check_record
 from rampc_cli.interfaces import Backend, Controller, Plant
 from rampc_cli.record.logger import LoggerClient
 from rampc_cli.record.mcap_read import read_mcap
@@ -172,6 +173,7 @@ def execute(scn: Scenario, out: Path, *, rerun: str = "auto", show_progress: boo
     resolved = scn.resolved()
     rd.write_scenario(resolved)
     manifest = rd.start_manifest(scn.name, source, argv)
+    manifest["check"] = check_record(scn)  # rampc_cli.guarantees: what the controller can promise
     t_wall = time.perf_counter()
     stop = StopFlag()
     restore = {}

@@ -17,7 +17,7 @@ LAYERS = [
     {"plants", "dxl"},
     {"solvers"},
     {"controllers", "backends"},
-    {"registry", "scenario"},
+    {"registry", "scenario", "guarantees"},
     {"record"},
     {"analysis"},
     {"runner", "sweep"},

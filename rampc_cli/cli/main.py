@@ -182,6 +182,10 @@ def show(run_dir):
     click.echo(f"commit:    {manifest.get('git_commit')}")
     if log.recovered:
         click.echo("log:       recovered from an unfinished MCAP (the writer was killed)")
+    if manifest.get("check"):  # rampc_cli.guarantees, recorded at the start of the run
+        from rampc_cli.guarantees import table
+
+        click.echo("\n".join(table(manifest["check"])))
     click.echo("metrics:")
     for k, v in compute_metrics(log).items():
         click.echo(f"  {k:<26} {fmt(v)}")
@@ -297,11 +301,13 @@ def sweep(scenario, seeds, grid, executor, workers, address, name, resume, out, 
 
 
 def _register_commands() -> None:
+    from rampc_cli.cli.check import check
     from rampc_cli.cli.emulate import emulate
     from rampc_cli.cli.figure import figure
 
     cli.add_command(figure)
     cli.add_command(emulate)
+    cli.add_command(check)
 
 
 _register_commands()

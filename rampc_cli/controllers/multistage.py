@@ -36,7 +36,8 @@ class MultistageConfig(MpcConfigBase):
     """Multi-stage MPC, robust horizon 1: branches at Ω's box vertices and centre (linear plants)."""
 
     type: Literal["multistage"] = "multistage"
-    needs: ClassVar[frozenset[C]] = frozenset({C.LINEAR, C.L_X})  # the NLP tree is not implemented
+    needs: ClassVar[frozenset[C]] = frozenset({C.LINEAR, C.L_X})
+    solver_needs: ClassVar[dict] = {"nlp": None}  # the NLP scenario tree is not implemented
     uncertainty: UncertaintyConfig = Field(description="constants of Assumption 1 for Δ: Ω = B(θ), (2.6)")
     branches: Union[Literal["vertices"], Matrix] = Field(
         default="vertices", description="'vertices': centre + the 2ⁿ vertices of [−θ, θ]ⁿ ⊇ Ω; "

@@ -55,6 +55,7 @@ class TubeConfig(MpcConfigBase):
 
     type: Literal["tube"] = "tube"
     needs: ClassVar[frozenset[C]] = frozenset({C.LINEAR, C.L_X})
+    solver_needs: ClassVar[dict] = {"nlp": None}  # only the QP path exists
     uncertainty: UncertaintyConfig = Field(description="constants of Assumption 1 for Δ: Ω = B(θ), (2.6)")
     feedback: Union[Literal["lqr"], Matrix] = Field(
         default="lqr", description="ancillary gain K (u = v + K(x − z)): 'lqr' of the nominal "

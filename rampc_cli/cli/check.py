@@ -1,0 +1,35 @@
+"""``rampc check SCENARIO``: the scenario's controller against the assumptions of its theorem
+(:mod:`rampc_cli.guarantees`): constants and how they were obtained, tightened sets, a
+verdict per item and one line, ``guaranteed`` or ``heuristic: …``."""
+
+from __future__ import annotations
+
+import json
+import sys
+
+import click
+
+from rampc_cli.scenario import load_scenario
+
+
+@click.command()
+@click.argument("scenario", type=click.Path(exists=True, dir_okay=False))
+@click.option("--set", "sets", multiple=True, metavar="PATH=VALUE",
+              help="Override a scenario value (YAML), repeatable, e.g. controller.l_x=8.")
+@click.option("--json", "as_json", is_flag=True, help="Print the check as JSON (as the manifest records it).")
+def check(scenario, sets, as_json):
+    """What the scenario's controller can promise, assumption by assumption; exit 0 (2 if invalid)."""
+    from rampc_cli.guarantees import check_scenario, table
+    from rampc_cli.yamlio import ScenarioError
+
+    try:
+        scn = load_scenario(scenario, sets)
+    except ScenarioError as err:
+        click.echo(str(err), err=True)
+        sys.exit(2)
+    result = check_scenario(scn).as_dict()
+    if as_json:
+        click.echo(json.dumps(result, indent=2, ensure_ascii=False))
+        return
+    click.echo(f"scenario: {scenario} ({scn.name}: {scn.plant.type} / {scn.controller.type})")
+    click.echo("\n".join(table(result)))

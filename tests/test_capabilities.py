@@ -1,0 +1,160 @@
+"""The plant × controller matrix (rampc_cli.capabilities, registry.compatibility): every
+plant × controller × solver option either runs a short smoke run or is refused by
+validation at the controller's ``type:``/``solver:`` line, never a run-time ValueError."""
+
+from __future__ import annotations
+
+import copy
+import os
+import subprocess
+
+import numpy as np
+import pytest
+import yaml
+
+from conftest import SCENARIOS, rampc_cmd
+from rampc_cli.registry import CONTROLLERS, PLANTS, compatibility, solver_options, type_name, works
+from rampc_cli.runner import execute
+from rampc_cli.scenario import Scenario
+from rampc_cli.yamlio import ScenarioError, load_model
+
+RAW = {p.stem: yaml.safe_load(p.read_text()) for p in sorted(SCENARIOS.glob("*.yaml"))}
+PLANT_CLS = {type_name(c): c for c in PLANTS}
+CTRL_CLS = {type_name(c): c for c in CONTROLLERS}
+
+
+@pytest.fixture(scope="module", autouse=True)
+def fresh_partition_cache(tmp_path_factory):
+    old = os.environ.get("RAMPC_CACHE_DIR")
+    os.environ["RAMPC_CACHE_DIR"] = str(tmp_path_factory.mktemp("partitions"))
+    yield
+    if old is None:
+        os.environ.pop("RAMPC_CACHE_DIR", None)
+    else:
+        os.environ["RAMPC_CACHE_DIR"] = old
+
+
+def _shipped(plant: str, ctrl: str):
+    stems = sorted(s for s, r in RAW.items()
+                   if r["plant"]["type"] == plant and r["controller"]["type"] == ctrl
+                   and (r.get("backend") or {}).get("type", "sim") != "dynamixel")
+    return copy.deepcopy(RAW[stems[0]]) if stems else None
+
+
+def _resized(ctrl: dict, plant_cls) -> dict:
+    """A shipped controller config made to fit another plant's n, m."""
+    n, m = plant_cls.n_states, plant_cls.n_inputs
+    c = copy.deepcopy(ctrl)
+    cost = c.get("cost", {})
+    cost.pop("x_ref", None), cost.pop("u_ref", None)
+    if "Q" in cost:
+        cost["Q"], cost["R"] = [1.0] * n, [0.1] * m
+    if isinstance(cost.get("P"), list) or (cost.get("P") == "riccati" and not plant_cls.linear):
+        cost["P"] = [1.0] * n if c["type"] == "eampc" else "none"
+    if isinstance(c.get("terminal_set"), dict):
+        c["terminal_set"] = "X"
+    c.pop("explicit", None)
+    c.pop("branches", None) if isinstance(c.get("branches"), list) else None
+    if isinstance(c.get("feedback"), list):
+        c["feedback"] = "lqr"
+    if isinstance(c.get("terminal_law"), dict):
+        c["terminal_law"] = "zero"
+    if isinstance(c.get("tightening"), dict):
+        c["tightening"] = "none"
+    if c["type"] == "tube":  # Ω of another plant may leave no hard tube: soft runs anywhere
+        c["constraints"] = "soft"
+    return c
+
+
+def pair_scenario(plant: str, ctrl: str, solver: str | None) -> dict:
+    """The pair's shipped scenario (as shipped) or the plant's example with the first shipped
+    config of the controller, resized; no disturbance, no noise; ``solver`` set."""
+    raw = _shipped(plant, ctrl)
+    if raw is None:
+        stem = min(s for s, r in RAW.items() if r["controller"]["type"] == ctrl)
+        raw = {"name": f"{ctrl}_on_{plant}", "duration": 1.0,
+               "plant": PLANT_CLS[plant].example().model_dump(mode="json", exclude_none=True),
+               "controller": _resized(RAW[stem]["controller"], PLANT_CLS[plant])}
+    raw.pop("disturbance", None)
+    raw["noise"] = {"type": "none"}
+    if solver is not None:
+        raw["controller"]["solver"] = solver
+    period = raw["controller"].get("period", 0.1)
+    raw["duration"] = 3 * period
+    return raw
+
+
+CASES = [pytest.param(p, c, s, id=f"{p}-{c}-{s or 'default'}",
+                      marks=[pytest.mark.slow] if c == "eampc" and p != "poly2" else [])
+         for c in CTRL_CLS for s in solver_options(CTRL_CLS[c]) for p in PLANT_CLS]
+
+
+def _refused_at(raw: dict, solver: str | None) -> list:
+    with pytest.raises(ScenarioError) as err:
+        load_model(Scenario, yaml.safe_dump(raw, sort_keys=False), "pair.yaml", [])
+    return err.value.problems
+
+
+@pytest.mark.parametrize("plant,ctrl,solver", CASES)
+def test_every_pair_runs_or_is_refused_by_validate(plant, ctrl, solver, tmp_path):
+    raw = pair_scenario(plant, ctrl, solver)
+    verdict = works(CTRL_CLS[ctrl], PLANT_CLS[plant], solver)
+    if verdict == "no":
+        problems = _refused_at(raw, solver)
+        cap = [p for p in problems if p.field in ("controller.type", "controller.solver")]
+        assert cap, [str(p) for p in problems]
+        if solver is None or works(CTRL_CLS[ctrl], PLANT_CLS[plant]) == "no":
+            assert "works with" in cap[0].message
+        return
+    if verdict.startswith("given "):  # refused without the field, runs with it
+        field = verdict.split(" ", 1)[1]
+        if field not in raw["controller"]:
+            assert any(p.field == "controller.type" and f"controller.{field}" in p.message
+                       for p in _refused_at(raw, solver))
+            raw["controller"][field] = 10.0
+    scn = Scenario.model_validate(raw)
+    out = execute(scn, tmp_path, rerun="off", logger="inline")
+    assert out.status == "completed", out.error
+    assert out.metrics["updates"] >= 1  # a self-triggered LAMPC step may span the 0.3 s
+
+
+def test_matrix_rows_cover_every_controller_and_say_what_differs():
+    rows = compatibility()
+    assert {c for c, _, _ in rows} == set(CTRL_CLS)
+    row = {(c, s): r for c, s, r in rows}
+    assert row[("eampc", None)]["poly2"] == "yes" and row[("eampc", None)]["aircraft"] == "no"
+    assert row[("nmpc", "qp")]["crane"] == "no" and row[("nmpc", None)]["crane"] == "yes"
+    assert row[("lampc", None)]["crane"] == "yes" and row[("lampc", None)]["aircraft"] == "given lipschitz"
+    assert set(row[("ampc", "nlp")].values()) == {"no"}
+
+
+def test_validate_and_run_refuse_an_incompatible_pair_at_the_type_line(tmp_path):
+    """ampc on the crane (issue 11): exit 2, FILE:LINE:COL at `type:`, no run directory."""
+    raw = copy.deepcopy(RAW["crane_lampc"])
+    raw["controller"] = _resized(RAW["aircraft_ampc"]["controller"], PLANT_CLS["crane"])
+    path = tmp_path / "ampc_crane.yaml"
+    path.write_text(yaml.safe_dump(raw, sort_keys=False))
+    line = next(i for i, t in enumerate(path.read_text().splitlines(), 1)
+                if t.strip() == "type: ampc")
+    for cmd in (["validate", str(path)], ["run", str(path), "--out", str(tmp_path / "runs"), "--rerun", "off"]):
+        res = subprocess.run(rampc_cmd(*cmd), capture_output=True, text=True)
+        assert res.returncode == 2, res.stderr
+        first = res.stderr.strip().splitlines()[0]
+        assert first.startswith(f"{path}:{line}:"), first
+        assert "controller.type: ampc needs a linear plant" in first
+        assert "works with: aircraft, double_integrator" in first
+        assert "Traceback" not in res.stderr
+    assert not (tmp_path / "runs").exists()
+
+
+def test_list_prints_the_matrix():
+    res = subprocess.run(rampc_cmd("list"), capture_output=True, text=True)
+    assert res.returncode == 0
+    lines = res.stdout.splitlines()
+    head = next(i for i, t in enumerate(lines) if t.startswith("plant × controller"))
+    table = lines[head + 1:]
+    assert all(p in table[0] for p in PLANT_CLS)
+    eampc = next(t.split() for t in table if t.split()[0] == "eampc")
+    assert eampc[1:] == [("yes" if works(CTRL_CLS["eampc"], PLANT_CLS[p]) == "yes" else "-")
+                         for p in PLANT_CLS]
+    assert np.all([works(CTRL_CLS["ampc"], PLANT_CLS[p], "nlp") == "no" for p in PLANT_CLS])
