@@ -292,6 +292,20 @@ def eampc_sets(l_x, f_max, bu_max, T, Gamma, N, mode: str) -> dict:
             "phi_NT": l_x * K * (N * T + Gamma * T)}
 
 
+def eampc_constants(cfg, plant) -> dict:
+    """``l_x``, ``f_max``, ``max_U ‖Bu‖`` as the EAMPC config uses them (given, else the
+    plant's ``l_x`` and ``f_max = l_x max_X ‖x‖`` (4.7)) and ``phi(τ)`` (4.13)."""
+    from rampc_cli.controllers.eampc import max_norm_over_box
+
+    X, U, n = plant.X, plant.U, plant.n
+    l_x = cfg.l_x if cfg.l_x is not None else plant.constants.get("l_x")
+    f_max = cfg.f_max if cfg.f_max is not None else l_x * max_norm_over_box(np.eye(n), X.lower, X.upper, cfg.norm)
+    bu_max = max_norm_over_box(np.asarray(plant.input_matrix, float), U.lower, U.upper, cfg.norm)
+    GT = cfg.gamma * cfg.period
+    return {"l_x": l_x, "f_max": f_max, "bu_max": bu_max,
+            "phi": lambda tau: l_x * (f_max + bu_max) * (tau + GT)}
+
+
 def _eampc_mode(cfg) -> str:
     t = getattr(cfg, "tightening", None)
     if t in ("theory", "example", "none"):

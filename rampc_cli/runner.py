@@ -32,6 +32,7 @@ from pathlib import Path
 from rampc_cli.analysis.metrics import compute_metrics
 from rampc_cli.guarantees import check_record
 from rampc_cli.interfaces import Backend, Controller, Plant
+from rampc_cli.monitors import Monitor
 from rampc_cli.record.logger import LoggerClient
 from rampc_cli.record.mcap_read import read_mcap
 from rampc_cli.record.rundir import RunDir, utc_now
@@ -113,6 +114,7 @@ def closed_loop(scn: Scenario, comp: Components, sink, stop: StopFlag, progress=
     duration = scn.duration
     ctrl.reset(scn.seed)
     y, info = backend.reset(scn.seed)
+    monitor = Monitor(scn, comp.plant, ctrl)  # rampc_cli.monitors: the theory's bounds vs the truth
     t, k = 0.0, 0
     while t < duration - 1e-9 and stop.signal is None:
         sink.write("/plant/y", t, k, {"y": y})
@@ -130,6 +132,7 @@ def closed_loop(scn: Scenario, comp: Components, sink, stop: StopFlag, progress=
         t_next = min(cmd.t_next, duration)
         if not t_next > t:
             raise RuntimeError(f"controller asked for t_next={cmd.t_next} ≤ t={t}")
+        before = info
         y, info = backend.advance(cmd.u, until=t_next)
         for level, message in cmd.events + info.get("events", []):
             sink.write("/controller/event", t, k, {"level": level, "message": message})
@@ -137,6 +140,8 @@ def closed_loop(scn: Scenario, comp: Components, sink, stop: StopFlag, progress=
         ts, xs = info["segment"]
         sink.write("/truth/segment", t, k, {"t": ts, "x": xs})
         for topic, data in info.get("interval_topics", {}).items():
+            sink.write(topic, t, k, data)
+        for topic, data in monitor.update(t, t_next, cmd, before, info):
             sink.write(topic, t, k, data)
         if progress is not None:
             progress(t_next)

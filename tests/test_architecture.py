@@ -19,7 +19,7 @@ LAYERS = [
     {"controllers", "backends"},
     {"registry", "scenario", "guarantees"},
     {"record"},
-    {"analysis"},
+    {"analysis", "monitors"},
     {"runner", "sweep"},
     {"cli", "__main__"},
 ]

@@ -103,7 +103,7 @@ def test_every_pair_runs_or_is_refused_by_validate(plant, ctrl, solver, tmp_path
         problems = _refused_at(raw, solver)
         cap = [p for p in problems if p.field in ("controller.type", "controller.solver")]
         assert cap, [str(p) for p in problems]
-        if solver is None or works(CTRL_CLS[ctrl], PLANT_CLS[plant]) == "no":
+        if solver is None:  # a solver option may be refused by its own validator first
             assert "works with" in cap[0].message
         return
     if verdict.startswith("given "):  # refused without the field, runs with it

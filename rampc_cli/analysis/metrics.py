@@ -15,7 +15,10 @@
 - ``solve_time_ms``: median / p95 / max of the controller's solve times, and
   ``solve_time_s.total`` their sum (Table 4.2's "time");
 - ``updates`` (controller steps), ``fallbacks`` (steps whose ``u`` did not come from a
-  successful solve), ``final_state_norm``.
+  successful solve), ``final_state_norm``;
+- ``monitors.<name>.violations``, ``.worst_ratio``: per run-time monitor
+  (``/monitor/<name>``, :mod:`rampc_cli.monitors`), the updates whose bound was broken and
+  the largest ``value/bound``.
 """
 
 from __future__ import annotations
@@ -108,4 +111,23 @@ def compute_metrics(log: RunLog) -> dict:
     paths = log.field("/controller/status", "path")
     out["updates"] = len(paths)
     out["fallbacks"] = sum(1 for p in paths if p not in OK_PATHS)
+    out.update(monitor_metrics(log))
+    return out
+
+
+def monitor_metrics(log: RunLog) -> dict:
+    """``monitors.<name>.violations`` / ``.worst_ratio`` from the ``/monitor/<name>`` topics
+    (bound 0, the excursions: a violation is any ratio > 0)."""
+    from rampc_cli.monitors import TOL
+
+    out = {}
+    for topic in log.topics():
+        if topic.startswith("/monitor/"):
+            msgs = log.messages[topic]
+            r = np.array([m["ratio"] for m in msgs], float)
+            b = np.array([m["bound"] for m in msgs], float)
+            broken = np.where(b > 0, r > 1 + TOL, r > TOL)
+            name = topic.split("/", 2)[2]
+            out[f"monitors.{name}.violations"] = int(broken.sum())
+            out[f"monitors.{name}.worst_ratio"] = float(r.max()) if r.size else 0.0
     return out

@@ -62,6 +62,11 @@ def run(scenario, out, sets, seed, duration, rerun, quiet, armed):
             say(f"rerun: {outcome.rerun_destination}")
         say(f"status: {outcome.status} after {m.get('updates', 0)} updates in "
             f"{outcome.wall_time:.2f} s wall ({m.get('fallbacks', 0)} fallbacks)")
+        from rampc_cli.monitors import guarantee_note  # a broken bound the theory promised
+
+        note = guarantee_note(m, json.loads(outcome.run_dir.manifest_path.read_text()).get("check"))
+        if note:
+            say(note)
         if m.get("updates"):
             say(f"total cost ∫L dt = {m['total_cost']:.4g}; solve time median "
                 f"{m.get('solve_time_ms.median', float('nan')):.3f} ms, "
