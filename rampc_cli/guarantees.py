@@ -194,7 +194,7 @@ def _omega_items(c: Check, scn, plant, dc, bounds) -> None:
     dx = np.linalg.norm(Xg[i] - Xg[j], axis=1)
     ok = dx > 0
     ld = float(np.max(np.linalg.norm(Dg[ti, i] - Dg[ti, j], axis=1)[ok] / dx[ok])) if ok.any() else 0.0
-    x_pts = Xs[rng.integers(0, k, 50)]
+    x_pts = Xs[rng.integers(0, k, 8)]  # 8 states × 2001 times
     h = scn.duration / 2000
     lt = 0.0
     for x in x_pts:

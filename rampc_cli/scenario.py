@@ -15,7 +15,17 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Literal
 
-from pydantic import Field, NonNegativeInt, PositiveFloat, StrictBool, model_validator
+from pydantic import (
+    BaseModel,
+    Field,
+    NonNegativeInt,
+    PositiveFloat,
+    StrictBool,
+    TypeAdapter,
+    ValidationError,
+    ValidationInfo,
+    model_validator,
+)
 
 from rampc_cli.backends.disturbances import DisturbanceSpec, NoDisturbanceConfig
 from rampc_cli.backends.noise import NoNoiseConfig
@@ -28,7 +38,14 @@ from rampc_cli.registry import (
     PlantConfig,
     capability_problems,
 )
-from rampc_cli.yamlio import Problem, ScenarioError, load_model
+from rampc_cli.yamlio import (
+    Problem,
+    ScenarioError,
+    load_model,
+    load_yaml,
+    set_override,
+    validation_problems,
+)
 
 
 class LoggingConfig(Strict):
@@ -38,6 +55,34 @@ class LoggingConfig(Strict):
         default=0.5, description="wall-clock seconds between MCAP chunk flushes (bounds data lost on a kill)")
     compression: Literal["zstd", "lz4", "none"] = Field(default="zstd", description="MCAP chunk compression")
     prediction: StrictBool = Field(default=True, description="log the predicted trajectories every update")
+
+
+PARTS = ("plant", "controller", "disturbance", "noise", "backend")
+
+
+def cross_field_problems(parts: dict, duration: float | None) -> list[str]:
+    """``"[path] message"`` of the checks across components: every component's
+    ``size_problems(n, m)`` and (when the sizes fit) ``plant_problems(plant)``, the
+    controller's needs against the plant's capabilities, and the controller period against
+    the duration. ``parts`` maps each of :data:`PARTS` to its validated config (a missing
+    one is skipped: it had its own errors); the plant must be there."""
+    p = parts["plant"]
+    n, m = p.n_states, p.n_inputs
+    paths = [path for path in PARTS if parts.get(path) is not None]
+    problems: list[str] = []
+    for path in paths:
+        problems += problems_of(parts[path], path, "size_problems", n, m)
+    ctrl = parts.get("controller")
+    refused = under("controller", capability_problems(ctrl, p)) if ctrl is not None else []
+    if not problems:  # what needs the plant assumes the sizes fit (a tube design builds it)
+        for path in paths:
+            if not (refused and path == "controller"):
+                problems += problems_of(parts[path], path, "plant_problems", p)
+    problems += refused
+    period = getattr(ctrl, "period", 0.0)
+    if duration is not None and period > duration:
+        problems.append(f"[controller.period] δ = {period} s exceeds the duration {duration} s")
+    return problems
 
 
 class Scenario(Strict):
@@ -58,21 +103,8 @@ class Scenario(Strict):
 
     @model_validator(mode="after")
     def _cross_field(self):
-        p = self.plant
-        n, m = p.n_states, p.n_inputs
-        problems: list[str] = []
-        paths = ("plant", "controller", "disturbance", "noise", "backend")
-        for path in paths:
-            problems += problems_of(getattr(self, path), path, "size_problems", n, m)
-        refused = under("controller", capability_problems(self.controller, p))  # capabilities.py
-        if not problems:  # what needs the plant assumes the sizes fit (a tube design builds it)
-            for path in paths:
-                if not (refused and path == "controller"):
-                    problems += problems_of(getattr(self, path), path, "plant_problems", p)
-        problems += refused
-        period = getattr(self.controller, "period", 0.0)
-        if period > self.duration:
-            problems.append(f"[controller.period] δ = {period} s exceeds the duration {self.duration} s")
+        parts = {path: getattr(self, path) for path in PARTS}
+        problems = cross_field_problems(parts, self.duration)
         if problems:
             raise ValueError("\n".join(problems))
         return self
@@ -93,4 +125,61 @@ def load_scenario(path: str, sets=(), seed=None, duration=None):
         text = Path(path).read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError([Problem(path, 1, 1, "", f"cannot read the file: {exc}")]) from None
-    return load_model(Scenario, text, path, sets)
+    try:
+        return load_model(Scenario, text, path, sets)
+    except ScenarioError as err:
+        more = _independent_problems(text, path, sets, err.problems)
+        if not more:
+            raise
+        raise ScenarioError(sorted(err.problems + more, key=lambda p: (p.line == 0, p.line, p.col))) from None
+
+
+class _Raise(BaseModel):
+    """Carries cross-field messages through pydantic, so they are located like every other."""
+
+    @model_validator(mode="after")
+    def _raise(self, info: ValidationInfo):
+        raise ValueError("\n".join(info.context["problems"]))
+
+
+def _independent_problems(text: str, path: str, sets, found: list[Problem]) -> list[Problem]:
+    """The cross-field problems a failed validation did not reach (pydantic runs
+    :meth:`Scenario._cross_field` only when every field is valid): each component is
+    validated on its own and the checks run on those that are valid, so field errors,
+    cross-field and size problems come in one pass. Needs a valid plant (its n, m)."""
+    quiet: list[Problem] = []
+    try:
+        data, root = load_yaml(text, path, quiet)
+        for assignment in sets:
+            set_override(data, root, assignment)
+    except ScenarioError:
+        return []
+    if not isinstance(data, dict):
+        return []
+    parts, fields = {}, Scenario.model_fields
+    for name in PARTS:
+        if name not in data:
+            parts[name] = fields[name].get_default(call_default_factory=True)
+            continue
+        try:
+            parts[name] = TypeAdapter(fields[name].annotation).validate_python(data[name])
+        except (ValidationError, ValueError, TypeError):
+            parts[name] = None
+    if parts["plant"] is None:
+        return []
+    try:
+        duration = TypeAdapter(PositiveFloat).validate_python(data.get("duration"))
+    except ValidationError:
+        duration = None
+    try:
+        problems = cross_field_problems(parts, duration)
+    except Exception:  # noqa: BLE001 - a component too broken to check across: its own errors say why
+        return []
+    if not problems:
+        return []
+    try:
+        _Raise.model_validate({}, context={"problems": problems})
+    except ValidationError as e:
+        new = validation_problems(e, root, path, model=Scenario)
+    seen = {(p.field, p.message) for p in found}
+    return [p for p in new if (p.field, p.message) not in seen]

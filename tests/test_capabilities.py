@@ -158,3 +158,20 @@ def test_list_prints_the_matrix():
     assert eampc[1:] == [("yes" if works(CTRL_CLS["eampc"], PLANT_CLS[p]) == "yes" else "-")
                          for p in PLANT_CLS]
     assert np.all([works(CTRL_CLS["ampc"], PLANT_CLS[p], "nlp") == "no" for p in PLANT_CLS])
+
+
+def test_independent_problems_come_in_one_pass(tmp_path):
+    """A field error (noise), a cross-field check (δ > duration), a size (x0) and a
+    capability (eampc on the linear aircraft) in one file: all four in one pass."""
+    raw = copy.deepcopy(RAW["poly2_eampc"])
+    raw["plant"] = {"type": "aircraft", "x0": [1.0, 1.0, 0.0]}
+    raw["duration"] = 0.01
+    raw["noise"] = {"type": "uniform_ball", "radius": -1}
+    path = tmp_path / "many.yaml"
+    path.write_text(yaml.safe_dump(raw, sort_keys=False))
+    res = subprocess.run(rampc_cmd("validate", path), capture_output=True, text=True)
+    assert res.returncode == 2
+    fields = [line.split(": ", 2)[1] for line in res.stderr.strip().splitlines()]
+    for f in ("plant.x0", "controller.period", "controller.type", "noise.radius"):
+        assert f in fields, res.stderr
+    assert all(line.startswith(f"{path}:") for line in res.stderr.strip().splitlines())
