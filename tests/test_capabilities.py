@@ -85,7 +85,7 @@ def pair_scenario(plant: str, ctrl: str, solver: str | None) -> dict:
 
 
 CASES = [pytest.param(p, c, s, id=f"{p}-{c}-{s or 'default'}",
-                      marks=[pytest.mark.slow] if c == "eampc" and p != "poly2" else [])
+                      marks=[pytest.mark.slow] if c == "eampc" else [])  # partition builds
          for c in CTRL_CLS for s in solver_options(CTRL_CLS[c]) for p in PLANT_CLS]
 
 
