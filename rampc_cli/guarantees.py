@@ -93,7 +93,7 @@ def table(check: dict) -> list[str]:
             lines.append(f"  {section}:")
         src = f" [{it['source']}]" if it["source"] else ""
         val = f" = {it['value']}" if it["value"] else ""
-        lines.append(f"    {it['name']}{val}{src}: {it['verdict']}")
+        lines.append(f"    {it['name']}{val}{src}" + (f": {it['verdict']}" if it["verdict"] else ""))
     lines.append(f"  verdict: {check['verdict']}")
     return lines
 
