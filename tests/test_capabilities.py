@@ -175,3 +175,26 @@ def test_independent_problems_come_in_one_pass(tmp_path):
     for f in ("plant.x0", "controller.period", "controller.type", "noise.radius"):
         assert f in fields, res.stderr
     assert all(line.startswith(f"{path}:") for line in res.stderr.strip().splitlines())
+
+
+@pytest.mark.parametrize("plant", list(PLANT_CLS))
+def test_a_plant_provides_what_it_declares(plant):
+    """The declaration against the built plant: linear ⇔ A, B; control-affine ⇔ drift and
+    input matrix reproduce f; l_x / L_f ⇔ the constant is there."""
+    from rampc_cli.capabilities import Capability as C
+
+    cls = PLANT_CLS[plant]
+    built = cls.example().build()
+    provides = cls.provides
+    assert (C.LINEAR in provides) == built.is_linear == cls.linear
+    affine = getattr(built, "drift", None) is not None and getattr(built, "input_matrix", None) is not None
+    assert (C.CONTROL_AFFINE in provides) == affine
+    if affine:
+        rng = np.random.default_rng(1)
+        lo, hi = np.maximum(built.X.lower, -10), np.minimum(built.X.upper, 10)
+        for _ in range(5):
+            x, u = rng.uniform(lo, hi), rng.uniform(built.U.lower, built.U.upper)
+            np.testing.assert_allclose(built.f_numpy(x, u), built.drift_numpy(x) + built.input_matrix @ u,
+                                       rtol=1e-9, atol=1e-9)
+    assert (C.L_X in provides) == ("l_x" in built.constants)
+    assert (C.L_F in provides) == ("L_f" in built.constants)
