@@ -43,9 +43,11 @@ class Monitor:
     """The monitors of one run; :meth:`update` is called once per loop step."""
 
     def __init__(self, scn, plant, controller):
-        self.plant, self.ctrl, self.cfg = plant, controller, scn.controller
-        self.kind = scn.controller.type
-        self.active = scn.backend.type == "sim"
+        """Inactive unless the backend is ``sim`` (a loop driven by stand-ins, without a
+        scenario's plant, controller or backend config, is never monitored)."""
+        self.plant, self.ctrl, self.cfg = plant, controller, getattr(scn, "controller", None)
+        self.kind = getattr(self.cfg, "type", None)
+        self.active = plant is not None and getattr(getattr(scn, "backend", None), "type", None) == "sim"
         self.events: dict[str, int] = {}
         self.plans: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
         self.theta = self.gamma = math.nan

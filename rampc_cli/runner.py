@@ -114,7 +114,7 @@ def closed_loop(scn: Scenario, comp: Components, sink, stop: StopFlag, progress=
     duration = scn.duration
     ctrl.reset(scn.seed)
     y, info = backend.reset(scn.seed)
-    monitor = Monitor(scn, comp.plant, ctrl)  # rampc_cli.monitors: the theory's bounds vs the truth
+    monitor = Monitor(scn, getattr(comp, "plant", None), ctrl)  # rampc_cli.monitors: bounds vs truth
     t, k = 0.0, 0
     while t < duration - 1e-9 and stop.signal is None:
         sink.write("/plant/y", t, k, {"y": y})
