@@ -31,7 +31,9 @@ import traceback
 from dataclasses import dataclass
 from pathlib import Path
 
+from rampc_cli.guarantees import check_record
 from rampc_cli.interfaces import Backend, Controller, Plant
+from rampc_cli.monitors import Monitor
 from rampc_cli.record.logger import LoggerClient
 from rampc_cli.record.rundir import RunDir, utc_now
 from rampc_cli.record.sink import Fanout, RunMeta, SignalInfo, make_sink
@@ -120,6 +122,7 @@ def closed_loop(scn: Scenario, comp: Components, sink, stop: StopFlag, progress=
     duration = scn.duration
     ctrl.reset(scn.seed)
     y, info = backend.reset(scn.seed)
+    monitor = Monitor(scn, getattr(comp, "plant", None), ctrl)  # rampc_cli.monitors: bounds vs truth
     t, k = 0.0, 0
     while t < duration - 1e-9 and stop.signal is None:
         sink.write("/plant/y", t, k, {"y": y})
@@ -137,6 +140,7 @@ def closed_loop(scn: Scenario, comp: Components, sink, stop: StopFlag, progress=
         t_next = min(cmd.t_next, duration)
         if not t_next > t:
             raise RuntimeError(f"controller asked for t_next={cmd.t_next} ≤ t={t}")
+        before = info
         y, info = backend.advance(cmd.u, until=t_next)
         for level, message in cmd.events + info.get("events", []):
             sink.write("/controller/event", t, k, {"level": level, "message": message})
@@ -144,6 +148,8 @@ def closed_loop(scn: Scenario, comp: Components, sink, stop: StopFlag, progress=
         ts, xs = info["segment"]
         sink.write("/truth/segment", t, k, {"t": ts, "x": xs})
         for topic, data in info.get("interval_topics", {}).items():
+            sink.write(topic, t, k, data)
+        for topic, data in monitor.update(t, t_next, cmd, before, info):
             sink.write(topic, t, k, data)
         if progress is not None:
             progress(t_next)
@@ -180,6 +186,7 @@ def execute(scn: Scenario, out: Path, *, rerun: str = "auto", show_progress: boo
     resolved = scn.resolved()
     rd.write_scenario(resolved)
     manifest = rd.start_manifest(scn.name, source, argv)
+    manifest["check"] = check_record(scn)  # rampc_cli.guarantees: what the controller can promise
     t_wall = time.perf_counter()
     stop = StopFlag()
     restore = {}

@@ -13,13 +13,13 @@ from pathlib import Path
 PKG = Path(__file__).resolve().parents[1] / "rampc_cli"
 
 LAYERS = [
-    {"config", "yamlio", "interfaces", "lazy"},
+    {"config", "yamlio", "interfaces", "lazy", "capabilities"},
     {"plants", "dxl"},
     {"solvers"},
     {"controllers", "backends"},
-    {"registry", "scenario", "shipped"},
+    {"registry", "scenario", "shipped", "guarantees"},
     {"record"},
-    {"analysis"},
+    {"analysis", "monitors"},
     {"runner", "sweep", "api"},
     {"cli", "__main__"},
 ]

@@ -18,7 +18,11 @@
   than the scenario's when a stop rule, a signal or a failure ended the run);
 - ``updates`` (controller steps), ``fallbacks`` (steps whose ``u`` did not come from a
   successful solve), ``final_state_norm``; for explicit controllers ``explicit_share`` (the
-  share of updates served by the explicit law) and ``grown_regions``.
+  share of updates served by the explicit law) and ``grown_regions``; ``relaxed``: updates
+  that applied the optimum of the ℓ1-softened problem;
+- ``monitors.<name>.violations``, ``.worst_ratio``: per run-time monitor
+  (``/monitor/<name>``, :mod:`rampc_cli.monitors`), the updates whose bound was broken and
+  the largest ``value/bound``.
 """
 
 from __future__ import annotations
@@ -134,4 +138,23 @@ def compute_metrics(log: RunLog) -> dict:
     if "explicit" in paths or scn.get("controller", {}).get("type") == "eampc":
         out["explicit_share"] = paths.count("explicit") / len(paths) if paths else 0.0
         out["grown_regions"] = sum(1 for m in log.messages.get("/controller/status", []) if m.get("region") == "grown")
+    out.update(monitor_metrics(log))
+    return out
+
+
+def monitor_metrics(log: RunLog) -> dict:
+    """``monitors.<name>.violations`` / ``.worst_ratio`` from the ``/monitor/<name>`` topics
+    (bound 0, the excursions: a violation is any ratio > 0)."""
+    from rampc_cli.monitors import TOL
+
+    out = {}
+    for topic in log.topics():
+        if topic.startswith("/monitor/"):
+            msgs = log.messages[topic]
+            r = np.array([m["ratio"] for m in msgs], float)
+            b = np.array([m["bound"] for m in msgs], float)
+            broken = np.where(b > 0, r > 1 + TOL, r > TOL)
+            name = topic.split("/", 2)[2]
+            out[f"monitors.{name}.violations"] = int(broken.sum())
+            out[f"monitors.{name}.worst_ratio"] = float(r.max()) if r.size else 0.0
     return out

@@ -136,6 +136,9 @@ def list_command(kind: str | None, name: str | None) -> None:
         for cname, cls in catalogue(k).items():
             click.echo(f"  {cname:<14} {_summary(cls)}")
     if not kind:
+        from rampc_cli.registry import compatibility_table
+
+        click.echo("\n".join(compatibility_table()))
         click.echo("scenarios: `rampc list scenarios`; one component's fields: `rampc list KIND NAME`")
 
 

@@ -101,6 +101,11 @@ def run(scenario, out, sets, seed, duration, rerun, rerun_addr, quiet, verbose, 
             f"{simulated_text(outcome.run_dir.path / 'log.mcap', scn.duration)}"
             f" after {m.get('updates', 0)} updates in "
             f"{outcome.wall_time:.2f} s wall ({m.get('fallbacks', 0)} fallbacks)")
+        from rampc_cli.monitors import guarantee_note  # a broken bound the theory promised
+
+        note = guarantee_note(m, json.loads(outcome.run_dir.manifest_path.read_text()).get("check"))
+        if note:
+            say(note)
         if m.get("updates"):
             say(f"total cost ∫L dt = {m['total_cost']:.4g}; solve time median "
                 f"{m.get('solve_time_ms.median', float('nan')):.3f} ms, "
@@ -314,6 +319,10 @@ def show(run_dir):
     click.echo(f"commit:    {manifest.get('git_commit')}")
     if log.recovered:
         click.echo("log:       recovered from an unfinished MCAP (the writer was killed)")
+    if manifest.get("check"):  # rampc_cli.guarantees, recorded at the start of the run
+        from rampc_cli.guarantees import table
+
+        click.echo("\n".join(table(manifest["check"])))
     click.echo("metrics:")
     stored = d / "metrics.json"  # written by the runner from this very log when it completed
     if manifest.get("status") == "completed" and stored.exists() and not log.recovered:
@@ -492,6 +501,7 @@ def _add_examples() -> None:
 
 def _register_commands() -> None:
     from rampc_cli.cli.catalogue import init
+    from rampc_cli.cli.check import check
     from rampc_cli.cli.data import export_data
     from rampc_cli.cli.emulate import emulate
     from rampc_cli.cli.export import export
@@ -502,6 +512,7 @@ def _register_commands() -> None:
     cli.add_command(export)
     cli.add_command(export_data)
     cli.add_command(init)
+    cli.add_command(check)
 
 
 _register_commands()

@@ -14,6 +14,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from rampc_cli.capabilities import Capability
 from rampc_cli.config import Strict, check_len
 from rampc_cli.interfaces import Box, TheoryConstants
 from rampc_cli.lazy import lazy
@@ -125,6 +126,7 @@ class PlantConfigBase(Strict):
     n_states: ClassVar[int]
     n_inputs: ClassVar[int]
     linear: ClassVar[bool] = False
+    provides: ClassVar[frozenset[Capability]] = frozenset()  # what controllers may rely on
     comparison_costs: ClassVar[tuple[str, ...]] = ()
 
     def build(self) -> Plant:

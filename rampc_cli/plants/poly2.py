@@ -39,6 +39,7 @@ from typing import ClassVar, Literal
 import numpy as np
 from pydantic import Field
 
+from rampc_cli.capabilities import Capability as C
 from rampc_cli.config import Vector
 from rampc_cli.lazy import lazy
 from rampc_cli.plants.base import (
@@ -65,6 +66,7 @@ class Poly2Config(SymmetricBoxPlantConfig):
     n_states: ClassVar[int] = 2
     n_inputs: ClassVar[int] = 2
     linear: ClassVar[bool] = False
+    provides: ClassVar[frozenset[C]] = frozenset({C.CONTROL_AFFINE, C.L_X})
 
     def build(self) -> ControlAffinePlant:
         xm = np.asarray(self.x_max, float)

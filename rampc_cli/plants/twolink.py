@@ -54,6 +54,7 @@ from typing import ClassVar, Literal
 import numpy as np
 from pydantic import Field
 
+from rampc_cli.capabilities import Capability as C
 from rampc_cli.config import Vector
 from rampc_cli.lazy import lazy
 from rampc_cli.plants.base import (
@@ -104,6 +105,7 @@ class TwolinkConfig(SymmetricBoxPlantConfig):
     n_states: ClassVar[int] = 4
     n_inputs: ClassVar[int] = 2
     linear: ClassVar[bool] = False
+    provides: ClassVar[frozenset[C]] = frozenset({C.CONTROL_AFFINE, C.L_X})
 
     def build(self) -> ControlAffinePlant:
         xm = np.asarray(self.x_max, float)

@@ -22,7 +22,7 @@ import daqp
 import numpy as np
 import scipy.linalg as sla
 
-from rampc_cli.solvers.qp import BIG, DAQP_STATUS
+from rampc_cli.solvers.daqp_workspace import BIG, DAQP_STATUS
 
 
 @dataclass

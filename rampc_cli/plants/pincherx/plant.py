@@ -141,6 +141,7 @@ from typing import ClassVar, Literal
 import numpy as np
 from pydantic import Field, PrivateAttr, model_validator
 
+from rampc_cli.capabilities import Capability as C
 from rampc_cli.config import BoxSpec, Vector
 from rampc_cli.lazy import lazy
 from rampc_cli.plants.base import Box, ControlAffinePlant, PlantConfigBase, TheoryConstants
@@ -227,6 +228,7 @@ class PincherxConfig(PlantConfigBase):
     n_states: ClassVar[int] = 3
     n_inputs: ClassVar[int] = 3
     linear: ClassVar[bool] = False
+    provides: ClassVar[frozenset[C]] = frozenset({C.CONTROL_AFFINE, C.L_X})
 
     _q_target: np.ndarray | None = PrivateAttr(default=None)
 
