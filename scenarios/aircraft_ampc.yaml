@@ -1,5 +1,5 @@
 # Adaptive min-max MPC (AMPC) on the short-period aircraft under the sinusoidal disturbance of
-# Yang (2021) §2.3, first simulation (SPEC §5 (a), Fig 2.3). Compare with aircraft_minmax.yaml
+# Yang (2021) §2.3, first simulation (docs/algorithms.md §5 (a), Fig 2.3). Compare with aircraft_minmax.yaml
 # (same plant, x0, cost, horizon and disturbance realisation) and aircraft_nmpc.yaml:
 #   rampc compare runs/aircraft_ampc/<run> runs/aircraft_minmax/<run> --plot fig23.png
 name: aircraft_ampc

@@ -1,5 +1,5 @@
 # AMPC on the short-period aircraft under the state-dependent uncertainty of Yang (2021) §2.3,
-# second simulation (SPEC §5 (b), Figs 2.4–2.5). Compare with aircraft_minmax_statedep.yaml and
+# second simulation (docs/algorithms.md §5 (b), Figs 2.4–2.5). Compare with aircraft_minmax_statedep.yaml and
 # aircraft_nmpc_statedep.yaml (same plant, x0, cost and Δ); Fig 2.5 (radius of Ŵ_k(t) over
 # the horizon at t_k = 3 against θ):
 #   rampc figure uncertainty runs/aircraft_ampc_statedep/<run> --at 3 --out fig25.png

@@ -1,5 +1,5 @@
 # AMPC tracking y = x1 → 2 on the short-period aircraft, Yang (2021) §2.3, third simulation
-# (SPEC §5 (c), Fig 2.6). Compare with aircraft_minmax_tracking.yaml (W ≡ Ω) and
+# (docs/algorithms.md §5 (c), Fig 2.6). Compare with aircraft_minmax_tracking.yaml (W ≡ Ω) and
 # aircraft_nmpc_tracking.yaml (same plant, x0, cost and disturbance realisation):
 #   rampc compare runs/aircraft_ampc_tracking/<run> runs/aircraft_minmax_tracking/<run> --plot fig26.png
 # The dissertation does not say which Δ acts in this simulation; we keep the one of the first

@@ -1,5 +1,5 @@
 # Classic min-max MPC baseline (W_k(t) ≡ Ω = B(θ), no estimator) on the short-period aircraft
-# under the sinusoidal disturbance of Yang (2021) §2.3 (SPEC §5 (a), Fig 2.3): the dashed
+# under the sinusoidal disturbance of Yang (2021) §2.3 (docs/algorithms.md §5 (a), Fig 2.3): the dashed
 # line of Fig 2.3. Identical to aircraft_ampc.yaml except the controller type (and no a, T_s).
 name: aircraft_minmax
 description: >

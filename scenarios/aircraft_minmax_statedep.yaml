@@ -1,5 +1,5 @@
 # Classic min-max MPC (W_k(t) ≡ Ω, no estimator) on the short-period aircraft under the
-# state-dependent uncertainty of Yang (2021) §2.3, second simulation (SPEC §5 (b)): identical
+# state-dependent uncertainty of Yang (2021) §2.3, second simulation (docs/algorithms.md §5 (b)): identical
 # to aircraft_ampc_statedep.yaml except the controller type (and no a, T_s).
 name: aircraft_minmax_statedep
 description: >

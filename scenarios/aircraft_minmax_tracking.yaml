@@ -1,5 +1,5 @@
 # Classic min-max MPC (W_k(t) ≡ Ω, no estimator) tracking y = x1 → 2 on the short-period
-# aircraft, Yang (2021) §2.3, third simulation (SPEC §5 (c), Fig 2.6, dashed): identical to
+# aircraft, Yang (2021) §2.3, third simulation (docs/algorithms.md §5 (c), Fig 2.6, dashed): identical to
 # aircraft_ampc_tracking.yaml except the controller type (and no a, T_s); the notes there on
 # the disturbance and on reaching x1 = 2 (on the boundary of X) apply.
 name: aircraft_minmax_tracking

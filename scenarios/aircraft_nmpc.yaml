@@ -1,5 +1,5 @@
 # Nominal MPC (Δ̂ ≡ 0) on the short-period aircraft under the sinusoidal disturbance of
-# Yang (2021) §2.3, first simulation (SPEC §5 (a)). Baseline for the AMPC / min-max runs.
+# Yang (2021) §2.3, first simulation (docs/algorithms.md §5 (a)). Baseline for the AMPC / min-max runs.
 name: aircraft_nmpc
 description: >
   Short-period aircraft, nominal MPC baseline, Δ = [1, 1]ᵀ sin(0.4πt), 10 s (Fig 2.3 setting).

@@ -1,5 +1,5 @@
 # Nominal MPC (Δ̂ ≡ 0) on the short-period aircraft under the state-dependent uncertainty of
-# Yang (2021) §2.3, second simulation (SPEC §5 (b)): the baseline for
+# Yang (2021) §2.3, second simulation (docs/algorithms.md §5 (b)): the baseline for
 # aircraft_ampc_statedep.yaml and aircraft_minmax_statedep.yaml (same plant, x0, cost, Δ).
 name: aircraft_nmpc_statedep
 description: >

@@ -1,5 +1,5 @@
 # Nominal MPC (Δ̂ ≡ 0) tracking y = x1 → 2 on the short-period aircraft, Yang (2021) §2.3,
-# third simulation (SPEC §5 (c)): the baseline for aircraft_ampc_tracking.yaml and
+# third simulation (docs/algorithms.md §5 (c)): the baseline for aircraft_ampc_tracking.yaml and
 # aircraft_minmax_tracking.yaml (same plant, x0, cost, disturbance). Nominal MPC constrains
 # only the nominal prediction, so with x1's target on the boundary of X the disturbance
 # may push the true x1 beyond 2.

@@ -1,5 +1,5 @@
 # LAMPC on the overhead crane under measurement noise: the simulation of Yang (2021) §3.5
-# (Figs 3.3–3.5; SPEC §3, §5 crane). Self-triggered: the controller picks every next sample.
+# (Figs 3.3–3.5; docs/algorithms.md §3, §5 crane). Self-triggered: the controller picks every next sample.
 name: crane_lampc
 description: >
   Overhead crane, Lebesgue-approximation MPC with self-triggered sampling, noise ‖ω‖ ≤ 0.05,

@@ -1,5 +1,5 @@
 # The PincherX-100 reaching a point under EAMPC in task space, simulated at servo level
-# (Yang 2021 §5.3, SPEC §5 pincherx; Figs 5.7–5.9). No hardware needed:
+# (Yang 2021 §5.3, docs/algorithms.md §5 pincherx; Figs 5.7–5.9). No hardware needed:
 #   rampc run scenarios/pincherx_reach.yaml               # add --rerun spawn for the 3D view
 #   rampc figure sigma runs/pincherx_reach/<run> --out sigma.png     (σ_k, Fig 5.9)
 # The same experiment on the real arm: scenarios/pincherx_reach_hw.yaml (backend dynamixel).
@@ -27,7 +27,7 @@ plant:
   # each axis (FK(q0) − p_ref = (39.2, −40.6, −40.2) mm) — a diagonal, so the saturated
   # first part of the reach is a straight line — and inside the tightened workspace below.
   q0: [-0.5, -1.3, 0.35, 1.0]
-  # |u_i| ≤ 6 mm/s. The tightening of SPEC §4 over N = 10 steps with T = 0.75, Γ = 0.5
+  # |u_i| ≤ 6 mm/s. The tightening of docs/algorithms.md §4 over N = 10 steps with T = 0.75, Γ = 0.5
   # shrinks the workspace by ε_10 ≈ 12.7 (f_max + max‖u‖∞) mm; the target sits 120 mm
   # below the box's top (389.45), so f_max + u_max must stay below ~9.4 mm/s.
   u_max: [6.0, 6.0, 6.0]

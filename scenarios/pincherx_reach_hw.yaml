@@ -1,5 +1,5 @@
 # The PincherX-100 reaching a point under EAMPC in task space — on the REAL arm
-# (Yang 2021 §5.3, SPEC §5 pincherx): the same experiment as pincherx_reach.yaml, with the
+# (Yang 2021 §5.3, docs/algorithms.md §5 pincherx): the same experiment as pincherx_reach.yaml, with the
 # plant driven through the DYNAMIXEL SDK (Protocol 2.0, U2D2 on /dev/ttyUSB0).
 # Moving the arm needs --armed (it sets RAMPC_ARMED=1); without it the run checks the
 # servos, reads the pose and refuses. Rehearse against the servo-bus emulator first:
@@ -32,7 +32,7 @@ plant:
   # each axis (FK(q0) − p_ref = (39.2, −40.6, −40.2) mm) — a diagonal, so the saturated
   # first part of the reach is a straight line — and inside the tightened workspace below.
   q0: [-0.5, -1.3, 0.35, 1.0]
-  # |u_i| ≤ 6 mm/s. The tightening of SPEC §4 over N = 10 steps with T = 0.75, Γ = 0.5
+  # |u_i| ≤ 6 mm/s. The tightening of docs/algorithms.md §4 over N = 10 steps with T = 0.75, Γ = 0.5
   # shrinks the workspace by ε_10 ≈ 12.7 (f_max + max‖u‖∞) mm; the target sits 120 mm
   # below the box's top (389.45), so f_max + u_max must stay below ~9.4 mm/s.
   u_max: [6.0, 6.0, 6.0]

@@ -1,4 +1,4 @@
-# EAMPC on the nonlinear 2-state example of Yang (2021) §4.7 (SPEC §5 poly2; Table 4.2,
+# EAMPC on the nonlinear 2-state example of Yang (2021) §4.7 (docs/algorithms.md §5 poly2; Table 4.2,
 # Figs 4.4–4.6). Compare with scenarios/poly2_nmpc.yaml (same cost, horizon, period, x0):
 #   rampc run scenarios/poly2_eampc.yaml; rampc run scenarios/poly2_nmpc.yaml
 #   rampc compare runs/poly2_eampc/<run> runs/poly2_nmpc/<run>

@@ -1,4 +1,4 @@
-# EAMPC on the two-link planar arm of Yang (2021) §5.2 (SPEC §5 twolink; Figs 5.2–5.3):
+# EAMPC on the two-link planar arm of Yang (2021) §5.2 (docs/algorithms.md §5 twolink; Figs 5.2–5.3):
 # T = 0.1 s, Γ = 0.1, 40 prediction steps, 12 s, from θ = (1, −2) rad at rest.
 #   rampc run scenarios/twolink_eampc.yaml
 #   rampc figure sigma runs/twolink_eampc/<run> --out sigma.png      (Fig 5.3)

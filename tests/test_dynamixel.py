@@ -1,6 +1,6 @@
 """DYNAMIXEL Protocol 2.0, the servo-bus emulator, and the ``dynamixel`` backend.
 
-Independent truth first: CRCs worked by hand (ECOSYSTEM.md §3) and a packet printed by
+Independent truth first: CRCs worked by hand (docs/ecosystem.md §3) and a packet printed by
 ROBOTIS staff; then the *real* DYNAMIXEL SDK talking to the emulator on a pty; then the
 backend (through the SDK) against the emulator: an armed run, each injected fault, the
 refusal without ``--armed``, the Bus Watchdog after a SIGKILL.
@@ -42,7 +42,7 @@ def _armed_cli() -> tuple[list[str], dict]:
 # --- Protocol 2.0 against hand-worked checksums --------------------------------------------
 
 def test_crc_matches_the_hand_worked_vectors():
-    # ping ID 1: FF FF FD 00 01 03 00 01 -> CRC 0x4E19, sent as 19 4E (ECOSYSTEM.md §3)
+    # ping ID 1: FF FF FD 00 01 03 00 01 -> CRC 0x4E19, sent as 19 4E (docs/ecosystem.md §3)
     assert dxl.crc16(bytes.fromhex("FFFFFD0001030001")) == 0x4E19
     assert dxl.instruction_packet(1, dxl.PING) == bytes.fromhex("FFFFFD0001030001194E")
     # forum packet: write Profile Velocity 170 to ID 3, trailing CRC bytes FF 21

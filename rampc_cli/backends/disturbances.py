@@ -3,9 +3,9 @@
 Catalogue (``type:``):
 
 - ``none``: ``Δ ≡ 0``.
-- ``sinusoid``: ``Δ(t) = a · sin(2π f t + φ) + c`` (SPEC §5 (a): ``a=[1,1]``, ``f=0.2 Hz``,
+- ``sinusoid``: ``Δ(t) = a · sin(2π f t + φ) + c`` (docs/algorithms.md §5 (a): ``a=[1,1]``, ``f=0.2 Hz``,
   i.e. ``sin(0.4πt)``).
-- ``affine_state``: ``Δ(t, x) = M x + Δ_plus(t, x)`` (SPEC §5 (b)).
+- ``affine_state``: ``Δ(t, x) = M x + Δ_plus(t, x)`` (docs/algorithms.md §5 (b)).
 
 A scenario may give a list of disturbances; they are summed. The controller never sees
 ``Δ``: only the simulator evaluates it, and the runner logs it as truth.

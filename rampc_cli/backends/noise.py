@@ -1,4 +1,4 @@
-"""Measurement-noise models: the controller sees ``y = x + ω`` (SPEC §1).
+"""Measurement-noise models: the controller sees ``y = x + ω`` (docs/algorithms.md §1).
 
 Catalogue (``type:``):
 

@@ -1,6 +1,6 @@
 """Controllers ``ampc`` (adaptive min-max MPC) and ``minmax`` (classic min-max MPC, W ≡ Ω).
 
-Yang (2021) Chapter 2, Table 2.1; SPEC §2. ``ampc``:
+Yang (2021) Chapter 2, Table 2.1; docs/algorithms.md §2. ``ampc``:
 
 1. at ``t = 0`` compute the bounds (:mod:`rampc_cli.controllers.uncertainty`: θ, r, γ(T_s), ξ, Υ) and
    start the piecewise-constant adaptive estimator (:mod:`rampc_cli.controllers.estimators`);

@@ -1,4 +1,4 @@
-"""Stage and terminal costs (SPEC §5), shared by controllers and by the run metrics.
+"""Stage and terminal costs (docs/algorithms.md §5), shared by controllers and by the run metrics.
 
 ``quadratic``: ``ℓ(x, u) = (x−x_r)ᵀQ(x−x_r) + (u−u_r)ᵀR(u−u_r)``,
 ``V_f(x) = (x−x_r)ᵀP(x−x_r)`` (Yang 2021 §1.2.2, with the erratum ``uᵀRu``).
@@ -66,7 +66,7 @@ class QuadraticCostConfig(Strict):
 
 
 # ---------------------------------------------------------------------------------------
-# ``flow_norm``: the cost of the LAMPC crane experiment (Yang 2021 §3.5, SPEC §5 crane).
+# ``flow_norm``: the cost of the LAMPC crane experiment (Yang 2021 §3.5, docs/algorithms.md §5 crane).
 
 class FlowNormCostConfig(Strict):
     """ℓ = ‖f(x, u)‖·(‖x‖ + ‖u‖ + 1), V_f = w‖x‖ (Yang 2021 §3.5: w = 5; Euclidean norms).

@@ -1,4 +1,4 @@
-"""Controller ``eampc``: explicit adaptive MPC (Yang 2021, Chapter 4; SPEC §4).
+"""Controller ``eampc``: explicit adaptive MPC (Yang 2021, Chapter 4; docs/algorithms.md §4).
 
 For a control-affine plant ``ẋ = f(x) + B u`` sampled every ``T``:
 

@@ -1,4 +1,4 @@
-"""Piecewise-constant adaptive estimator of AMPC, (2.8)–(2.9) (Yang 2021 §2.2.1; SPEC §2).
+"""Piecewise-constant adaptive estimator of AMPC, (2.8)–(2.9) (Yang 2021 §2.2.1; docs/algorithms.md §2).
 
 Continuous-time law::
 

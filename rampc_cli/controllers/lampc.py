@@ -1,4 +1,4 @@
-"""Controller ``lampc``: Lebesgue-approximation MPC, self-triggered (Yang 2021, Ch. 3; SPEC §3).
+"""Controller ``lampc``: Lebesgue-approximation MPC, self-triggered (Yang 2021, Ch. 3; docs/algorithms.md §3).
 
 At each sample ``t_k`` the controller gets ``x̄(t_k) = x(t_k) + ω_k`` (``‖ω‖ ≤ σ``) and
 solves the FHOCP (3.5) on the **Lebesgue approximation model** (3.4)::

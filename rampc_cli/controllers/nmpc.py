@@ -1,4 +1,4 @@
-"""Controller ``nmpc``: nominal sampled-data MPC, the baseline with ``Δ̂ ≡ 0`` (SPEC §2).
+"""Controller ``nmpc``: nominal sampled-data MPC, the baseline with ``Δ̂ ≡ 0`` (docs/algorithms.md §2).
 
 Every ``δ`` (``period``) it solves the problem of :mod:`rampc_cli.solvers.ocp` over ``N = T/δ``
 held inputs from the measurement ``y`` and applies the first input. Linear plants use the
@@ -32,11 +32,11 @@ class MpcConfigBase(HorizonPeriod):
     needs: ClassVar[frozenset[C]] = frozenset()  # rampc_cli.capabilities
     solver_needs: ClassVar[dict] = {"qp": frozenset({C.LINEAR})}
 
-    horizon: PositiveFloat = Field(description="prediction horizon T in s (SPEC §5 aircraft: 1.5)")
+    horizon: PositiveFloat = Field(description="prediction horizon T in s (docs/algorithms.md §5 aircraft: 1.5)")
     period: PositiveFloat = Field(description="MPC period δ in s; N = T/δ held inputs (aircraft: 0.1)")
     cost: QuadraticCostConfig = Field(description="stage and terminal cost")
     terminal_set: Union[Literal["X", "none"], BoxSpec] = Field(
-        default="X", description="X_f: 'X' (X_f = X, SPEC §5), 'none', or a box")
+        default="X", description="X_f: 'X' (X_f = X, docs/algorithms.md §5), 'none', or a box")
     state_constraints: StrictBool = Field(default=True, description="impose x ∈ X at the nodes")
     input_constraints: StrictBool = Field(default=True, description="impose u ∈ U")
     solver: Literal["auto", "qp", "nlp"] = Field(

@@ -1,4 +1,4 @@
-"""Uncertainty bounds and predicted uncertainty sets of AMPC (Yang 2021, Ch. 2; SPEC §2).
+"""Uncertainty bounds and predicted uncertainty sets of AMPC (Yang 2021, Ch. 2; docs/algorithms.md §2).
 
 From the constants of Assumption 1, which the scenario gives (``l_Δ, l_t, b_Δ, l_Δt, b_Δt,
 l_Δx, b_Δx``), and the plant constants (``X̄ = max_X ‖x‖``, ``F̄ = max_{X×U} ‖f‖``,
@@ -135,7 +135,7 @@ def max_norm_f(plant: Plant, grid: int = 7) -> tuple[float, bool]:
 
 @dataclass(frozen=True)
 class Bounds:
-    """Every derived constant of SPEC §2 for one (Δ, plant, a, T_s)."""
+    """Every derived constant of docs/algorithms.md §2 for one (Δ, plant, a, T_s)."""
 
     theta: float
     r: float

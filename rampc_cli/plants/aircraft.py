@@ -1,4 +1,4 @@
-"""Plant ``aircraft``: linearised short-period dynamics of an aircraft (SPEC §5).
+"""Plant ``aircraft``: linearised short-period dynamics of an aircraft (docs/algorithms.md §5).
 
 Source: Yang (2021), Chapter 2, simulation example (Figs 2.3–2.6).
 
@@ -35,8 +35,8 @@ class AircraftConfig(SymmetricBoxPlantConfig):
 
     type: Literal["aircraft"] = "aircraft"
     x0: Vector = Field(description="initial state [x1 rad, x2 rad/s]; the dissertation prints none")
-    x_max: Vector = Field(default=[2.0, 2.0], description="state box |x_i| ≤ x_max_i (SPEC §5)")
-    u_max: Vector = Field(default=[2.0], description="input box |u| ≤ u_max (SPEC §5)")
+    x_max: Vector = Field(default=[2.0, 2.0], description="state box |x_i| ≤ x_max_i (docs/algorithms.md §5)")
+    u_max: Vector = Field(default=[2.0], description="input box |u| ≤ u_max (docs/algorithms.md §5)")
 
     n_states: ClassVar[int] = 2
     n_inputs: ClassVar[int] = 1

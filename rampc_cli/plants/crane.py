@@ -1,4 +1,4 @@
-"""Plant ``crane``: the overhead (gantry) crane of Chapter 3 (SPEC §5).
+"""Plant ``crane``: the overhead (gantry) crane of Chapter 3 (docs/algorithms.md §5).
 
 Source: Yang (2021), §3.5, the LAMPC simulation (Figs 3.3–3.5), crane model of its ref. [54].
 
@@ -84,7 +84,7 @@ class CraneConfig(SymmetricBoxPlantConfig):
     x0: Vector = Field(description="initial state [p m, v m/s, φ rad, ω rad/s]; the dissertation prints none")
     x_max: Vector = Field(default=[2.0, 1.0, 0.6, 2.0],
                           description="state box |x_i| ≤ x_max_i [m, m/s, rad, rad/s]; a choice (the dissertation prints none)")
-    u_max: Vector = Field(default=[0.5], description="input box |u| ≤ u_max [m/s²] (SPEC §5: 0.5)")
+    u_max: Vector = Field(default=[0.5], description="input box |u| ≤ u_max [m/s²] (docs/algorithms.md §5: 0.5)")
 
     n_states: ClassVar[int] = 4
     n_inputs: ClassVar[int] = 1

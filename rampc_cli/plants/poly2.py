@@ -1,4 +1,4 @@
-"""Plant ``poly2``: the nonlinear two-state example of Chapter 4 (SPEC §5).
+"""Plant ``poly2``: the nonlinear two-state example of Chapter 4 (docs/algorithms.md §5).
 
 Source: Yang (2021), §4.7, the EAMPC simulation (Table 4.2, Figs 4.4–4.6).
 
@@ -60,8 +60,8 @@ class Poly2Config(SymmetricBoxPlantConfig):
 
     type: Literal["poly2"] = "poly2"
     x0: Vector = Field(description="initial state [x1, x2]; the dissertation prints none")
-    x_max: Vector = Field(default=[5.0, 5.0], description="state box |x_i| ≤ x_max_i (SPEC §5: ‖x‖∞ ≤ 5)")
-    u_max: Vector = Field(default=[5.0, 5.0], description="input box |u_i| ≤ u_max_i (SPEC §5: ‖u‖∞ ≤ 5)")
+    x_max: Vector = Field(default=[5.0, 5.0], description="state box |x_i| ≤ x_max_i (docs/algorithms.md §5: ‖x‖∞ ≤ 5)")
+    u_max: Vector = Field(default=[5.0, 5.0], description="input box |u_i| ≤ u_max_i (docs/algorithms.md §5: ‖u‖∞ ≤ 5)")
 
     n_states: ClassVar[int] = 2
     n_inputs: ClassVar[int] = 2

@@ -1,4 +1,4 @@
-"""Plant ``twolink``: two-link planar elbow arm in Hamiltonian form (SPEC §5, Yang 2021 §5.2).
+"""Plant ``twolink``: two-link planar elbow arm in Hamiltonian form (docs/algorithms.md §5, Yang 2021 §5.2).
 
 State ``x = [θ1, θ2, p1, p2]`` with the generalised momentum ``p = M(θ) θ̇`` (5.11);
 input the joint torques ``τ``. In these coordinates the input enters linearly with a

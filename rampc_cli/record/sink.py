@@ -1,4 +1,4 @@
-"""Sinks: where the runner's signals go (DESIGN.md "Sink").
+"""Sinks: where the runner's signals go (docs/conventions.md "Contracts").
 
 The runner fans every message out to all sinks. A message is one JSON-able dict
 published on a topic at simulated time ``t`` (seconds) and controller step ``step``.

@@ -1,4 +1,4 @@
-"""Min-max solver for Problem 2 (Yang 2021 §2.2; SPEC §2), shared by ``ampc`` and ``minmax``.
+"""Min-max solver for Problem 2 (Yang 2021 §2.2; docs/algorithms.md §2), shared by ``ampc`` and ``minmax``.
 
 Problem 2 at ``t_k``: ``min_U max_{Δ̂(t) ∈ W_k(t)} J(U, Δ̂)`` s.t. the predicted state is in
 ``X`` at the nodes (and ``X_f`` at the end) for the disturbances considered, ``U`` held on

@@ -33,7 +33,7 @@ TABLE_5_3_LIMITS = (np.array([-math.pi, math.radians(-111), math.radians(-121), 
                     np.array([math.pi, math.radians(107), math.radians(92), math.pi]))
 OMEGA_MAX = 6.28  # rad/s
 SLEEP_POSE = np.array(bus.SLEEP_POSE[:4])
-WORKSPACE = ([-300.0, -300.0, 54.45], [300.0, 300.0, 389.45])  # SPEC §5, mm
+WORKSPACE = ([-300.0, -300.0, 54.45], [300.0, 300.0, 389.45])  # docs/algorithms.md §5, mm
 
 
 # --------------------------------------------------------------------------- kinematics

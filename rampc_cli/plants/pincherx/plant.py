@@ -1,4 +1,4 @@
-"""Plant ``pincherx``: the PincherX-100 arm (Interbotix) in task space (SPEC §5, Yang 2021 §5.3).
+"""Plant ``pincherx``: the PincherX-100 arm (Interbotix) in task space (docs/algorithms.md §5, Yang 2021 §5.3).
 
 Four revolute joints driven by DYNAMIXEL XL430-W250 servos (IDs 1–4: waist, shoulder,
 elbow, wrist angle; ID 5, the gripper, does not move the gripper point). The controller
@@ -13,7 +13,7 @@ reference* ``x = p − p_ref`` (EAMPC regulates to the origin), the input the gr
 
 with ``σ_k`` the estimate of everything the model leaves out (servo lag and profile,
 vibration, encoder quantisation, the linearisation of the velocity IK). The workspace box
-of SPEC §5 (``x1, x2 ∈ (−300, 300)``, ``x3 ∈ (54.45, 389.45)`` mm) becomes, in these
+of docs/algorithms.md §5 (``x1, x2 ∈ (−300, 300)``, ``x3 ∈ (54.45, 389.45)`` mm) becomes, in these
 coordinates, ``X = [x_min, x_max] = workspace − p_ref`` (not symmetric); the plant config
 exposes ``x0 = FK(q0) − p_ref``, ``x_min`` and ``x_max`` as derived fields.
 
@@ -59,7 +59,7 @@ shoulder, elbow and wrist screw axes through z = 0.0931 m and (x, z) = (0.035, 0
 and the same links. The dissertation's chain (§5.3: base to shoulder 89.45 mm, the
 wrist-to-gripper translation printed as a second 100 mm) differs by 3.65 mm in height and
 13.575 mm in the last link; this model uses the URDF (the servos' zero, 2048 ticks, is the
-URDF's zero pose: upper arm vertical, forearm and gripper horizontal). SPEC's workspace box
+URDF's zero pose: upper arm vertical, forearm and gripper horizontal). the workspace box of docs/algorithms.md §5
 is the dissertation's (54.45 = 89.45 − 35, 389.45 = 89.45 + 300) and is kept as printed.
 
 Forward kinematics, with ``c2 = cos q2``, ``s23 = sin(q2+q3)``, ``c234 = cos(q2+q3+q4)``::
@@ -203,12 +203,12 @@ class PincherxConfig(PlantConfigBase):
     type: Literal["pincherx"] = "pincherx"
     target: Vector = Field(
         default=[35.0, 0.0, 269.45],
-        description="reference gripper position p_ref in base_link, mm (SPEC §5 prints [35; 269.45]: "
+        description="reference gripper position p_ref in base_link, mm (docs/algorithms.md §5 prints [35; 269.45]: "
                     "35 mm forward of the waist axis, 269.45 mm high, in the arm's plane y = 0)")
     q0: Vector = Field(description="initial joint angles [waist, shoulder, elbow, wrist_angle], rad (URDF convention)")
     workspace: BoxSpec = Field(
         default_factory=lambda: BoxSpec(lower=WORKSPACE[0], upper=WORKSPACE[1]),
-        description="workspace box of the gripper point, absolute mm (SPEC §5)")
+        description="workspace box of the gripper point, absolute mm (docs/algorithms.md §5)")
     u_max: Vector = Field(default=[6.0, 6.0, 6.0], description="gripper velocity bound |u_i| ≤ u_max_i, mm/s")
     joint_limits: Literal["urdf", "table_5_3"] = Field(
         default="urdf", description="urdf: the URDF's (wrist −100..123°); table_5_3: Table 5.3 (wrist ±180°)")
