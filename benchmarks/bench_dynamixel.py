@@ -1,5 +1,5 @@
 """Benchmark of the hardware path against the servo-bus emulator (the real DYNAMIXEL SDK
-on a pty): the figures that were timing asserts in tests/test_dynamixel.py.
+on a pty): the figures that were timing asserts in tests/backends/test_dynamixel.py.
 
 Reports medians over repeats (machines here are small and noisy):
 - one sync read of the five Present Positions (the bus alone) — the baseline;

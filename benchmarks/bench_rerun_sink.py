@@ -1,6 +1,6 @@
 """Benchmark of RerunSink start-up and shut-down in the modes that must not wait on a viewer.
 
-The figures the test suite used to assert (tests/test_rerun_sink.py: "< 2 s"), measured
+The figures the test suite used to assert (tests/record/test_rerun_sink.py: "< 2 s"), measured
 here instead: open + 10 steps of messages + close of a RerunSink writing an .rrd, as
 medians over repeats, for
 

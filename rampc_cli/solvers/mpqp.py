@@ -56,7 +56,7 @@ geometric algorithm reports for it — and 143 with the Riemann-weighted cost; t
 tightening (the default) also gives 143, established by two independent builds (the whole
 4-parameter problem and the product of its two separable blocks, 11 × 13). Explicit and
 DAQP plans agree to 1e-9 (in practice ~1e-14) with identical feasibility on 20 000 random
-parameters (``tests/test_eampc.py``).
+parameters (``tests/controllers/test_eampc.py``).
 """
 
 from __future__ import annotations

@@ -22,7 +22,7 @@ from rampc_cli.solvers.mpqp import Partition
 from rampc_cli.solvers.mpqp_blocks import BlockPartition, split
 from rampc_cli.solvers.mpqp_build import BuildSettings, build_partition
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 POLY2 = ROOT / "scenarios" / "poly2_eampc.yaml"
 
 

@@ -15,7 +15,7 @@ from rampc_cli.scenario import load_scenario
 from rampc_cli.solvers import mpqp_cache, mpqp_kernel
 from rampc_cli.solvers.mpqp_build import BuildSettings, build_partition
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 POLY2 = ROOT / "scenarios" / "poly2_eampc.yaml"
 
 

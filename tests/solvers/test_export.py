@@ -16,7 +16,7 @@ import pytest
 from rampc_cli.scenario import load_scenario
 from rampc_cli.solvers.mpqp_export import write_c
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 CC = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
 needs_cc = pytest.mark.skipif(CC is None, reason="no C compiler (cc/gcc) on this machine: "
                               "the exported source cannot be compiled and checked here")
