@@ -8,6 +8,7 @@ relative to the model that raises, lets the YAML loader point at the right line
 
 from __future__ import annotations
 
+import math
 from typing import Annotated, ClassVar, Literal, Union
 
 import numpy as np
@@ -104,20 +105,30 @@ class BoxSpec(Strict):
         return problems
 
 
+MAX_HORIZON_STEPS = 1000  # N beyond this takes minutes and gigabytes to build (N = 10⁴: > 60 s, 1.5 GB)
+
+
 class HorizonPeriod(Strict):
     """A horizon that is a whole number ``N`` of periods (subclasses declare the fields
-    ``horizon`` and ``period``; ``symbols`` names them in messages, e.g. ("δ", "T"))."""
+    ``horizon`` and ``period``; ``symbols`` names them in messages, e.g. ("δ", "T")),
+    with ``N ≤ MAX_HORIZON_STEPS``."""
 
     symbols: ClassVar[tuple[str, str]] = ("δ", "T")
 
     @model_validator(mode="after")
     def _horizon_is_multiple_of_period(self):
         p, h = self.symbols
+        for name, sym in (("horizon", h), ("period", p)):
+            if not math.isfinite(getattr(self, name)):
+                raise ValueError(f"[{name}] {sym} must be a finite number of seconds (got {getattr(self, name)})")
         if self.period > self.horizon:
             raise ValueError(f"[period] {p} must be ≤ the horizon {h} (got {p}={self.period} > {h}={self.horizon})")
         N = self.horizon / self.period
         if abs(N - round(N)) > 1e-9 * max(1.0, N):
             raise ValueError(f"[horizon] {h} must be a whole number of periods {p} ({h}/{p} = {N:g})")
+        if N > MAX_HORIZON_STEPS + 0.5:
+            raise ValueError(f"[horizon] N = {h}/{p} = {N:.0f} steps is more than {MAX_HORIZON_STEPS}; "
+                             f"use a longer period {p} or a shorter horizon {h}")
         return self
 
     @property

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from rampc_cli.analysis.metrics import compute_metrics
+from rampc_cli.backends.guard import FallbackGuard
 from rampc_cli.interfaces import Backend, Controller, Plant
 from rampc_cli.record.logger import LoggerClient
 from rampc_cli.record.mcap_read import read_mcap
@@ -113,6 +114,9 @@ def closed_loop(scn: Scenario, comp: Components, sink, stop: StopFlag, progress=
     ctrl.reset(scn.seed)
     y, info = backend.reset(scn.seed)
     t, k = 0.0, 0
+    if hasattr(backend, "set_stop"):  # honoured inside long integrations, not only between steps
+        backend.set_stop(lambda: stop.signal is not None)
+    guard = FallbackGuard()
     while t < duration - 1e-9 and stop.signal is None:
         sink.write("/plant/y", t, k, {"y": y})
         sink.write("/truth/x", t, k, {"x": info["x"]})
@@ -121,6 +125,7 @@ def closed_loop(scn: Scenario, comp: Components, sink, stop: StopFlag, progress=
         for topic, data in info.get("topics", {}).items():
             sink.write(topic, t, k, data)
         cmd = ctrl.step(t, y)
+        guard.check(t, cmd.info)
         if k == 0 and on_first_update is not None:
             on_first_update()
         for topic, data in cmd.info.items():

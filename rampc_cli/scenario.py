@@ -11,10 +11,9 @@ hooks on every config, :class:`rampc_cli.config.Strict`; the plant's own include
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Literal
 
-from pydantic import Field, NonNegativeInt, PositiveFloat, StrictBool, model_validator
+from pydantic import Field, FiniteFloat, NonNegativeInt, PositiveFloat, StrictBool, model_validator
 
 from rampc_cli.backends.disturbances import DisturbanceSpec, NoDisturbanceConfig
 from rampc_cli.backends.noise import NoNoiseConfig
@@ -22,6 +21,12 @@ from rampc_cli.backends.sim import SimConfig
 from rampc_cli.config import Strict, problems_of
 from rampc_cli.registry import BackendConfig, ControllerConfig, NoiseConfig, PlantConfig
 from rampc_cli.yamlio import Problem, ScenarioError, load_model
+
+MAX_NAME = 100  # a run directory name; the file system allows 255 bytes, a sweep adds suffixes
+MAX_SEED = 2**64 - 1  # the random generators take 64-bit seeds
+MAX_DURATION = 1e7  # simulated seconds (≈ 116 days): finite work
+MAX_UPDATES = 10_000_000  # controller periods per run
+MAX_FILE_BYTES = 1_000_000  # a scenario file is a few kB; anything larger is not one
 
 
 class LoggingConfig(Strict):
@@ -36,11 +41,13 @@ class LoggingConfig(Strict):
 class Scenario(Strict):
     """One closed-loop experiment."""
 
-    name: str = Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]*$",
-                      description="run directory name under runs/ (letters, digits, _ . -)")
+    name: str = Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]*$", max_length=MAX_NAME,
+                      description=f"run directory name under runs/ (letters, digits, _ . -; "
+                                  f"at most {MAX_NAME} characters)")
     description: str = Field(default="", description="free text shown by `rampc show`")
-    seed: NonNegativeInt = Field(default=0, description="seeds every random source of the run")
-    duration: PositiveFloat = Field(description="simulated time in s")
+    seed: NonNegativeInt = Field(default=0, le=MAX_SEED,
+                                 description="seeds every random source of the run (< 2⁶⁴)")
+    duration: FiniteFloat = Field(gt=0, le=MAX_DURATION, description="simulated time in s")
     plant: PlantConfig
     controller: ControllerConfig
     disturbance: DisturbanceSpec = Field(default_factory=NoDisturbanceConfig,
@@ -67,6 +74,15 @@ class Scenario(Strict):
             raise ValueError("\n".join(problems))
         return self
 
+    @model_validator(mode="after")
+    def _bounded_work(self):
+        """Finite work: at most ``MAX_UPDATES`` controller periods in the duration."""
+        period = getattr(self.controller, "period", 0.0)
+        if isinstance(period, float) and period > 0 and self.duration / period > MAX_UPDATES:
+            raise ValueError(f"[duration] {self.duration:g} s is {self.duration / period:.3g} controller "
+                             f"periods; at most {MAX_UPDATES:.0e} per run (shorten it)")
+        return self
+
     def resolved(self) -> dict:
         """The scenario with every default filled in, JSON-able (written to the run dir)."""
         return self.model_dump(mode="json")
@@ -79,8 +95,34 @@ def load_scenario(path: str, sets=(), seed=None, duration=None):
         sets.append(f"seed={seed}")
     if duration is not None:
         sets.append(f"duration={duration}")
+    return load_model(Scenario, read_scenario_text(path), path, sets)
+
+
+def read_scenario_text(path) -> str:
+    """The text of a scenario file: a regular file (no FIFO, device or directory) of at most
+    ``MAX_FILE_BYTES``, UTF-8; anything else raises :class:`ScenarioError`."""
+    import os
+    import stat
+
+    def refuse(why: str):
+        return ScenarioError([Problem(str(path), 1, 1, "", why)])
+
+    if "\0" in str(path):
+        raise refuse("the path contains a NUL byte (\\0)")
+    try:  # O_NONBLOCK: opening a FIFO with no writer must not hang
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_NOCTTY", 0))
+    except OSError as exc:
+        raise refuse(f"cannot read the file: {exc.strerror or exc}") from None
+    with os.fdopen(fd, "rb") as f:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            kind = ("a directory" if stat.S_ISDIR(st.st_mode) else "a FIFO" if stat.S_ISFIFO(st.st_mode)
+                    else "a device" if stat.S_ISCHR(st.st_mode) or stat.S_ISBLK(st.st_mode) else "not a file")
+            raise refuse(f"not a regular file ({kind}); give a scenario .yaml file")
+        data = f.read(MAX_FILE_BYTES + 1)
+    if len(data) > MAX_FILE_BYTES:
+        raise refuse(f"the file is larger than {MAX_FILE_BYTES // 1000} kB; a scenario is a few kB of YAML")
     try:
-        text = Path(path).read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ScenarioError([Problem(path, 1, 1, "", f"cannot read the file: {exc}")]) from None
-    return load_model(Scenario, text, path, sets)
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise refuse(f"not UTF-8 text (byte {exc.start}: {exc.reason})") from None

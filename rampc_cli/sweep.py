@@ -32,14 +32,31 @@ from pathlib import Path
 import numpy as np
 
 from rampc_cli.record.rundir import RunDir, utc_now
+from rampc_cli.record.salvage import DamagedFile, load_json_object
 from rampc_cli.yamlio import Problem, ScenarioError
 
 SWEEP_FILE = "sweep.json"
+LOCK_FILE = "sweep.lock"
+DASK_TIMEOUT_S = 10
 SUMMARY_FILE = "summary.json"
 
 
+MAX_POINTS = 100_000  # points per sweep (seeds × grid): each is a run directory
+MAX_SEED = 2**64 - 1
+NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,99}$")
+
+
+def check_name(name: str) -> None:
+    """A sweep name is a directory name under --out, never a path (no separators, no ``..``)."""
+    if not NAME.fullmatch(name) or ".." in name:
+        raise ScenarioError([Problem(f"--name {name}", 0, 0, "", "a sweep name is a folder name: "
+                                     "letters, digits, _ . - (no '/', no '..', at most 100 "
+                                     "characters); use --out to choose where it goes")])
+
+
 def parse_seeds(text: str | None) -> list[int] | None:
-    """``0..63`` (inclusive), ``0,3,7`` or a mix ``0..3,10``."""
+    """``0..63`` (inclusive), ``0,3,7`` or a mix ``0..3,10``; at most ``MAX_POINTS`` seeds,
+    each below 2⁶⁴."""
     if not text:
         return None
     seeds: list[int] = []
@@ -50,8 +67,15 @@ def parse_seeds(text: str | None) -> list[int] | None:
             a, b = int(m[1]), int(m[2])
             if b < a:
                 raise ValueError(f"--seeds {text}: range {part} is empty")
+            if b > MAX_SEED:
+                raise ValueError(f"--seeds {text}: seed {b} is not below 2^64")
+            if len(seeds) + b - a + 1 > MAX_POINTS:
+                raise ValueError(f"--seeds {text}: {len(seeds) + b - a + 1} seeds; a sweep has at "
+                                 f"most {MAX_POINTS} points")
             seeds += range(a, b + 1)
-        elif part.isdigit():
+        elif part.isdigit() and part.isascii():
+            if int(part) > MAX_SEED:
+                raise ValueError(f"--seeds {text}: seed {part} is not below 2^64")
             seeds.append(int(part))
         else:
             raise ValueError(f"--seeds {text}: '{part}' is not N or A..B (non-negative integers)")
@@ -105,6 +129,12 @@ class Point:
 
 
 def make_points(grid, seeds: list[int]) -> list[Point]:
+    total = len(seeds)
+    for _path, vals in grid:
+        total *= len(vals)
+    if total > MAX_POINTS:
+        raise ScenarioError([Problem("--grid/--seeds", 0, 0, "", f"{total} points (seeds × grid); a "
+                                     f"sweep has at most {MAX_POINTS}")])
     combos = itertools.product(*[[(p, v) for v in vals] for p, vals in grid]) if grid else [()]
     points = []
     for combo in combos:
@@ -141,12 +171,14 @@ def run_point(scenario_path: str, sets: list[str], duration, run_dir: str) -> di
     from rampc_cli.runner import execute
     from rampc_cli.scenario import load_scenario
 
+    _exit_if_orphaned()
     try:
         scn = load_scenario(scenario_path, sets, None, duration)
         out = execute(scn, Path(run_dir).parent, rerun="off", run_dir=Path(run_dir),
                       logger="inline", source=scenario_path,
                       argv=["rampc", "run", scenario_path, *[f"--set {s}" for s in sets]],
                       warn=lambda msg: None)
+        _exit_if_orphaned()
         return {"status": out.status, "error": out.error, "metrics": out.metrics,
                 "wall_time_s": round(out.wall_time, 4)}
     except Exception as exc:  # noqa: BLE001 - a broken point is recorded, the sweep goes on
@@ -156,22 +188,75 @@ def run_point(scenario_path: str, sets: list[str], duration, run_dir: str) -> di
 def point_done(run_dir: Path) -> dict | None:
     """The result of a point that already completed (from its own files), else None."""
     try:
-        manifest = json.loads((run_dir / "manifest.json").read_text())
+        manifest = load_json_object(run_dir / "manifest.json")
         if manifest.get("status") != "completed":
             return None
-        metrics = json.loads((run_dir / "metrics.json").read_text())
+        metrics = load_json_object(run_dir / "metrics.json")
+        if not metrics_complete(metrics):
+            return None
         return {"status": "completed", "error": None, "metrics": metrics,
                 "wall_time_s": manifest.get("wall_time_s")}
-    except (OSError, ValueError):
+    except DamagedFile:
         return None
+
+
+def metrics_complete(metrics) -> bool:
+    """A completed run's metrics: a non-empty object of numbers (or nulls) with the cost."""
+    return (isinstance(metrics, dict) and "total_cost" in metrics and all(
+        v is None or (isinstance(v, (int, float)) and not isinstance(v, bool)) for v in metrics.values()))
+
+
+def verified(records: list[dict]) -> list[dict]:
+    """The records with ``completed`` kept only where the point's own manifest says
+    completed and its metrics are complete (a point half-written by another process, or
+    damaged since, is not aggregated: it counts as ``unverified``)."""
+    out = []
+    for rec in records:
+        if rec.get("status") == "completed" and rec.get("run_dir"):
+            done = point_done(Path(rec["run_dir"]))
+            if done is None:
+                rec = {**rec, "status": "unverified",
+                       "error": "its manifest does not say completed or its metrics are incomplete"}
+            else:
+                rec = {**rec, "metrics": done["metrics"]}
+        out.append(rec)
+    return out
+
+
+_PARENT: int | None = None  # the sweep process, in a local pool worker
 
 
 def _ignore_sigint() -> None:
     """Pool workers leave Ctrl-C to the run in progress (which stops cleanly) and to the
-    sweep, instead of dying with a traceback between points."""
+    sweep, instead of dying with a traceback between points; and they die with the sweep
+    (:func:`_die_with_parent`)."""
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _die_with_parent()
+
+
+def _die_with_parent() -> None:
+    """Linux: SIGTERM this worker when the sweep process dies (even by SIGKILL). An idle
+    worker dies at once; a worker in a run ends it as ``interrupted`` (the runner's stop
+    flag) and then exits in :func:`_exit_if_orphaned` instead of taking a queued point."""
+    import ctypes
+    import signal
+
+    global _PARENT
+    _PARENT = os.getppid()
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, int(signal.SIGTERM), 0, 0, 0)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):  # not Linux: orphans still stop at their next point
+        pass
+    if os.getppid() != _PARENT:  # the parent died before prctl took effect
+        os._exit(1)
+
+
+def _exit_if_orphaned() -> None:
+    if _PARENT is not None and os.getppid() != _PARENT:
+        os._exit(1)  # the sweep is gone: run nothing more; the points on disk are the truth
 
 
 class Executor:
@@ -201,7 +286,12 @@ class Executor:
                                    "pip install 'rampc[dask]'") from None
             if address:
                 self.cluster = None
-                self.pool = Client(address, timeout="30s")
+                try:
+                    self.pool = Client(address, timeout=f"{DASK_TIMEOUT_S}s")
+                except (OSError, TimeoutError, ValueError, TypeError) as exc:
+                    raise RuntimeError(f"cannot reach the Dask scheduler at {address} within "
+                                       f"{DASK_TIMEOUT_S} s ({type(exc).__name__}: {exc}); start one "
+                                       "(`dask scheduler`) or drop --address for a local cluster") from None
             else:
                 self.cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1,
                                             processes=True, host="127.0.0.1",
@@ -237,6 +327,75 @@ class Executor:
             self.pool.shutdown(wait=True, cancel_futures=True)
 
 
+class SweepLock:
+    """One live process per sweep folder: ``sweep.lock`` holds an ``flock`` for as long as the
+    sweep runs (the kernel drops it when the process dies, so a stale lock is never a
+    problem) and the owner's pid, host and start time for the message."""
+
+    def __init__(self, sweep_dir: Path):
+        self.path = Path(sweep_dir) / LOCK_FILE
+        self.fd: int | None = None
+
+    def acquire(self) -> None:
+        import fcntl
+
+        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            owner = lock_owner(self.path.parent) or {}
+            raise ScenarioError([Problem(str(self.path.parent), 0, 0, "", (
+                f"this sweep is being run by process {owner.get('pid', '?')} on "
+                f"{owner.get('host', '?')} since {owner.get('started', '?')}; wait for it to end "
+                "(or stop it) before --resume, or pass --name for a new sweep"))]) from None
+        import platform
+
+        os.ftruncate(fd, 0)
+        os.write(fd, json.dumps({"pid": os.getpid(), "host": platform.node(),
+                                 "started": utc_now()}).encode())
+        self.fd = fd
+
+    def release(self) -> None:
+        if self.fd is not None:
+            os.close(self.fd)  # drops the flock; the file stays (unlinking would race)
+            self.fd = None
+
+
+def lock_owner(sweep_dir: Path) -> dict | None:
+    """The owner ``{pid, host, started}`` of a live sweep in ``sweep_dir``, or None when no
+    live process holds its lock."""
+    import fcntl
+
+    path = Path(sweep_dir) / LOCK_FILE
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return None
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+            return None  # nobody holds it: a stale or released lock
+        except OSError:
+            pass
+        try:
+            owner = json.loads(os.read(fd, 4096) or b"{}")
+            return owner if isinstance(owner, dict) else {}
+        except ValueError:
+            return {}
+    finally:
+        os.close(fd)
+
+
+def live_status(sweep_dir: Path, state: dict) -> str:
+    """The sweep's status as recorded, except that a ``running`` sweep whose process is gone
+    (killed before it could say so) is ``interrupted``."""
+    status = state.get("status", "unknown") if isinstance(state, dict) else "unknown"
+    if status == "running" and lock_owner(sweep_dir) is None:
+        return "interrupted"
+    return str(status)
+
+
 @dataclass
 class SweepResult:
     path: Path
@@ -255,6 +414,8 @@ def run_sweep(scenario_path: str, *, sets=(), duration=None, grid=(), seeds=None
               ) -> SweepResult:
     from rampc_cli.scenario import load_scenario
 
+    if name is not None:
+        check_name(name)
     base = load_scenario(scenario_path, sets, None, duration)
     seeds = seeds if seeds is not None else [base.seed]
     points = make_points(grid, seeds)
@@ -263,15 +424,30 @@ def run_sweep(scenario_path: str, *, sets=(), duration=None, grid=(), seeds=None
     definition = {"scenario": str(scenario_path), "sets": list(sets), "duration": duration,
                   "grid": [[p, v] for p, v in grid], "seeds": seeds}
     sweep_file = sweep_dir / SWEEP_FILE
+    sweep_dir.mkdir(parents=True, exist_ok=True)
+    lock = SweepLock(sweep_dir)
+    lock.acquire()
+    try:
+        return _run_locked(sweep_dir, sweep_file, definition, points, scenario_path, sets, duration,
+                           executor, workers, address, resume, progress, should_stop)
+    finally:
+        lock.release()
+
+
+def _run_locked(sweep_dir, sweep_file, definition, points, scenario_path, sets, duration, executor,
+                workers, address, resume, progress, should_stop) -> SweepResult:
     if sweep_file.exists():
-        old = json.loads(sweep_file.read_text())
+        try:
+            old = load_json_object(sweep_file)
+        except DamagedFile as exc:
+            raise ScenarioError([Problem(str(sweep_dir), 0, 0, "", f"{exc}; remove the folder or "
+                                         "pass --name for a new sweep")]) from None
         if not resume:
             raise ScenarioError([Problem(str(sweep_dir), 0, 0, "", "a sweep with this name exists; "
                                          "pass --resume to complete it or --name for a new one")])
         if old.get("definition") != definition:
             raise ScenarioError([Problem(str(sweep_dir), 0, 0, "", "--resume: the grid, seeds or "
                                          "overrides differ from the sweep on disk")])
-    sweep_dir.mkdir(parents=True, exist_ok=True)
     records = [{"index": p.index, "name": p.name, "grid": p.grid, "seed": p.seed,
                 "run_dir": str(sweep_dir / p.name), "status": "pending", "error": None,
                 "metrics": {}} for p in points]
@@ -328,7 +504,7 @@ def run_sweep(scenario_path: str, *, sets=(), duration=None, grid=(), seeds=None
         status = "completed_with_failures"
     state.update(status=status, ended=utc_now(), wall_time_s=round(time.perf_counter() - t0, 3))
     write_json(sweep_file, state)
-    write_json(sweep_dir / SUMMARY_FILE, {"groups": aggregate(records)})
+    write_json(sweep_dir / SUMMARY_FILE, {"groups": aggregate(verified(records))})
     return SweepResult(sweep_dir, status, records, time.perf_counter() - t0)
 
 
@@ -360,7 +536,31 @@ def is_sweep(path: Path) -> bool:
 
 
 def load_sweep(path: Path) -> dict:
-    return json.loads((Path(path) / SWEEP_FILE).read_text())
+    """``sweep.json``, checked: :class:`DamagedFile` when it is not a sweep's state."""
+    state = load_json_object(Path(path) / SWEEP_FILE)
+    check_state(state, Path(path) / SWEEP_FILE)
+    return state
+
+
+def check_state(state: dict, where: Path) -> None:
+    """The shape readers rely on: ``points`` a list of objects with ``grid`` (object),
+    ``status`` (string), ``metrics`` (object), ``seed``, ``name``; ``definition.grid`` a list."""
+    def bad(why: str):
+        return DamagedFile(f"{where}: sweep.json is damaged ({why})")
+
+    points = state.get("points")
+    if not isinstance(points, list):
+        raise bad("no list of points")
+    for i, p in enumerate(points):
+        if not (isinstance(p, dict) and isinstance(p.get("grid"), dict) and isinstance(p.get("status"), str)
+                and isinstance(p.get("metrics", {}), dict) and "seed" in p and isinstance(p.get("name"), str)):
+            raise bad(f"point {i} is not a point record")
+        if not all(isinstance(k, str) and isinstance(v, str) for k, v in p["grid"].items()):
+            raise bad(f"point {i} has a grid that is not text")
+    definition = state.get("definition", {})
+    if not isinstance(definition, dict) or not isinstance(definition.get("grid", []), list) \
+            or not isinstance(definition.get("seeds", []), list):
+        raise bad("its definition is not a sweep definition")
 
 
 def render_summary(path: Path, form: str = "table") -> str:
@@ -368,6 +568,8 @@ def render_summary(path: Path, form: str = "table") -> str:
     from rampc_cli.analysis.compare import fmt
 
     state = load_sweep(path)
+    state["status"] = live_status(path, state)
+    state["points"] = verified(state["points"])
     groups = aggregate(state["points"])
     if form == "json":
         return json.dumps({"sweep": str(path), "status": state["status"], "groups": groups}, indent=2)

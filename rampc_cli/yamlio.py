@@ -186,15 +186,67 @@ def _duplicates(loader: _Loader, root, where: str) -> list[Problem]:
     return problems
 
 
+MAX_DEPTH = 64  # nested mappings/lists; a scenario uses fewer than 10
+MAX_NODES = 100_000  # nodes after alias expansion; a scenario has a few hundred
+
+
+def _check_depth(text: str, where: str) -> None:
+    """Refuse nesting deeper than ``MAX_DEPTH`` before the (recursive) composer sees it."""
+    t = yaml.tokens
+    opens = (t.BlockMappingStartToken, t.BlockSequenceStartToken, t.FlowMappingStartToken,
+             t.FlowSequenceStartToken)
+    closes = (t.BlockEndToken, t.FlowMappingEndToken, t.FlowSequenceEndToken)
+    depth = 0
+    for tok in yaml.scan(text, Loader=_Loader):
+        if isinstance(tok, opens):
+            depth += 1
+            if depth > MAX_DEPTH:
+                raise ScenarioError([_at(where, tok.start_mark, "",
+                                         f"nested more than {MAX_DEPTH} levels deep; flatten it")])
+        elif isinstance(tok, closes):
+            depth -= 1
+
+
+def _check_expansion(root, where: str) -> None:
+    """Refuse a document whose aliases expand to more than ``MAX_NODES`` nodes (a
+    "billion laughs" file), before anything walks or validates the expanded data."""
+    sizes: dict[int, int] = {}
+    open_: set[int] = set()  # on the current path: an alias back to one is a cycle
+    stack = [(root, False)]
+    while stack:  # post-order, iterative: sizes of children before their parent
+        node, ready = stack.pop()
+        if id(node) in sizes:
+            continue
+        kids = ([c for kv in node.value for c in kv] if isinstance(node, yaml.MappingNode)
+                else list(node.value) if isinstance(node, yaml.SequenceNode) else [])
+        if not ready and id(node) in open_:
+            raise ScenarioError([_at(where, node.start_mark, "",
+                                     "a recursive alias (an anchor used inside itself); remove it")])
+        if ready or not kids:
+            open_.discard(id(node))
+            sizes[id(node)] = 1 + sum(sizes.get(id(k), 0) for k in kids)
+            if sizes[id(node)] > MAX_NODES:
+                raise ScenarioError([_at(where, node.start_mark, "",
+                                         f"aliases (*name) expand to more than {MAX_NODES} values; "
+                                         "a scenario needs far fewer (is this file a YAML bomb?)")])
+        else:
+            open_.add(id(node))
+            stack.append((node, True))
+            stack += [(k, False) for k in kids if id(k) not in sizes]
+
+
 def _parse(text: str, where: str) -> tuple[Any, Any, list[Problem]]:
-    """(data, root node or None, duplicate-key problems); YAML errors raise ScenarioError."""
+    """(data, root node or None, duplicate-key problems); YAML errors raise ScenarioError.
+    Nesting depth and alias expansion are bounded before construction."""
     loader = None
     try:
+        _check_depth(text, where)
         loader = _Loader(text)  # already checks for unprintable characters
         loader.name = where  # becomes mark.name on every node
         root = loader.get_single_node()
         if root is None:
             return None, None, []
+        _check_expansion(root, where)
         dupes = _duplicates(loader, root, where)
         return loader.construct_document(root), root, dupes
     except yaml.YAMLError as e:

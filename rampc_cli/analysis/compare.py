@@ -10,7 +10,8 @@ from pathlib import Path
 import numpy as np
 
 from rampc_cli.analysis.metrics import compute_metrics
-from rampc_cli.record.mcap_read import RunLog, read_mcap
+from rampc_cli.record.mcap_read import RunLog
+from rampc_cli.record.salvage import read_log, try_json_object
 
 
 @dataclass
@@ -36,12 +37,16 @@ def load_runs(args) -> list[LoadedRun]:
     runs = []
     for a in args:
         d = resolve_run(a)
-        log = read_mcap(d / "log.mcap")
-        status = "unknown"
-        if (d / "manifest.json").exists():
-            status = json.loads((d / "manifest.json").read_text()).get("status", "unknown")
-        runs.append(LoadedRun(d, log.scenario.get("name", d.parent.name), log,
-                              compute_metrics(log), status))
+        log = read_log(d / "log.mcap")
+        manifest, problem = try_json_object(d / "manifest.json")
+        status = str(manifest.get("status", "unknown" if not problem or "missing" in problem else "damaged manifest"))
+        try:
+            metrics = compute_metrics(log) if log.messages else {}
+        except Exception:  # noqa: BLE001 - a damaged log: no metrics, the note says why
+            metrics = {}
+        if log.note:
+            status += f" ({log.note})"
+        runs.append(LoadedRun(d, str(log.scenario.get("name", d.parent.name)), log, metrics, status))
     names = [r.label for r in runs]
     for r in runs:
         if names.count(r.label) > 1:

@@ -3,7 +3,7 @@
 The wrapper owns the run's only random source. ``reset(seed)`` reseeds it (Gymnasium's
 ``Env.reset(seed)``) from :func:`rampc_cli.interfaces.noise_rng` — so the same seed gives
 the same ω sequence on every reset — and resets the inner backend; one ω is drawn per
-``reset`` and per ``advance``.
+``reset`` and per ``advance``. A non-finite measurement raises (the run ends ``failed``).
 """
 
 from __future__ import annotations
@@ -26,7 +26,17 @@ class NoisyBackend:
     def _noisy(self, y, info):
         omega = self.draw()
         info["omega"] = omega
-        return np.asarray(y, float) + omega, info
+        y = np.asarray(y, float) + omega
+        if not np.all(np.isfinite(y)):
+            what = "the noise ω" if not np.all(np.isfinite(omega)) else "the state"
+            raise RuntimeError(f"the measurement y = x + ω is not finite ({what} is: "
+                               f"ω = {np.asarray(omega).tolist()}); check the scenario's noise and plant")
+        return y, info
+
+    def set_stop(self, stop) -> None:
+        """Forwarded to the inner backend when it can stop inside a step."""
+        if hasattr(self.inner, "set_stop"):
+            self.inner.set_stop(stop)
 
     def reset(self, seed=None):
         self.draw = self.make_draw(noise_rng(seed))

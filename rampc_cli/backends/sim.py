@@ -8,6 +8,10 @@ trajectory over the interval) is only in ``info``, for logging; ``y`` is what a 
 would give (noise is added by :class:`rampc_cli.backends.noisy.NoisyBackend`).
 
 Inputs outside ``U`` are saturated (an actuator cannot exceed its limit) and reported.
+Failure is detected, not hoped for: a non-finite input, a state beyond
+``divergence_limit`` or an integration that needs more than ``max_rhs_evaluations``
+right-hand sides raise (the run ends ``failed`` with the reason); a stop request
+(SIGINT/SIGTERM, :meth:`SimBackend.set_stop`) is honoured inside an integration.
 """
 
 from __future__ import annotations
@@ -15,7 +19,7 @@ from __future__ import annotations
 from typing import Literal
 
 import numpy as np
-from pydantic import Field, PositiveFloat, PositiveInt
+from pydantic import Field, FiniteFloat, PositiveFloat, PositiveInt
 from scipy.integrate import solve_ivp
 
 from rampc_cli.config import Strict
@@ -32,6 +36,12 @@ class SimConfig(Strict):
     atol: PositiveFloat = Field(default=1e-10, description="absolute tolerance")
     dense_points: PositiveInt = Field(
         default=11, description="samples of the true trajectory logged per held interval (≥ 2)")
+    divergence_limit: FiniteFloat = Field(
+        default=1e6, gt=0, description="a state component beyond ±this ends the run failed (diverged)")
+    max_rhs_evaluations: PositiveInt = Field(
+        default=1_000_000, le=100_000_000,
+        description="right-hand-side evaluations allowed per held interval (bounds a stiff or "
+                    "non-finite integration)")
 
     def build(self, plant: Plant, disturbance, x0) -> SimBackend:
         return SimBackend(self, plant, disturbance, x0)
@@ -52,6 +62,11 @@ class SimBackend:
         else:  # a CasADi call per right-hand side evaluation (~20 µs)
             self._f = plant.f_numpy
         self.t, self.x = 0.0, self.x0.copy()
+        self._stop = lambda: False
+
+    def set_stop(self, stop) -> None:
+        """``stop() -> bool``: polled inside the integration (every 256 right-hand sides)."""
+        self._stop = stop
 
     def reset(self, seed: int | None = None):
         """Back to ``x0`` at ``t = 0`` (no random source: the seed has nothing to reseed)."""
@@ -59,21 +74,59 @@ class SimBackend:
         return self.x.copy(), {"x": self.x.copy(), "delta": self.delta(0.0, self.x)}
 
     def advance(self, u, until: float):
+        if not np.all(np.isfinite(np.asarray(u, float))):
+            raise RuntimeError(f"the controller gave a non-finite input u = {np.asarray(u).tolist()} "
+                               f"at t = {self.t:.4g} s")
         u, events = saturate(self.plant.U, u, self.t)
         f, delta = self._f, self.delta
         k = max(2, self.cfg.dense_points)
         t_eval = np.linspace(self.t, until, k)
-        sol = solve_ivp(lambda t, x: f(x, u) + delta(t, x), (self.t, until), self.x,
-                        method=self.cfg.method, rtol=self.cfg.rtol, atol=self.cfg.atol,
-                        t_eval=t_eval)
+        budget, stop, evals = self.cfg.max_rhs_evaluations, self._stop, [0]
+
+        def rhs(t, x):
+            evals[0] += 1
+            if not evals[0] & 255 and (stop() or evals[0] > budget):
+                raise _Abort
+            return f(x, u) + delta(t, x)
+
+        try:
+            sol = solve_ivp(rhs, (self.t, until), self.x, method=self.cfg.method, rtol=self.cfg.rtol,
+                            atol=self.cfg.atol, t_eval=t_eval)
+        except _Abort:
+            if not stop():
+                raise RuntimeError(
+                    f"the integration on [{self.t:.4g}, {until:.4g}] s did not finish within "
+                    f"{budget} right-hand-side evaluations (stiff or non-finite dynamics); raise "
+                    "backend.max_rhs_evaluations or loosen backend.rtol/atol") from None
+            return self._stopped(u, until, events)
         if not sol.success:
             raise RuntimeError(f"simulation failed on [{self.t}, {until}]: {sol.message}")
         if not np.all(np.isfinite(sol.y)):
             raise RuntimeError(f"the simulated state diverged (non-finite) on [{self.t:.4g}, {until:.4g}] s")
+        worst = float(np.max(np.abs(sol.y)))
+        if worst > self.cfg.divergence_limit:
+            i = int(np.argmax(np.max(np.abs(sol.y), axis=1)))
+            raise RuntimeError(f"the state diverged: |x{i + 1}| reached {worst:.3g} > "
+                               f"backend.divergence_limit = {self.cfg.divergence_limit:g} on "
+                               f"[{self.t:.4g}, {until:.4g}] s")
         self.t, self.x = float(until), sol.y[:, -1].copy()
         info = {"x": self.x.copy(), "delta": delta(self.t, self.x), "u_applied": u,
                 "segment": (sol.t, np.ascontiguousarray(sol.y.T)), "events": events}
         return self.x.copy(), info
 
+    def _stopped(self, u, until: float, events: list):
+        """A stop request inside the integration: the state stays at the interval's start
+        (nothing past it is known); the loop then ends the run as interrupted."""
+        events = [*events, ("warning", f"integration on [{self.t:.4g}, {until:.4g}] s stopped by a "
+                                       "signal; the state is logged at its start")]
+        seg = (np.array([self.t]), self.x[None, :].copy())
+        info = {"x": self.x.copy(), "delta": self.delta(self.t, self.x), "u_applied": u,
+                "segment": seg, "events": events}
+        return self.x.copy(), info
+
     def close(self) -> None:
         pass
+
+
+class _Abort(Exception):
+    """Raised from the right-hand side to leave ``solve_ivp`` (stop request or budget)."""

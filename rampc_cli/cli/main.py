@@ -9,6 +9,7 @@ from pathlib import Path
 
 import click
 
+from rampc_cli.cli.errors import BoundaryGroup
 from rampc_cli.scenario import load_scenario
 
 EXIT_INVALID = 2
@@ -19,7 +20,7 @@ def invalid(err) -> None:
     sys.exit(EXIT_INVALID)
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.group(cls=BoundaryGroup, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(package_name="rampc")
 def cli():
     """Robust adaptive MPC experiments: describe one in YAML, run it, compare runs."""
@@ -145,45 +146,64 @@ def pid_alive(pid) -> bool:
 
 @cli.command()
 @click.argument("run_dir", type=click.Path(exists=True))
-def show(run_dir):
+@click.option("--repair", is_flag=True,
+              help="Rebuild a missing or damaged metrics.json / manifest.json from the log.")
+def show(run_dir, repair):
     """One run's summary: status, scenario, metrics, channels."""
     from rampc_cli.analysis.compare import fmt, resolve_run
     from rampc_cli.analysis.metrics import compute_metrics
-    from rampc_cli.record.mcap_read import read_mcap
+    from rampc_cli.record.salvage import read_log, repair_run, try_json_object
 
     d = Path(run_dir)
     d = d.parent if d.is_file() else d
-    manifest = json.loads((d / "manifest.json").read_text()) if (d / "manifest.json").exists() else {}
-    status = manifest.get("status", "unknown")
+    manifest, manifest_problem = try_json_object(d / "manifest.json")
+    if manifest_problem and not (d / "manifest.json").exists():
+        manifest_problem = None  # no manifest at all: said below if nothing else is there
+    status = str(manifest.get("status", "unknown"))
     if status == "running" and not pid_alive(manifest.get("pid")):
         status = f"running (stale: process {manifest.get('pid')} is gone; the run was killed)"
     try:
         d = resolve_run(d)
     except FileNotFoundError as exc:
         if not manifest:
-            click.echo(f"error: {exc}", err=True)
+            click.echo(f"error: {manifest_problem or exc}", err=True)
             sys.exit(EXIT_INVALID)
         click.echo(f"run:       {d}\nstatus:    {status} — {manifest.get('error')}\n"
                    f"log:       none (the run stopped before its loop started; see error.txt)")
         return
-    log = read_mcap(d / "log.mcap")
+    log = read_log(d / "log.mcap")
     scn = log.scenario
+    part = lambda key: (scn.get(key) or {}).get("type", "?") if isinstance(scn.get(key), dict) else "?"  # noqa: E731
     click.echo(f"run:       {d}")
     click.echo(f"status:    {status}" + (f" — {manifest['error']}" if manifest.get("error") else ""))
-    click.echo(f"scenario:  {scn.get('name')} — {scn.get('description', '').strip()}")
-    click.echo(f"setup:     {scn['plant']['type']} / {scn['controller']['type']} / "
-               f"{scn['backend']['type']}, {scn.get('duration')} s, seed {scn.get('seed')}")
+    if manifest_problem:
+        click.echo(f"manifest:  {manifest_problem}" + ("" if repair else " (rampc show --repair rebuilds it)"))
+    click.echo(f"scenario:  {scn.get('name')} — {str(scn.get('description', '')).strip()}")
+    click.echo(f"setup:     {part('plant')} / {part('controller')} / "
+               f"{part('backend')}, {scn.get('duration')} s, seed {scn.get('seed')}")
     click.echo(f"created:   {manifest.get('created')}  ended: {manifest.get('ended')}  "
                f"wall: {manifest.get('wall_time_s')} s")
     click.echo(f"commit:    {manifest.get('git_commit')}")
-    if log.recovered:
-        click.echo("log:       recovered from an unfinished MCAP (the writer was killed)")
-    click.echo("metrics:")
-    for k, v in compute_metrics(log).items():
-        click.echo(f"  {k:<26} {fmt(v)}")
+    if log.note:
+        click.echo(f"log:       {log.note}")
+    try:
+        metrics = compute_metrics(log) if log.messages else {}
+    except Exception as exc:  # noqa: BLE001 - a damaged log: say so, show the rest
+        metrics, why = {}, f"{type(exc).__name__}: {exc}"
+        click.echo(f"metrics:   cannot be computed from this log ({why[:120]})")
+    else:
+        click.echo("metrics:")
+        for k, v in metrics.items():
+            click.echo(f"  {k:<26} {fmt(v)}")
+    _, metrics_problem = try_json_object(d / "metrics.json")
+    if metrics_problem and not repair:
+        click.echo(f"note:      {metrics_problem} (rampc show --repair rebuilds it from the log)")
     click.echo("channels:")
     for topic in log.topics():
         click.echo(f"  {topic:<26} {len(log.messages[topic])} messages")
+    if repair:
+        for line in repair_run(d, log, metrics, manifest_problem, metrics_problem):
+            click.echo(f"repair:    {line}")
 
 
 @cli.command()
