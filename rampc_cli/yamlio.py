@@ -211,7 +211,7 @@ def _check_expansion(root, where: str) -> None:
     """Refuse a document whose aliases expand to more than ``MAX_NODES`` nodes (a
     "billion laughs" file), before anything walks or validates the expanded data."""
     sizes: dict[int, int] = {}
-    open_: set[int] = set()  # on the current path: an alias back to one is a cycle
+    open_: set[int] = set()  # on the current path: an alias back to one is a cycle (not counted)
     stack = [(root, False)]
     while stack:  # post-order, iterative: sizes of children before their parent
         node, ready = stack.pop()
@@ -219,9 +219,8 @@ def _check_expansion(root, where: str) -> None:
             continue
         kids = ([c for kv in node.value for c in kv] if isinstance(node, yaml.MappingNode)
                 else list(node.value) if isinstance(node, yaml.SequenceNode) else [])
-        if not ready and id(node) in open_:
-            raise ScenarioError([_at(where, node.start_mark, "",
-                                     "a recursive alias (an anchor used inside itself); remove it")])
+        if not ready and id(node) in open_:  # a recursive alias: validation reports it
+            continue
         if ready or not kids:
             open_.discard(id(node))
             sizes[id(node)] = 1 + sum(sizes.get(id(k), 0) for k in kids)

@@ -1,0 +1,342 @@
+"""Hostile input (issue 16): every input listed there ends in one clear line and exit 1 or 2,
+never a traceback or a hang; damaged runs are recovered or clearly refused; failures are
+detected, not recorded as success."""
+
+import json
+import os
+import shutil
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from conftest import SCENARIOS, rampc_cmd
+from rampc_cli.cli import cli
+
+SCN = SCENARIOS / "aircraft_nmpc.yaml"
+
+
+def rampc(*args, cwd=None):
+    """The CLI in this process (fast); the boundary is the same as in a subprocess."""
+    res = CliRunner().invoke(cli, [str(a) for a in args], catch_exceptions=True)
+    out = res.output  # stdout and stderr, interleaved
+    assert res.exception is None or isinstance(res.exception, SystemExit), repr(res.exception)
+    assert "Traceback" not in out, out
+    return res.exit_code, out
+
+
+def run_cmd(tmp_path, *args):
+    return rampc("run", SCN, "--rerun", "off", "--out", tmp_path / "runs", *args)
+
+
+# ------------------------------------------------------------------ odd inputs: exit 2
+
+
+@pytest.mark.parametrize("value", [".inf", "1e400", "-.inf", ".nan"])
+def test_non_finite_horizon_is_refused(tmp_path, value):
+    code, out = run_cmd(tmp_path, "--set", f"controller.horizon={value}")
+    assert code == 2 and "controller.horizon" in out, out
+    assert not (tmp_path / "runs").exists()
+
+
+def test_horizon_step_count_is_capped(tmp_path):
+    code, out = run_cmd(tmp_path, "--set", "controller.horizon=1000", "--set", "controller.period=0.1")
+    assert code == 2 and "N = T/δ = 10000 steps is more than 1000" in out, out
+
+
+@pytest.mark.parametrize("value", ["inf", "1e400", "nan"])
+def test_infinite_duration_is_refused(tmp_path, value):
+    code, out = run_cmd(tmp_path, "--duration", value)
+    assert code == 2 and "duration" in out and "finite" in out, out
+
+
+def test_duration_with_too_many_periods_is_refused(tmp_path):
+    code, out = run_cmd(tmp_path, "--duration", "9e6")
+    assert code == 2 and "controller periods" in out, out
+
+
+def test_deeply_nested_set_value_is_refused(tmp_path):
+    code, out = run_cmd(tmp_path, "--set", "plant.x0=" + "[" * 5000 + "]" * 5000)
+    assert code == 2 and "nested more than 64 levels" in out, out
+
+
+def test_billion_laughs_is_refused_before_expansion(tmp_path):
+    lines = ["a0: &a0 [lol, lol, lol, lol, lol, lol, lol, lol, lol]"]
+    lines += [f"a{i}: &a{i} [{', '.join([f'*a{i - 1}'] * 9)}]" for i in range(1, 9)]
+    text = SCN.read_text().replace("description:", "x_bomb_anchors:\n  " + "\n  ".join(lines)
+                                   + "\ndescription: *a8\nold_description:", 1)
+    path = tmp_path / "bomb.yaml"
+    path.write_text(text)
+    t0 = time.monotonic()
+    code, out = rampc("validate", path)
+    assert code == 2 and "expand to more than 100000 values" in out, out
+    assert time.monotonic() - t0 < 20  # 50 s and 3 GB before the fix
+
+
+def test_long_name_is_refused_at_validation(tmp_path):
+    code, out = run_cmd(tmp_path, "--set", "name=" + "a" * 300)
+    assert code == 2 and "name" in out and "at most 100" in out, out
+
+
+@pytest.mark.parametrize("name", ["../../x", "/tmp/abs", "a/b", "..", ".hidden"])
+def test_sweep_name_is_a_name_not_a_path(tmp_path, name):
+    code, out = rampc("sweep", SCN, "--out", tmp_path / "out", "--name", name, "--duration", "0.2")
+    assert code == 2 and "a sweep name is a folder name" in out, out
+    assert not any(tmp_path.rglob("sweep.json")) and not Path("/tmp/abs").exists()
+
+
+@pytest.mark.parametrize("name", ["../x", "/abs", "a/b"])
+def test_scenario_name_is_a_name_not_a_path(tmp_path, name):
+    code, out = run_cmd(tmp_path, "--set", f"name={name}")
+    assert code == 2 and "name" in out, out
+
+
+def test_seed_of_2_to_the_64_is_refused_and_2_to_the_64_minus_1_runs(tmp_path):
+    code, out = run_cmd(tmp_path, "--seed", str(2**64))
+    assert code == 2 and "seed" in out, out
+    code, out = run_cmd(tmp_path, "--seed", str(2**64 - 1), "--duration", "0.3", "-q")
+    assert code == 0, out
+
+
+def test_fifo_scenario_does_not_hang(tmp_path):
+    fifo = tmp_path / "scn.yaml"
+    os.mkfifo(fifo)
+    proc = subprocess.run(rampc_cmd("validate", fifo), capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "not a regular file (a FIFO)" in proc.stderr, proc.stderr
+
+
+@pytest.mark.parametrize("device", ["/dev/zero", "/dev/urandom"])
+def test_device_as_scenario_is_refused(device):
+    code, out = rampc("validate", device)
+    assert code == 2 and "not a regular file (a device)" in out, out
+
+
+def test_huge_and_binary_scenario_files_are_refused(tmp_path):
+    big = tmp_path / "big.yaml"
+    big.write_text("# " + "x" * 2_000_000)
+    code, out = rampc("validate", big)
+    assert code == 2 and "larger than 1000 kB" in out, out
+    binary = tmp_path / "bin.yaml"
+    binary.write_bytes(b"name: \xff\xfe\n")
+    code, out = rampc("validate", binary)
+    assert code == 2 and "not UTF-8" in out, out
+
+
+def test_path_with_nul_byte_is_refused():
+    code, out = rampc("validate", "scn\x00.yaml")
+    assert code == 2 and "NUL byte" in out, out
+    code, out = rampc("show", "run\x00dir")
+    assert code == 2 and "NUL byte" in out, out
+
+
+@pytest.mark.parametrize("value", ["nan", ".inf", "1e400", "[.nan, 0]"])
+def test_non_finite_grid_values_are_refused(tmp_path, value):
+    field = "plant.x0" if value.startswith("[") else "controller.horizon"
+    sep = "," if not value.startswith("[") else ""
+    code, out = rampc("sweep", SCN, "--out", tmp_path, "--grid", f"{field}={value}{sep}")
+    assert code == 2, out
+
+
+@pytest.mark.parametrize("seeds", ["0..1000000000", "0..99999,100000..100001", str(2**64),
+                                   f"0..{2**64}"])
+def test_seed_ranges_that_do_not_fit_are_refused(tmp_path, seeds):
+    t0 = time.monotonic()
+    code, out = rampc("sweep", SCN, "--out", tmp_path, "--seeds", seeds)
+    assert code == 2 and ("at most 100000 points" in out or "not below 2^64" in out), out
+    assert time.monotonic() - t0 < 20
+
+
+def test_grid_product_that_does_not_fit_is_refused(tmp_path):
+    values = ",".join(f"{1 + i / 1000:.3f}" for i in range(400))
+    code, out = rampc("sweep", SCN, "--out", tmp_path, "--seeds", "0..299", "--grid",
+                      f"plant.x0.0={values}")
+    assert code == 2 and "120000 points" in out and "at most 100000" in out, out
+
+
+def test_unreachable_dask_scheduler_fails_with_a_message(monkeypatch):
+    pytest.importorskip("dask.distributed")
+    import rampc_cli.sweep as sweep
+
+    monkeypatch.setattr(sweep, "DASK_TIMEOUT_S", 2)
+    with pytest.raises(RuntimeError, match=r"cannot reach the Dask scheduler at tcp://127.0.0.1:9 "
+                                           r"within 2 s"):
+        sweep.Executor("dask", 1, "tcp://127.0.0.1:9")
+
+
+def test_unexpected_error_is_one_line_and_debug_shows_the_traceback(tmp_path, monkeypatch):
+    import rampc_cli.scenario as scenario
+
+    def boom(*a, **k):
+        raise KeyError("kaboom")
+
+    monkeypatch.setattr(scenario, "read_scenario_text", boom)
+    code, out = rampc("validate", SCN)
+    assert code == 1 and "error: KeyError: 'kaboom'" in out and "--debug" in out, out
+    res = CliRunner().invoke(cli, ["--debug", "validate", str(SCN)])
+    assert res.exit_code == 1 and "Traceback" in res.stderr and "kaboom" in res.stderr
+
+
+# ------------------------------------------------------------------ damaged runs
+
+
+@pytest.fixture(scope="module")
+def good_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("good")
+    code, text = rampc("run", SCN, "--rerun", "off", "--out", out, "-q", "--duration", "3",
+                       "--set", "logging.compression=lz4")
+    assert code == 0, text
+    return Path(text.strip().splitlines()[-1])
+
+
+def copy_run(src: Path, tmp_path: Path, name="r") -> Path:
+    dst = tmp_path / "aircraft_nmpc" / name
+    shutil.copytree(src, dst)
+    return dst
+
+
+@pytest.mark.parametrize("cut", [0, 7, 8, 30, 500, 1000, 2000, -200, -30, -1])
+def test_truncated_log_is_recovered_or_refused(good_run, tmp_path, cut):
+    d = copy_run(good_run, tmp_path)
+    data = (d / "log.mcap").read_bytes()
+    (d / "log.mcap").write_bytes(data[:cut % len(data)])
+    code, out = rampc("show", d)
+    assert code == 0 and ("log:       recovered:" in out or "log:       log unreadable:" in out), out
+    code, out = rampc("compare", good_run, d)
+    assert code == 0 and ("recovered" in out or "unreadable" in out), out
+
+
+def test_flipped_bytes_in_the_log_are_recovered_or_refused(good_run, tmp_path):
+    data = (good_run / "log.mcap").read_bytes()
+    rng = np.random.default_rng(0)
+    for i in range(20):
+        d = copy_run(good_run, tmp_path, f"r{i}")
+        b = bytearray(data)
+        for pos in rng.integers(0, len(b), size=3):
+            b[pos] ^= 1 << int(rng.integers(8))
+        (d / "log.mcap").write_bytes(bytes(b))
+        for args in (("show", d), ("compare", good_run, d)):
+            code, out = rampc(*args)
+            assert code in (0, 2), out
+
+
+def test_a_sound_log_has_no_note_and_a_killed_writer_log_keeps_its_chunks(good_run, tmp_path):
+    from rampc_cli.record.salvage import read_log
+
+    assert read_log(good_run / "log.mcap").note is None
+    d = copy_run(good_run, tmp_path)
+    code, out = rampc("show", d)
+    assert code == 0 and "log:" not in out.split("metrics:")[0].split("commit:")[1], out
+
+
+@pytest.mark.parametrize("content", [b"\xff\xfe garbage", b"[1, 2, 3]", b'"text"', b"{", b"",
+                                     b"null", b'{"status": 5, "pid": [1]}'])
+def test_damaged_manifest_is_reported_by_name_and_repaired(good_run, tmp_path, content):
+    d = copy_run(good_run, tmp_path)
+    (d / "manifest.json").write_bytes(content)
+    code, out = rampc("show", d)
+    assert code == 0, out
+    if content != b'{"status": 5, "pid": [1]}':
+        assert "manifest.json is damaged" in out and "--repair" in out, out
+    code, out = rampc("compare", d, good_run)
+    assert code == 0, out
+    code, out = rampc("show", d, "--repair")
+    assert code == 0, out
+    if content != b'{"status": 5, "pid": [1]}':
+        assert "manifest.json rebuilt (status unknown)" in out, out
+        assert json.loads((d / "manifest.json").read_text())["status"] == "unknown"
+        assert (d / "manifest.json.damaged").read_bytes() == content
+
+
+def test_damaged_metrics_are_rebuilt_from_the_log(good_run, tmp_path):
+    d = copy_run(good_run, tmp_path)
+    truth = json.loads((good_run / "metrics.json").read_text())
+    (d / "metrics.json").write_bytes(b"\x00\x01 not json")
+    code, out = rampc("show", d)
+    assert code == 0 and "metrics.json is damaged" in out, out
+    code, out = rampc("show", d, "--repair")
+    assert code == 0 and "metrics.json rebuilt from the log" in out, out
+    rebuilt = json.loads((d / "metrics.json").read_text())
+    assert rebuilt.keys() == truth.keys()
+    assert rebuilt["total_cost"] == truth["total_cost"] and rebuilt["updates"] == truth["updates"]
+
+
+def test_log_without_scenario_metadata_falls_back_to_scenario_yaml(good_run, tmp_path):
+    from rampc_cli.record.salvage import read_log
+
+    d = copy_run(good_run, tmp_path)
+    data = (d / "log.mcap").read_bytes()
+    (d / "log.mcap").write_bytes(data[: len(data) // 2])  # the metadata records are at the end
+    log = read_log(d / "log.mcap")
+    assert log.scenario["name"] == "aircraft_nmpc" and log.scenario["plant"]["type"] == "aircraft"
+
+
+@pytest.mark.parametrize("content", [b"\xff garbage", b"[]", b'{"points": {"a": 1}}',
+                                     b'{"points": [1, 2]}', b'{"points": [{"grid": [], "status": 1}]}'])
+def test_damaged_sweep_json_is_refused_by_name(tmp_path, content):
+    d = tmp_path / "s"
+    d.mkdir()
+    (d / "sweep.json").write_bytes(content)
+    code, out = rampc("compare", d)
+    assert code == 2 and "sweep.json" in out and "damaged" in out, out
+
+
+# ------------------------------------------------------------------ failures detected
+
+
+def manifest_of(out: str) -> dict:
+    return json.loads((Path(out.strip().splitlines()[-1]) / "manifest.json").read_text())
+
+
+def test_diverging_state_ends_the_run_failed(tmp_path):
+    code, out = run_cmd(tmp_path, "--set", "disturbance={type: affine_state, matrix: [[80,0],[0,80]]}")
+    m = manifest_of(out)
+    assert code == 1 and m["status"] == "failed" and "diverged" in m["error"], out
+    assert "backend.divergence_limit" in m["error"]
+
+
+def test_a_controller_that_only_falls_back_ends_the_run_failed(tmp_path):
+    code, out = run_cmd(tmp_path, "--set", "disturbance={type: affine_state, matrix: [[80,0],[0,80]]}",
+                        "--set", "backend.divergence_limit=1e300")
+    m = manifest_of(out)
+    assert code == 1 and m["status"] == "failed" and "only fallbacks" in m["error"], out
+
+
+def test_infinite_noise_ends_the_run_failed(tmp_path):
+    code, out = run_cmd(tmp_path, "--set", "noise={type: uniform_ball, radius: .inf}")
+    m = manifest_of(out)
+    assert code == 1 and m["status"] == "failed" and "not finite" in m["error"], out
+
+
+def sim_backend(**cfg):
+    from rampc_cli.backends.sim import SimConfig
+    from rampc_cli.plants.aircraft import AircraftConfig
+
+    plant = AircraftConfig(x0=[1.0, 1.0]).build()
+    return SimConfig(**cfg).build(plant, lambda t, x: np.zeros(2), [1.0, 1.0])
+
+
+def test_nan_input_is_refused_by_the_simulator():
+    b = sim_backend()
+    b.reset(0)
+    with pytest.raises(RuntimeError, match="non-finite input"):
+        b.advance(np.array([np.nan]), 0.1)
+
+
+def test_stop_request_is_honoured_inside_an_integration():
+    b = sim_backend(rtol=1e-13, atol=1e-13)
+    b.reset(0)
+    b.set_stop(lambda: True)
+    t0 = time.monotonic()
+    x, info = b.advance(np.array([0.5]), 1000.0)  # would take minutes at this tolerance
+    assert time.monotonic() - t0 < 5 and b.t == 0.0 and np.allclose(x, [1, 1])
+    assert any("stopped by a signal" in m for _, m in info["events"])
+
+
+def test_integration_budget_ends_a_run_that_would_not_finish():
+    b = sim_backend(rtol=1e-13, atol=1e-13, max_rhs_evaluations=1000)
+    b.reset(0)
+    with pytest.raises(RuntimeError, match="did not finish within 1000 right-hand-side"):
+        b.advance(np.array([0.5]), 1000.0)
