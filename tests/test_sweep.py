@@ -141,3 +141,70 @@ def test_compare_aggregates_a_sweep_and_plots_it(tmp_path):
                           capture_output=True, text=True, timeout=120)
     assert plot.returncode == 0, plot.stderr
     assert (tmp_path / "mc.png").stat().st_size > 10_000
+
+
+def live_children(pid):
+    import psutil
+
+    try:
+        return [c for c in psutil.Process(pid).children(recursive=True) if c.is_running()]
+    except psutil.NoSuchProcess:
+        return []
+
+
+@pytest.mark.slow
+def test_sweep_lock_refuses_a_second_process_and_a_killed_sweep_is_interrupted_then_resumed(tmp_path):
+    """Issue 16 item 5: one live process per sweep folder; SIGKILL → `interrupted`, the
+    workers die with the sweep, and --resume gives the metrics of an uninterrupted sweep."""
+    import psutil
+
+    args = ["--seeds", "0..3", "--duration", "40", "--workers", "1", *NOISE]
+    proc = subprocess.Popen(rampc_cmd("sweep", SCN, "--out", tmp_path, *args),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    sweep_dir = tmp_path / "aircraft_nmpc-sweep"
+    end = time.monotonic() + 120
+    while not (sweep_dir / "p0000" / "manifest.json").exists() and time.monotonic() < end:
+        time.sleep(0.1)
+    try:
+        for extra in (["--resume"], []):  # refused while the owner lives, with or without --resume
+            second = sweep(tmp_path, *args, *extra)
+            assert second.returncode == 2, second.stderr
+            assert f"this sweep is being run by process {proc.pid}" in second.stderr, second.stderr
+        workers = live_children(proc.pid)
+        assert workers, "the sweep has a worker process"
+    finally:
+        proc.kill()  # SIGKILL of the sweep process only, not of its group
+        proc.wait(timeout=30)
+    gone, alive = psutil.wait_procs(workers, timeout=30)
+    assert not alive, f"workers outlived the sweep: {alive}"
+    # the record is still "running"; show/compare say what is true
+    assert state(sweep_dir)["status"] == "running"
+    shown = subprocess.run(rampc_cmd("compare", sweep_dir, "--format", "json"), capture_output=True,
+                           text=True, timeout=60)
+    assert shown.returncode == 0 and json.loads(shown.stdout)["status"] == "interrupted", shown.stdout
+    again = sweep(tmp_path, *args, "--resume")
+    assert again.returncode == 0, again.stderr
+    resumed = state(sweep_dir)
+    assert resumed["status"] == "completed"
+    whole = sweep(tmp_path, *args, "--name", "whole")
+    assert whole.returncode == 0, whole.stderr
+    reference = state(tmp_path / "whole")
+    for a, b in zip(resumed["points"], reference["points"]):
+        assert a["status"] == b["status"] == "completed"
+        assert deterministic(a["metrics"]) == deterministic(b["metrics"])
+    assert json.loads((sweep_dir / "summary.json").read_text())["groups"][0]["completed"] == 4
+
+
+def test_aggregation_counts_only_points_whose_own_files_say_completed(tmp_path):
+    proc = sweep(tmp_path, "--seeds", "0..2", "--duration", "0.5", "--workers", "1", *NOISE)
+    assert proc.returncode == 0, proc.stderr
+    sweep_dir = tmp_path / "aircraft_nmpc-sweep"
+    (sweep_dir / "p0001" / "metrics.json").write_text('{"updates": 0}')  # half-written / damaged
+    manifest = json.loads((sweep_dir / "p0002" / "manifest.json").read_text())
+    (sweep_dir / "p0002" / "manifest.json").write_text(json.dumps({**manifest, "status": "running"}))
+    shown = subprocess.run(rampc_cmd("compare", sweep_dir, "--format", "json"), capture_output=True,
+                           text=True, timeout=60)
+    assert shown.returncode == 0, shown.stderr
+    group = json.loads(shown.stdout)["groups"][0]
+    assert group["completed"] == 1 and group["seeds"] == [0]
+    assert group["metrics"]["updates"]["min"] == group["metrics"]["updates"]["max"] == 5
