@@ -1,14 +1,14 @@
 """Shared pydantic building blocks for scenario configs.
 
 Every config is strict (``extra="forbid"``) so a typo is an error, not a silently ignored
-key. Cross-field checks raise ``ValueError("[field.path] message")``: the bracketed path,
+key, and every number in it is finite (``allow_inf_nan=False``: ``.inf``/``.nan``/``1e400``
+are refused where they are read, not met as an OverflowError or a run that never ends). Cross-field checks raise ``ValueError("[field.path] message")``: the bracketed path,
 relative to the model that raises, lets the YAML loader point at the right line
 (see :mod:`rampc_cli.yamlio`).
 """
 
 from __future__ import annotations
 
-import math
 from typing import Annotated, ClassVar, Literal, Union
 
 import numpy as np
@@ -28,7 +28,7 @@ class Strict(BaseModel):
     box, a nested disturbance), under their field names. A config with checks of its own
     overrides the method and adds ``super()``'s."""
 
-    model_config = ConfigDict(extra="forbid", validate_assignment=False)
+    model_config = ConfigDict(extra="forbid", validate_assignment=False, allow_inf_nan=False)
 
     def size_problems(self, n: int, m: int) -> list[str]:
         return self._held_problems("size_problems", n, m)
@@ -118,9 +118,6 @@ class HorizonPeriod(Strict):
     @model_validator(mode="after")
     def _horizon_is_multiple_of_period(self):
         p, h = self.symbols
-        for name, sym in (("horizon", h), ("period", p)):
-            if not math.isfinite(getattr(self, name)):
-                raise ValueError(f"[{name}] {sym} must be a finite number of seconds (got {getattr(self, name)})")
         if self.period > self.horizon:
             raise ValueError(f"[period] {p} must be ≤ the horizon {h} (got {p}={self.period} > {h}={self.horizon})")
         N = self.horizon / self.period

@@ -304,10 +304,14 @@ def test_a_controller_that_only_falls_back_ends_the_run_failed(tmp_path):
     assert code == 1 and m["status"] == "failed" and "only fallbacks" in m["error"], out
 
 
-def test_infinite_noise_ends_the_run_failed(tmp_path):
+def test_infinite_noise_is_refused_and_a_non_finite_measurement_fails_the_run(tmp_path):
     code, out = run_cmd(tmp_path, "--set", "noise={type: uniform_ball, radius: .inf}")
-    m = manifest_of(out)
-    assert code == 1 and m["status"] == "failed" and "not finite" in m["error"], out
+    assert code == 2 and "noise.radius: Input should be a finite number" in out, out
+    from rampc_cli.backends.noisy import NoisyBackend
+
+    noisy = NoisyBackend(sim_backend(), lambda rng: (lambda: np.array([np.nan, 0.0])))
+    with pytest.raises(RuntimeError, match=r"measurement y = x \+ ω is not finite \(the noise ω is"):
+        noisy.reset(0)
 
 
 def sim_backend(**cfg):
