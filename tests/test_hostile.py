@@ -344,3 +344,19 @@ def test_integration_budget_ends_a_run_that_would_not_finish():
     b.reset(0)
     with pytest.raises(RuntimeError, match="did not finish within 1000 right-hand-side"):
         b.advance(np.array([0.5]), 1000.0)
+
+
+def test_fifo_or_directory_in_place_of_run_files_does_not_hang(good_run, tmp_path):
+    d = copy_run(good_run, tmp_path)
+    (d / "log.mcap").unlink()
+    os.mkfifo(d / "log.mcap")
+    (d / "manifest.json").unlink()
+    os.mkfifo(d / "manifest.json")
+    (d / "metrics.json").unlink()
+    (d / "metrics.json").mkdir()
+    proc = subprocess.run(rampc_cmd("show", d), capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0 and "Traceback" not in proc.stderr, proc.stderr
+    assert "log unreadable: log.mcap is not a regular file" in proc.stdout
+    assert "manifest.json is not a regular file" in proc.stdout
+    proc = subprocess.run(rampc_cmd("compare", d, good_run), capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0 and "Traceback" not in proc.stderr, proc.stderr

@@ -15,6 +15,7 @@ a dict or :class:`DamagedFile` naming the file and what is wrong with it.
 from __future__ import annotations
 
 import json
+import stat
 import struct
 import zlib
 from pathlib import Path
@@ -38,9 +39,13 @@ def load_json_object(path: Path | str, what: str | None = None) -> dict:
     path = Path(path)
     what = what or path.name
     try:
+        if not stat.S_ISREG(path.stat().st_mode):
+            raise DamagedFile(f"{path}: {what} is not a regular file")
         if path.stat().st_size > MAX_JSON_BYTES:
             raise DamagedFile(f"{path}: {what} is larger than {MAX_JSON_BYTES // 10**6} MB")
         data = json.loads(path.read_bytes().decode("utf-8"))
+    except DamagedFile:
+        raise
     except FileNotFoundError:
         raise DamagedFile(f"{path}: {what} is missing") from None
     except OSError as exc:
@@ -69,6 +74,15 @@ def read_log(path: Path | str) -> RunLog:
     """The run's log, salvaged if need be; ``log.note`` says what happened (None: sound)."""
     path = Path(path)
     log, error = None, None
+    try:
+        unreadable = None if stat.S_ISREG(path.stat().st_mode) else f"{path.name} is not a regular file"
+    except OSError as exc:
+        unreadable = exc.strerror or str(exc)
+    if unreadable:  # a FIFO would hang the reader
+        log = RunLog(path, recovered=True)
+        _scenario_fallback(log, path.parent)
+        log.note = f"log unreadable: {unreadable}"
+        return log
     try:
         log = read_mcap(path)
     except Exception as exc:  # noqa: BLE001 - any decoding error: salvage below
