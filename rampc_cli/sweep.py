@@ -212,8 +212,8 @@ def verified(records: list[dict]) -> list[dict]:
     damaged since, is not aggregated: it counts as ``unverified``)."""
     out = []
     for rec in records:
-        if rec.get("status") == "completed" and rec.get("run_dir"):
-            done = point_done(Path(rec["run_dir"]))
+        if rec.get("status") == "completed":
+            done = point_done(Path(rec["run_dir"])) if isinstance(rec.get("run_dir"), str) else None
             if done is None:
                 rec = {**rec, "status": "unverified",
                        "error": "its manifest does not say completed or its metrics are incomplete"}
@@ -557,7 +557,7 @@ def check_state(state: dict, where: Path) -> None:
             raise bad(f"point {i} is not a point record")
         if not all(isinstance(k, str) and isinstance(v, str) for k, v in p["grid"].items()):
             raise bad(f"point {i} has a grid that is not text")
-    definition = state.get("definition", {})
+    definition = state.get("definition")
     if not isinstance(definition, dict) or not isinstance(definition.get("grid", []), list) \
             or not isinstance(definition.get("seeds", []), list):
         raise bad("its definition is not a sweep definition")
@@ -608,7 +608,8 @@ def plot_sweep(path: Path, out: Path, metric: str = "total_cost") -> Path:
     plt = pyplot()
 
     state = load_sweep(path)
-    grid = state["definition"]["grid"]
+    state["points"] = verified(state["points"])
+    grid = state["definition"].get("grid", [])
     groups = aggregate(state["points"])
     if len(grid) == 1:
         param = grid[0][0]
@@ -638,7 +639,7 @@ def plot_sweep(path: Path, out: Path, metric: str = "total_cost") -> Path:
         ax.legend(fontsize="small")
         ax.set_title(f"{path.name}: {metric} vs {param} ({len(state['definition']['seeds'])} seeds)")
     else:
-        from rampc_cli.record.mcap_read import read_mcap
+        from rampc_cli.record.salvage import read_log
 
         fig, axes = None, None
         for g in groups:
@@ -646,7 +647,7 @@ def plot_sweep(path: Path, out: Path, metric: str = "total_cost") -> Path:
                     and (", ".join(f"{k}={v}" for k, v in r["grid"].items()) or "(base)") == g["key"]]
             trajs, t_ref = [], None
             for r in recs:
-                t, x = read_mcap(Path(r["run_dir"]) / "log.mcap").series("/truth/x", "x")
+                t, x = read_log(Path(r["run_dir"]) / "log.mcap").series("/truth/x", "x")
                 if t_ref is None:
                     t_ref = t
                 if len(t) == len(t_ref):

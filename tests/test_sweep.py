@@ -158,7 +158,7 @@ def test_sweep_lock_refuses_a_second_process_and_a_killed_sweep_is_interrupted_t
     workers die with the sweep, and --resume gives the metrics of an uninterrupted sweep."""
     import psutil
 
-    args = ["--seeds", "0..3", "--duration", "40", "--workers", "1", *NOISE]
+    args = ["--seeds", "0..3", "--duration", "100", "--workers", "1", *NOISE]
     proc = subprocess.Popen(rampc_cmd("sweep", SCN, "--out", tmp_path, *args),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     sweep_dir = tmp_path / "aircraft_nmpc-sweep"
@@ -166,12 +166,13 @@ def test_sweep_lock_refuses_a_second_process_and_a_killed_sweep_is_interrupted_t
     while not (sweep_dir / "p0000" / "manifest.json").exists() and time.monotonic() < end:
         time.sleep(0.1)
     try:
+        workers = live_children(proc.pid)
+        assert workers, "the sweep has a worker process"
         for extra in (["--resume"], []):  # refused while the owner lives, with or without --resume
             second = sweep(tmp_path, *args, *extra)
             assert second.returncode == 2, second.stderr
             assert f"this sweep is being run by process {proc.pid}" in second.stderr, second.stderr
-        workers = live_children(proc.pid)
-        assert workers, "the sweep has a worker process"
+        assert proc.poll() is None, "the sweep ended before it could be killed"
     finally:
         proc.kill()  # SIGKILL of the sweep process only, not of its group
         proc.wait(timeout=30)
@@ -186,7 +187,7 @@ def test_sweep_lock_refuses_a_second_process_and_a_killed_sweep_is_interrupted_t
     assert again.returncode == 0, again.stderr
     resumed = state(sweep_dir)
     assert resumed["status"] == "completed"
-    whole = sweep(tmp_path, *args, "--name", "whole")
+    whole = sweep(tmp_path, *args[:-len(NOISE) - 2], "--workers", "2", *NOISE, "--name", "whole")
     assert whole.returncode == 0, whole.stderr
     reference = state(tmp_path / "whole")
     for a, b in zip(resumed["points"], reference["points"]):
