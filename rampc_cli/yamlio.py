@@ -79,7 +79,8 @@ class Problem:
     message: str
 
     def __str__(self) -> str:
-        where = f"{self.path}:{self.line}:{self.col}" if self.line else self.path
+        path = self.path if len(self.path) <= 100 else self.path[:97] + "..."  # a huge --set VALUE
+        where = f"{path}:{self.line}:{self.col}" if self.line else path
         text = f"{where}: {self.field}: {self.message}" if self.field else f"{where}: {self.message}"
         return _one_line(text)
 
