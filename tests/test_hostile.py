@@ -298,10 +298,18 @@ def test_diverging_state_ends_the_run_failed(tmp_path):
 
 
 def test_a_controller_that_only_falls_back_ends_the_run_failed(tmp_path):
-    code, out = run_cmd(tmp_path, "--set", "disturbance={type: affine_state, matrix: [[80,0],[0,80]]}",
-                        "--set", "backend.divergence_limit=1e300")
+    # a constant push out of X: bounded, but no feasible plan from t = 0.2 s on
+    code, out = run_cmd(tmp_path, "--set",
+                        "disturbance={type: sinusoid, amplitude: [0, 0], frequency: 0.1, offset: [5, 5]}")
     m = manifest_of(out)
-    assert code == 1 and m["status"] == "failed" and "only fallbacks" in m["error"], out
+    assert code == 1 and m["status"] == "failed" and "no plan for 50 updates in a row" in m["error"], out
+
+
+def test_a_baseline_that_falls_back_for_a_while_and_recovers_still_completes(tmp_path):
+    code, out = rampc("run", SCENARIOS / "aircraft_nmpc_tracking.yaml", "--rerun", "off", "--out", tmp_path)
+    m = manifest_of(out)
+    assert code == 0 and m["status"] == "completed", out
+    assert json.loads((Path(out.strip().splitlines()[-1]) / "metrics.json").read_text())["fallbacks"] == 51
 
 
 def test_infinite_noise_is_refused_and_a_non_finite_measurement_fails_the_run(tmp_path):

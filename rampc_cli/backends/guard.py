@@ -2,15 +2,17 @@
 
 :class:`FallbackGuard` watches the controller's ``/controller/status`` ``path``: a
 controller that has produced ``u`` only by a fallback (``shifted_fallback``,
-``unsolved_clipped``) for ``limit`` updates in a row has no plan any more — the run is
-hopeless, and says so. (Divergence, non-finite inputs and measurements are detected by the
+``unsolved_clipped``) for ``limit`` updates in a row has had no plan for that long and the
+run is ended ``failed`` (a rule of thumb, not a proof of infeasibility: the shipped
+``aircraft_nmpc_tracking`` baseline has stretches of 26 fallbacks and recovers, so the
+limit is well above that). (Divergence, non-finite inputs and measurements are detected by the
 backends themselves: :mod:`rampc_cli.backends.sim`, :mod:`rampc_cli.backends.noisy`.)
 """
 
 from __future__ import annotations
 
 FALLBACK_PATHS = frozenset({"shifted_fallback", "unsolved_clipped"})
-FALLBACKS_IN_A_ROW = 25
+FALLBACKS_IN_A_ROW = 50
 
 
 class FallbackGuard:
@@ -32,4 +34,4 @@ class FallbackGuard:
         self.since = t if self.since is None else self.since
         if self.run >= self.limit:
             raise RuntimeError(f"the controller found no plan for {self.run} updates in a row "
-                               f"(only fallbacks since t = {self.since:.4g} s); the run is hopeless")
+                               f"(only fallbacks since t = {self.since:.4g} s); the run is ended as failed")
