@@ -125,12 +125,12 @@ def closed_loop(scn: Scenario, comp: Components, sink, stop: StopFlag, progress=
         for topic, data in info.get("topics", {}).items():
             sink.write(topic, t, k, data)
         cmd = ctrl.step(t, y)
-        guard.check(t, cmd.info)
         if k == 0 and on_first_update is not None:
             on_first_update()
         for topic, data in cmd.info.items():
             if topic != "/controller/prediction" or log_prediction:
                 sink.write(topic, t, k, data)
+        guard.check(t, cmd.info)  # after the update is logged
         t_next = min(cmd.t_next, duration)
         if not t_next > t:
             raise RuntimeError(f"controller asked for t_next={cmd.t_next} ≤ t={t}")
