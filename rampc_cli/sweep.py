@@ -201,8 +201,9 @@ def point_done(run_dir: Path) -> dict | None:
 
 
 def metrics_complete(metrics) -> bool:
-    """A completed run's metrics: a non-empty object of numbers (or nulls) with the cost."""
-    return (isinstance(metrics, dict) and "total_cost" in metrics and all(
+    """A completed run's metrics: an object of numbers (or nulls) with at least one update."""
+    return (isinstance(metrics, dict) and isinstance(metrics.get("updates"), int)
+            and metrics["updates"] >= 1 and all(
         v is None or (isinstance(v, (int, float)) and not isinstance(v, bool)) for v in metrics.values()))
 
 
