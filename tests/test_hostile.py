@@ -186,7 +186,7 @@ def test_unexpected_error_is_one_line_and_debug_shows_the_traceback(tmp_path, mo
 def good_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("good")
     code, text = rampc("run", SCN, "--rerun", "off", "--out", out, "-q", "--duration", "3",
-                       "--set", "logging.compression=lz4")
+                       "--set", "logging.compression=lz4", "--set", "logging.flush_interval=0.01")
     assert code == 0, text
     return Path(text.strip().splitlines()[-1])
 
@@ -222,13 +222,24 @@ def test_flipped_bytes_in_the_log_are_recovered_or_refused(good_run, tmp_path):
             assert code in (0, 2), out
 
 
-def test_a_sound_log_has_no_note_and_a_killed_writer_log_keeps_its_chunks(good_run, tmp_path):
+def test_a_sound_log_has_no_note_and_a_torn_tail_keeps_the_chunks_before_it(good_run, tmp_path):
+    from rampc_cli.record.mcap_read import read_mcap
     from rampc_cli.record.salvage import read_log
 
     assert read_log(good_run / "log.mcap").note is None
+    code, out = rampc("show", good_run)
+    assert code == 0 and "\nlog:" not in out, out
+    # the fixture's run has several chunks (flush_interval 0.01 s): cutting into the last
+    # chunk keeps every earlier one, and what is kept is exactly the sound log's prefix
     d = copy_run(good_run, tmp_path)
-    code, out = rampc("show", d)
-    assert code == 0 and "log:" not in out.split("metrics:")[0].split("commit:")[1], out
+    data = (d / "log.mcap").read_bytes()
+    sound = read_mcap(good_run / "log.mcap")
+    (d / "log.mcap").write_bytes(data[: int(len(data) * 0.8)])
+    log = read_log(d / "log.mcap")
+    assert log.note.startswith("recovered: ")
+    kept = log.messages["/plant/y"]
+    assert 0 < len(kept) < len(sound.messages["/plant/y"])
+    assert kept == sound.messages["/plant/y"][: len(kept)]
 
 
 @pytest.mark.parametrize("content", [b"\xff\xfe garbage", b"[1, 2, 3]", b'"text"', b"{", b"",

@@ -26,9 +26,12 @@ def _run_dir(run) -> Path:
 
 
 def _log(run):
-    from rampc_cli.record.mcap_read import read_mcap
+    from rampc_cli.record.salvage import read_log
 
-    return read_mcap(_run_dir(run) / "log.mcap")
+    log = read_log(_run_dir(run) / "log.mcap")
+    if log.note:
+        click.echo(f"log: {log.note}", err=True)
+    return log
 
 
 def _report(path, summary=None) -> None:
