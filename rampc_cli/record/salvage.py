@@ -90,7 +90,7 @@ def read_log(path: Path | str) -> RunLog:
     if log is None or log.recovered:  # only chunks that pass their CRC are trusted
         log, why = salvage(path)
         why = why or error
-    _sanitize(log)
+    _sanitize(log, messages=log.recovered)  # a sound file's messages are left to the fast reader
     _scenario_fallback(log, path.parent)
     n = _count(log)
     if not log.recovered:
@@ -107,10 +107,10 @@ def _count(log: RunLog) -> int:
     return sum(len(v) for v in log.messages.values())
 
 
-def _sanitize(log: RunLog) -> None:
+def _sanitize(log: RunLog, messages: bool = True) -> None:
     """Drop what a damaged file may leave that readers cannot use: messages that are not
-    JSON objects, metadata whose JSON does not parse."""
-    for topic in list(log.messages):
+    JSON objects (if ``messages``), metadata whose JSON does not parse."""
+    for topic in list(log.messages) if messages else ():
         msgs, times = log.messages[topic], log.times.get(topic, [])
         keep = [i for i, m in enumerate(msgs) if isinstance(m, dict)]
         if len(keep) != len(msgs) or len(times) != len(msgs):
