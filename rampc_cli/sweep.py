@@ -13,6 +13,13 @@ its error and the others go on. ``--resume`` skips the points whose run director
 ``completed`` (the run's own manifest is the truth, so a point that finished after the
 sweep was killed still counts).
 
+One live process per sweep folder: ``sweep.lock`` (an ``flock`` plus the owner's pid) is
+held while a sweep runs, so a second ``rampc sweep``/``--resume`` on the folder is refused
+while the owner lives and a lock left by a killed process is simply free. A ``running``
+sweep whose lock is free is shown as ``interrupted``. Local pool workers die with the
+sweep (Linux ``PR_SET_PDEATHSIG``), even when it is SIGKILLed. Aggregates count only
+points whose own manifest says ``completed`` and whose metrics are complete.
+
 Executors run the same function (:func:`run_point`) on the same inputs: ``local`` is a
 process pool sized to the machine; ``dask`` submits to a ``dask.distributed`` scheduler
 (``--address``) or to a LocalCluster on loopback when none is given.

@@ -379,3 +379,21 @@ def test_fifo_or_directory_in_place_of_run_files_does_not_hang(good_run, tmp_pat
     assert "manifest.json is not a regular file" in proc.stdout
     proc = subprocess.run(rampc_cmd("compare", d, good_run), capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0 and "Traceback" not in proc.stderr, proc.stderr
+
+
+def test_an_unusable_out_folder_is_one_line_and_exit_2(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    code, out = run_cmd(tmp_path, "--out", blocker / "runs", "--duration", "0.2")
+    assert code == 2 and "error:" in out and "check the path" in out, out
+
+
+def test_ctrl_c_outside_a_run_is_exit_130_without_traceback(monkeypatch):
+    import rampc_cli.scenario as scenario
+
+    def interrupted(*a, **k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(scenario, "read_scenario_text", interrupted)
+    code, out = rampc("validate", SCN)
+    assert code == 130 and out.strip() == "interrupted", out
