@@ -171,7 +171,7 @@ def show(run_dir, repair):
         click.echo(f"run:       {d}\nstatus:    {status} — {manifest.get('error')}\n"
                    f"log:       none (the run stopped before its loop started; see error.txt)")
         return
-    log = read_log(d / "log.mcap")
+    log = read_log(d / "log.mcap", decode_all=True)
     scn = log.scenario
     part = lambda key: (scn.get(key) or {}).get("type", "?") if isinstance(scn.get(key), dict) else "?"  # noqa: E731
     click.echo(f"run:       {d}")

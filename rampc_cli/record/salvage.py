@@ -70,8 +70,10 @@ def try_json_object(path: Path | str) -> tuple[dict, str | None]:
 # --------------------------------------------------------------------------- the log
 
 
-def read_log(path: Path | str) -> RunLog:
-    """The run's log, salvaged if need be; ``log.note`` says what happened (None: sound)."""
+def read_log(path: Path | str, decode_all: bool = False) -> RunLog:
+    """The run's log, salvaged if need be; ``log.note`` says what happened (None: sound).
+    ``decode_all``: decode every topic now (a reader that decodes lazily would otherwise
+    meet a damaged payload only when the topic is used), salvaging on failure."""
     path = Path(path)
     log, error = None, None
     try:
@@ -85,8 +87,11 @@ def read_log(path: Path | str) -> RunLog:
         return log
     try:
         log = read_mcap(path)
+        if decode_all and not log.recovered:
+            for topic in list(log.messages):
+                log.messages[topic]  # noqa: B018 - decodes a lazily decoded topic
     except Exception as exc:  # noqa: BLE001 - any decoding error: salvage below
-        error = f"{type(exc).__name__}: {str(exc)[:100]}"
+        log, error = None, f"{type(exc).__name__}: {str(exc)[:100]}"
     if log is None or log.recovered:  # only chunks that pass their CRC are trusted
         log, why = salvage(path)
         why = why or error
