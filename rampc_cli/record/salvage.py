@@ -262,11 +262,19 @@ def salvage(path: Path | str) -> tuple[RunLog, str | None]:
             s.record(op, _Buf(data, pos + 9, end), nested=False)
             pos = end
         except Exception as exc:  # noqa: BLE001 - damage of any kind: skip it, resynchronise
-            s.skipped += 1
-            why = why or f"damaged from byte {pos}: {str(exc)[:60]}"
             framed = end <= len(data) and (end == len(data) or 0 < data[end] <= 0x10)
-            pos = end if framed and op in (OP_CHUNK, OP_MESSAGE, OP_CHANNEL, OP_METADATA) else \
-                _resync(data, pos + 1, s)
+            if framed and op in (OP_CHUNK, OP_MESSAGE, OP_CHANNEL, OP_METADATA):
+                s.skipped += 1
+                why = why or f"damaged from byte {pos}: {str(exc)[:60]}"
+                pos = end
+                continue
+            before, at = len(s.messages), pos
+            pos = _resync(data, pos + 1, s)
+            if end > len(data) and len(s.messages) == before:  # nothing readable after it
+                why = why or f"the file ends inside a record at byte {at} (a killed writer or a cut file)"
+            else:
+                s.skipped += 1
+                why = why or f"damaged from byte {at}: {str(exc)[:60]}"
     if pos + 9 > len(data) and pos < len(data):
         why = why or f"truncated at byte {len(data)}"
     for cid, t_ns, raw in s.messages:
