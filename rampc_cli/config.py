@@ -1,7 +1,8 @@
 """Shared pydantic building blocks for scenario configs.
 
 Every config is strict (``extra="forbid"``) so a typo is an error, not a silently ignored
-key. Cross-field checks raise ``ValueError("[field.path] message")``: the bracketed path,
+key, and every number in it is finite (``allow_inf_nan=False``: ``.inf``/``.nan``/``1e400``
+are refused where they are read, not met as an OverflowError or a run that never ends). Cross-field checks raise ``ValueError("[field.path] message")``: the bracketed path,
 relative to the model that raises, lets the YAML loader point at the right line
 (see :mod:`rampc_cli.yamlio`).
 """
@@ -27,7 +28,7 @@ class Strict(BaseModel):
     box, a nested disturbance), under their field names. A config with checks of its own
     overrides the method and adds ``super()``'s."""
 
-    model_config = ConfigDict(extra="forbid", validate_assignment=False)
+    model_config = ConfigDict(extra="forbid", validate_assignment=False, allow_inf_nan=False)
 
     def size_problems(self, n: int, m: int) -> list[str]:
         return self._held_problems("size_problems", n, m)
@@ -104,9 +105,13 @@ class BoxSpec(Strict):
         return problems
 
 
+MAX_HORIZON_STEPS = 1000  # N beyond this takes minutes and gigabytes to build (N = 10⁴: > 60 s, 1.5 GB)
+
+
 class HorizonPeriod(Strict):
     """A horizon that is a whole number ``N`` of periods (subclasses declare the fields
-    ``horizon`` and ``period``; ``symbols`` names them in messages, e.g. ("δ", "T"))."""
+    ``horizon`` and ``period``; ``symbols`` names them in messages, e.g. ("δ", "T")),
+    with ``N ≤ MAX_HORIZON_STEPS``."""
 
     symbols: ClassVar[tuple[str, str]] = ("δ", "T")
     period_key: ClassVar[str] = "period"  # the field holding the period (EAMPC: "T")
@@ -118,6 +123,9 @@ class HorizonPeriod(Strict):
         if period > self.horizon:
             raise ValueError(f"[{k}] {p} must be ≤ the horizon {h} (got {p}={period} > {h}={self.horizon})")
         N = self.horizon / period
+        if not N <= MAX_HORIZON_STEPS + 0.5:  # first: N may be inf (period 5e-324), round() would raise
+            raise ValueError(f"[horizon] N = {h}/{p} = {N:.0f} steps is more than {MAX_HORIZON_STEPS}; "
+                             f"use a longer period {p} or a shorter horizon {h}")
         if abs(N - round(N)) > 1e-9 * max(1.0, N):
             raise ValueError(f"[horizon] {h} must be a whole number of periods {p} ({h}/{p} = {N:g})")
         return self

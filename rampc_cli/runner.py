@@ -31,6 +31,7 @@ import traceback
 from dataclasses import dataclass
 from pathlib import Path
 
+from rampc_cli.backends.guard import FallbackGuard
 from rampc_cli.guarantees import check_record
 from rampc_cli.interfaces import Backend, Controller, Plant
 from rampc_cli.monitors import Monitor
@@ -124,6 +125,9 @@ def closed_loop(scn: Scenario, comp: Components, sink, stop: StopFlag, progress=
     y, info = backend.reset(scn.seed)
     monitor = Monitor(scn, getattr(comp, "plant", None), ctrl)  # rampc_cli.monitors: bounds vs truth
     t, k = 0.0, 0
+    if hasattr(backend, "set_stop"):  # honoured inside long integrations, not only between steps
+        backend.set_stop(lambda: stop.signal is not None)
+    guard = FallbackGuard()
     while t < duration - 1e-9 and stop.signal is None:
         sink.write("/plant/y", t, k, {"y": y})
         sink.write("/truth/x", t, k, {"x": info["x"]})
@@ -137,6 +141,7 @@ def closed_loop(scn: Scenario, comp: Components, sink, stop: StopFlag, progress=
         for topic, data in cmd.info.items():
             if topic != "/controller/prediction" or log_prediction:
                 sink.write(topic, t, k, data)
+        guard.check(t, cmd.info)  # after the update is logged
         t_next = min(cmd.t_next, duration)
         if not t_next > t:
             raise RuntimeError(f"controller asked for t_next={cmd.t_next} ≤ t={t}")

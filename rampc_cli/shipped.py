@@ -39,9 +39,13 @@ def find_scenario(arg: str | Path) -> Path:
     added), else the shipped scenario of that name; raises FileNotFoundError with the
     names that exist."""
     p = Path(arg)
+    if "\0" in str(arg):
+        raise FileNotFoundError("a path contains a NUL byte (\\0); remove it")
     for candidate in (p, p.with_name(p.name + ".yaml")):
         if candidate.is_file():
             return candidate
+    if p.exists() and not p.is_dir():  # a FIFO, a device…: the scenario reader says what it is
+        return p
     if p.is_dir():
         raise FileNotFoundError(f"{arg}: is a directory, not a scenario file")
     name = p.stem if p.suffix in (".yaml", ".yml") else p.name
