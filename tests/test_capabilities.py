@@ -79,7 +79,7 @@ def pair_scenario(plant: str, ctrl: str, solver: str | None) -> dict:
     raw["noise"] = {"type": "none"}
     if solver is not None:
         raw["controller"]["solver"] = solver
-    period = raw["controller"].get("period", 0.1)
+    period = raw["controller"].get("period", raw["controller"].get("T", 0.1))
     raw["duration"] = 3 * period
     return raw
 

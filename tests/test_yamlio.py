@@ -445,7 +445,7 @@ def _check_report(err: ScenarioError, text: str) -> None:
             assert 1 <= int(match[2]) <= text.count("\n") + 2 and int(match[3]) >= 1
 
 
-@settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=400, deadline=None, derandomize=True, database=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.lists(_mutation, max_size=6))
 def test_mutated_documents_fail_only_with_scenario_error(mutations):
     text = _mutate(VALID, mutations)
@@ -455,7 +455,7 @@ def test_mutated_documents_fail_only_with_scenario_error(mutations):
         _check_report(err, text)
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=200, deadline=None, derandomize=True, database=None)
 @given(st.lists(st.sampled_from(list("abcxz0123.=[]{},: -'\"") + [
     "controller", "horizon", "x0", "disturbance", "type", "nmpc"]), max_size=12).map("".join))
 def test_random_overrides_fail_only_with_scenario_error(assignment):
