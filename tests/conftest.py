@@ -1,3 +1,4 @@
+import os
 import sys
 from pathlib import Path
 
@@ -37,6 +38,19 @@ def pytest_collection_modifyitems(config, items):
             item.add_marker(pytest.mark.slow)
         if any("dynamixel-sdk" in str(m.kwargs.get("reason", "")) for m in item.iter_markers("skipif")):
             item.add_marker(pytest.mark.hardware)
+
+
+@pytest.fixture(scope="module")
+def fresh_partition_cache(tmp_path_factory):
+    """EAMPC partitions built as on a fresh machine, in a cache of the module's own (use with
+    ``pytestmark = pytest.mark.usefixtures("fresh_partition_cache")``)."""
+    old = os.environ.get("RAMPC_CACHE_DIR")
+    os.environ["RAMPC_CACHE_DIR"] = str(tmp_path_factory.mktemp("partitions"))
+    yield
+    if old is None:
+        os.environ.pop("RAMPC_CACHE_DIR", None)
+    else:
+        os.environ["RAMPC_CACHE_DIR"] = old
 
 
 @pytest.fixture

@@ -5,7 +5,6 @@ validation at the controller's ``type:``/``solver:`` line, never a run-time Valu
 from __future__ import annotations
 
 import copy
-import os
 import subprocess
 
 import numpy as np
@@ -23,15 +22,7 @@ PLANT_CLS = {type_name(c): c for c in PLANTS}
 CTRL_CLS = {type_name(c): c for c in CONTROLLERS}
 
 
-@pytest.fixture(scope="module", autouse=True)
-def fresh_partition_cache(tmp_path_factory):
-    old = os.environ.get("RAMPC_CACHE_DIR")
-    os.environ["RAMPC_CACHE_DIR"] = str(tmp_path_factory.mktemp("partitions"))
-    yield
-    if old is None:
-        os.environ.pop("RAMPC_CACHE_DIR", None)
-    else:
-        os.environ["RAMPC_CACHE_DIR"] = old
+pytestmark = pytest.mark.usefixtures("fresh_partition_cache")  # conftest: built as on a fresh machine
 
 
 def _shipped(plant: str, ctrl: str):

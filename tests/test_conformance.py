@@ -11,7 +11,6 @@ which plant, comes from the pairs the shipped scenarios use, plus ``nmpc`` and `
 
 from __future__ import annotations
 
-import os
 import subprocess
 from pathlib import Path
 
@@ -37,16 +36,7 @@ PLANT_TYPES = [type_name(c) for c in PLANTS]
 LEVELS = {"info", "warning", "error"}
 
 
-@pytest.fixture(scope="module", autouse=True)
-def fresh_partition_cache(tmp_path_factory):
-    """EAMPC partitions are built here as on a fresh machine, never shared with other runs."""
-    old = os.environ.get("RAMPC_CACHE_DIR")
-    os.environ["RAMPC_CACHE_DIR"] = str(tmp_path_factory.mktemp("partitions"))
-    yield
-    if old is None:
-        os.environ.pop("RAMPC_CACHE_DIR", None)
-    else:
-        os.environ["RAMPC_CACHE_DIR"] = old
+pytestmark = pytest.mark.usefixtures("fresh_partition_cache")  # conftest: built as on a fresh machine
 
 
 def example(plant_type: str):
