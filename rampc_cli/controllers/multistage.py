@@ -21,18 +21,18 @@ import math
 from typing import ClassVar, Literal, Union
 
 import numpy as np
-from pydantic import Field, PositiveFloat, model_validator
+from pydantic import Field, PositiveFloat
 
 from rampc_cli.capabilities import Capability as C
 from rampc_cli.config import Matrix
 from rampc_cli.controllers.ampc import UncertaintyConfig
-from rampc_cli.controllers.nmpc import MpcConfigBase, NmpcController
+from rampc_cli.controllers.nmpc import NmpcController, QpOnlyConfig
 from rampc_cli.controllers.uncertainty import Bounds
 from rampc_cli.interfaces import Command
 from rampc_cli.plants.base import Plant
 
 
-class MultistageConfig(MpcConfigBase):
+class MultistageConfig(QpOnlyConfig):
     """Multi-stage MPC, robust horizon 1: branches at Ω's box vertices and centre (linear plants)."""
 
     type: Literal["multistage"] = "multistage"
@@ -46,11 +46,6 @@ class MultistageConfig(MpcConfigBase):
         default="soft", description="node constraints of every branch: hard, or exact ℓ1 penalty")
     soft_penalty: PositiveFloat = Field(default=1e3, description="ρ per unit slack (constraints: soft)")
 
-    @model_validator(mode="after")
-    def _qp_only(self):
-        if self.solver == "nlp":
-            raise ValueError("[solver] multistage: only the QP path exists (linear plants); use 'auto' or 'qp'")
-        return self
 
     def size_problems(self, n: int, m: int) -> list[str]:
         held = super().size_problems(n, m)

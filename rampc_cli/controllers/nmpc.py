@@ -16,7 +16,7 @@ from __future__ import annotations
 from typing import ClassVar, Literal, Union
 
 import numpy as np
-from pydantic import Field, PositiveFloat, PositiveInt, StrictBool
+from pydantic import Field, PositiveFloat, PositiveInt, StrictBool, model_validator
 
 from rampc_cli.capabilities import Capability as C
 from rampc_cli.config import BoxSpec, HorizonPeriod
@@ -69,6 +69,17 @@ class MpcConfigBase(HorizonPeriod):
         spec = spec or self.ocp_spec(plant)
         use_qp = self.solver == "qp" or (self.solver == "auto" and plant.is_linear)
         return CondensedQP(spec) if use_qp else MultipleShootingNLP(spec, self.substeps)
+
+
+class QpOnlyConfig(MpcConfigBase):
+    """An MPC built on the condensed QP alone (linear plants): ``solver: nlp`` is refused."""
+
+    @model_validator(mode="after")
+    def _qp_only(self):
+        if self.solver == "nlp":
+            raise ValueError(f"[solver] {self.type}: only the QP path exists (linear plants); "
+                             "use 'auto' or 'qp'")
+        return self
 
 
 class NmpcConfig(MpcConfigBase):

@@ -32,12 +32,12 @@ import math
 from typing import ClassVar, Literal, Union
 
 import numpy as np
-from pydantic import Field, PositiveFloat, model_validator
+from pydantic import Field, PositiveFloat
 
 from rampc_cli.capabilities import Capability as C
 from rampc_cli.config import Matrix
 from rampc_cli.controllers.ampc import UncertaintyConfig
-from rampc_cli.controllers.nmpc import MpcConfigBase
+from rampc_cli.controllers.nmpc import QpOnlyConfig
 from rampc_cli.controllers.uncertainty import Bounds
 from rampc_cli.interfaces import Command
 from rampc_cli.plants.base import Plant
@@ -50,7 +50,7 @@ from rampc_cli.solvers.invariant_sets import (
 from rampc_cli.solvers.ocp import ExactDiscretisation, shifted_plan
 
 
-class TubeConfig(MpcConfigBase):
+class TubeConfig(QpOnlyConfig):
     """Tube MPC (Mayne et al. 2005) with the RKKM mRPI outer approximation, linear plants."""
 
     type: Literal["tube"] = "tube"
@@ -69,11 +69,6 @@ class TubeConfig(MpcConfigBase):
         "penalty on the tightened state and input rows")
     soft_penalty: PositiveFloat = Field(default=1e3, description="ρ per unit slack (constraints: soft)")
 
-    @model_validator(mode="after")
-    def _qp_only(self):
-        if self.solver == "nlp":
-            raise ValueError("[solver] tube: only the QP path exists (linear plants); use 'auto' or 'qp'")
-        return self
 
     def size_problems(self, n: int, m: int) -> list[str]:
         held = super().size_problems(n, m)
