@@ -61,8 +61,11 @@ def pair_scenario(plant: str, ctrl: str, solver: str | None) -> dict:
     """The pair's shipped scenario (as shipped) or the plant's example with the first shipped
     config of the controller, resized; no disturbance, no noise; ``solver`` set."""
     raw = _shipped(plant, ctrl)
+    shipped = raw is not None
     if raw is None:
-        stem = min(s for s, r in RAW.items() if r["controller"]["type"] == ctrl)
+        stems = sorted(s for s, r in RAW.items() if r["controller"]["type"] == ctrl)
+        same = [s for s in stems if PLANT_CLS[RAW[s]["plant"]["type"]].linear == PLANT_CLS[plant].linear]
+        stem = (same or stems)[0]  # a config written for a plant of the same kind
         raw = {"name": f"{ctrl}_on_{plant}", "duration": 1.0,
                "plant": PLANT_CLS[plant].example().model_dump(mode="json", exclude_none=True),
                "controller": _resized(RAW[stem]["controller"], PLANT_CLS[plant])}
@@ -72,6 +75,10 @@ def pair_scenario(plant: str, ctrl: str, solver: str | None) -> dict:
         raw["controller"]["solver"] = solver
     period = raw["controller"].get("period", raw["controller"].get("T", 0.1))
     raw["duration"] = 3 * period
+    if ctrl in ("ampc", "minmax") and not PLANT_CLS[plant].linear and not shipped:
+        # the scenario NLP has (1 + 2n²) × N RK4 intervals (35 × 15 on the two-link arm:
+        # a minute to build and 10 s a solve); three intervals show that the pair runs
+        raw["controller"].update(horizon=3 * period, cuts=0)
     return raw
 
 
@@ -103,6 +110,11 @@ def test_every_pair_runs_or_is_refused_by_validate(plant, ctrl, solver, tmp_path
             assert any(p.field == "controller.type" and f"controller.{field}" in p.message
                        for p in _refused_at(raw, solver))
             raw["controller"][field] = 10.0
+    if solver == "nlp" and raw["controller"].get("constraints") == "set":
+        # the exact tightening exists on the QP path only: refused, with the way out
+        problems = _refused_at(raw, solver)
+        assert any(p.field == "controller.constraints" and "'scenarios'" in p.message for p in problems)
+        raw["controller"]["constraints"] = "auto"
     scn = Scenario.model_validate(raw)
     out = execute(scn, tmp_path, rerun="off", logger="inline")
     assert out.status == "completed", out.error
@@ -116,7 +128,8 @@ def test_matrix_rows_cover_every_controller_and_say_what_differs():
     assert row[("eampc", None)]["poly2"] == "yes" and row[("eampc", None)]["aircraft"] == "no"
     assert row[("nmpc", "qp")]["crane"] == "no" and row[("nmpc", None)]["crane"] == "yes"
     assert row[("lampc", None)]["crane"] == "yes" and row[("lampc", None)]["aircraft"] == "given lipschitz"
-    assert set(row[("ampc", "nlp")].values()) == {"no"}
+    assert row[("ampc", None)]["poly2"] == "yes" and row[("ampc", "qp")]["poly2"] == "no"
+    assert row[("ampc", None)]["crane"] == "no"  # no l_x
 
 
 def test_validate_and_run_refuse_an_incompatible_pair_at_the_type_line(tmp_path):
@@ -148,7 +161,11 @@ def test_list_prints_the_matrix():
     eampc = next(t.split() for t in table if t.split()[0] == "eampc")
     assert eampc[1:] == [("yes" if works(CTRL_CLS["eampc"], PLANT_CLS[p]) == "yes" else "-")
                          for p in PLANT_CLS]
-    assert np.all([works(CTRL_CLS["ampc"], PLANT_CLS[p], "nlp") == "no" for p in PLANT_CLS])
+    ampc = next(t.split() for t in table if t.split()[0] == "ampc")
+    assert ampc[1:] == [("yes" if works(CTRL_CLS["ampc"], PLANT_CLS[p]) == "yes" else "-")
+                        for p in PLANT_CLS]
+    assert works(CTRL_CLS["ampc"], PLANT_CLS["crane"], "nlp") == "no"  # no l_x
+    assert works(CTRL_CLS["ampc"], PLANT_CLS["poly2"], "nlp") == "yes"
 
 
 def test_independent_problems_come_in_one_pass(tmp_path):

@@ -73,28 +73,51 @@ class UncertaintyConfig(Strict):
 class MinmaxBase(MpcConfigBase):
     """Fields shared by ``ampc`` and ``minmax``: the uncertainty bounds and the min-max solver."""
 
-    needs: ClassVar[frozenset[C]] = frozenset({C.LINEAR, C.L_X})  # nlp: not implemented
-    solver_needs: ClassVar[dict] = {"nlp": None}
+    needs: ClassVar[frozenset[C]] = frozenset({C.L_X})  # solver qp: LINEAR (MpcConfigBase)
 
     uncertainty: UncertaintyConfig = Field(description="constants of Assumption 1 for Δ")
-    constraints: Literal["set", "scenarios", "nominal"] = Field(
-        default="set", description="node constraints for: 'set' every disturbance of the outer "
-        "sets (exact tightening), 'scenarios' every scenario, 'nominal' the centre only")
+    constraints: Literal["auto", "set", "scenarios", "nominal"] = Field(
+        default="auto", description="node constraints for: 'set' every disturbance of the outer "
+        "sets (exact tightening, linear plants: the QP path), 'scenarios' every scenario, "
+        "'nominal' the centre only; 'auto': 'set' on the QP path, 'scenarios' on the NLP path")
     soft_constraints: PositiveFloat | None = Field(
         default=1e3, description="exact ℓ1 penalty per unit violation of a (tightened) node "
         "constraint, so an infeasible robust problem gives the least violation; null: hard")
     cuts: NonNegativeInt = Field(
         default=2, description="adaptive worst-case scenarios per update (cutting planes, minmax.py)")
 
-    def build_solver(self, plant: Plant, spec: OcpSpec | None = None):
-        from rampc_cli.solvers.minmax import MinmaxQP
+    def uses_qp(self, linear: bool) -> bool:
+        """The exact condensed QP (linear plants) or the nonlinear scenario NLP."""
+        return self.solver == "qp" or (self.solver == "auto" and linear)
 
+    def node_constraints(self, linear: bool) -> str:
+        """The resolved ``constraints`` mode (``auto`` → ``set`` on the QP path, else ``scenarios``)."""
+        if self.constraints != "auto":
+            return self.constraints
+        return "set" if self.uses_qp(linear) else "scenarios"
+
+    def plant_problems(self, plant) -> list[str]:
+        problems = super().plant_problems(plant)
+        if self.constraints == "set" and not self.uses_qp(plant.linear):
+            problems.append("[constraints] 'set' (the exact support-function tightening) needs "
+                            "the QP path of a linear plant; on the NLP path use 'scenarios' "
+                            "(robust for the scenarios only) or 'nominal'")
+        return problems
+
+    def build_solver(self, plant: Plant, spec: OcpSpec | None = None):
         spec = spec or self.ocp_spec(plant)
-        if self.solver == "nlp" or not plant.is_linear:
-            raise ValueError(f"[solver] {self.type}: the min-max solver needs a linear plant "
-                             f"(exact condensed QP); '{plant.name}' is not linear")
-        return MinmaxQP(spec, constraints=self.constraints, cuts=self.cuts,
-                        soft=self.soft_constraints)
+        mode = self.node_constraints(plant.is_linear)
+        if self.uses_qp(plant.is_linear):
+            from rampc_cli.solvers.minmax import MinmaxQP
+
+            if not plant.is_linear:
+                raise ValueError(f"[solver] {self.type}: the QP path needs a linear plant; "
+                                 f"'{plant.name}' is not linear (use solver: nlp or auto)")
+            return MinmaxQP(spec, constraints=mode, cuts=self.cuts, soft=self.soft_constraints)
+        from rampc_cli.solvers.minmax_nlp import MinmaxNLP
+
+        return MinmaxNLP(spec, constraints=mode, cuts=self.cuts, soft=self.soft_constraints,
+                         substeps=self.substeps)
 
     def build(self, plant: Plant) -> AmpcController:
         return AmpcController(self, plant)
@@ -152,7 +175,7 @@ class AmpcController(NmpcController):
     def _tube_report(self) -> list[tuple[str, str]]:
         """Warn once if the robust tube for Ω already empties the box (min-max is then
         infeasible from every state in 'set' mode)."""
-        if self.cfg.constraints != "set":
+        if self.cfg.node_constraints(self.plant.is_linear) != "set":
             return []
         bad = self.solver.empty_tube_nodes(np.full(self.N, self.bounds.theta))
         if not bad:
@@ -171,7 +194,7 @@ class AmpcController(NmpcController):
             self.estimator.reset()
         if hasattr(self, "sets"):
             self.sets.reset()
-            self.solver._carry = None
+            self.solver.reset()
         self._i, self._t0, self._u = 0, 0.0, np.zeros(self.plant.m)
         self._warned_violation = bool(getattr(self, "_static_events", [])) and not self.adaptive
 

@@ -129,8 +129,8 @@ def max_norm_f(plant: Plant, grid: int = 7) -> tuple[float, bool]:
                                                          np.r_[plant.X.upper, plant.U.upper])]
     pts = np.array(list(itertools.product(*axes)))
     n = plant.n
-    vals = [np.linalg.norm(plant.f_numpy(p[:n], p[n:])) for p in pts]
-    return float(max(vals)), False
+    F = np.asarray(plant.f.map(len(pts))(pts[:, :n].T, pts[:, n:].T), float)  # one call
+    return float(np.linalg.norm(F, axis=0).max()), False
 
 
 @dataclass(frozen=True)

@@ -161,6 +161,10 @@ class MinmaxQP:
         self._carry = None  # unit directions (N, n) of the last worst case
         self.last = {}
 
+    def reset(self) -> None:
+        """Forget the carried worst case (a new run)."""
+        self._carry = None
+
     # ------------------------------------------------------------------ helpers
     def tube(self, radii) -> np.ndarray:
         """Robust tightening ``τ`` (N, n) of the node bounds for per-interval radii."""
