@@ -215,11 +215,38 @@ def _omega_items(c: Check, scn, plant, dc, bounds, derivatives: bool = True) -> 
 
 
 def _plant_lipschitz_items(c: Check, plant, pc, given_lx, given_lu) -> None:
-    for name, v, given in (("l_x (2.3)", pc.l_x, given_lx), ("l_u (2.3)", pc.l_u, given_lu)):
-        src = "given by the scenario" if given is not None else (
-            "analytic (‖A‖₂, ‖B‖₂: exact for a linear plant)" if plant.is_linear else "plant constant")
-        c.add("constants", name, _fmt(v), src, "holds" if plant.is_linear and given is None else
-              "not checked (sampling of a given constant not implemented for this controller)")
+    """l_x, l_u (2.3): exact for a linear plant; otherwise sampled difference quotients of
+    ``f`` on X × U (pairs differing in x only, resp. u only) against the value used."""
+    if plant.is_linear and given_lx is None and given_lu is None:
+        for name, v in (("l_x (2.3)", pc.l_x), ("l_u (2.3)", pc.l_u)):
+            c.add("constants", name, _fmt(v), "analytic (‖A‖₂, ‖B‖₂: exact for a linear plant)", "holds")
+        return
+    seen_x, seen_u, k = _lipschitz_samples(plant)
+    for name, v, given, seen in (("l_x (2.3)", pc.l_x, given_lx, seen_x), ("l_u (2.3)", pc.l_u, given_lu, seen_u)):
+        src = "given by the scenario" if given is not None else "plant constant"
+        src += f"; sampled max ratio {_fmt(seen)} over {k} pairs of X × U"
+        c.add("constants", name, _fmt(v), src,
+              "holds (on the samples)" if seen <= v * (1 + 1e-9) else
+              f"wrong (used {_fmt(v)} < sampled {_fmt(seen)})")
+
+
+def _lipschitz_samples(plant, pairs: int = 20000) -> tuple[float, float, int]:
+    """Largest ``‖f(x,u) − f(y,u)‖/‖x − y‖`` and ``‖f(x,u) − f(x,v)‖/‖u − v‖`` seen on random
+    pairs of X × U (one vectorised call of ``f`` per batch; a lower estimate)."""
+    rng = np.random.default_rng(SEED)
+    n = plant.n
+    X = rng.uniform(plant.X.lower, plant.X.upper, (pairs, n))
+    Y = rng.uniform(plant.X.lower, plant.X.upper, (pairs, n))
+    U = rng.uniform(plant.U.lower, plant.U.upper, (pairs, plant.m))
+    V = rng.uniform(plant.U.lower, plant.U.upper, (pairs, plant.m))
+    # half the pairs close together: the local slope is what a Lipschitz bound must cover
+    Y[: pairs // 2] = X[: pairs // 2] + 1e-3 * (Y[: pairs // 2] - X[: pairs // 2])
+    V[: pairs // 2] = U[: pairs // 2] + 1e-3 * (V[: pairs // 2] - U[: pairs // 2])
+    f = plant.f.map(pairs)
+    fXU, fYU, fXV = (np.asarray(f(a.T, b.T), float).T for a, b in ((X, U), (Y, U), (X, V)))
+    rx = np.linalg.norm(fXU - fYU, axis=1) / np.maximum(np.linalg.norm(X - Y, axis=1), 1e-300)
+    ru = np.linalg.norm(fXU - fXV, axis=1) / np.maximum(np.linalg.norm(U - V, axis=1), 1e-300)
+    return float(rx.max()), float(ru.max()), pairs
 
 
 # --------------------------------------------------------------------------- AMPC, min-max
@@ -257,20 +284,29 @@ def _minmax_family(scn, plant) -> Check:
           f"X_f = {cfg.terminal_set if isinstance(cfg.terminal_set, str) else 'box'}",
           "not checked (no terminal law h is constructed; the dissertation states it is "
           "verified for the aircraft with X_f = X)")
-    exact = cfg.constraints == "set"
-    c.add("assumptions", "robust node constraints (Problem 2)", cfg.constraints, "",
+    mode = cfg.node_constraints(plant.is_linear)
+    exact = mode == "set"
+    c.add("assumptions", "robust node constraints (Problem 2)", mode, "",
           "holds (every disturbance of the outer sets, linear plant)" if exact else
-          f"fails (constraints: {cfg.constraints} imposes them for a finite set only)", not exact,
-          "" if exact else f"node constraints for a finite set only (constraints: {cfg.constraints})")
+          f"fails (constraints: {mode} imposes them for a finite set only)", not exact,
+          "" if exact else f"node constraints for a finite set only (constraints: {mode})")
+    if not cfg.uses_qp(plant.is_linear):
+        c.add("assumptions", "Problem 2 solved exactly", f"RK4 × {cfg.substeps} per δ, IPOPT",
+              "solvers/minmax_nlp.py",
+              "fails (the prediction is RK4 and IPOPT returns a local optimum of a non-convex NLP)",
+              True, "nonlinear prediction by RK4 and a local NLP optimum (IPOPT)")
     if cfg.soft_constraints is not None:
         c.add("assumptions", "node constraints hard", f"soft, ℓ1 penalty {cfg.soft_constraints:g}", "",
               "softened: guaranteed only while the penalty stays inactive (a run-time fact: "
               "/controller/minmax violation)", True,
               f"node constraints softened (ℓ1 penalty {cfg.soft_constraints:g}): a guarantee only "
               "while the penalty stays inactive")
-    c.add("assumptions", "inner max of Problem 2", f"{cfg.cuts} cutting planes", "solvers/minmax.py",
-          "holds for the constraints (exact); the worst-case cost is a lower estimate "
-          "(extreme scenarios + cuts)")
+    c.add("assumptions", "inner max of Problem 2", f"{cfg.cuts} cutting planes",
+          "solvers/minmax.py" if cfg.uses_qp(plant.is_linear) else "solvers/minmax_nlp.py",
+          ("holds for the constraints (exact); the worst-case cost is a lower estimate "
+           "(extreme scenarios + cuts)") if exact else
+          "heuristic (the worst-case cost is a lower estimate: extreme scenarios + cuts; "
+          "gap logged in /controller/minmax)", not exact)
     return c
 
 

@@ -7,9 +7,11 @@ Yang (2021) Chapter 2, Table 2.1; docs/algorithms.md §2. ``ampc``:
 2. every ``T_s`` (the controller asks the runner for ``t_next = t + T_s``) update the
    estimator from the measurement ``y`` and the input it held;
 3. every ``δ = period`` (a whole number of samples) predict ``W_k(t)`` over the horizon
-   (2.15)–(2.16), as one outer ball per δ-interval, and solve Problem 2 with the min-max
-   solver of :mod:`rampc_cli.solvers.minmax` (exactness stated there); apply the first input
-   and hold it until the next re-plan.
+   (2.15)–(2.16), as one outer ball per δ-interval, and solve Problem 2: on a linear plant
+   with the exact condensed QP of :mod:`rampc_cli.solvers.minmax`, otherwise (or with
+   ``solver: nlp``) with the scenario NLP of :mod:`rampc_cli.solvers.minmax_nlp` on the
+   nonlinear prediction model (exactness stated in each); apply the first input and hold
+   it until the next re-plan.
 
 ``minmax`` is the same problem with ``W_k(t) ≡ Ω = B(θ)`` and no estimator; it asks for
 ``t + δ``. A failed solve falls back to the previous plan shifted (as ``nmpc``).
@@ -18,7 +20,7 @@ Logged (``Command.info``), every estimator sample (``ampc``): ``/estimator/sigma
 ``{sigma_hat}`` (the value held on ``[t, t + T_s)``), ``/estimator/x_tilde`` ``{x_tilde}``;
 once at ``t = 0``: ``/estimator/gamma`` ``{gamma, upsilon}``, ``/controller/bounds``
 (every constant) and an ``info`` event listing θ, r, γ, ξ, Υ. Every re-plan only:
-``/controller/cost``, ``/controller/solve_time`` (DAQP time of all solves of the update),
+``/controller/cost``, ``/controller/solve_time`` (DAQP or IPOPT time of all solves of the update),
 ``/controller/status``, ``/controller/prediction`` (centre scenario), and
 ``/controller/uncertainty`` ``{t: [N+1] grid t_k + iδ, centre: [N][n], radius: [N]}``
 (the outer ball of ``W_k(t)`` on interval i) with ``what_radius: [N+1]`` (the radius

@@ -68,7 +68,7 @@ def scenario_nodes_ode(spec, x0, U, W):
     f = spec.plant.f_numpy
     x, out = np.asarray(x0, float), []
     for i in range(spec.N):
-        sol = solve_ivp(lambda t, z: f(z, U[i]) + W[i], (0, spec.dt), x, method="DOP853",
+        sol = solve_ivp(lambda t, z, u=U[i], w=W[i]: f(z, u) + w, (0, spec.dt), x, method="DOP853",
                         rtol=1e-10, atol=1e-12)
         x = sol.y[:, -1]
         out.append(x)
