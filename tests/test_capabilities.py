@@ -75,10 +75,12 @@ def pair_scenario(plant: str, ctrl: str, solver: str | None) -> dict:
         raw["controller"]["solver"] = solver
     period = raw["controller"].get("period", raw["controller"].get("T", 0.1))
     raw["duration"] = 3 * period
-    if ctrl in ("ampc", "minmax") and not PLANT_CLS[plant].linear and not shipped:
-        # the scenario NLP has (1 + 2n²) × N RK4 intervals (35 × 15 on the two-link arm:
-        # a minute to build and 10 s a solve); three intervals show that the pair runs
-        raw["controller"].update(horizon=3 * period, cuts=0)
+    if ctrl in ("ampc", "minmax", "multistage") and not PLANT_CLS[plant].linear and not shipped:
+        # the scenario NLPs have (1 + 2n²) × N or (1 + 2ⁿ) × N RK4 intervals (35 × 15 on the
+        # two-link arm: a minute to build, 10 s a solve); three intervals show the pair runs
+        raw["controller"]["horizon"] = 3 * period
+        if ctrl != "multistage":
+            raw["controller"]["cuts"] = 0
     return raw
 
 

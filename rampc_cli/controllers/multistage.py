@@ -5,11 +5,11 @@ vertices of its bounding box ``[−θ, θ]ⁿ`` (θ from the ``uncertainty`` con
 an explicit list of offset vectors. Each branch keeps its disturbance constant over the
 horizon; the first input is shared (non-anticipativity); the expected cost (equal weights)
 is minimised subject to every branch's node constraints, hard or softened (exact ℓ1).
-One QP per update (:mod:`rampc_cli.solvers.multistage_qp`, DAQP). Linear plants only for
-now: a nonlinear plant is refused at validation (the NLP tree is not implemented).
+One QP per update on a linear plant (:mod:`rampc_cli.solvers.multistage_qp`, DAQP), one
+NLP otherwise or with ``solver: nlp`` (:mod:`rampc_cli.solvers.multistage_nlp`, RK4, IPOPT).
 
 Logged like ``nmpc``: ``/controller/cost`` (expected cost), ``/controller/solve_time``,
-``/controller/status`` (``path``: ``qp``; ``soft`` with ``relaxed: true`` and the ``slack``
+``/controller/status`` (``path``: ``qp`` | ``nlp``; ``soft`` with ``relaxed: true`` and the ``slack``
 when a slack is positive; ``shifted_fallback`` after a failed solve), ``/controller/prediction``
 (the centre branch); ``/controller/multistage`` ``{x_branches, slack}`` every update.
 """
@@ -26,18 +26,17 @@ from pydantic import Field, PositiveFloat
 from rampc_cli.capabilities import Capability as C
 from rampc_cli.config import Matrix
 from rampc_cli.controllers.ampc import UncertaintyConfig
-from rampc_cli.controllers.nmpc import NmpcController, QpOnlyConfig
+from rampc_cli.controllers.nmpc import MpcConfigBase, NmpcController
 from rampc_cli.controllers.uncertainty import Bounds
 from rampc_cli.interfaces import Command
 from rampc_cli.plants.base import Plant
 
 
-class MultistageConfig(QpOnlyConfig):
-    """Multi-stage MPC, robust horizon 1: branches at Ω's box vertices and centre (linear plants)."""
+class MultistageConfig(MpcConfigBase):
+    """Multi-stage MPC, robust horizon 1: branches at Ω's box vertices and centre (QP or NLP)."""
 
     type: Literal["multistage"] = "multistage"
-    needs: ClassVar[frozenset[C]] = frozenset({C.LINEAR, C.L_X})
-    solver_needs: ClassVar[dict] = {"nlp": None}  # the NLP scenario tree is not implemented
+    needs: ClassVar[frozenset[C]] = frozenset({C.L_X})  # solver qp: LINEAR (MpcConfigBase)
     uncertainty: UncertaintyConfig = Field(description="constants of Assumption 1 for Δ: Ω = B(θ), (2.6)")
     branches: Union[Literal["vertices"], Matrix] = Field(
         default="vertices", description="'vertices': centre + the 2ⁿ vertices of [−θ, θ]ⁿ ⊇ Ω; "
@@ -67,25 +66,34 @@ class MultistageConfig(QpOnlyConfig):
         return np.vstack([np.zeros(plant.n), verts])
 
     def build_solver(self, plant: Plant, spec=None):
-        from rampc_cli.solvers.multistage_qp import MultistageQP
-
-        if not plant.is_linear:
-            raise ValueError(f"multistage MPC needs a linear plant ('{plant.name}' is not)")
         spec = spec or self.ocp_spec(plant)
         soft = self.soft_penalty if self.constraints == "soft" else None
-        return MultistageQP(spec, self.branch_offsets(plant), soft)
+        if self.solver == "qp" or (self.solver == "auto" and plant.is_linear):
+            from rampc_cli.solvers.multistage_qp import MultistageQP
+
+            if not plant.is_linear:
+                raise ValueError(f"[solver] multistage: the QP path needs a linear plant ('{plant.name}' is not)")
+            return MultistageQP(spec, self.branch_offsets(plant), soft)
+        from rampc_cli.solvers.multistage_nlp import MultistageNLP
+
+        return MultistageNLP(spec, self.branch_offsets(plant), soft, self.substeps)
 
     def build(self, plant: Plant) -> MultistageController:
         return MultistageController(self, plant)
 
 
 class MultistageController(NmpcController):
-    """``nmpc``'s loop (shifted fallback included) on the scenario-tree QP."""
+    """``nmpc``'s loop (shifted fallback included) on the scenario-tree QP or NLP."""
+
+    def reset(self, seed: int | None = None) -> None:
+        super().reset(seed)
+        if hasattr(self.solver, "reset"):  # the NLP's warm start
+            self.solver.reset()
 
     def step(self, t: float, y: np.ndarray) -> Command:
         u_seq, x_pred, res, path, events = self.plan(t, y)
         slack = float(res.extra.get("slack", 0.0)) if res.success else 0.0
-        if path == "qp" and slack > 1e-7:
+        if path in ("qp", "nlp") and slack > 1e-7:
             path = "soft"
         u = u_seq[0] if self.U is None else self.U.clip(u_seq[0])
         info = {

@@ -1,6 +1,6 @@
 """Multi-stage MPC against independent truth: every branch's plan simulated by an ODE solver
 with that branch's disturbance stays feasible; non-anticipativity; with Ω a single point it
-is nominal MPC (the QP and the closed loop, to 1e-8); nonlinear plants are refused."""
+is nominal MPC (the QP and the closed loop, to 1e-8); the same for the NLP tree on poly2."""
 
 import copy
 
@@ -127,10 +127,67 @@ def test_branch_list_and_sizes_are_validated():
     assert np.allclose(scn.controller.build(PLANT).solver.branches, [[0.1, 0.2], [-0.1, -0.2]])
 
 
-def test_nonlinear_plant_is_refused_at_validation():
-    data = yaml.safe_load((SCENARIOS / "poly2_nmpc.yaml").read_text())
-    ms = copy.deepcopy(load("aircraft_multistage")["controller"])
-    ms.update(cost=data["controller"]["cost"], horizon=0.2, period=0.05)
-    data["controller"] = ms
-    with pytest.raises(ValidationError, match="multistage needs a linear plant"):
-        Scenario.model_validate(data)
+# --------------------------------------------------------------------------- nonlinear (NLP)
+
+
+def poly2_config(theta=0.6, **kw) -> MultistageConfig:
+    base = dict(horizon=1.0, period=0.1, cost=dict(Q=[0.25] * 2, R=[0.25] * 2, P=[0.25] * 2),
+                uncertainty=dict(UNC, b_delta=theta, l_x=7.5235, l_u=2.0), constraints="hard")
+    base.update(kw)
+    return MultistageConfig(**base)
+
+
+def poly2_plant():
+    from rampc_cli.plants.poly2 import Poly2Config
+
+    return Poly2Config(x0=[3.5, -3.5]).build()
+
+
+def simulate_nl(plant, x0, u_seq, d):
+    xs, x = [np.asarray(x0, float)], np.asarray(x0, float)
+    for u in u_seq:
+        sol = solve_ivp(lambda t, z, u=u: plant.f_numpy(z, u) + d, (0, 0.1), x, method="DOP853",
+                        rtol=1e-10, atol=1e-12)
+        x = sol.y[:, -1]
+        xs.append(x)
+    return np.array(xs)
+
+
+def test_nonlinear_tree_every_branch_plan_is_feasible_under_its_own_disturbance():
+    """poly2 with x1 ≥ 3 while the cost pulls x to 0: each branch's own inputs, integrated
+    by DOP853 under that branch's constant disturbance, stay in X at the nodes (RK4
+    accuracy) and the bound binds; the first input is common."""
+
+    from rampc_cli.plants.base import Box
+    from rampc_cli.solvers.multistage_nlp import MultistageNLP
+
+    plant = poly2_plant()
+    cfg = poly2_config()
+    spec = copy.copy(cfg.ocp_spec(plant))
+    spec.X = spec.Xf = Box(np.array([3.0, -5.0]), np.array([5.0, 5.0]))
+    solver = MultistageNLP(spec, cfg.branch_offsets(plant), soft=None)
+    res = solver.solve(np.array([3.5, -3.5]))
+    assert res.success
+    last = solver.last
+    assert len(last["u_branches"]) == 5
+    low = np.inf
+    for d, U in zip(solver.branches, last["u_branches"]):
+        assert np.allclose(U[0], last["u_branches"][0][0], atol=1e-9)  # non-anticipativity
+        xs = simulate_nl(plant, [3.5, -3.5], U, d)
+        assert np.all(xs[1:, 0] >= 3.0 - 1e-4) and np.all(np.abs(xs[1:]) <= 5 + 1e-4)
+        low = min(low, float(xs[1:, 0].min()))
+    assert low < 3.0 + 1e-3
+    assert not np.allclose(last["u_branches"][1], last["u_branches"][2])  # recourse is used
+
+
+def test_nonlinear_single_point_omega_is_the_nominal_nlp():
+    from rampc_cli.solvers.nlp import MultipleShootingNLP
+
+    plant = poly2_plant()
+    ms = poly2_config(theta=0.0).build(plant)
+    nom = MultipleShootingNLP(ms.spec)
+    for x in ([3.5, -3.5], [-2.0, 1.0]):
+        a, b = ms.solver.solve(np.array(x)), nom.solve(np.array(x))
+        assert a.success and b.success
+        assert np.abs(a.u_seq - b.u_seq).max() < 1e-5
+        assert a.cost == pytest.approx(b.cost, rel=1e-6)
