@@ -1,5 +1,6 @@
 """The comparison table of issue 15: ampc, minmax, tube, multistage and nmpc on the aircraft
-cases (a) sinusoid, (b) state-dependent, (c) tracking — one run each (seed 0), markdown.
+cases (a) sinusoid, (b) state-dependent, (c) tracking, and (d) the nonlinear poly2 (tube:
+linear plants only) — one run each (seed 0), markdown.
 
 Columns, all from each run's ``log.mcap`` / ``metrics.json``:
 
@@ -58,14 +59,17 @@ def row(case: str, method: str, name: str, out: Path) -> str:
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="runs/baselines", type=Path)
-    ap.add_argument("--cases", default="a,b,c")
+    ap.add_argument("--cases", default="a,b,c,d")
     args = ap.parse_args(argv)
     print("| case | method | scenario | RMS x1 (c: x1 − 2) | max violation of X | updates "
           "without relaxation | total cost ∫ℓ dt | solve time median / p95 [ms] |")
     print("|---|---|---|---|---|---|---|---|")
     for case in args.cases.split(","):
         for method in METHODS:
-            print(row(case, method, CASES[case][method], args.out), flush=True)
+            if method in CASES[case]:
+                print(row(case, method, CASES[case][method], args.out), flush=True)
+            else:
+                print(f"| {CASE_NAMES[case]} | {method} | — | n/a: linear plants only | | | | |")
 
 
 if __name__ == "__main__":

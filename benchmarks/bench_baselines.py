@@ -1,5 +1,6 @@
-"""Solve time of every robust baseline on the aircraft (issue 15): ampc, minmax, tube,
-multistage and nmpc on cases (a) sinusoid, (b) state-dependent, (c) tracking, same run.
+"""Solve time of every robust baseline (issue 15): ampc, minmax, tube, multistage and nmpc on
+the aircraft cases (a) sinusoid, (b) state-dependent, (c) tracking, and (d) the nonlinear
+poly2 (no tube: linear plants only), same run.
 
 Each closed loop runs in this process with no sink (logging does not count); every update
 is timed twice: the solver alone (``/controller/solve_time``: the DAQP calls of the update)
@@ -12,6 +13,7 @@ repeats, and the medians as ratios to nmpc's of the same case.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -32,8 +34,11 @@ CASES = {  # case -> {method: scenario}; the tube of (a) is softened (hard is re
           "multistage": "aircraft_multistage", "nmpc": "aircraft_nmpc"},
     "b": {m: f"aircraft_{m}_statedep" for m in METHODS},
     "c": {m: f"aircraft_{m}_tracking" for m in METHODS},
+    "d": {"ampc": "poly2_ampc", "minmax": "poly2_minmax", "multistage": "poly2_multistage",
+          "nmpc": "poly2_nmpc_disturbed"},
 }
-CASE_NAMES = {"a": "(a) sinusoid", "b": "(b) state-dependent", "c": "(c) tracking x1 → 2"}
+CASE_NAMES = {"a": "(a) sinusoid", "b": "(b) state-dependent", "c": "(c) tracking x1 → 2",
+              "d": "(d) poly2, nonlinear"}
 
 
 def load(name: str) -> Scenario:
@@ -64,9 +69,10 @@ def timed_run(scn: Scenario):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--cases", default="a,b,c")
+    ap.add_argument("--cases", default="a,b,c,d")
     args = ap.parse_args(argv)
-    print(f"per update (δ = 0.1 s), {args.repeats} repeat(s), no logging; times in ms")
+    print(f"per update (δ = 0.1 s), {args.repeats} repeat(s), no logging; times in ms; "
+          f"{os.cpu_count()} cores")
     hdr = (f"{'case':<22} {'method':<11} {'scenario':<30} {'n':>5}  {'solve med':>9} {'p95':>7}  "
            f"{'step med':>9} {'p95':>7}  {'×nmpc solve':>11} {'×nmpc step':>10}")
     print(hdr)
@@ -78,7 +84,7 @@ def main(argv=None):
             s, st = zip(*(timed_run(scn) for _ in range(args.repeats)))
             rows[method] = (name, np.concatenate(s) * 1e3, np.concatenate(st) * 1e3)
         base_s, base_st = (np.median(rows["nmpc"][1]), np.median(rows["nmpc"][2]))
-        for method in METHODS:
+        for method in (m for m in METHODS if m in rows):
             name, s, st = rows[method]
             print(f"{CASE_NAMES[case]:<22} {method:<11} {name:<30} {len(s):>5}  "
                   f"{np.median(s):>9.3f} {np.percentile(s, 95):>7.3f}  {np.median(st):>9.3f} "
