@@ -48,8 +48,11 @@ def plot_uncertainty(log, at: float, out: Path) -> tuple[Path, str]:
         phi = bounds.phi(float(u["xk_norm"]), td - t_k)
         ax.plot(td, phi, "-", color="C0", label=r"radius of $\hat{\mathcal{W}}_k(t)$: $\varphi(x_k, t-t_k)$")
         ax.plot(grid, what, "o", color="C0", ms=3)
-        reach = td[np.argmax(phi >= theta)] - t_k if np.any(phi >= theta) else float("nan")
-        summary += (f", φ(x_k, 0) = γ = {what[0]:.4g}, φ reaches θ after {reach:.3g} s "
+        if np.any(phi >= theta):
+            reach = f"reaches θ after {td[np.argmax(phi >= theta)] - t_k:.3g} s"
+        else:
+            reach = f"stays below θ over the horizon (φ(x_k, T) = {phi[-1]:.4g})"
+        summary += (f", φ(x_k, 0) = γ = {what[0]:.4g}, φ {reach} "
                     f"(‖x_k‖ = {float(u['xk_norm']):.4g})")
     else:
         summary += " (Ŵ_k = Ω at this re-plan: no adaptive information)"
