@@ -87,6 +87,9 @@ class MinmaxBase(MpcConfigBase):
         "constraint, so an infeasible robust problem gives the least violation; null: hard")
     cuts: NonNegativeInt = Field(
         default=2, description="adaptive worst-case scenarios per update (cutting planes, minmax.py)")
+    cut_tolerance: PositiveFloat | None = Field(
+        default=None, description="add a cut and re-solve only when the worst case found beats the "
+        "scenario max by more than this (relative); null: 1e-6 on the QP path, 1e-3 on the NLP path")
 
     def uses_qp(self, linear: bool) -> bool:
         """The exact condensed QP (linear plants) or the nonlinear scenario NLP."""
@@ -115,11 +118,13 @@ class MinmaxBase(MpcConfigBase):
             if not plant.is_linear:
                 raise ValueError(f"[solver] {self.type}: the QP path needs a linear plant; "
                                  f"'{plant.name}' is not linear (use solver: nlp or auto)")
-            return MinmaxQP(spec, constraints=mode, cuts=self.cuts, soft=self.soft_constraints)
+            tol = {} if self.cut_tolerance is None else {"cut_tol": self.cut_tolerance}
+            return MinmaxQP(spec, constraints=mode, cuts=self.cuts, soft=self.soft_constraints, **tol)
         from rampc_cli.solvers.minmax_nlp import MinmaxNLP
 
+        tol = {} if self.cut_tolerance is None else {"cut_tol": self.cut_tolerance}
         return MinmaxNLP(spec, constraints=mode, cuts=self.cuts, soft=self.soft_constraints,
-                         substeps=self.substeps)
+                         substeps=self.substeps, **tol)
 
     def build(self, plant: Plant) -> AmpcController:
         return AmpcController(self, plant)

@@ -108,7 +108,7 @@ class MinmaxQP:
 
     def __init__(self, spec: OcpSpec, *, constraints: str = "set", cuts: int = 2,
                  soft: float | None = 1e3, eps_s: float = 1e-6, eps_slack: float = 1e-3,
-                 mm_iterations: int = 50):
+                 mm_iterations: int = 50, cut_tol: float = 1e-6):
         if constraints not in ("set", "scenarios", "nominal"):
             raise ValueError(f"constraints must be 'set', 'scenarios' or 'nominal' (got {constraints!r})")
         base = CondensedQP(spec)
@@ -122,7 +122,7 @@ class MinmaxQP:
         self.Ewr = base.E[base.rows][:, self.iw]  # constrained node rows × offsets
         self.dirs = unit_directions(n)
         self.D = len(self.dirs)
-        self.cuts = int(cuts)
+        self.cuts, self.cut_tol = int(cuts), float(cut_tol)
         self.S = 1 + self.D + self.cuts  # scenario 0 = the centre
         self.soft = None if soft is None else float(soft)
         self.mm_iterations = int(mm_iterations)
@@ -290,7 +290,7 @@ class MinmaxQP:
             start = centres.reshape(-1) + dW[used][int(np.argmax(gains))]
             worst_W, worst_J = self.worst_case(U, p0, centres, radii, start)
             free = [j for j in range(D, S - 1) if not used[j]]
-            if worst_J <= scen_max + 1e-6 * (1.0 + abs(scen_max)) or not free:
+            if worst_J <= scen_max + self.cut_tol * (1.0 + abs(scen_max)) or not free:
                 break
             dW[free[0]] = (worst_W - centres).reshape(-1)
             used[free[0]] = True

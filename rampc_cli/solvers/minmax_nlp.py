@@ -30,8 +30,10 @@ linear solver has no nonlinear counterpart here and is refused.
 product of balls is searched from the best scenario by the step
 ``w_i ← c_i + ρ_i g_i/‖g_i‖`` (``g = ∇_w J`` of the single-shooting cost, CasADi AD),
 kept only while ``J`` increases (``J`` is not convex in ``w`` for nonlinear ``f``: a
-local ascent, no monotonicity theorem). A worst case beating the scenario max is added as
-a cut and the NLP re-solved (at most ``cuts`` times). ``cost_worst_found −
+local ascent, no monotonicity theorem). A worst case beating the scenario max by more than
+``cut_tol`` (relative, default 10⁻³: a re-solve is a whole IPOPT solve; on poly2_ampc 10⁻⁶
+costs 2.6× the time for 0.04 % of closed-loop cost) is added as a cut and the NLP
+re-solved (at most ``cuts`` times). ``cost_worst_found −
 cost_scenario_max`` is logged every update: a lower bound on how much the scenario max
 underestimates the inner max.
 
@@ -61,7 +63,7 @@ class MinmaxNLP:
 
     def __init__(self, spec: OcpSpec, *, constraints: str = "scenarios", cuts: int = 2,
                  soft: float | None = 1e3, substeps: int = 4, mm_iterations: int = 30,
-                 options: dict | None = None):
+                 cut_tol: float = 1e-3, options: dict | None = None):
         if constraints not in ("scenarios", "nominal"):
             raise ValueError(f"the nonlinear min-max solver imposes node constraints for "
                              f"'scenarios' or 'nominal' (got {constraints!r}; 'set' needs a linear plant)")
@@ -70,7 +72,7 @@ class MinmaxNLP:
         self.constraints, self.soft = constraints, None if soft is None else float(soft)
         self.dirs = unit_directions(n)
         self.D = len(self.dirs)
-        self.cuts = int(cuts)
+        self.cuts, self.cut_tol = int(cuts), float(cut_tol)
         self.S = 1 + self.D + self.cuts  # scenario 0 = the centre
         self.mm_iterations = int(mm_iterations)
         self.nlp = ScenarioNLP(spec, self.S, objective="max", recourse=False,
@@ -171,7 +173,7 @@ class MinmaxNLP:
             scen_max = max(costs)
             worst_W, worst_J = self.worst_case(x0, U, centres, radii, W[int(np.argmax(costs))], xr, ur)
             free = [j for j in range(1 + D, S) if not used[j]]
-            if worst_J <= scen_max + 1e-6 * (1.0 + abs(scen_max)) or not free:
+            if worst_J <= scen_max + self.cut_tol * (1.0 + abs(scen_max)) or not free:
                 break
             W[free[0]] = worst_W
             used[free[0]] = True
