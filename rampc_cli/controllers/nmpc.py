@@ -25,6 +25,11 @@ from rampc_cli.interfaces import Command
 from rampc_cli.plants.base import Box, Plant
 from rampc_cli.solvers.ocp import OcpSpec, riccati_terminal_weight, shifted_plan
 
+try:  # the ufunc np.clip ends in
+    from numpy._core.umath import clip as _clip
+except ImportError:  # numpy < 2
+    from numpy.core.umath import clip as _clip
+
 
 class MpcConfigBase(HorizonPeriod):
     """Fields every sampled-data MPC shares: horizon, period, cost, constraints."""
@@ -112,9 +117,12 @@ class NmpcController:
         self.spec = cfg.ocp_spec(plant)
         self.solver = cfg.build_solver(plant, self.spec)
         self.x_ref, self.u_ref = cfg.cost.references(plant.n, plant.m)
+        for ref in (self.x_ref, self.u_ref):  # fixed: the QP writes them into its p only once
+            ref.flags.writeable = False
         self.dt, self.N = cfg.period, cfg.N
         self.U = self.spec.U
         self._t_grid = np.arange(self.N + 1) * self.dt
+        self._u_lo, self._u_hi = (None, None) if self.U is None else (self.U.lower, self.U.upper)
         self.reset()
 
     def reset(self, seed: int | None = None) -> None:
@@ -153,14 +161,16 @@ class NmpcController:
 
     def step(self, t: float, y: np.ndarray) -> Command:
         u_seq, x_pred, res, path, events = self.plan(t, y)
-        u = u_seq[0] if self.U is None else np.minimum(np.maximum(u_seq[0], self.U.lower), self.U.upper)
+        # clip(u, lo, hi) is min(max(u, lo), hi), the ufunc without np.clip's dispatch
+        u = u_seq[0] if self._u_lo is None else _clip(u_seq[0], self._u_lo, self._u_hi)
+        status = {"status": res.status, "success": res.success, "iterations": res.iterations,
+                  "path": path}
+        if path == "soft":
+            status["relaxed"], status["slack"] = True, res.extra["slack"]
         info = {
             "/controller/cost": {"cost": res.cost},
             "/controller/solve_time": {"solve_time": res.solve_time},
-            "/controller/status": {"status": res.status, "success": res.success,
-                                   "iterations": res.iterations, "path": path,
-                                   **({"relaxed": True, "slack": res.extra["slack"]}
-                                      if path == "soft" else {})},
+            "/controller/status": status,
             "/controller/prediction": {"t": t + self._t_grid, "x": x_pred, "u": u_seq},
         }
-        return Command(u=u, t_next=t + self.dt, info=info, events=events)
+        return Command(u, t + self.dt, info, events)

@@ -18,13 +18,20 @@ from __future__ import annotations
 import time
 
 import numpy as np
-import scipy.linalg as sla
+
+try:  # the ufunc np.clip ends in, without np.clip's Python dispatch
+    from numpy._core.umath import clip as _clip
+except ImportError:  # numpy < 2
+    from numpy.core.umath import clip as _clip
 
 from rampc_cli.lazy import lazy
 from rampc_cli.solvers.daqp_workspace import BIG, DAQP_STATUS, DaqpWorkspace, daqp_status
 from rampc_cli.solvers.ocp import ExactDiscretisation, OcpSpec, SolveResult
 
 ca = lazy("casadi")
+sla = lazy("scipy.linalg")  # only an unconstrained problem needs it (not on the start-up path)
+_clock = time.perf_counter
+_STATUS = {k: v for k, v in DAQP_STATUS.items()}  # flag -> status, no int() call per solve
 
 __all__ = ["BIG", "DAQP_STATUS", "CondensedQP"]
 
@@ -91,7 +98,8 @@ class CondensedQP:
         self.u_lo = np.tile(spec.U.lower, N) if spec.U is not None else None
         self.u_hi = np.tile(spec.U.upper, N) if spec.U is not None else None
         self._qp = DaqpWorkspace(self.H, self.A_ineq)
-        self._chol = sla.cho_factor(self.H)
+        np.linalg.cholesky(self.H)  # H ≻ 0 or LinAlgError now, not at the first solve
+        self._cho = None  # scipy's factor of H, for the unconstrained problem (made on first use)
         self._zero_w = np.zeros(N * n)
         # per-solve work without allocation or fancy indexing: p's slices, E's constrained
         # rows, the default node bounds on those rows, DAQP's bound vectors (input part fixed)
@@ -100,15 +108,24 @@ class CondensedQP:
         self.E_rows = np.ascontiguousarray(self.E[self.rows])
         self._lo_rows, self._hi_rows = self.x_lo[self.rows], self.x_hi[self.rows]
         k0 = 0 if self.u_lo is None else nu
-        self._bh, self._bl = np.empty(k0 + self.rows.size), np.empty(k0 + self.rows.size)
+        # DAQP's bounds as the two rows of one buffer, [bupper; blower], so that the node part
+        # of both is ONE add and ONE clip: bupper = min(hi − E p, BIG), blower = max(lo − E p,
+        # −BIG). With −E stored, hi + (−E) p is hi − E p to the bit (negation is exact).
+        self._nE_rows = -self.E_rows
+        self._b = np.empty((2, k0 + self.rows.size))
         if k0:
-            self._bh[:k0], self._bl[:k0] = self.u_hi, self.u_lo
-        self._bh_x, self._bl_x = self._bh[k0:], self._bl[k0:]
+            self._b[0, :k0], self._b[1, :k0] = self.u_hi, self.u_lo
+        self._bh, self._bl, self._b_x = self._b[0], self._b[1], self._b[:, k0:]
+        self._hilo_rows = np.vstack([self._hi_rows, self._lo_rows])
+        self._cap_lo = np.array([[-np.inf], [-BIG]])  # clip(v, lo, hi) = min(max(v, lo), hi)
+        self._cap_hi = np.array([[BIG], [np.inf]])
         # the cost ½UᵀHU + pᵀFᵀU + ½pᵀYp as (U·H/2)·U + f·U + (p·Y/2)·p: ×½ is exact and
         # pᵀFᵀ = (F p)ᵀ = f, so the same floating-point numbers with three products fewer
+        # (``a.dot(b)`` is the BLAS call of ``a @ b``, without the ufunc dispatch)
         self._H_half, self._Y_half = 0.5 * self.H, 0.5 * self.Y
         self._all_rows = self.rows.size == self.G.shape[0]  # then E p = E_rows p
         self._p, self._w_set = np.zeros(self.np), False  # p = [x̄; w; x_r; u_r], w = 0 unless set
+        self._refs = (self._p, self._p)  # the (x_ref, u_ref) last written into p (none yet)
 
     def params(self, x0, x_ref=None, u_ref=None, w=None) -> np.ndarray:
         n, m = self.n, self.m
@@ -121,39 +138,49 @@ class CondensedQP:
 
     def solve(self, x0, *, x_ref=None, u_ref=None, w=None, x_bounds=None,
               warm=None) -> SolveResult:
-        """Solve for measured state ``x0``; ``x_bounds=(lo, hi)`` of shape (N, n) override X_i."""
-        p = self._p  # reused: nothing keeps it past this solve
-        p[:self.n] = np.asarray(x0, float).reshape(self.n)
+        """Solve for measured state ``x0``; ``x_bounds=(lo, hi)`` of shape (N, n) override X_i.
+
+        References given as read-only arrays (the controllers' own) are written into ``p``
+        only when they are other objects than last time."""
+        p, n = self._p, self.n  # p reused: nothing keeps it past this solve
+        p[:n] = x0 if getattr(x0, "ndim", 0) == 1 else np.asarray(x0, float).reshape(n)
         if w is not None:
             p[self._sw] = np.asarray(w, float).reshape(-1)
             self._w_set = True
         elif self._w_set:
             p[self._sw] = 0.0
             self._w_set = False
-        p[self._sxr] = 0.0 if x_ref is None else x_ref
-        p[self._sur] = 0.0 if u_ref is None else u_ref
-        f = self.F @ p
+        refs = self._refs
+        if x_ref is not refs[0] or u_ref is not refs[1]:
+            p[self._sxr] = 0.0 if x_ref is None else x_ref
+            p[self._sur] = 0.0 if u_ref is None else u_ref
+            self._refs = (x_ref if _frozen(x_ref) else p, u_ref if _frozen(u_ref) else p)
+        f = self.F.dot(p)
+        nEp = self._nE_rows.dot(p)  # −E p on the constrained rows
         if x_bounds is None:
-            lo_r, hi_r = self._lo_rows, self._hi_rows
+            np.add(self._hilo_rows, nEp, out=self._b_x)
         else:
             lo_r, hi_r = (np.asarray(b, float).reshape(-1)[self.rows] for b in x_bounds)
-        Ep = self.E_rows @ p
+            np.add(np.vstack([hi_r, lo_r]), nEp, out=self._b_x)
+        _clip(self._b_x, self._cap_lo, self._cap_hi, out=self._b_x)
         b_hi, b_lo = self._bh, self._bl  # DAQP copies them into its workspace on update
-        np.minimum(np.subtract(hi_r, Ep, out=self._bh_x), BIG, out=self._bh_x)
-        np.maximum(np.subtract(lo_r, Ep, out=self._bl_x), -BIG, out=self._bl_x)
-        t0 = time.perf_counter()
+        t0 = _clock()
         if b_hi.size == 0:  # no constraint at all: the unconstrained optimum, −H⁻¹f
-            Uopt = -sla.cho_solve(self._chol, f)
-            return self._result(Uopt, p, f, None, True, "optimal", 0, time.perf_counter() - t0)
+            if self._cho is None:
+                self._cho = sla.cho_factor(self.H)
+            Uopt = -sla.cho_solve(self._cho, f)
+            return self._result(Uopt, p, f, None, True, "optimal", 0, _clock() - t0)
         Uopt, flag, iterations = self._qp.solve(f, b_hi, b_lo)
-        dt = time.perf_counter() - t0
+        dt = _clock() - t0
         if flag <= 0 and self.soft is not None and self.rows.size:
-            return self._solve_soft(p, f, Ep, lo_r, hi_r, daqp_status(flag), dt)
-        return self._result(Uopt, p, f, Ep if self._all_rows else None, flag > 0, daqp_status(flag),
-                            iterations, dt)
+            lo_r, hi_r = (self._lo_rows, self._hi_rows) if x_bounds is None else (lo_r, hi_r)
+            return self._solve_soft(p, f, nEp, lo_r, hi_r, daqp_status(flag), dt)
+        return self._result(Uopt, p, f, nEp if self._all_rows else None, flag > 0,
+                            _STATUS.get(flag) or daqp_status(flag), iterations, dt)
 
-    def _solve_soft(self, p, f, Ep, lo_r, hi_r, hard_status, dt_hard) -> SolveResult:
-        """The ℓ1-softened problem of the same data (the hard one failed with ``hard_status``)."""
+    def _solve_soft(self, p, f, nEp, lo_r, hi_r, hard_status, dt_hard) -> SolveResult:
+        """The ℓ1-softened problem of the same data (the hard one failed with ``hard_status``);
+        ``nEp = −E p`` on the constrained rows."""
         from rampc_cli.solvers.soft_qp import SoftRowsQP
 
         if self._soft_qp is None:
@@ -161,20 +188,32 @@ class CondensedQP:
         nu = self.N * self.m
         u_lo = self.u_lo if self.u_lo is not None else np.full(nu, -BIG)
         u_hi = self.u_hi if self.u_hi is not None else np.full(nu, BIG)
-        r = self._soft_qp.solve(f, u_lo, u_hi, lo_r - Ep, hi_r - Ep)
-        res = self._result(r.v, p, f, Ep if self._all_rows else None, r.success,
+        r = self._soft_qp.solve(f, u_lo, u_hi, lo_r + nEp, hi_r + nEp)
+        res = self._result(r.v, p, f, nEp if self._all_rows else None, r.success,
                            f"soft ({hard_status})" if r.success else r.status, r.iterations,
                            dt_hard + r.solve_time)
         res.path = "soft" if r.success else self.path
         res.extra = {"slack": float(r.slack.max(initial=0.0)), "hard_status": hard_status}
         return res
 
-    def _result(self, Uopt, p, f, Ep, success, status, iterations, dt) -> SolveResult:
-        """``f = F p``; ``Ep = E p`` when already computed (else ``None``)."""
-        cost = float(Uopt @ self._H_half @ Uopt + f @ Uopt + p @ self._Y_half @ p)
-        x_pred = np.empty((self.N + 1, self.n))
-        x_pred[0] = p[:self.n]
-        x_pred[1:] = (self.G @ Uopt + (self.E @ p if Ep is None else Ep)).reshape(self.N, self.n)
+    def _result(self, Uopt, p, f, nEp, success, status, iterations, dt) -> SolveResult:
+        """``f = F p``; ``nEp = −E p`` when already computed (else ``None``)."""
+        cost = float(Uopt.dot(self._H_half).dot(Uopt) + f.dot(Uopt) + p.dot(self._Y_half).dot(p))
+        n = self.n
+        x_pred = np.empty((self.N + 1, n))
+        flat = x_pred.reshape(-1)
+        flat[:n] = p[:n]
+        nodes = flat[n:]
+        np.dot(self.G, Uopt, out=nodes)  # G U + E p (a − (−b) is a + b to the bit)
+        if nEp is None:
+            np.add(nodes, self.E.dot(p), out=nodes)
+        else:
+            np.subtract(nodes, nEp, out=nodes)
         return SolveResult(u_seq=Uopt.reshape(self.N, self.m), x_pred=x_pred, cost=cost,
                            success=success, status=status, iterations=iterations,
                            solve_time=dt, path=self.path)
+
+
+def _frozen(a) -> bool:
+    """``None`` or a read-only array (its content cannot change behind the solver's back)."""
+    return a is None or (type(a) is np.ndarray and not a.flags.writeable)
