@@ -23,6 +23,7 @@ way and ``metrics.json`` computed from it.
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
 import threading
@@ -104,7 +105,18 @@ def signal_info(plant) -> dict[str, dict[str, SignalInfo]]:
 
 
 def process_age() -> float:
-    """Seconds since this process started (Linux /proc; NaN elsewhere)."""
+    """Seconds since this process started: on Linux the kernel's start time of the process
+    (``/proc/self/stat``, clock ticks since boot) against ``CLOCK_BOOTTIME``, the same clock,
+    10 ms resolution. (``psutil``'s ``create_time`` adds the boot time that ``/proc/stat``
+    rounds down to a whole second, so its ages come out too long by up to 1 s, the same
+    amount for every process since boot.) Elsewhere psutil; NaN if neither works."""
+    try:
+        with open("/proc/self/stat", "rb") as fh:
+            fields = fh.read().rsplit(b")", 1)[1].split()  # after the command name
+        start = int(fields[19]) / os.sysconf("SC_CLK_TCK")  # field 22, starttime
+        return time.clock_gettime(time.CLOCK_BOOTTIME) - start
+    except (OSError, ValueError, IndexError, AttributeError):
+        pass
     try:
         import psutil
 
@@ -188,10 +200,23 @@ def execute(scn: Scenario, out: Path, *, rerun: str = "auto", show_progress: boo
     logging, finalise it. How the run ended is :func:`run_ending`."""
     warn = warn or (lambda msg: print(f"warning: {msg}", file=sys.stderr))
     rd = RunDir.at(run_dir) if run_dir is not None else RunDir.create(out, scn.name)
-    resolved = scn.resolved()
-    rd.write_scenario(resolved)
-    manifest = rd.start_manifest(scn.name, source, argv)
-    manifest["check"] = check_record(scn)  # rampc_cli.guarantees: what the controller can promise
+    # the logger process starts up while the run is prepared and built (start-up to the
+    # first update); a failure to start surfaces when it is opened, inside the run
+    early = make_sinks(scn, rd, rerun, logger, warn) if logger == "process" else []
+    try:
+        for sink in early:
+            try:
+                sink.start()
+            except OSError:
+                pass
+        resolved = scn.resolved()
+        rd.write_scenario(resolved)
+        manifest = rd.start_manifest(scn.name, source, argv)
+        manifest["check"] = check_record(scn)  # rampc_cli.guarantees: what the controller can promise
+    except BaseException:
+        for sink in early:  # never opened: the child just exits
+            sink.close()
+        raise
     t_wall = time.perf_counter()
     stop = StopFlag()
     restore = {}
@@ -202,8 +227,8 @@ def execute(scn: Scenario, out: Path, *, rerun: str = "auto", show_progress: boo
     sinks, reached, hw = [], [0.0], None
     try:
         try:
+            sinks += early or make_sinks(scn, rd, rerun, logger, warn)
             plant = scn.plant.build()
-            sinks += make_sinks(scn, rd, rerun, logger, warn)
             fan = Fanout(sinks)
             fan.open(RunMeta(rd.run_id, scn.name, rd.path, resolved, manifest["versions"],
                              signal_info(plant)))

@@ -125,10 +125,10 @@ def run(scenario, out, sets, seed, duration, rerun, rerun_addr, quiet, verbose, 
 def set_rerun_addr(addr: str | None) -> None:
     """Check --rerun-addr / $RAMPC_RERUN_ADDR (exit 2 when malformed) and hand it to the
     Rerun sink, which may live in the logger process, through the environment."""
-    from rampc_cli.record.rerun_sink import ADDR_ENV, rerun_url
-
     if not addr:
         return
+    from rampc_cli.record.rerun_sink import ADDR_ENV, rerun_url  # imports Rerun: only when needed
+
     try:
         rerun_url(addr)
     except ValueError as exc:

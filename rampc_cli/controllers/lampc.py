@@ -89,7 +89,6 @@ import itertools
 from typing import Annotated, ClassVar, Literal, Union
 
 import numpy as np
-import scipy.linalg as sla
 from pydantic import Field, NonNegativeFloat, PositiveFloat, PositiveInt
 
 from rampc_cli.capabilities import Capability as C
@@ -101,6 +100,7 @@ from rampc_cli.plants.base import Box, Plant
 from rampc_cli.solvers.lam import LamModel, LamNlp, LamSolve
 
 ca = lazy("casadi")
+sla = lazy("scipy.linalg")  # on first use (loading a scenario needs none)
 
 LampcCost = Annotated[Union[FlowNormCostConfig, QuadraticCostConfig], Field(discriminator="type")]
 

@@ -50,8 +50,13 @@ class LoggerClient:
         self.proc: subprocess.Popen | None = None
         self.report: dict = {}
         self._last = 0.0
+        self._opened = False
 
-    def open(self, meta: RunMeta) -> None:
+    def start(self) -> None:
+        """Start the child process (it imports its sinks, then waits for :meth:`open`'s
+        header): called early, its start-up overlaps the runner's building the controller."""
+        if self.proc is not None:
+            return
         self.proc = subprocess.Popen([sys.executable, "-m", "rampc_cli.record.logger"],
                                      stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                      stderr=subprocess.PIPE, bufsize=256 * 1024)
@@ -62,9 +67,13 @@ class LoggerClient:
             fcntl.fcntl(self._pipe.fileno(), 1031, 1024 * 1024)
         except (ImportError, OSError):
             pass
+
+    def open(self, meta: RunMeta) -> None:
+        self.start()
         header = {"meta": {**asdict(meta), "run_dir": str(meta.run_dir)}, "specs": self.specs}
         self._send("", 0.0, 0, orjson.dumps(header, default=str))
         self._pipe.flush()
+        self._opened = True
         self._last = time.monotonic()
 
     def wait_ready(self, timeout: float = 60.0) -> None:
@@ -105,6 +114,9 @@ class LoggerClient:
         if self.proc is None:
             return
         proc, self.proc = self.proc, None
+        if not self._opened:  # started, never opened (the run failed before): nothing to finish
+            proc.communicate(timeout=120)
+            return
         try:
             proc.stdin.flush()
         except (BrokenPipeError, ValueError):
@@ -127,6 +139,7 @@ def serve(stream=None, out=None) -> int:
     stream = stream or sys.stdin.buffer
     out = out or sys.stdout
     warnings: list[str] = []
+    import rampc_cli.record.mcap_sink  # noqa: F401 - every run has one: imported while the runner builds
     head = _read_exact(stream, HEADER.size)
     if head is None:
         return 1

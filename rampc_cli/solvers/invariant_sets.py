@@ -34,7 +34,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg as sla
+
+from rampc_cli.lazy import lazy
+
+sla = lazy("scipy.linalg")  # on first use (loading a scenario needs none)
 
 
 def period_disturbance_support(A: np.ndarray, theta: float, dt: float, dirs,

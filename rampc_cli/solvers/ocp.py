@@ -28,10 +28,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg as sla
 
 from rampc_cli.interfaces import SolveResult  # noqa: F401 - the solvers' result record, re-exported
+from rampc_cli.lazy import lazy
 from rampc_cli.plants.base import Box, Plant
+
+sla = lazy("scipy.linalg")  # on first use: loading a scenario (its config classes) needs none
 
 
 @dataclass

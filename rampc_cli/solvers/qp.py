@@ -15,7 +15,10 @@ the multiparametric QP that explicit MPC (Chapter 4) partitions.
 
 from __future__ import annotations
 
+import hashlib
+import os
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -51,44 +54,18 @@ class CondensedQP:
         if not plant.is_linear:
             raise ValueError(f"plant '{plant.name}' is not linear: use the NLP transcription")
         self.spec = spec
-        n, m, N, dt = plant.n, plant.m, spec.N, spec.dt
+        n, m, N = plant.n, plant.m, spec.N
         self.n, self.m, self.N = n, m, N
-        d = ExactDiscretisation.build(plant.A, plant.B, spec.Q, dt)
-        self.disc = d
-
-        U = ca.SX.sym("U", N * m)
-        x0 = ca.SX.sym("x0", n)
-        W = ca.SX.sym("W", N * n)
-        xr = ca.SX.sym("xr", n)
-        ur = ca.SX.sym("ur", m)
-        p = ca.vertcat(x0, W, xr, ur)
-        Q, R = ca.DM(spec.Q), ca.DM(spec.R)
-        QS = ca.mtimes(Q, ca.DM(d.S))
-        x, J, nodes = x0, 0, []
-        for i in range(N):
-            u, w = U[i * m:(i + 1) * m], W[i * n:(i + 1) * n]
-            z = ca.vertcat(x, u, w)
-            du = u - ur
-            J += (ca.bilin(ca.DM(d.M), z, z) - 2 * ca.dot(xr, ca.mtimes(QS, z))
-                  + dt * ca.bilin(Q, xr, xr) + dt * ca.bilin(R, du, du))
-            x = ca.mtimes(ca.DM(d.Ad), x) + ca.mtimes(ca.DM(d.Bd), u) + ca.mtimes(ca.DM(d.Ed), w)
-            nodes.append(x)
-        if spec.P is not None:
-            J += ca.bilin(ca.DM(spec.P), x - xr, x - xr)
-        v = ca.vertcat(U, p)
-        Kfun = ca.Function("K", [v], [ca.hessian(J, v)[0]])
-        Xs = ca.vertcat(*nodes)
-        Gfun = ca.Function("G", [v], [ca.jacobian(Xs, v)])
-        zero = np.zeros(v.numel())
-        K = np.asarray(Kfun(zero))
-        Gall = np.asarray(Gfun(zero))
+        mats = _matrices(spec)
+        self.disc = ExactDiscretisation(*(mats[k] for k in ("Ad", "Bd", "Ed", "M", "S")))
+        K, Gall = mats["K"], mats["Gall"]
         nu = N * m
         self.H = K[:nu, :nu]
         self.F = K[:nu, nu:]  # gradient = H U + F p
         self.Y = K[nu:, nu:]
         self.G = Gall[:, :nu]
         self.E = Gall[:, nu:]
-        self.np = p.numel()
+        self.np = 2 * n + N * n + m  # p = [x̄; w_0..w_{N−1}; x_r; u_r]
 
         lo, hi = spec.node_bounds()
         self.x_lo, self.x_hi = lo.reshape(-1), hi.reshape(-1)
@@ -212,6 +189,110 @@ class CondensedQP:
         return SolveResult(u_seq=Uopt.reshape(self.N, self.m), x_pred=x_pred, cost=cost,
                            success=success, status=status, iterations=iterations,
                            solve_time=dt, path=self.path)
+
+
+def _derive(spec: OcpSpec) -> dict[str, np.ndarray]:
+    """The exact discretisation and, by CasADi's symbolic differentiation, the Hessian ``K``
+    of the cost in ``[U; p]`` and the Jacobian ``Gall`` of the nodes (see the module doc)."""
+    plant = spec.plant
+    n, m, N, dt = plant.n, plant.m, spec.N, spec.dt
+    d = ExactDiscretisation.build(plant.A, plant.B, spec.Q, dt)
+    U = ca.SX.sym("U", N * m)
+    x0 = ca.SX.sym("x0", n)
+    W = ca.SX.sym("W", N * n)
+    xr = ca.SX.sym("xr", n)
+    ur = ca.SX.sym("ur", m)
+    p = ca.vertcat(x0, W, xr, ur)
+    Q, R = ca.DM(spec.Q), ca.DM(spec.R)
+    QS = ca.mtimes(Q, ca.DM(d.S))
+    x, J, nodes = x0, 0, []
+    for i in range(N):
+        u, w = U[i * m:(i + 1) * m], W[i * n:(i + 1) * n]
+        z = ca.vertcat(x, u, w)
+        du = u - ur
+        J += (ca.bilin(ca.DM(d.M), z, z) - 2 * ca.dot(xr, ca.mtimes(QS, z))
+              + dt * ca.bilin(Q, xr, xr) + dt * ca.bilin(R, du, du))
+        x = ca.mtimes(ca.DM(d.Ad), x) + ca.mtimes(ca.DM(d.Bd), u) + ca.mtimes(ca.DM(d.Ed), w)
+        nodes.append(x)
+    if spec.P is not None:
+        J += ca.bilin(ca.DM(spec.P), x - xr, x - xr)
+    v = ca.vertcat(U, p)
+    Kfun = ca.Function("K", [v], [ca.hessian(J, v)[0]])
+    Xs = ca.vertcat(*nodes)
+    Gfun = ca.Function("G", [v], [ca.jacobian(Xs, v)])
+    zero = np.zeros(v.numel())
+    K = np.asarray(Kfun(zero))
+    Gall = np.asarray(Gfun(zero))
+    return {"K": K, "Gall": Gall, "Ad": d.Ad, "Bd": d.Bd, "Ed": d.Ed, "M": d.M, "S": d.S}
+
+
+_CACHED = ("K", "Gall", "Ad", "Bd", "Ed", "M", "S")
+
+
+def _cache_key(spec: OcpSpec) -> str:
+    """SHA-256 of everything :func:`_derive` reads, the code that derives it (this module
+    and :mod:`~rampc_cli.solvers.ocp`) and the versions of the libraries that compute it."""
+    import scipy
+
+    from rampc_cli.solvers import ocp
+
+    plant = spec.plant
+    h = hashlib.sha256()
+    for name, a in (("A", plant.A), ("B", plant.B), ("Q", spec.Q), ("R", spec.R), ("P", spec.P)):
+        a = None if a is None else np.ascontiguousarray(a, float)
+        h.update(f"{name}:{None if a is None else a.shape}".encode())
+        if a is not None:
+            h.update(a.tobytes())
+    h.update(f"N={spec.N};dt={float(spec.dt).hex()};np={np.__version__};scipy={scipy.__version__};"
+             f"casadi={ca.__version__}".encode())
+    for module_file in (__file__, ocp.__file__):
+        h.update(Path(module_file).read_bytes())
+    return h.hexdigest()
+
+
+def _digest(arrays: dict) -> str:
+    h = hashlib.sha256()
+    for name in _CACHED:
+        a = arrays[name]
+        h.update(f"{name}:{a.dtype.str}:{a.shape}".encode())
+        h.update(a.tobytes())  # C order, whatever the memory order
+    return h.hexdigest()
+
+
+def _matrices(spec: OcpSpec) -> dict[str, np.ndarray]:
+    """:func:`_derive`'s arrays, from the disk cache when an intact entry exists (start-up:
+    no matrix exponential, no CasADi graph). ``qp/<key>.npz`` under
+    :func:`~rampc_cli.solvers.cachedir.default_cache_dir`; the arrays are stored as they
+    were computed (dtype, memory order), so a loaded QP solves to the same bits. An entry
+    that does not match its hash or its shapes is rebuilt; a cache that cannot be written
+    is skipped."""
+    from rampc_cli.solvers.cachedir import default_cache_dir
+
+    if os.environ.get("RAMPC_NO_QP_CACHE"):
+        return _derive(spec)
+    key = _cache_key(spec)
+    path = default_cache_dir() / "qp" / f"{key}.npz"
+    n, m, N = spec.plant.n, spec.plant.m, spec.N
+    nv = N * m + 2 * n + N * n + m
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {name: z[name] for name in _CACHED}
+            stored = str(z["sha256"])
+        if (stored == _digest(arrays) and arrays["K"].shape == (nv, nv)
+                and arrays["Gall"].shape == (N * n, nv)):
+            return arrays
+    except Exception:  # noqa: BLE001 - absent, unreadable or damaged: derive it again
+        pass
+    arrays = _derive(spec)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        with open(tmp, "wb") as fh:
+            np.savez(fh, **arrays, sha256=_digest(arrays))
+        os.replace(tmp, path)
+    except OSError:
+        pass
+    return arrays
 
 
 def _frozen(a) -> bool:
