@@ -70,3 +70,37 @@ def test_the_probe_sees_a_heavy_import(run_dir):
     r = probe("run", SCENARIOS / "crane_lampc.yaml", "--duration", "0.2", "--rerun", "off", "-q",
               "--out", run_dir.parent / "probe")
     assert data["plant"]["type"] == "crane" and r["code"] == 0 and "casadi" in r["heavy"], r
+
+
+def test_a_run_without_rerun_never_imports_rerun(tmp_path):
+    """``--rerun off``: neither the runner nor its logger process loads Rerun (~0.3 s)."""
+    r = probe("run", SCENARIOS / "aircraft_nmpc.yaml", "--duration", "0.3", "--rerun", "off", "-q",
+              "--out", tmp_path)
+    assert r["code"] == 0 and "rerun" not in r["heavy"], r
+
+
+def test_process_age_is_the_age_of_the_process():
+    """Measured from outside, the child's age at its first line is no more than the wall
+    time since the parent spawned it (psutil's create_time, with the boot time rounded
+    down to a second, failed this by up to 1 s), and it is positive."""
+    import time
+
+    code = "from rampc_cli.runner import process_age; print(process_age())"
+    for _ in range(3):
+        t0 = time.perf_counter()
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+        outside = time.perf_counter() - t0
+        age = float(out.stdout.strip())
+        assert 0 < age <= outside + 0.011, (age, outside)  # + one clock tick of /proc's resolution
+
+
+def test_a_logger_started_but_never_opened_exits_quietly():
+    """The runner starts the logger process early; a run that fails before opening it
+    leaves no process and raises nothing."""
+    from rampc_cli.record.logger import LoggerClient
+
+    client = LoggerClient([("mcap", {"path": "/nonexistent/never.mcap"})])
+    client.start()
+    proc = client.proc
+    client.close()
+    assert proc.returncode is not None and client.proc is None
