@@ -89,6 +89,8 @@ class CondensedQP:
         # of both is ONE add and ONE clip: bupper = min(hi − E p, BIG), blower = max(lo − E p,
         # −BIG). With −E stored, hi + (−E) p is hi − E p to the bit (negation is exact).
         self._nE_rows = -self.E_rows
+        self._Fc, self._Gc = np.ascontiguousarray(self.F), np.ascontiguousarray(self.G)  # F, G
+        # are views into K, Gall; BLAS gives their products the same bits, faster contiguous
         self._b = np.empty((2, k0 + self.rows.size))
         if k0:
             self._b[0, :k0], self._b[1, :k0] = self.u_hi, self.u_lo
@@ -132,7 +134,7 @@ class CondensedQP:
             p[self._sxr] = 0.0 if x_ref is None else x_ref
             p[self._sur] = 0.0 if u_ref is None else u_ref
             self._refs = (x_ref if _frozen(x_ref) else p, u_ref if _frozen(u_ref) else p)
-        f = self.F.dot(p)
+        f = self._Fc.dot(p)
         nEp = self._nE_rows.dot(p)  # −E p on the constrained rows
         if x_bounds is None:
             np.add(self._hilo_rows, nEp, out=self._b_x)
@@ -181,7 +183,7 @@ class CondensedQP:
         flat = x_pred.reshape(-1)
         flat[:n] = p[:n]
         nodes = flat[n:]
-        np.dot(self.G, Uopt, out=nodes)  # G U + E p (a − (−b) is a + b to the bit)
+        np.dot(self._Gc, Uopt, out=nodes)  # G U + E p (a − (−b) is a + b to the bit)
         if nEp is None:
             np.add(nodes, self.E.dot(p), out=nodes)
         else:
