@@ -37,7 +37,7 @@ from rampc_cli.guarantees import check_record
 from rampc_cli.interfaces import Backend, Controller, Plant
 from rampc_cli.monitors import Monitor
 from rampc_cli.record.logger import LoggerClient
-from rampc_cli.record.rundir import RunDir, utc_now
+from rampc_cli.record.rundir import RunDir, git_commit, utc_now, versions
 from rampc_cli.record.sink import Fanout, RunMeta, SignalInfo, make_sink
 from rampc_cli.scenario import Scenario
 
@@ -199,6 +199,10 @@ def execute(scn: Scenario, out: Path, *, rerun: str = "auto", show_progress: boo
     """Create the run directory (or use ``run_dir``), run the loop with MCAP (+ Rerun)
     logging, finalise it. How the run ended is :func:`run_ending`."""
     warn = warn or (lambda msg: print(f"warning: {msg}", file=sys.stderr))
+    # the manifest's package versions and git commit (cached per process) are looked up
+    # while the run directory is made and the logger process starts
+    facts = threading.Thread(target=lambda: (versions(), git_commit()), daemon=True)
+    facts.start()
     rd = RunDir.at(run_dir) if run_dir is not None else RunDir.create(out, scn.name)
     # the logger process starts up while the run is prepared and built (start-up to the
     # first update); a failure to start surfaces when it is opened, inside the run
@@ -211,6 +215,7 @@ def execute(scn: Scenario, out: Path, *, rerun: str = "auto", show_progress: boo
                 pass
         resolved = scn.resolved()
         rd.write_scenario(resolved)
+        facts.join()
         manifest = rd.start_manifest(scn.name, source, argv)
         manifest["check"] = check_record(scn)  # rampc_cli.guarantees: what the controller can promise
     except BaseException:
