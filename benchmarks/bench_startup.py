@@ -72,13 +72,16 @@ def rampc(root: Path, *args: str, probe: Path | None = None, env: dict | None = 
 def measure(root: Path, tmp: Path, cold: bool) -> dict:
     helpt, _ = rampc(root, "--help")
     valt, _ = rampc(root, "validate", "scenarios/aircraft_nmpc.yaml")
-    env = {"RAMPC_CACHE_DIR": tempfile.mkdtemp(dir=tmp.parent)} if cold else None
+    def env():  # cold: an empty cache for each run
+        return {"RAMPC_CACHE_DIR": tempfile.mkdtemp(dir=tmp.parent)} if cold else None
+
     run = ("run", "scenarios/aircraft_nmpc.yaml", "--rerun", "off", "-q", "--out", str(tmp))
-    _, out = rampc(root, *run, env=env)
+    _, out = rampc(root, *run, env=env())
     manifest = json.loads((Path(out.strip().splitlines()[-1]) / "manifest.json").read_text())
     stamp = tmp.parent / f"{tmp.name}.first"
+    cache = env()
     t_spawn = time.time()
-    rampc(root, *run, probe=stamp, env=env)
+    rampc(root, *run, probe=stamp, env=cache)
     outside = float(stamp.read_text()) - t_spawn
     return {"help": helpt, "validate": valt, "first_update": manifest["startup_s"], "outside": outside}
 
