@@ -34,7 +34,7 @@ from rampc_cli.solvers.ocp import ExactDiscretisation, OcpSpec, SolveResult
 ca = lazy("casadi")
 sla = lazy("scipy.linalg")  # only an unconstrained problem needs it (not on the start-up path)
 _clock = time.perf_counter
-_STATUS = {k: v for k, v in DAQP_STATUS.items()}  # flag -> status, no int() call per solve
+_STATUS = DAQP_STATUS  # flag -> status: a dict lookup per solve (daqp_status for the rest)
 
 __all__ = ["BIG", "DAQP_STATUS", "CondensedQP"]
 
