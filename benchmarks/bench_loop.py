@@ -5,7 +5,9 @@ Reports, as medians over repeats (machines here are small and noisy):
 - controller.step against a bare DAQP solve of the same condensed QP on the same measured
   states, interleaved state by state (issue 13): (a) ``daqp.Model.update`` + ``solve``
   with the QP data precomputed, (b) the minimal script — the QP data from the state
-  (``f = F p``, the node bounds) + update + solve; ratios of medians from this run;
+  (``f = F p``, the node bounds) + update + solve, (c) that script plus the numbers rampc
+  logs per update (cost, predicted states, clipped input, time grid) by the same formulas:
+  the floor for a step whose logs stay as they are; ratios of medians from this run;
 - the loop's wall time against simulated time, with MCAP logging (×real time);
 - start-up time: process start → first controller update (`rampc run` in a subprocess);
 - logging overhead: the same loop with no sink / MCAP / MCAP + Rerun (.rrd), as ratios
@@ -94,11 +96,26 @@ def step_vs_bare(scn, passes: int) -> dict:
         return (qp.F @ p, np.concatenate([qp.u_hi, np.minimum(hi_r - Ep, BIG)]),
                 np.concatenate([qp.u_lo, np.maximum(lo_r - Ep, -BIG)]))
 
+    Hh, Yh, G, E = 0.5 * qp.H, 0.5 * qp.Y, np.ascontiguousarray(qp.G), np.ascontiguousarray(qp.E)
+    U_lo, U_hi, grid = ctrl._u_lo, ctrl._u_hi, ctrl._t_grid
+
+    def logged(t, y, mdl):  # (c): (b) + what rampc logs, by the same formulas
+        p = np.concatenate([y, tail])
+        Ep = Er @ p
+        f = qp.F @ p
+        mdl.update(f=f, bupper=np.concatenate([qp.u_hi, np.minimum(hi_r - Ep, BIG)]),
+                   blower=np.concatenate([qp.u_lo, np.maximum(lo_r - Ep, -BIG)]))
+        U = mdl.solve()[0]
+        cost = float(U @ Hh @ U + f @ U + p @ Yh @ p)
+        x_pred = np.vstack([y, (G @ U + E @ p).reshape(qp.N, qp.n)])
+        u_seq = U.reshape(qp.N, qp.m)
+        return np.clip(u_seq[0], U_lo, U_hi), cost, x_pred, t + grid
+
     pre = [data(y) for y in ys]
-    ma, mb = daqp.Model(), daqp.Model()
-    for mdl in (ma, mb):
+    ma, mb, mc = daqp.Model(), daqp.Model(), daqp.Model()
+    for mdl in (ma, mb, mc):
         mdl.setup(qp.H, pre[0][0], qp.A_ineq, pre[0][1], pre[0][2])
-    t_step, t_a, t_b = [], [], []
+    t_step, t_a, t_b, t_c = [], [], [], []
     clock = time.perf_counter
     for _ in range(passes):
         ctrl.reset()
@@ -114,13 +131,17 @@ def step_vs_bare(scn, passes: int) -> dict:
             mb.update(f=f, bupper=bh, blower=bl)
             x = mb.solve()[0][:m]  # noqa: F841 — the input a script would apply
             t3 = clock()
+            logged(t, y, mc)
+            t4 = clock()
             if k:  # the first step (cold DAQP workspace) left out
                 t_step.append(t1 - t0)
                 t_a.append(t2 - t1)
                 t_b.append(t3 - t2)
-    med = {k: float(np.median(v)) for k, v in (("step", t_step), ("a", t_a), ("b", t_b))}
+                t_c.append(t4 - t3)
+    med = {k: float(np.median(v)) for k, v in (("step", t_step), ("a", t_a), ("b", t_b), ("c", t_c))}
     return {"n": len(t_step), **{f"{k}_us": v * 1e6 for k, v in med.items()},
-            "ratio_a": med["step"] / med["a"], "ratio_b": med["step"] / med["b"]}
+            "ratio_a": med["step"] / med["a"], "ratio_b": med["step"] / med["b"],
+            "ratio_c": med["step"] / med["c"]}
 
 
 def main():
@@ -172,7 +193,8 @@ def main():
     print(f"same QP, same states, interleaved ({sb['n']} steps, {os.cpu_count()} cores): controller.step "
           f"{sb['step_us']:.1f} µs; bare DAQP update+solve {sb['a_us']:.1f} µs → ×{sb['ratio_a']:.2f} "
           f"(target ≤ 2); minimal script (QP data from y + update + solve) {sb['b_us']:.1f} µs → "
-          f"×{sb['ratio_b']:.2f}")
+          f"×{sb['ratio_b']:.2f}; that script + what rampc logs (cost, prediction, clipped u, "
+          f"times) by the same formulas {sb['c_us']:.1f} µs → ×{sb['ratio_c']:.2f}")
     for name, w in walls.items():
         med = np.median(w)
         print(f"loop {name:<22}  wall median {med * 1e3:8.2f} ms   {scn.duration / med:7.1f}× real "
