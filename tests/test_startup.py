@@ -33,8 +33,8 @@ print("PROBE" + json.dumps({"code": code, "heavy": heavy}))
 """
 
 
-def probe(*args) -> dict:
-    out = subprocess.run([sys.executable, "-c", PROBE, json.dumps([str(a) for a in args]), json.dumps(HEAVY)],
+def probe(*args, watch=HEAVY) -> dict:
+    out = subprocess.run([sys.executable, "-c", PROBE, json.dumps([str(a) for a in args]), json.dumps(watch)],
                          capture_output=True, text=True, timeout=120)
     line = [ln for ln in out.stdout.splitlines() if ln.startswith("PROBE")]
     assert line, out.stderr
@@ -57,6 +57,15 @@ def run_dir(tmp_path_factory):
 def test_light_commands_import_no_heavy_library(args):
     r = probe(*args)
     assert r["code"] == 0 and r["heavy"] == [], r
+
+
+def test_help_imports_no_config_layer():
+    """``rampc --help`` loads click and the command table only: not NumPy, pydantic or the
+    config classes (``rampc check`` imports the scenario layer when it runs, not before)."""
+    r = probe("--help", watch=("numpy", "pydantic", "scipy"))
+    assert r["code"] == 0 and r["heavy"] == [], r
+    r = probe("validate", SCENARIOS / "aircraft_nmpc.yaml", watch=("numpy", "pydantic"))
+    assert r["heavy"] == ["numpy", "pydantic"], r  # the probe sees them when they load
 
 
 def test_show_imports_no_heavy_library(run_dir):

@@ -9,8 +9,6 @@ import sys
 
 import click
 
-from rampc_cli.scenario import load_scenario
-
 
 @click.command()
 @click.argument("scenario", type=click.Path(exists=True, dir_okay=False))
@@ -26,6 +24,7 @@ def check(scenario, sets, as_json):
       rampc check scenarios/crane_lampc.yaml --json
     """
     from rampc_cli.guarantees import check_scenario, table
+    from rampc_cli.scenario import load_scenario  # every config class: not for `rampc --help`
     from rampc_cli.yamlio import ScenarioError
 
     try:
