@@ -174,8 +174,34 @@ done
 '''
 
 
+def emulators() -> set[int]:
+    """PIDs of running ``rampc emulate`` processes (from /proc)."""
+    out = set()
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                argv = (d / "cmdline").read_bytes().split(b"\0")
+            except OSError:
+                continue
+            if any(a.endswith(b"rampc") for a in argv) and b"emulate" in argv:
+                out.add(int(d.name))
+    return out
+
+
+def wait_gone(pids: set[int], timeout: float = 5.0) -> bool:
+    import time
+
+    end = time.monotonic() + timeout
+    while pids and time.monotonic() < end:
+        pids = {p for p in pids if Path(f"/proc/{p}").exists()
+                and "Z" not in Path(f"/proc/{p}/stat").read_text().split(")")[-1][:3]}
+        time.sleep(0.05)
+    return not pids
+
+
 def block_script(item: Item) -> str:
-    out = ["set -e -o pipefail", "__emu_pids=''", 'trap "kill $__emu_pids 2>/dev/null || true" EXIT']
+    # single quotes: the trap reads the pids when it fires, not when it is set
+    out = ["set -e -o pipefail", "__emu_pids=''", "trap 'kill $__emu_pids 2>/dev/null || true' EXIT"]
     for k, cmd in enumerate(item.commands):
         out.append(f"echo '@@ {k}' >&2")
         why = allowed(cmd)
@@ -234,7 +260,9 @@ def test_readme_command_runs(item, workdir):
     if item.kind == "block":
         if all(allowed(c) for c in item.commands):
             pytest.skip("; ".join(f"{c}: {allowed(c)}" for c in item.commands))
+        before = emulators()
         proc = bash(block_script(item), cwd, env)
+        assert wait_gone(emulators() - before), f"{item.id}: an emulator outlived its block"
         if proc.returncode != 0:
             marks = re.findall(r"^@@ (\d+)$", proc.stderr, re.M)
             failed = item.commands[int(marks[-1])] if marks else "?"
