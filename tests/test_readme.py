@@ -191,10 +191,15 @@ def emulators() -> set[int]:
 def wait_gone(pids: set[int], timeout: float = 5.0) -> bool:
     import time
 
+    def alive(pid: int) -> bool:  # a zombie (state Z) has exited
+        try:
+            return "Z" not in Path(f"/proc/{pid}/stat").read_text().split(")")[-1][:3]
+        except OSError:
+            return False
+
     end = time.monotonic() + timeout
     while pids and time.monotonic() < end:
-        pids = {p for p in pids if Path(f"/proc/{p}").exists()
-                and "Z" not in Path(f"/proc/{p}/stat").read_text().split(")")[-1][:3]}
+        pids = {p for p in pids if alive(p)}
         time.sleep(0.05)
     return not pids
 
