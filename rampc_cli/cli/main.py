@@ -155,32 +155,17 @@ def simulated_text(mcap_path: Path, planned: float) -> str:
 THEORY_PREFIXES = ("EAMPC:", "AMPC bounds:", "min-max bounds:")
 
 
-def readable_info(message: str, verbose: bool) -> str | None:
-    """An info event as a line a user can act on; None to leave it for -v."""
-    import re
-
+def readable_info(message: str, verbose: bool, law: dict | None = None) -> str | None:
+    """An info event as a line a user can act on; None to leave it for -v. ``law``: the
+    run's ``/controller/explicit_law`` record, whose ``summary`` stands for the explicit
+    partition's start-up event."""
     if verbose:
         return message
     if message.startswith(THEORY_PREFIXES):
         return None
-    m = re.match(r"explicit partition: (?P<lay>.*?), (?P<src>loaded from cache|built in)[^;]*;.*"
-                 r"coverage of it (?P<cov>[0-9.]+).*; (?P<end>complete|partial \((?P<why>[^)]*)\).*|"
-                 r"INCOMPLETE \((?P<reason>[^)]*)\)(?P<rest>.*))$", message)
-    if not m:
-        return message
-    blocks = re.match(r"(\d+) independent blocks, regions (.*) \(product \d+\)$", m["lay"])
-    if blocks:
-        counts = [int(c) for c in re.findall(r"(\d+) \(θ", blocks[2])]
-        lay = f"{blocks[1]} blocks, {sum(counts)} regions ({' + '.join(map(str, counts))})"
-    else:
-        lay = m["lay"]
-    src = "from the cache" if m["src"] == "loaded from cache" else "built now"
-    if m["end"] == "complete":
-        return f"explicit law: {lay}, {src}, complete: it covers every feasible (x, σ)"
-    if m["why"] is not None:
-        return f"explicit law: {lay}, {src}, partial ({m['why']}): grown online where the system goes"
-    return (f"explicit law: {lay}, {src}, incomplete ({m['reason']}): it covers "
-            f"{float(m['cov']):.0%} of the feasible (x, σ){m['rest']} (details: -v)")
+    if law and message.startswith("explicit partition:"):
+        return law["summary"]
+    return message
 
 
 def report_events(mcap_path: Path, say, shown: int = 3, verbose: bool = False,
@@ -194,13 +179,14 @@ def report_events(mcap_path: Path, say, shown: int = 3, verbose: bool = False,
     log = read_mcap(mcap_path)
     events = list(zip(log.times.get("/controller/event", []), log.messages.get("/controller/event", [])))
     t_last = events[-1][0] if events else 0.0
+    law = (log.messages.get("/controller/explicit_law") or [None])[0]
     for t, e in events:  # start-up information, and how the run ended (e.g. a stop rule)
         if info and e["level"] == "info" and (t == 0.0 or (t == t_last and t > 0)):
-            line = readable_info(e["message"], verbose)
+            line = readable_info(e["message"], verbose, law)
             if line:
                 say(f"info: {line}")
     for level in ("warning", "error"):
-        msgs = [readable_info(e["message"], verbose) or e["message"]
+        msgs = [readable_info(e["message"], verbose, law) or e["message"]
                 for _, e in events if e["level"] == level]
         if msgs:
             more = f" (+{len(msgs) - shown} more in /controller/event)" if len(msgs) > shown else ""

@@ -56,7 +56,9 @@ region ids), ``/controller/status`` {status, success, iterations, path: explicit
 shifted_fallback | terminal_law, region: known | grown | none (was θ's region in the
 partition, added by ``explicit.grow`` at this step, or neither)}, ``/controller/cost``,
 ``/controller/solve_time`` (point location + law evaluation, or the DAQP call),
-``/controller/prediction``. The true ``f(x_k)`` is not logged by the controller (it must
+``/controller/prediction``; once, at the first step, ``/controller/explicit_law`` {summary,
+n_regions, blocks (regions per block), source, coverage, complete, reason} (the start-up
+event's facts as fields; ``rampc run`` prints ``summary``). The true ``f(x_k)`` is not logged by the controller (it must
 not see the truth): :mod:`rampc_cli.analysis.figures.eampc` computes it from ``/truth/x``.
 """
 
@@ -389,6 +391,7 @@ class EampcController:
         self._t_grid = np.arange(self.N + 1) * self.T
         self.partition: Partition | None = None
         self.build_events: list[tuple[str, str]] = []
+        self.law_summary: dict | None = None  # /controller/explicit_law, set with the partition
         eps = self.tight.eps if cfg.tightening != "none" else self.tight.eps_of("theory")
         eps_txt = (", ".join(f"{e:.4g}" for e in eps) if len(eps) <= 11 else
                    ", ".join(f"{e:.4g}" for e in eps[:3]) + f", …, ε_{self.N}={eps[-1]:.4g}")
@@ -457,15 +460,32 @@ class EampcController:
         note = kernel_status.get("note") or ""
         if "refused" in note or "unusable" in note:
             msg += f" ({note})"
+        # the same, in a line a user can act on (`rampc run` prints it; the event is for -v)
+        if len(c["blocks"]) > 1:
+            counts = [b["n_regions"] for b in c["blocks"]]
+            short = f"{len(counts)} blocks, {sum(counts)} regions ({' + '.join(map(str, counts))})"
+        else:
+            short = f"{c['n_regions']} regions"
+        short = f"explicit law: {short}, {'from the cache' if c['source'] == 'cache' else 'built now'}"
+        self.law_summary = {"summary": "", "n_regions": int(c["n_regions"]),
+                            "blocks": [int(b["n_regions"]) for b in c["blocks"]],
+                            "source": c["source"] or "built", "coverage": float(c["coverage"]),
+                            "complete": bool(c["complete"]), "reason": c["reason"] or ""}
         if c["complete"]:
+            self.law_summary["summary"] = f"{short}, complete: it covers every feasible (x, σ)"
             return "info", msg + "; complete"
         if self.cfg.explicit.grow:
+            self.law_summary["summary"] = (f"{short}, partial ({c['reason']}): grown online where "
+                                           "the system goes")
             return "info", (f"{msg}; partial ({c['reason']}): grown online where the system goes "
                             "(explicit.grow), DAQP at new parameters")
         fb = ("the online DAQP QP is used where no region holds θ" if self.cfg.solver == "auto"
               else "outside it the shifted previous plan is applied")
-        return "warning", (f"{msg}; INCOMPLETE ({c['reason']}): {fb}; raise "
-                           "controller.explicit.max_regions/time_limit, or set explicit.grow: true")
+        advice = "raise controller.explicit.max_regions/time_limit, or set explicit.grow: true"
+        self.law_summary["summary"] = (f"{short}, incomplete ({c['reason']}): it covers "
+                                       f"{c['coverage']:.0%} of the feasible (x, σ): {fb}; {advice} "
+                                       "(details: -v)")
+        return "warning", f"{msg}; INCOMPLETE ({c['reason']}): {fb}; {advice}"
 
     def _grow(self, theta):
         """θ is in no known region: solve online, add the critical region(s) found (per block
@@ -577,4 +597,6 @@ class EampcController:
             "/controller/prediction": {"t": (t + self._t_grid).tolist(), "x": x_pred.tolist(),
                                        "u": Useq.tolist()},
         }
+        if self._k == 1 and self.law_summary is not None:
+            info["/controller/explicit_law"] = dict(self.law_summary)
         return Command(u=u, t_next=t + self.T, info=info, events=events)

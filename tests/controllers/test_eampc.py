@@ -304,6 +304,15 @@ def test_auto_falls_back_to_online_outside_a_partial_partition(cache_dir, tmp_pa
     assert "INCOMPLETE" in levels["warning"] and "online DAQP QP" in levels["warning"]
     regions = log.field("/controller/region", "region")
     assert all((r >= 0) == (p == "explicit") for r, p in zip(regions, paths))
+    # the same facts as fields, once, and the line `rampc run` prints from them
+    (law,) = log.messages["/controller/explicit_law"]
+    assert law["complete"] is False and 0 < law["coverage"] < 1 and law["n_regions"] >= 1
+    assert law["reason"] and f"incomplete ({law['reason']})" in law["summary"]
+    assert f"covers {law['coverage']:.0%} of the feasible" in law["summary"]
+    from rampc_cli.cli.main import readable_info
+
+    assert readable_info(levels["warning"], False, law) == law["summary"]
+    assert readable_info(levels["warning"], True, law) == levels["warning"]  # -v: the event
 
 
 def test_explicit_only_applies_shifted_plan_outside_the_partition(cache_dir, tmp_path):
