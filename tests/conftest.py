@@ -61,3 +61,19 @@ def aircraft_nmpc() -> dict:
 def rampc_cmd(*args) -> list[str]:
     """The CLI as a user runs it, in a subprocess (real signals, real exit codes)."""
     return [sys.executable, "-m", "rampc_cli", *map(str, args)]
+
+
+def load(name: str) -> dict:
+    """A shipped scenario as data (scenarios/NAME.yaml)."""
+    return yaml.safe_load((SCENARIOS / f"{name}.yaml").read_text())
+
+
+def run_logged(tmp_path_factory, data: dict, tag: str):
+    """Run a scenario (inline logger, no Rerun) into a fresh directory; ``(result, log)``."""
+    from rampc_cli.record.mcap_read import read_mcap
+    from rampc_cli.runner import execute
+    from rampc_cli.scenario import Scenario
+
+    res = execute(Scenario.model_validate(data), tmp_path_factory.mktemp(tag), rerun="off", logger="inline")
+    assert res.status == "completed", res.error
+    return res, read_mcap(res.run_dir.path / "log.mcap")

@@ -90,6 +90,21 @@ def unit_directions(n: int) -> np.ndarray:
     return np.array(dirs)
 
 
+def worst_directions(worst_W, centres, radii) -> np.ndarray:
+    """Unit directions ``(N, n)`` of a worst case relative to the balls (0 where ``ρ_i = 0``):
+    the cut carried to the next update."""
+    v = np.zeros_like(np.asarray(centres, float))
+    ok = np.asarray(radii) > 0
+    v[ok] = (worst_W - centres)[ok] / radii[ok, None]
+    return v
+
+
+def shifted_directions(v: np.ndarray, shift: int) -> np.ndarray:
+    """The carried directions advanced by ``shift`` intervals, the last one repeated."""
+    N = len(v)
+    return np.vstack([v[shift:], np.repeat(v[-1:], min(shift, N), 0)])[:N]
+
+
 def tube_coefficients(A: np.ndarray, dt: float, N: int, order: int = 16) -> np.ndarray:
     """``β[j, l] = ∫_{jδ}^{(j+1)δ} ‖e^{Aᵀτ} e_l‖ dτ``, shape (N, n) (Gauss–Legendre)."""
     n = A.shape[0]
@@ -264,8 +279,7 @@ class MinmaxQP:
             dW[:D] = (radii[None, :, None] * self.dirs[:, None, :]).reshape(D, -1)
             used[:D] = True
             if self._carry is not None and self.cuts > 0:
-                v = self._carry
-                v = np.vstack([v[shift:], np.repeat(v[-1:], min(shift, N), 0)])[:N]
+                v = shifted_directions(self._carry, shift)
                 dW[D] = (radii[:, None] * v).reshape(-1)
                 used[D] = True
         f = np.concatenate([fU, self.f_tail])
@@ -299,10 +313,7 @@ class MinmaxQP:
         if not uncertain:
             worst_J = J0
         elif success and worst_W is not None:
-            v = np.zeros((N, n))
-            ok = radii > 0
-            v[ok] = (worst_W - centres)[ok] / radii[ok, None]
-            self._carry = v
+            self._carry = worst_directions(worst_W, centres, radii)
         violation = float(z[self.i_s + 1:].max()) if self.ns and success else 0.0
         x_pred = np.vstack([p0[:n], (base.G @ U + base.E @ p0).reshape(N, n)])
         self.last = {"scenarios": int(1 + used.sum()), "solves": n_solves,

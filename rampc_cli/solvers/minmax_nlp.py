@@ -49,7 +49,7 @@ from __future__ import annotations
 import numpy as np
 
 from rampc_cli.lazy import lazy
-from rampc_cli.solvers.minmax import unit_directions
+from rampc_cli.solvers.minmax import shifted_directions, unit_directions, worst_directions
 from rampc_cli.solvers.ocp import OcpSpec, SolveResult
 from rampc_cli.solvers.scenario_nlp import ScenarioNLP
 
@@ -152,8 +152,7 @@ class MinmaxNLP:
             W[1:1 + D] += radii[None, :, None] * self.dirs[:, None, :]
             used[1:1 + D] = True
             if self._carry is not None and self.cuts > 0:
-                v = self._carry
-                v = np.vstack([v[shift:], np.repeat(v[-1:], min(shift, N), 0)])[:N]
+                v = shifted_directions(self._carry, shift)
                 W[1 + D] = centres + radii[:, None] * v
                 used[1 + D] = True
         guess = self.nlp.guess(x0)
@@ -182,10 +181,7 @@ class MinmaxNLP:
         if not uncertain:
             worst_J = J0
         elif success and worst_W is not None:
-            v = np.zeros((N, n))
-            ok = radii > 0
-            v[ok] = (worst_W - centres)[ok] / radii[ok, None]
-            self._carry = v
+            self._carry = worst_directions(worst_W, centres, radii)
         violation = self.nlp.largest_slack(z) if success else 0.0
         self.scenario_offsets = W[used].copy()  # (scenarios, N, n) of the last solve, cuts included
         x_pred = self.nlp.states(z, 0)

@@ -8,12 +8,12 @@ import math
 
 import numpy as np
 import pytest
-import yaml
 from click.testing import CliRunner
 from pydantic import ValidationError
 from scipy.integrate import simpson, solve_ivp
 
-from conftest import SCENARIOS
+from conftest import load
+from conftest import run_logged as run
 from rampc_cli.backends.disturbances import build_disturbance
 from rampc_cli.controllers.estimators import PiecewiseConstantEstimator
 from rampc_cli.controllers.nmpc import NmpcConfig
@@ -28,8 +28,6 @@ from rampc_cli.controllers.uncertainty import (
     upsilon,
 )
 from rampc_cli.plants.aircraft import AircraftConfig
-from rampc_cli.record.mcap_read import read_mcap
-from rampc_cli.runner import execute
 from rampc_cli.scenario import Scenario
 from rampc_cli.solvers.minmax import MinmaxQP, tube_coefficients, unit_directions
 from rampc_cli.solvers.qp import CondensedQP
@@ -38,9 +36,6 @@ SQ2 = math.sqrt(2.0)
 W = 0.4 * math.pi
 AMPC_RUNS = ["aircraft_ampc", "aircraft_ampc_statedep", "aircraft_ampc_tracking"]
 
-
-def load(name: str) -> dict:
-    return yaml.safe_load((SCENARIOS / f"{name}.yaml").read_text())
 
 
 def plant():
@@ -307,12 +302,6 @@ def test_config_checks_the_estimator_period():
 
 # --------------------------------------------------------------------------- closed loop
 
-
-def run(tmp_path_factory, data: dict, tag: str):
-    out = tmp_path_factory.mktemp(tag)
-    res = execute(Scenario.model_validate(data), out, rerun="off", logger="inline")
-    assert res.status == "completed", res.error
-    return res, read_mcap(res.run_dir.path / "log.mcap")
 
 
 @pytest.fixture(scope="module")

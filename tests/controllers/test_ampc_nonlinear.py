@@ -9,27 +9,16 @@ import copy
 
 import numpy as np
 import pytest
-import yaml
 from pydantic import ValidationError
 
-from conftest import SCENARIOS
+from conftest import load
+from conftest import run_logged as run
 from rampc_cli.backends.disturbances import build_disturbance
-from rampc_cli.record.mcap_read import read_mcap
-from rampc_cli.runner import execute
 from rampc_cli.scenario import Scenario
 
 NAMES = ["poly2_ampc", "poly2_minmax", "poly2_nmpc_disturbed"]
 
 
-def load(name: str) -> dict:
-    return yaml.safe_load((SCENARIOS / f"{name}.yaml").read_text())
-
-
-def run(tmp_path_factory, data: dict, tag: str):
-    out = tmp_path_factory.mktemp(tag)
-    res = execute(Scenario.model_validate(data), out, rerun="off", logger="inline")
-    assert res.status == "completed", res.error
-    return res, read_mcap(res.run_dir.path / "log.mcap")
 
 
 @pytest.fixture(scope="module")

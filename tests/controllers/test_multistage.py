@@ -6,11 +6,10 @@ import copy
 
 import numpy as np
 import pytest
-import yaml
 from pydantic import ValidationError
 from scipy.integrate import solve_ivp
 
-from conftest import SCENARIOS
+from conftest import load
 from rampc_cli.controllers.multistage import MultistageConfig
 from rampc_cli.controllers.nmpc import NmpcConfig
 from rampc_cli.plants.aircraft import AircraftConfig
@@ -23,9 +22,6 @@ DT, N = 0.1, 15
 UNC = dict(l_delta=0.0, l_t=0.0, b_delta=0.5, l_delta_t=0.0, b_delta_t=0.0, l_delta_x=0.0,
            b_delta_x=0.0)
 
-
-def load(name: str) -> dict:
-    return yaml.safe_load((SCENARIOS / f"{name}.yaml").read_text())
 
 
 def config(theta=0.5, **kw) -> MultistageConfig:

@@ -13,7 +13,7 @@ import yaml
 from pydantic import ValidationError
 from scipy.integrate import solve_ivp
 
-from conftest import SCENARIOS
+from conftest import SCENARIOS, load
 from rampc_cli.controllers.tube import TubeDesign
 from rampc_cli.plants.aircraft import AircraftConfig
 from rampc_cli.record.mcap_read import read_mcap
@@ -29,9 +29,6 @@ from rampc_cli.solvers.tube_qp import TubeQP
 PLANT = AircraftConfig(x0=[1.0, 1.0]).build()
 A, DT = PLANT.A, 0.1
 
-
-def load(name: str) -> dict:
-    return yaml.safe_load((SCENARIOS / f"{name}.yaml").read_text())
 
 
 def design(name: str, **overrides) -> TubeDesign:
