@@ -229,12 +229,19 @@ def test_a_sound_log_has_no_note_and_a_torn_tail_keeps_the_chunks_before_it(good
     assert read_log(good_run / "log.mcap").note is None
     code, out = rampc("show", good_run)
     assert code == 0 and "\nlog:" not in out, out
-    # the fixture's run has several chunks (flush_interval 0.01 s): cutting into the last
-    # chunk keeps every earlier one, and what is kept is exactly the sound log's prefix
+    # the fixture's run has several chunks (flush_interval 0.01 s): cutting into the middle
+    # of the last chunk (found from the summary's chunk index) keeps every earlier one, and
+    # what is kept is exactly the sound log's prefix
+    from mcap.reader import make_reader
+
     d = copy_run(good_run, tmp_path)
     data = (d / "log.mcap").read_bytes()
     sound = read_mcap(good_run / "log.mcap")
-    (d / "log.mcap").write_bytes(data[: int(len(data) * 0.8)])
+    with open(good_run / "log.mcap", "rb") as f:
+        chunks = sorted(make_reader(f).get_summary().chunk_indexes, key=lambda c: c.chunk_start_offset)
+    assert len(chunks) >= 2, "the fixture's log needs several chunks"
+    last = chunks[-1]
+    (d / "log.mcap").write_bytes(data[: last.chunk_start_offset + last.chunk_length // 2])
     log = read_log(d / "log.mcap")
     assert log.note.startswith("recovered: ")
     kept = log.messages["/plant/y"]
