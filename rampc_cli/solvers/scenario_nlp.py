@@ -40,8 +40,8 @@ ca = lazy("casadi")
 #: expanded graph; beyond, its derivatives take long to build (two-link arm, 35 scenarios ×
 #: 15 intervals: 8·10⁵ nodes, 37 s) and the MX form (built in < 1 s) is used
 EXPAND_NODES = 100_000
-#: IPOPT warm-started from the last multipliers: on poly2_ampc 20 iterations per update
-#: against 36 and 0.62× the time of a primal-only warm start (benchmarks/bench_minmax_nlp.py);
+#: IPOPT warm-started from the last multipliers: on poly2_ampc 7 iterations per update
+#: against 15 and 0.51× the time of a primal-only warm start (benchmarks/bench_minmax_nlp.py);
 #: 60 iterations, then the cold retry
 WARM_OPTIONS = {"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-4, "ipopt.max_iter": 60}
 
