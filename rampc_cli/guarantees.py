@@ -585,7 +585,7 @@ def _multistage(scn, plant) -> Check:
     if cfg.constraints == "soft":
         c.add("assumptions", "branch constraints hard", f"soft, ρ = {cfg.soft_penalty:g}", "",
               "softened: guaranteed only while the slack stays 0", True, "branch constraints softened")
-    if not (cfg.solver == "qp" or (cfg.solver == "auto" and plant.is_linear)):
+    if not cfg.uses_qp(plant.is_linear):
         c.add("assumptions", "tree problem solved exactly", f"RK4 × {cfg.substeps} per δ, IPOPT",
               "solvers/multistage_nlp.py",
               "fails (the prediction is RK4 and IPOPT returns a local optimum of a non-convex NLP)",

@@ -91,10 +91,6 @@ class MinmaxBase(MpcConfigBase):
         default=None, description="add a cut and re-solve only when the worst case found beats the "
         "scenario max by more than this (relative); null: 1e-6 on the QP path, 1e-3 on the NLP path")
 
-    def uses_qp(self, linear: bool) -> bool:
-        """The exact condensed QP (linear plants) or the nonlinear scenario NLP."""
-        return self.solver == "qp" or (self.solver == "auto" and linear)
-
     def node_constraints(self, linear: bool) -> str:
         """The resolved ``constraints`` mode (``auto`` → ``set`` on the QP path, else ``scenarios``)."""
         if self.constraints != "auto":
@@ -112,17 +108,16 @@ class MinmaxBase(MpcConfigBase):
     def build_solver(self, plant: Plant, spec: OcpSpec | None = None):
         spec = spec or self.ocp_spec(plant)
         mode = self.node_constraints(plant.is_linear)
+        tol = {} if self.cut_tolerance is None else {"cut_tol": self.cut_tolerance}
         if self.uses_qp(plant.is_linear):
             from rampc_cli.solvers.minmax import MinmaxQP
 
             if not plant.is_linear:
                 raise ValueError(f"[solver] {self.type}: the QP path needs a linear plant; "
                                  f"'{plant.name}' is not linear (use solver: nlp or auto)")
-            tol = {} if self.cut_tolerance is None else {"cut_tol": self.cut_tolerance}
             return MinmaxQP(spec, constraints=mode, cuts=self.cuts, soft=self.soft_constraints, **tol)
         from rampc_cli.solvers.minmax_nlp import MinmaxNLP
 
-        tol = {} if self.cut_tolerance is None else {"cut_tol": self.cut_tolerance}
         return MinmaxNLP(spec, constraints=mode, cuts=self.cuts, soft=self.soft_constraints,
                          substeps=self.substeps, **tol)
 

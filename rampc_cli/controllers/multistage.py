@@ -68,7 +68,7 @@ class MultistageConfig(MpcConfigBase):
     def build_solver(self, plant: Plant, spec=None):
         spec = spec or self.ocp_spec(plant)
         soft = self.soft_penalty if self.constraints == "soft" else None
-        if self.solver == "qp" or (self.solver == "auto" and plant.is_linear):
+        if self.uses_qp(plant.is_linear):
             from rampc_cli.solvers.multistage_qp import MultistageQP
 
             if not plant.is_linear:

@@ -67,13 +67,16 @@ class MpcConfigBase(HorizonPeriod):
         U = plant.U if self.input_constraints else None
         return OcpSpec(plant, self.N, self.period, Q, R, Pm, X, U, Xf)
 
+    def uses_qp(self, linear: bool) -> bool:
+        """``solver:`` resolved: the exact condensed QP (``auto`` on a linear plant) or the NLP."""
+        return self.solver == "qp" or (self.solver == "auto" and linear)
+
     def build_solver(self, plant: Plant, spec: OcpSpec | None = None):
         from rampc_cli.solvers.nlp import MultipleShootingNLP
         from rampc_cli.solvers.qp import CondensedQP
 
         spec = spec or self.ocp_spec(plant)
-        use_qp = self.solver == "qp" or (self.solver == "auto" and plant.is_linear)
-        return CondensedQP(spec) if use_qp else MultipleShootingNLP(spec, self.substeps)
+        return CondensedQP(spec) if self.uses_qp(plant.is_linear) else MultipleShootingNLP(spec, self.substeps)
 
 
 class QpOnlyConfig(MpcConfigBase):
