@@ -19,8 +19,8 @@ penalty ``ρ = soft``; ``None``: ``σ ≡ 0``, hard). ``u ∈ U`` as bounds.
 
 Built once, as MX over one mapped interval function, expanded to SX when the expanded
 graph stays small (:data:`EXPAND_NODES`). IPOPT is warm-started from the last successful
-solution (shifted by the updates elapsed) and its multipliers; a failed warm solve is
-retried once from a cold start (a twin solver built on first need).
+solution (shifted by the updates elapsed) and its multipliers; a failed solve is retried
+once with IPOPT's default initialisation (a twin solver built on first need).
 """
 
 from __future__ import annotations
@@ -197,7 +197,7 @@ class ScenarioNLP:
         sol = self.solver(x0=guess, p=p, lbx=self.lbx, ubx=self.ubx, lbg=lbg, ubg=ubg, **kw)
         stats = self.solver.stats()
         iters = int(stats.get("iter_count", 0))
-        if not stats["success"] and kw:
+        if not stats["success"]:  # the warm options (small μ, 60 iterations) or stale multipliers
             if self._cold is None:
                 self._cold = ca.nlpsol("scenario_nlp_cold", "ipopt", self._nlp, self._options)
             sol = self._cold(x0=guess, p=p, lbx=self.lbx, ubx=self.ubx, lbg=lbg, ubg=ubg)

@@ -144,8 +144,10 @@ def test_softened_problem_relaxes_an_infeasible_box_and_hard_fails(poly2):
     sets = (np.tile([1.5, -1.0], (N, 1)), np.full(N, 0.5))
     soft = MinmaxNLP(spec, cuts=0, soft=1e3).solve(np.array([3.5, -3.5]), sets=sets)
     assert soft.success
-    hard = MinmaxNLP(spec, cuts=0, soft=None).solve(np.array([3.5, -3.5]), sets=sets)
+    mm = MinmaxNLP(spec, cuts=0, soft=None)
+    hard = mm.solve(np.array([3.5, -3.5]), sets=sets)
     assert not hard.success
+    assert mm.nlp._cold is not None  # the failure was retried with IPOPT's default start
 
 
 def test_refuses_set_constraints(poly2):
