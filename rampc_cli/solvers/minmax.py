@@ -90,6 +90,14 @@ def unit_directions(n: int) -> np.ndarray:
     return np.array(dirs)
 
 
+def ball_sets(sets, w, N: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(centres (N, n), radii (N,))`` of a solve's ``sets``; without them, the point sets
+    at the offsets ``w`` (zero when ``None``): the nominal problem."""
+    if sets is None:
+        return (np.zeros((N, n)) if w is None else np.asarray(w, float).reshape(N, n)), np.zeros(N)
+    return np.asarray(sets[0], float).reshape(N, n), np.asarray(sets[1], float).reshape(N)
+
+
 def worst_directions(worst_W, centres, radii) -> np.ndarray:
     """Unit directions ``(N, n)`` of a worst case relative to the balls (0 where ``ρ_i = 0``):
     the cut carried to the next update."""
@@ -255,12 +263,7 @@ class MinmaxQP:
               sets=None, shift: int = 1) -> SolveResult:
         """``sets=(centres (N, n), radii (N,))``; without it, the nominal problem with ``w``."""
         N, n, nu, S, D = self.N, self.n, self.nu, self.S, self.D
-        if sets is None:
-            centres = np.zeros((N, n)) if w is None else np.asarray(w, float).reshape(N, n)
-            radii = np.zeros(N)
-        else:
-            centres = np.asarray(sets[0], float).reshape(N, n)
-            radii = np.asarray(sets[1], float).reshape(N)
+        centres, radii = ball_sets(sets, w, N, n)
         base = self.base
         p0 = base.params(x0, x_ref, u_ref, centres)
         fU = base.F @ p0

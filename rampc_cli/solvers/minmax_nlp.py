@@ -49,7 +49,12 @@ from __future__ import annotations
 import numpy as np
 
 from rampc_cli.lazy import lazy
-from rampc_cli.solvers.minmax import shifted_directions, unit_directions, worst_directions
+from rampc_cli.solvers.minmax import (
+    ball_sets,
+    shifted_directions,
+    unit_directions,
+    worst_directions,
+)
 from rampc_cli.solvers.ocp import OcpSpec, SolveResult
 from rampc_cli.solvers.scenario_nlp import ScenarioNLP
 
@@ -137,12 +142,7 @@ class MinmaxNLP:
         ``warm`` is ignored: the solver warm-starts every scenario from its own last solution."""
         N, n, S, D = self.N, self.n, self.S, self.D
         x0 = np.asarray(x0, float).reshape(n)
-        if sets is None:
-            centres = np.zeros((N, n)) if w is None else np.asarray(w, float).reshape(N, n)
-            radii = np.zeros(N)
-        else:
-            centres = np.asarray(sets[0], float).reshape(N, n)
-            radii = np.asarray(sets[1], float).reshape(N)
+        centres, radii = ball_sets(sets, w, N, n)
         xr, ur = self._refs(x_ref, u_ref)
         uncertain = bool(np.any(radii > 0))
         W = np.repeat(centres[None], S, 0)  # (S, N, n); unused slots duplicate the centre
