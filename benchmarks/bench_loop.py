@@ -115,14 +115,17 @@ def step_vs_bare(scn, passes: int) -> dict:
     ma, mb, mc = daqp.Model(), daqp.Model(), daqp.Model()
     for mdl in (ma, mb, mc):
         mdl.setup(qp.H, pre[0][0], qp.A_ineq, pre[0][1], pre[0][2])
-    t_step, t_a, t_b, t_c = [], [], [], []
+    t_step, t_a, t_b, t_c, t_log = [], [], [], [], []
     clock = time.perf_counter
     for _ in range(passes):
         ctrl.reset()
         for k, (t, y) in enumerate(zip(ts, ys)):
             t0 = clock()
-            ctrl.step(t, y)
+            cmd = ctrl.step(t, y)
+            t_step_k = clock() - t0
+            dict(cmd.info.items())  # what the runner logs after applying u (NmpcInfo)
             t1 = clock()
+            log_time = t1 - t0
             f, bh, bl = pre[k]
             ma.update(f=f, bupper=bh, blower=bl)
             ma.solve()
@@ -134,14 +137,16 @@ def step_vs_bare(scn, passes: int) -> dict:
             logged(t, y, mc)
             t4 = clock()
             if k:  # the first step (cold DAQP workspace) left out
-                t_step.append(t1 - t0)
+                t_step.append(t_step_k)
+                t_log.append(log_time)
                 t_a.append(t2 - t1)
                 t_b.append(t3 - t2)
                 t_c.append(t4 - t3)
-    med = {k: float(np.median(v)) for k, v in (("step", t_step), ("a", t_a), ("b", t_b), ("c", t_c))}
+    med = {k: float(np.median(v)) for k, v in (("step", t_step), ("a", t_a), ("b", t_b), ("c", t_c),
+                                                 ("logged", t_log))}
     return {"n": len(t_step), **{f"{k}_us": v * 1e6 for k, v in med.items()},
             "ratio_a": med["step"] / med["a"], "ratio_b": med["step"] / med["b"],
-            "ratio_c": med["step"] / med["c"]}
+            "ratio_c": med["logged"] / med["c"], "ratio_logged_a": med["logged"] / med["a"]}
 
 
 def main():
@@ -193,8 +198,10 @@ def main():
     print(f"same QP, same states, interleaved ({sb['n']} steps, {os.cpu_count()} cores): controller.step "
           f"{sb['step_us']:.1f} µs; bare DAQP update+solve {sb['a_us']:.1f} µs → ×{sb['ratio_a']:.2f} "
           f"(target ≤ 2); minimal script (QP data from y + update + solve) {sb['b_us']:.1f} µs → "
-          f"×{sb['ratio_b']:.2f}; that script + what rampc logs (cost, prediction, clipped u, "
-          f"times) by the same formulas {sb['c_us']:.1f} µs → ×{sb['ratio_c']:.2f}")
+          f"×{sb['ratio_b']:.2f}")
+    print(f"  step + its logged signals made (cost, prediction: after u is applied) {sb['logged_us']:.1f} µs "
+          f"→ ×{sb['ratio_logged_a']:.2f} bare DAQP; against the minimal script + what rampc logs by "
+          f"the same formulas {sb['c_us']:.1f} µs → ×{sb['ratio_c']:.2f}")
     for name, w in walls.items():
         med = np.median(w)
         print(f"loop {name:<22}  wall median {med * 1e3:8.2f} ms   {scn.duration / med:7.1f}× real "

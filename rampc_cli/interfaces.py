@@ -20,6 +20,7 @@ checks every entry against them.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from typing import Any, Protocol, TypedDict, runtime_checkable
 
@@ -218,16 +219,20 @@ class Backend(Protocol):
 # --------------------------------------------------------------------------- controller
 
 
-@dataclass
+@dataclass(slots=True)
 class Command:
     """What a controller's ``step`` returns: the input ``u`` (m,) to hold until ``t_next``
     (> t), ``info`` {topic: message} of its internals for the sinks (e.g.
     ``/controller/cost``, ``/controller/status``, ``/controller/prediction``) and
-    ``events`` [(level, message)] with level ``info`` | ``warning`` | ``error``."""
+    ``events`` [(level, message)] with level ``info`` | ``warning`` | ``error``.
+
+    The runner reads ``info["/controller/status"]`` before it applies ``u`` and the rest
+    after, so ``info`` may be any mapping that computes what is only logged when it is
+    read (``nmpc``'s :class:`~rampc_cli.controllers.nmpc.NmpcInfo`)."""
 
     u: np.ndarray
     t_next: float
-    info: dict[str, dict[str, Any]] = field(default_factory=dict)
+    info: Mapping[str, dict[str, Any]] = field(default_factory=dict)
     events: list[tuple[str, str]] = field(default_factory=list)  # (level, message)
 
 

@@ -6,6 +6,7 @@
     while t < duration:
         cmd = controller.step(t, y)               # u, t_next, internals
         y, info = backend.advance(cmd.u, until=min(cmd.t_next, duration))
+        log(cmd.info)                             # after u is applied (cost, prediction)
 
 The controller sees only ``y``; the truth in ``info`` (:class:`rampc_cli.interfaces.StepInfo`)
 goes to the sinks. A backend may add
@@ -150,15 +151,17 @@ def closed_loop(scn: Scenario, comp: Components, sink, stop: StopFlag, progress=
         cmd = ctrl.step(t, y)
         if k == 0 and on_first_update is not None:
             on_first_update()
-        for topic, data in cmd.info.items():
-            if topic != "/controller/prediction" or log_prediction:
-                sink.write(topic, t, k, data)
-        guard.check(t, cmd.info)  # after the update is logged
-        t_next = min(cmd.t_next, duration)
-        if not t_next > t:
-            raise RuntimeError(f"controller asked for t_next={cmd.t_next} ≤ t={t}")
         before = info
-        y, info = backend.advance(cmd.u, until=t_next)
+        try:  # u first; the update's signals are logged after it is applied, whatever happens
+            guard.check(t, cmd.info)
+            t_next = min(cmd.t_next, duration)
+            if not t_next > t:
+                raise RuntimeError(f"controller asked for t_next={cmd.t_next} ≤ t={t}")
+            y, info = backend.advance(cmd.u, until=t_next)
+        finally:
+            for topic, data in cmd.info.items():
+                if topic != "/controller/prediction" or log_prediction:
+                    sink.write(topic, t, k, data)
         for level, message in cmd.events + info.get("events", []):
             sink.write("/controller/event", t, k, {"level": level, "message": message})
         sink.write("/plant/u", t, k, {"u": info["u_applied"]})

@@ -12,12 +12,13 @@ import subprocess
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 from mcap.reader import make_reader
 
 from conftest import SCENARIOS, rampc_cmd
 from rampc_cli.record.mcap_read import read_mcap
-from rampc_cli.runner import execute
+from rampc_cli.runner import StopFlag, build, closed_loop, execute
 from rampc_cli.scenario import load_scenario
 
 
@@ -120,3 +121,61 @@ def test_signals_during_shutdown_cannot_leave_the_manifest_running(tmp_path):
     m = check_interrupted(proc, run_dir, out, "SIGINT")
     later = m["signals_during_shutdown"]  # they arrived, and were recorded, not obeyed
     assert later and set(later) <= {"SIGINT", "SIGTERM"}
+
+
+# --------------------------------------------------------------------------- update logged after u
+
+
+class _OrderSink:
+    def __init__(self):
+        self.messages = []
+
+    def write(self, topic, t, step, data):
+        self.messages.append((topic, step, dict(data)))
+
+
+def _aircraft_loop(fail_at=None):
+    """aircraft_nmpc's real controller and simulation; ``advance`` is noted in the record,
+    and raises at step ``fail_at``."""
+    scn = load_scenario(str(SCENARIOS / "aircraft_nmpc.yaml"))
+    comp = build(scn)
+    sink, advance, k = _OrderSink(), comp.backend.advance, [0]
+
+    def noted(u, until):
+        sink.messages.append(("advance", k[0], {"u": np.array(u)}))
+        if k[0] == fail_at:
+            raise RuntimeError("the backend failed (test)")
+        k[0] += 1
+        return advance(u, until)
+
+    comp.backend.advance = noted
+    try:
+        closed_loop(scn, comp, sink, StopFlag())
+    except RuntimeError:
+        pass
+    return sink.messages, comp.plant
+
+
+def test_the_update_is_logged_after_its_input_is_applied():
+    """issue 13: cost and prediction are computed off the actuation path — every step's
+    /controller/* messages follow its advance, and they are the ones of the applied input."""
+    msgs, plant = _aircraft_loop()
+    first = {}
+    for i, (topic, step, _) in enumerate(msgs):
+        first.setdefault((topic, step), i)
+    steps = sorted(s for tp, s, _ in msgs if tp == "advance")
+    assert len(steps) == 100
+    for s in steps:
+        for topic in ("/controller/cost", "/controller/status", "/controller/prediction"):
+            assert first[("advance", s)] < first[(topic, s)], (topic, s)
+    for (tp, s, d) in msgs:
+        if tp == "/controller/prediction":
+            u_applied = next(m["u"] for t2, s2, m in msgs if t2 == "advance" and s2 == s)
+            assert np.array_equal(plant.U.clip(d["u"][0]), u_applied)
+
+
+def test_an_update_whose_advance_fails_is_still_logged():
+    msgs, _ = _aircraft_loop(fail_at=3)
+    assert [tp for tp, s, _ in msgs if s == 3 and tp.startswith("/controller/")] == [
+        "/controller/cost", "/controller/solve_time", "/controller/status", "/controller/prediction"]
+    assert not any(tp == "/plant/u" and s == 3 for tp, s, _ in msgs)

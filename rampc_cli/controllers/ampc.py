@@ -229,7 +229,8 @@ class AmpcController(NmpcController):
             info["/estimator/x_tilde"] = {"x_tilde": est.x_tilde.tolist()}
         if self._i % self.ratio == 0:
             pred = self.sets.predict(t, y, sigma_hat)
-            u_seq, x_pred, res, path, ev = self.plan(t, y, sets=(pred.centres, pred.radii))
+            res, path, ev = self.plan(t, y, sets=(pred.centres, pred.radii))
+            u_seq, x_pred = res.u_seq, res.x_pred
             self._u = u_seq[0] if self.U is None else self.U.clip(u_seq[0])
             info.update({
                 "/controller/cost": {"cost": float(res.cost)},

@@ -91,7 +91,8 @@ class MultistageController(NmpcController):
             self.solver.reset()
 
     def step(self, t: float, y: np.ndarray) -> Command:
-        u_seq, x_pred, res, path, events = self.plan(t, y)
+        res, path, events = self.plan(t, y)
+        u_seq, x_pred = res.u_seq, res.x_pred
         slack = float(res.extra.get("slack", 0.0)) if res.success else 0.0
         if path in ("qp", "nlp") and slack > 1e-7:
             path = "soft"

@@ -13,6 +13,7 @@ Logged per update (``Command.info``): ``/controller/cost``, ``/controller/solve_
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import ClassVar, Literal, Union
 
 import numpy as np
@@ -21,7 +22,7 @@ from pydantic import Field, PositiveFloat, PositiveInt, StrictBool, model_valida
 from rampc_cli.capabilities import Capability as C
 from rampc_cli.config import BoxSpec, HorizonPeriod
 from rampc_cli.controllers.costs import QuadraticCostConfig
-from rampc_cli.interfaces import Command
+from rampc_cli.interfaces import Command, SolveResult
 from rampc_cli.plants.base import Box, Plant
 from rampc_cli.solvers.ocp import OcpSpec, riccati_terminal_weight, shifted_plan
 
@@ -126,54 +127,111 @@ class NmpcController:
         self.U = self.spec.U
         self._t_grid = np.arange(self.N + 1) * self.dt
         self._u_lo, self._u_hi = (None, None) if self.U is None else (self.U.lower, self.U.upper)
+        self._warm = self.solver.path == "nlp"  # the NLP starts from the shifted plan
+        self._m = plant.m
+        # the condensed QP's per-update path (CondensedQP.solve_state), with these references
+        self._solve_state = getattr(self.solver, "solve_state", None)
+        if self._solve_state is not None:
+            self.solver.set_references(self.x_ref, self.u_ref)
         self.reset()
 
     def reset(self, seed: int | None = None) -> None:
-        self._plan = None  # (t_solved, u_seq, x_pred) of the last successful solve
+        self._plan = None  # (t_solved, result) of the last successful solve
 
     def plan(self, t: float, y: np.ndarray, w=None, x_bounds=None, **solve_kwargs):
         """Solve the OCP from ``y``; on failure shift the last good plan. Returns
-        ``(u_seq, x_pred, result, path, events)``. ``solve_kwargs`` go to the solver
-        (e.g. the uncertainty sets of the min-max solver)."""
-        warm = self.shifted(t) if self._plan is not None and self.solver.path == "nlp" else None
+        ``(plan, path, events)``: ``plan`` is a :class:`~rampc_cli.interfaces.SolveResult`
+        whose ``u_seq``/``x_pred`` are the plan to apply — the solve's own, or after a failed
+        solve the last good plan shifted (with the failed solve's cost, status, time).
+        ``solve_kwargs`` go to the solver (e.g. the uncertainty sets of the min-max solver)."""
+        warm = self.shifted(t) if self._warm and self._plan is not None else None
         res = self.solver.solve(y, x_ref=self.x_ref, u_ref=self.u_ref, w=w,
                                 x_bounds=x_bounds, warm=warm, **solve_kwargs)
+        return self.settle(t, res)
+
+    def settle(self, t: float, res):
+        """:meth:`plan`'s answer to the solve ``res`` at ``t``."""
         if res.success:
-            self._plan = (t, res.u_seq, res.x_pred)
-            events = [] if res.path != "soft" else [(
+            self._plan = (t, res)
+            path = res.path
+            if path != "soft":
+                return res, path, []
+            return res, path, [(
                 "warning", f"t={t:.3f}s: the hard problem is infeasible ({res.extra['hard_status']}); "
                            f"applied the ℓ1-softened optimum (largest slack {res.extra['slack']:.3g})")]
-            return res.u_seq, res.x_pred, res, res.path, events
         if self._plan is not None:
             k = int(round((t - self._plan[0]) / self.dt))
             if k < self.N:
                 x_pred, u_seq = self.shifted(t)
                 msg = (f"t={t:.3f}s: solver {res.status}; applying the plan of "
                        f"t={self._plan[0]:.3f}s shifted by {k} step(s)")
-                return u_seq, x_pred, res, "shifted_fallback", [("warning", msg)]
+                plan = SolveResult(u_seq, x_pred, res.cost, res.success, res.status,
+                                   res.iterations, res.solve_time, res.path, res.extra)
+                return plan, "shifted_fallback", [("warning", msg)]
         msg = f"t={t:.3f}s: solver {res.status} and no previous plan left; applying its iterate clipped to U"
-        return res.u_seq, res.x_pred, res, "unsolved_clipped", [("error", msg)]
+        return res, "unsolved_clipped", [("error", msg)]
 
     def shifted(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """``(x_pred, u_seq)`` of the last good plan shifted to ``t``, the last node and input
         repeated; always the horizon's shapes, however old the plan (a plan older than the
         horizon is all repeats)."""
-        t0, u_prev, x_prev = self._plan
+        t0, res = self._plan
         k = min(max(int(round((t - t0) / self.dt)), 0), self.N)
-        return (np.vstack([x_prev[k:], np.repeat(x_prev[-1:], k, 0)]), shifted_plan(u_prev, k))
+        x_prev = res.x_pred
+        return (np.vstack([x_prev[k:], np.repeat(x_prev[-1:], k, 0)]), shifted_plan(res.u_seq, k))
 
     def step(self, t: float, y: np.ndarray) -> Command:
-        u_seq, x_pred, res, path, events = self.plan(t, y)
+        if self._solve_state is not None:  # the condensed QP: y → u in the fewest operations
+            res = self._solve_state(y)
+            if res.success and res.path == "qp":
+                self._plan = (t, res)
+                u0 = res.U[:self._m]
+                u = u0 if self._u_lo is None else _clip(u0, self._u_lo, self._u_hi)
+                return Command(u, t + self.dt, NmpcInfo(t, self._t_grid, res, "qp"), [])
+            plan, path, events = self.settle(t, res)
+        else:
+            plan, path, events = self.plan(t, y)
+        u_seq = plan.u_seq
         # clip(u, lo, hi) is min(max(u, lo), hi), the ufunc without np.clip's dispatch
         u = u_seq[0] if self._u_lo is None else _clip(u_seq[0], self._u_lo, self._u_hi)
-        status = {"status": res.status, "success": res.success, "iterations": res.iterations,
-                  "path": path}
-        if path == "soft":
-            status["relaxed"], status["slack"] = True, res.extra["slack"]
-        info = {
-            "/controller/cost": {"cost": res.cost},
-            "/controller/solve_time": {"solve_time": res.solve_time},
-            "/controller/status": status,
-            "/controller/prediction": {"t": t + self._t_grid, "x": x_pred, "u": u_seq},
-        }
-        return Command(u, t + self.dt, info, events)
+        return Command(u, t + self.dt, NmpcInfo(t, self._t_grid, plan, path), events)
+
+
+class NmpcInfo(Mapping):
+    """``Command.info`` of one update: ``/controller/status`` is made when first read (the
+    runner's fallback guard reads it before ``u`` is applied), cost, solve time and the
+    prediction when the runner logs them, after ``u`` is applied (issue 13)."""
+
+    __slots__ = ("t", "grid", "plan", "path", "_status", "_all")
+
+    def __init__(self, t: float, grid: np.ndarray, plan, path: str):
+        self.t, self.grid, self.plan, self.path = t, grid, plan, path
+        self._status = self._all = None
+
+    def status(self) -> dict:
+        if self._status is None:
+            plan, path = self.plan, self.path
+            self._status = {"status": plan.status, "success": plan.success,
+                            "iterations": plan.iterations, "path": path}
+            if path == "soft":
+                self._status["relaxed"], self._status["slack"] = True, plan.extra["slack"]
+        return self._status
+
+    def _full(self) -> dict:
+        if self._all is None:
+            plan = self.plan
+            self._all = {"/controller/cost": {"cost": plan.cost},
+                         "/controller/solve_time": {"solve_time": plan.solve_time},
+                         "/controller/status": self.status(),
+                         "/controller/prediction": {"t": self.t + self.grid, "x": plan.x_pred,
+                                                    "u": plan.u_seq}}
+        return self._all
+
+    def __getitem__(self, topic: str) -> dict:
+        return self.status() if topic == "/controller/status" else self._full()[topic]
+
+    def __iter__(self):
+        return iter(self._full())
+
+    def __len__(self) -> int:
+        return 4

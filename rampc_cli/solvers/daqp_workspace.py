@@ -39,19 +39,19 @@ class DaqpWorkspace:
     def __init__(self, H: np.ndarray, A: np.ndarray):
         self.H = np.ascontiguousarray(H, float)
         self.A = A
-        self._model: daqp.Model | None = None
+        self.model: daqp.Model | None = None  # after the first solve: the warm model itself
 
     def solve(self, f, bupper, blower, A=None) -> tuple[np.ndarray, int, int]:
         if A is not None:
             self.A = A
-        if self._model is None:
-            self._model = daqp.Model()
-            self._model.setup(self.H, f, self.A, bupper, blower)
+        if self.model is None:
+            self.model = daqp.Model()
+            self.model.setup(self.H, f, self.A, bupper, blower)
         else:
-            self._model.update(f=f, A=A, bupper=bupper, blower=blower)
-        x, _fval, flag, info = self._model.solve()
+            self.model.update(f=f, A=A, bupper=bupper, blower=blower)
+        x, _fval, flag, info = self.model.solve()
         return x, flag, info["iterations"]
 
     def reset(self) -> None:
         """Forget the workspace (the next solve sets DAQP up cold)."""
-        self._model = None
+        self.model = None

@@ -19,13 +19,9 @@ import hashlib
 import os
 import time
 from pathlib import Path
+from types import MappingProxyType
 
 import numpy as np
-
-try:  # the ufunc np.clip ends in, without np.clip's Python dispatch
-    from numpy._core.umath import clip as _clip
-except ImportError:  # numpy < 2
-    from numpy.core.umath import clip as _clip
 
 from rampc_cli.lazy import lazy
 from rampc_cli.solvers.daqp_workspace import BIG, DAQP_STATUS, DaqpWorkspace, daqp_status
@@ -78,33 +74,34 @@ class CondensedQP:
         np.linalg.cholesky(self.H)  # H ≻ 0 or LinAlgError now, not at the first solve
         self._cho = None  # scipy's factor of H, for the unconstrained problem (made on first use)
         self._zero_w = np.zeros(N * n)
-        # per-solve work without allocation or fancy indexing: p's slices, E's constrained
-        # rows, the default node bounds on those rows, DAQP's bound vectors (input part fixed)
-        self._sw, self._sxr = slice(n, n + N * n), slice(n + N * n, 2 * n + N * n)
-        self._sur = slice(2 * n + N * n, 2 * n + N * n + m)
         self.E_rows = np.ascontiguousarray(self.E[self.rows])
-        self._lo_rows, self._hi_rows = self.x_lo[self.rows], self.x_hi[self.rows]
-        k0 = 0 if self.u_lo is None else nu
-        # DAQP's bounds as the two rows of one buffer, [bupper; blower], so that the node part
-        # of both is ONE add and ONE clip: bupper = min(hi − E p, BIG), blower = max(lo − E p,
-        # −BIG). With −E stored, hi + (−E) p is hi − E p to the bit (negation is exact).
         self._nE_rows = -self.E_rows
-        self._Fc, self._Gc = np.ascontiguousarray(self.F), np.ascontiguousarray(self.G)  # F, G
-        # are views into K, Gall; BLAS gives their products the same bits, faster contiguous
-        self._b = np.empty((2, k0 + self.rows.size))
+        self._lo_rows, self._hi_rows = self.x_lo[self.rows], self.x_hi[self.rows]
+        self._Gc = np.ascontiguousarray(self.G)  # a view into Gall; BLAS is faster contiguous
+        # DAQP's data for one solve is affine in p: z = [f; bupper; blower] = M p + o with
+        # f = F p, bupper = [u_hi; hi − E p], blower = [u_lo; lo − E p] (infinities as ±BIG,
+        # DAQP's own). Only x̄ = p[:n] changes from solve to solve, so z = M_x x̄ + c with
+        # c = o + M_r p[n:], recomputed only when w or a reference changes: one (rows × n)
+        # product and one add per solve, into one buffer whose slices DAQP reads.
+        k0 = 0 if self.u_lo is None else nu
+        nb = k0 + self.rows.size
+        M = np.zeros((nu + 2 * nb, self.np))
+        M[:nu] = self.F
+        M[nu + k0:nu + nb] = M[nu + nb + k0:] = self._nE_rows
+        o = np.zeros(nu + 2 * nb)
         if k0:
-            self._b[0, :k0], self._b[1, :k0] = self.u_hi, self.u_lo
-        self._bh, self._bl, self._b_x = self._b[0], self._b[1], self._b[:, k0:]
-        self._hilo_rows = np.vstack([self._hi_rows, self._lo_rows])
-        self._cap_lo = np.array([[-np.inf], [-BIG]])  # clip(v, lo, hi) = min(max(v, lo), hi)
-        self._cap_hi = np.array([[BIG], [np.inf]])
-        # the cost ½UᵀHU + pᵀFᵀU + ½pᵀYp as (U·H/2)·U + f·U + (p·Y/2)·p: ×½ is exact and
-        # pᵀFᵀ = (F p)ᵀ = f, so the same floating-point numbers with three products fewer
-        # (``a.dot(b)`` is the BLAS call of ``a @ b``, without the ufunc dispatch)
+            o[nu:nu + k0], o[nu + nb:nu + nb + k0] = self.u_hi, self.u_lo
+        o[nu + k0:nu + nb], o[nu + nb + k0:] = self._hi_rows, self._lo_rows
+        self._o = np.clip(o, -BIG, BIG)
+        self._Mx, self._Mr = np.ascontiguousarray(M[:, :n]), np.ascontiguousarray(M[:, n:])
+        self._z = np.empty(nu + 2 * nb)
+        self._f, self._bh, self._bl = self._z[:nu], self._z[nu:nu + nb], self._z[nu + nb:]
+        self._bx = (self._z[nu + k0:nu + nb], self._z[nu + nb + k0:])  # the node rows of both
         self._H_half, self._Y_half = 0.5 * self.H, 0.5 * self.Y
-        self._all_rows = self.rows.size == self.G.shape[0]  # then E p = E_rows p
-        self._p, self._w_set = np.zeros(self.np), False  # p = [x̄; w; x_r; u_r], w = 0 unless set
-        self._refs = (self._p, self._p)  # the (x_ref, u_ref) last written into p (none yet)
+        self._update = self._daqp_solve = None  # the warm DAQP model's methods (after a solve)
+        self._shape, self._unconstrained = (n,), nb == 0
+        self._set_rest(self._zero_w, None, None)
+        self._w_set = False
 
     def params(self, x0, x_ref=None, u_ref=None, w=None) -> np.ndarray:
         n, m = self.n, self.m
@@ -115,51 +112,80 @@ class CondensedQP:
             np.zeros(m) if u_ref is None else np.asarray(u_ref, float).reshape(m),
         ])
 
+    def _set_rest(self, w, x_ref, u_ref) -> None:
+        """``p[n:] = [w; x_r; u_r]`` as a new array (results keep the old one) and ``c``."""
+        self._rest = self.params(np.zeros(self.n), x_ref, u_ref, w)[self.n:]
+        self._rest.flags.writeable = False
+        self._c = self._o + self._Mr.dot(self._rest)
+        self._refs = (x_ref if _frozen(x_ref) else self, u_ref if _frozen(u_ref) else self)
+
     def solve(self, x0, *, x_ref=None, u_ref=None, w=None, x_bounds=None,
               warm=None) -> SolveResult:
         """Solve for measured state ``x0``; ``x_bounds=(lo, hi)`` of shape (N, n) override X_i.
 
-        References given as read-only arrays (the controllers' own) are written into ``p``
-        only when they are other objects than last time."""
-        p, n = self._p, self.n  # p reused: nothing keeps it past this solve
-        p[:n] = x0 if getattr(x0, "ndim", 0) == 1 else np.asarray(x0, float).reshape(n)
-        if w is not None:
-            p[self._sw] = np.asarray(w, float).reshape(-1)
-            self._w_set = True
-        elif self._w_set:
-            p[self._sw] = 0.0
-            self._w_set = False
+        References given as read-only arrays (the controllers' own) are taken to be
+        unchanged while they are the same objects as last time. The result's ``cost`` and
+        ``x_pred`` are computed when first read (:class:`QpSolveResult`)."""
         refs = self._refs
-        if x_ref is not refs[0] or u_ref is not refs[1]:
-            p[self._sxr] = 0.0 if x_ref is None else x_ref
-            p[self._sur] = 0.0 if u_ref is None else u_ref
-            self._refs = (x_ref if _frozen(x_ref) else p, u_ref if _frozen(u_ref) else p)
-        f = self._Fc.dot(p)
-        nEp = self._nE_rows.dot(p)  # −E p on the constrained rows
+        if w is not None or self._w_set or x_ref is not refs[0] or u_ref is not refs[1]:
+            self._set_rest(w, x_ref, u_ref)
+            self._w_set = w is not None
         if x_bounds is None:
-            np.add(self._hilo_rows, nEp, out=self._b_x)
-        else:
-            lo_r, hi_r = (np.asarray(b, float).reshape(-1)[self.rows] for b in x_bounds)
-            np.add(np.vstack([hi_r, lo_r]), nEp, out=self._b_x)
-        _clip(self._b_x, self._cap_lo, self._cap_hi, out=self._b_x)
-        b_hi, b_lo = self._bh, self._bl  # DAQP copies them into its workspace on update
+            return self.solve_state(x0)
+        x0 = np.array(x0, float).reshape(self.n)
+        z = self._z
+        np.dot(self._Mx, x0, out=z)
+        np.add(z, self._c, out=z)
+        lo_r, hi_r = (np.asarray(b, float).reshape(-1)[self.rows] for b in x_bounds)
+        nEp = self._nE_rows.dot(np.concatenate([x0, self._rest]))
+        np.clip(hi_r + nEp, -BIG, BIG, out=self._bx[0])
+        np.clip(lo_r + nEp, -BIG, BIG, out=self._bx[1])
+        return self._solve_data(x0, lo_r, hi_r)
+
+    def set_references(self, x_ref=None, u_ref=None) -> None:
+        """The references (and ``w = 0``) that :meth:`solve_state` solves with."""
+        self._set_rest(None, x_ref, u_ref)
+        self._w_set = False
+
+    def solve_state(self, x0) -> SolveResult:
+        """:meth:`solve` for a new ``x0`` with the references and ``w`` last given (to
+        :meth:`solve` or :meth:`set_references`) and X: the per-update path of nominal MPC
+        (one (rows × n) product and one add give DAQP's data, then DAQP)."""
+        # a copy: the result keeps it (a float or int vector of n; anything else converted)
+        x0 = x0.copy() if x0.__class__ is np.ndarray and x0.shape == self._shape else \
+            np.array(x0, float).reshape(self.n)
+        z = self._z
+        np.dot(self._Mx, x0, out=z)
+        np.add(z, self._c, out=z)
+        update = self._update
+        if update is None:
+            return self._solve_data(x0, self._lo_rows, self._hi_rows)
         t0 = _clock()
-        if b_hi.size == 0:  # no constraint at all: the unconstrained optimum, −H⁻¹f
+        update(None, self._f, None, self._bh, self._bl)
+        Uopt, _fval, flag, info = self._daqp_solve()
+        dt = _clock() - t0
+        if flag > 0 or self.soft is None or not self.rows.size:
+            return QpSolveResult(self, Uopt, x0, self._rest, flag, info["iterations"], dt)
+        return self._solve_soft(x0, self._lo_rows, self._hi_rows, daqp_status(flag), dt)
+
+    def _solve_data(self, x0, lo_r, hi_r) -> SolveResult:
+        """DAQP on the data in ``z`` (the first solve sets DAQP up), or the unconstrained
+        optimum; the softened problem when DAQP fails and ``soft`` is set."""
+        t0 = _clock()
+        if self._unconstrained:  # no constraint at all: the unconstrained optimum, −H⁻¹f
             if self._cho is None:
                 self._cho = sla.cho_factor(self.H)
-            Uopt = -sla.cho_solve(self._cho, f)
-            return self._result(Uopt, p, f, None, True, "optimal", 0, _clock() - t0)
-        Uopt, flag, iterations = self._qp.solve(f, b_hi, b_lo)
+            Uopt = -sla.cho_solve(self._cho, self._f)
+            return QpSolveResult(self, Uopt, x0, self._rest, 1, 0, _clock() - t0)
+        Uopt, flag, iterations = self._qp.solve(self._f, self._bh, self._bl)
         dt = _clock() - t0
+        self._update, self._daqp_solve = self._qp.model.update, self._qp.model.solve
         if flag <= 0 and self.soft is not None and self.rows.size:
-            lo_r, hi_r = (self._lo_rows, self._hi_rows) if x_bounds is None else (lo_r, hi_r)
-            return self._solve_soft(p, f, nEp, lo_r, hi_r, daqp_status(flag), dt)
-        return self._result(Uopt, p, f, nEp if self._all_rows else None, flag > 0,
-                            _STATUS.get(flag) or daqp_status(flag), iterations, dt)
+            return self._solve_soft(x0, lo_r, hi_r, daqp_status(flag), dt)
+        return QpSolveResult(self, Uopt, x0, self._rest, flag, iterations, dt)
 
-    def _solve_soft(self, p, f, nEp, lo_r, hi_r, hard_status, dt_hard) -> SolveResult:
-        """The ℓ1-softened problem of the same data (the hard one failed with ``hard_status``);
-        ``nEp = −E p`` on the constrained rows."""
+    def _solve_soft(self, x0, lo_r, hi_r, hard_status, dt_hard) -> SolveResult:
+        """The ℓ1-softened problem of the same data (the hard one failed with ``hard_status``)."""
         from rampc_cli.solvers.soft_qp import SoftRowsQP
 
         if self._soft_qp is None:
@@ -167,30 +193,67 @@ class CondensedQP:
         nu = self.N * self.m
         u_lo = self.u_lo if self.u_lo is not None else np.full(nu, -BIG)
         u_hi = self.u_hi if self.u_hi is not None else np.full(nu, BIG)
-        r = self._soft_qp.solve(f, u_lo, u_hi, lo_r + nEp, hi_r + nEp)
-        res = self._result(r.v, p, f, nEp if self._all_rows else None, r.success,
-                           f"soft ({hard_status})" if r.success else r.status, r.iterations,
-                           dt_hard + r.solve_time)
+        nEp = self._nE_rows.dot(np.concatenate([x0, self._rest]))
+        r = self._soft_qp.solve(self._f, u_lo, u_hi, lo_r + nEp, hi_r + nEp)
+        res = QpSolveResult(self, r.v, x0, self._rest, 1 if r.success else 0, r.iterations,
+                            dt_hard + r.solve_time, f"soft ({hard_status})" if r.success else r.status)
         res.path = "soft" if r.success else self.path
         res.extra = {"slack": float(r.slack.max(initial=0.0)), "hard_status": hard_status}
         return res
 
-    def _result(self, Uopt, p, f, nEp, success, status, iterations, dt) -> SolveResult:
-        """``f = F p``; ``nEp = −E p`` when already computed (else ``None``)."""
-        cost = float(Uopt.dot(self._H_half).dot(Uopt) + f.dot(Uopt) + p.dot(self._Y_half).dot(p))
-        n = self.n
-        x_pred = np.empty((self.N + 1, n))
-        flat = x_pred.reshape(-1)
-        flat[:n] = p[:n]
-        nodes = flat[n:]
-        np.dot(self._Gc, Uopt, out=nodes)  # G U + E p (a − (−b) is a + b to the bit)
-        if nEp is None:
-            np.add(nodes, self.E.dot(p), out=nodes)
-        else:
-            np.subtract(nodes, nEp, out=nodes)
-        return SolveResult(u_seq=Uopt.reshape(self.N, self.m), x_pred=x_pred, cost=cost,
-                           success=success, status=status, iterations=iterations,
-                           solve_time=dt, path=self.path)
+    def cost_of(self, U: np.ndarray, p: np.ndarray) -> float:
+        """``J = ½ UᵀHU + pᵀFᵀU + ½ pᵀYp``."""
+        return float(U.dot(self._H_half).dot(U) + self.F.dot(p).dot(U) + p.dot(self._Y_half).dot(p))
+
+    def nodes_of(self, U: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """``[x̄; X_1 … X_N]`` with ``X = G U + E p``, shape (N+1, n)."""
+        x_pred = np.empty((self.N + 1, self.n))
+        x_pred[0] = p[:self.n]
+        np.dot(self._Gc, U, out=x_pred.reshape(-1)[self.n:])
+        x_pred.reshape(-1)[self.n:] += self.E.dot(p)
+        return x_pred
+
+
+class QpSolveResult:
+    """A :class:`~rampc_cli.interfaces.SolveResult` of the condensed QP (the same fields,
+    and ``U``, the decision vector ``[u_0; …; u_{N−1}]``) whose ``cost`` and ``x_pred`` are
+    computed from ``(U, p)`` when first read: the input is known without them, and the
+    runner logs them after the input is applied (issue 13)."""
+
+    __slots__ = ("U", "success", "flag", "iterations", "solve_time", "path", "extra",
+                 "_qp", "_x0", "_rest", "_status", "_cost", "_x_pred")
+
+    def __init__(self, qp: CondensedQP, U, x0, rest, flag, iterations, solve_time, status=None):
+        self.U, self.flag, self.success, self.iterations = U, flag, flag > 0, iterations
+        self.solve_time, self.path, self.extra, self._status = solve_time, "qp", _NO_EXTRA, status
+        self._qp, self._x0, self._rest = qp, x0, rest
+        self._cost = self._x_pred = None
+
+    @property
+    def u_seq(self) -> np.ndarray:
+        return self.U.reshape(self._qp.N, self._qp.m)
+
+    @property
+    def status(self) -> str:
+        return self._status or _STATUS.get(self.flag) or daqp_status(self.flag)
+
+    def _p(self) -> np.ndarray:
+        return np.concatenate([self._x0, self._rest])
+
+    @property
+    def cost(self) -> float:
+        if self._cost is None:
+            self._cost = self._qp.cost_of(self.U, self._p())
+        return self._cost
+
+    @property
+    def x_pred(self) -> np.ndarray:
+        if self._x_pred is None:
+            self._x_pred = self._qp.nodes_of(self.U, self._p())
+        return self._x_pred
+
+
+_NO_EXTRA = MappingProxyType({})  # a result's ``extra`` when it has none (read-only, shared)
 
 
 def _derive(spec: OcpSpec) -> dict[str, np.ndarray]:

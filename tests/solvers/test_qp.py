@@ -1,10 +1,13 @@
 """The condensed QP's per-step work and its disk cache (issue 13: QP-path overhead, start-up).
 
-The fast path of :meth:`CondensedQP.solve` must compute the very floating-point numbers of
-the plain formulas (the logs stay bit-identical): checked here against those formulas on
-the states of a closed loop; the cache must hand back the matrices as they were derived.
+The fast path of :meth:`CondensedQP.solve` (DAQP's data as ``M_x x̄ + c``) must hand DAQP the
+numbers of the plain formulas (to rounding: the sums are grouped differently), and the
+cost and prediction it computes when they are first read must be those of the plain
+formulas for that solve's own ``(U, p)``, however many solves came after; the cache must
+hand back the matrices as they were derived.
 """
 
+import daqp
 import numpy as np
 import pytest
 
@@ -31,37 +34,54 @@ def states(k=60, seed=0):
     return np.random.default_rng(seed).uniform(-2.5, 2.5, (k, 2))  # some outside X: soft path
 
 
-def test_fast_path_computes_the_plain_formulas_to_the_bit(cache):
+def plain(qp, p):
+    """DAQP's data (f, bupper, blower) by the plain formulas."""
+    Ep = qp.E[qp.rows] @ p
+    return (qp.F @ p, np.concatenate([qp.u_hi, np.minimum(qp.x_hi[qp.rows] - Ep, BIG)]),
+            np.concatenate([qp.u_lo, np.maximum(qp.x_lo[qp.rows] - Ep, -BIG)]))
+
+
+def test_fast_path_hands_daqp_the_plain_formulas(cache):
     ctrl = config().build(PLANT)
     qp = ctrl.solver
-    soft = 0
+    results, soft = [], 0
     for y in states():
         res = qp.solve(y, x_ref=ctrl.x_ref, u_ref=ctrl.u_ref)
         p = qp.params(y, ctrl.x_ref, ctrl.u_ref)
-        f, Ep = qp.F @ p, qp.E[qp.rows] @ p
-        assert np.array_equal(qp._bh[qp.N * qp.m:], np.minimum(qp.x_hi[qp.rows] - Ep, BIG))
-        assert np.array_equal(qp._bl[qp.N * qp.m:], np.maximum(qp.x_lo[qp.rows] - Ep, -BIG))
-        U = res.u_seq.reshape(-1)
-        assert res.cost == float(U @ (0.5 * qp.H) @ U + f @ U + p @ (0.5 * qp.Y) @ p)
-        x_pred = np.vstack([p[:2], (qp.G @ U + qp.E @ p).reshape(qp.N, 2)])
-        assert np.array_equal(res.x_pred, x_pred)
+        f, bh, bl = plain(qp, p)
+        for got, want in ((qp._f, f), (qp._bh, bh), (qp._bl, bl)):
+            np.testing.assert_allclose(got, want, rtol=1e-14, atol=1e-14)
+        if res.path != "soft":  # the same QP solved cold by DAQP from the plain data
+            ref = daqp.Model()
+            ref.setup(np.ascontiguousarray(qp.H), f, qp.A_ineq, bh, bl)
+            np.testing.assert_allclose(res.u_seq.reshape(-1), ref.solve()[0], atol=1e-9)
         soft += res.path == "soft"
+        results.append((res, p))
     assert soft  # the softened path was taken too
+    for res, p in results:  # read after all the later solves: each keeps its own (U, p)
+        U = res.u_seq.reshape(-1)
+        cost = float(U @ (0.5 * qp.H) @ U + (qp.F @ p) @ U + p @ (0.5 * qp.Y) @ p)
+        assert res.cost == pytest.approx(cost, rel=1e-12, abs=1e-12)
+        x_pred = np.vstack([p[:2], (qp.G @ U + qp.E @ p).reshape(qp.N, 2)])
+        np.testing.assert_allclose(res.x_pred, x_pred, rtol=1e-13, atol=1e-13)
 
 
 def test_references_and_disturbance_reach_p(cache):
-    """References are written into p only when they change object; w resets to 0."""
+    """References are taken as unchanged while they are the same read-only objects; w
+    resets to 0 when not given; a list reference is read every time."""
     qp = config().build(PLANT).solver
     y, w = np.array([0.3, -0.2]), np.full(qp.N * 2, 0.01)
     xr1, xr2 = np.array([0.1, 0.0]), np.array([0.2, 0.0])
     for xr in (xr1, xr2):
         xr.flags.writeable = False
-    for kw in ({"x_ref": xr1}, {"x_ref": xr1, "w": w}, {"x_ref": xr2}, {}, {"x_ref": [0.2, 0.0]}):
+    for kw in ({"x_ref": xr1}, {"x_ref": xr1, "w": w}, {"x_ref": xr2}, {}, {"x_ref": [0.2, 0.0]},
+               {"x_ref": [0.1, 0.0]}):
         res = qp.solve(y, **kw)
         p = qp.params(y, kw.get("x_ref"), None, kw.get("w"))
-        assert np.array_equal(qp._p, p)
+        np.testing.assert_allclose(qp._f, qp.F @ p, rtol=1e-14, atol=1e-14)
         U = res.u_seq.reshape(-1)
-        assert res.cost == float(U @ (0.5 * qp.H) @ U + (qp.F @ p) @ U + p @ (0.5 * qp.Y) @ p)
+        assert res.cost == pytest.approx(float(U @ (0.5 * qp.H) @ U + (qp.F @ p) @ U
+                                               + p @ (0.5 * qp.Y) @ p), rel=1e-12)
 
 
 def test_cached_matrices_are_the_derived_ones(cache):
