@@ -1,10 +1,12 @@
 """Read a run back from its ``log.mcap`` — the only source ``compare`` and metrics use.
 
 :func:`read_mcap` is a bulk reader: one pass over the file's records in file order
-(chunks decompressed whole, messages sliced out with ``struct``), the payloads of each
-topic collected raw and decoded by ONE ``orjson.loads`` of their JSON array. A file whose
-writer was killed has no summary/footer; the pass then stops at the torn tail and keeps
-every complete record before it (``recovered=True``).
+(chunks decompressed whole and checked against their CRC, messages sliced out with
+``struct``), the payloads of each topic collected raw and decoded by ONE ``orjson.loads``
+of their JSON array. A file whose
+writer was killed has no summary/footer; the pass then stops at the torn tail (or at a
+chunk that fails its CRC) and keeps every complete record before it (``recovered=True``;
+:mod:`~rampc_cli.record.salvage` then reads on past a damaged chunk).
 
 :func:`read_mcap_reference` reads the same through the ``mcap`` library's reader and the
 standard ``json`` module (record by record): the independent yardstick of the tests and
@@ -16,6 +18,7 @@ from __future__ import annotations
 import gc
 import json
 import struct
+import zlib
 from collections.abc import MutableMapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -173,11 +176,13 @@ def _records(mv, pos, end, topics, payloads, times, metadata) -> bool:
                 lists[0].append(mv[body + 22:pos])
                 lists[1].append(log_time)
         elif op == OP_CHUNK:
-            _s, _e, size, _crc, clen = _CHUNK.unpack_from(mv, body)
+            _s, _e, size, crc, clen = _CHUNK.unpack_from(mv, body)
             kind = str(mv[body + 32:body + 32 + clen], "utf-8")
             q = body + 32 + clen
             (dlen,) = struct.unpack_from("<Q", mv, q)
             data = _decompress(kind, mv[q + 8:q + 8 + dlen], size)
+            if len(data) != size or (crc and zlib.crc32(data) != crc):  # 0: written without
+                raise ValueError("chunk fails its CRC")  # a damaged chunk is never trusted
             _records(memoryview(data), 0, len(data), topics, payloads, times, metadata)
         elif op == OP_CHANNEL:
             cid, _schema = struct.unpack_from("<HH", mv, body)

@@ -91,3 +91,27 @@ def test_topic_messages_decode_once_and_behave_like_a_dict():
     with pytest.raises(KeyError):
         m["/a"]
     assert np.asarray([d["y"] for d in m["/b"]]).tolist() == [2]
+
+
+@pytest.mark.parametrize("compression", ["none", "lz4"])
+def test_a_chunk_changed_but_still_valid_json_is_never_read_as_sound(tmp_path, compression):
+    """A flipped bit that leaves the JSON valid (a digit for another digit) is caught by the
+    chunk's CRC: the fast reader says ``recovered`` and the salvaging reader drops that
+    chunk, keeping the others; no changed value is ever read."""
+    from rampc_cli.record.salvage import read_log
+
+    path = chunky(tmp_path / "full.mcap", compression)
+    data = bytearray(path.read_bytes())
+    needle = b'"s":"\xc3\xa97"' if compression == "none" else b"\xc3\xa97"
+    pos = data.find(needle)  # the literal text of message 7 (lz4 keeps it as a literal)
+    assert pos > 0
+    digit = pos + len(needle) - 1
+    data[digit] ^= 0x01  # '7' -> '6': still valid JSON, another value
+    path.write_bytes(bytes(data))
+    fast = read_mcap(path)
+    assert fast.recovered
+    log = read_log(path)
+    assert log.recovered and "recovered" in log.note
+    values = [m["s"] for m in log.messages["/a"]]
+    assert "é6" in values and values.count("é6") == 1  # message 6 itself; 7 is not read as 6
+    assert "é7" not in values and 35 <= len(values) < 40
