@@ -207,6 +207,11 @@ class Backend(Protocol):
     reseeded from :func:`noise_rng`. ``advance(u, until)`` holds ``u`` (saturated to ``U``,
     reported in ``events``) from the current time to ``until`` > now. ``close()`` releases
     what the backend holds (ports, torque), always called once, also after a failure.
+
+    Optional: ``set_stop(check)`` (``check()`` True: a stop was asked; honoured inside a
+    long ``advance``) and ``set_idle(work)`` (a backend that waits on a wall clock calls
+    ``work()`` once per ``advance`` after applying ``u``, before the deadline: the runner
+    logs the update just applied there).
     """
 
     def reset(self, seed: int | None = None) -> tuple[np.ndarray, StepInfo]: ...

@@ -6,7 +6,7 @@
     while t < duration:
         cmd = controller.step(t, y)               # u, t_next, internals
         y, info = backend.advance(cmd.u, until=min(cmd.t_next, duration))
-        log(cmd.info)                             # after u is applied (cost, prediction)
+        log(cmd.info)                             # after u is applied (during the wait, on hardware)
 
 The controller sees only ``y``; the truth in ``info`` (:class:`rampc_cli.interfaces.StepInfo`)
 goes to the sinks. A backend may add
@@ -132,6 +132,8 @@ def closed_loop(scn: Scenario, comp: Components, sink, stop: StopFlag, progress=
 
     Messages carry numpy arrays as they are: the sinks encode them (orjson, no copies)."""
     ctrl, backend = comp.controller, comp.backend
+    if hasattr(backend, "set_idle"):  # a wall-clock backend: log while it waits (log_update)
+        sink = QueuedWrites(sink)
     log_prediction = scn.logging.prediction
     duration = scn.duration
     ctrl.reset(scn.seed)
@@ -140,48 +142,83 @@ def closed_loop(scn: Scenario, comp: Components, sink, stop: StopFlag, progress=
     t, k = 0.0, 0
     if hasattr(backend, "set_stop"):  # honoured inside long integrations, not only between steps
         backend.set_stop(lambda: stop.signal is not None)
+    pending = []  # the update applied last whose signals are not logged yet: (info, t, k)
+
+    def log_update():
+        """Log the pending update's signals (once), and on a wall-clock backend everything
+        queued since its last wait: it calls this while it waits for the deadline
+        (``set_idle``), so no input and no measurement waits on the logging; otherwise the
+        loop calls it right after ``advance``."""
+        while pending:
+            info_k, t_k, k_k = pending.pop()
+            for topic, data in info_k.items():
+                if topic != "/controller/prediction" or log_prediction:
+                    sink.write(topic, t_k, k_k, data)
+        if isinstance(sink, QueuedWrites):
+            sink.flush()
+
+    if hasattr(backend, "set_idle"):
+        backend.set_idle(log_update)
     guard = FallbackGuard()
-    while t < duration - 1e-9 and stop.signal is None:
-        sink.write("/plant/y", t, k, {"y": y})
-        sink.write("/truth/x", t, k, {"x": info["x"]})
-        sink.write("/truth/delta", t, k, {"delta": info["delta"]})
-        sink.write("/truth/noise", t, k, {"omega": info["omega"]})
-        for topic, data in info.get("topics", {}).items():
-            sink.write(topic, t, k, data)
-        cmd = ctrl.step(t, y)
-        if k == 0 and on_first_update is not None:
-            on_first_update()
-        before = info
-        try:  # u first; the update's signals are logged after it is applied, whatever happens
+    try:  # whatever ends the loop, the applied update and everything queued are logged
+        while t < duration - 1e-9 and stop.signal is None:
+            sink.write("/plant/y", t, k, {"y": y})
+            sink.write("/truth/x", t, k, {"x": info["x"]})
+            sink.write("/truth/delta", t, k, {"delta": info["delta"]})
+            sink.write("/truth/noise", t, k, {"omega": info["omega"]})
+            for topic, data in info.get("topics", {}).items():
+                sink.write(topic, t, k, data)
+            cmd = ctrl.step(t, y)
+            if k == 0 and on_first_update is not None:
+                on_first_update()
+            before = info
+            pending.append((cmd.info, t, k))  # logged after u is applied (log_update)
             guard.check(t, cmd.info)
             t_next = min(cmd.t_next, duration)
             if not t_next > t:
                 raise RuntimeError(f"controller asked for t_next={cmd.t_next} ≤ t={t}")
             y, info = backend.advance(cmd.u, until=t_next)
-        finally:
-            for topic, data in cmd.info.items():
-                if topic != "/controller/prediction" or log_prediction:
-                    sink.write(topic, t, k, data)
-        for level, message in cmd.events + info.get("events", []):
-            sink.write("/controller/event", t, k, {"level": level, "message": message})
-        sink.write("/plant/u", t, k, {"u": info["u_applied"]})
-        ts, xs = info["segment"]
-        sink.write("/truth/segment", t, k, {"t": ts, "x": xs})
-        for topic, data in info.get("interval_topics", {}).items():
+            log_update()
+            for level, message in cmd.events + info.get("events", []):
+                sink.write("/controller/event", t, k, {"level": level, "message": message})
+            sink.write("/plant/u", t, k, {"u": info["u_applied"]})
+            ts, xs = info["segment"]
+            sink.write("/truth/segment", t, k, {"t": ts, "x": xs})
+            for topic, data in info.get("interval_topics", {}).items():
+                sink.write(topic, t, k, data)
+            for topic, data in monitor.update(t, t_next, cmd, before, info):
+                sink.write(topic, t, k, data)
+            if progress is not None:
+                progress(t_next)
+            t, k = t_next, k + 1
+            if info.get("done"):
+                reason = info.get("done_reason") or "the backend reported done"
+                sink.write("/controller/event", t, k,
+                           {"level": "info", "message": f"{reason} at t={t:.3f} s: the run ends early"})
+                break
+        for topic, data in info.get("topics", {}).items():  # the state the loop ended in
             sink.write(topic, t, k, data)
-        for topic, data in monitor.update(t, t_next, cmd, before, info):
-            sink.write(topic, t, k, data)
-        if progress is not None:
-            progress(t_next)
-        t, k = t_next, k + 1
-        if info.get("done"):
-            reason = info.get("done_reason") or "the backend reported done"
-            sink.write("/controller/event", t, k,
-                       {"level": "info", "message": f"{reason} at t={t:.3f} s: the run ends early"})
-            break
-    for topic, data in info.get("topics", {}).items():  # the state the loop ended in
-        sink.write(topic, t, k, data)
+    finally:
+        log_update()
     return k
+
+
+class QueuedWrites:
+    """A sink's writes queued until :meth:`flush` (the messages are the loop's own, never
+    changed after they are written): on a wall-clock backend the loop's logging is done
+    while the backend waits for its deadline. Whatever is queued when the loop raises is
+    flushed by :func:`closed_loop`'s ``finally``."""
+
+    def __init__(self, sink):
+        self.sink, self.queue = sink, []
+
+    def write(self, topic, t, step, data) -> None:
+        self.queue.append((topic, t, step, data))
+
+    def flush(self) -> None:
+        queue, self.queue = self.queue, []
+        for message in queue:
+            self.sink.write(*message)
 
 
 def make_sinks(scn: Scenario, rd: RunDir, rerun: str, logger: str, warn) -> list:

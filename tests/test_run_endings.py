@@ -179,3 +179,54 @@ def test_an_update_whose_advance_fails_is_still_logged():
     assert [tp for tp, s, _ in msgs if s == 3 and tp.startswith("/controller/")] == [
         "/controller/cost", "/controller/solve_time", "/controller/status", "/controller/prediction"]
     assert not any(tp == "/plant/u" and s == 3 for tp, s, _ in msgs)
+
+
+class _WallClockBackend:
+    """The aircraft simulation made to look like a wall-clock backend: it calls the
+    runner's ``set_idle`` work inside ``advance`` and notes what the sink held then."""
+
+    def __init__(self, inner, sink, fail_at=None):
+        self.inner, self.sink, self.fail_at, self.idle, self.k = inner, sink, fail_at, None, 0
+        self.seen = []  # per advance: the (topic, step) pairs in the sink after the idle work
+
+    def set_idle(self, work):
+        self.idle = work
+
+    def reset(self, seed=None):
+        return self.inner.reset(seed)
+
+    def advance(self, u, until):
+        self.idle()
+        self.seen.append({(tp, s) for tp, s, _ in self.sink.messages})
+        if self.k == self.fail_at:
+            raise RuntimeError("the backend failed (test)")
+        self.k += 1
+        return self.inner.advance(u, until)
+
+    def close(self):
+        return self.inner.close()
+
+
+def test_a_wall_clock_backend_gets_the_loops_logging_done_while_it_waits():
+    """With ``set_idle``, everything the loop logged up to and including the update being
+    applied is in the sink during that update's wait; nothing is lost or written twice,
+    also when the backend fails."""
+    scn = load_scenario(str(SCENARIOS / "aircraft_nmpc.yaml"))
+    for fail_at in (None, 3):
+        comp = build(scn)
+        sink = _OrderSink()
+        comp.backend = _WallClockBackend(comp.backend, sink, fail_at)
+        try:
+            closed_loop(scn, comp, sink, StopFlag())
+        except RuntimeError:
+            assert fail_at == 3
+        seen = comp.backend.seen
+        for k, present in enumerate(seen):
+            assert {("/plant/y", k), ("/controller/status", k), ("/controller/cost", k)} <= present
+            assert k == 0 or ("/plant/u", k - 1) in present
+            assert ("/plant/u", k) not in present
+        pairs = [(tp, s) for tp, s, _ in sink.messages if tp != "/controller/event"]
+        assert len(pairs) == len(set(pairs))  # once each
+        last = len(seen) - 1
+        assert ("/controller/prediction", last) in set(pairs)
+        assert len(seen) == (4 if fail_at == 3 else 100)

@@ -660,3 +660,40 @@ def test_a_second_ctrl_c_during_the_return_to_rest_turns_torque_off_at_once(arm_
     assert m["status"] == m["ending"] == "interrupted" and m["error"] is None
     assert m["hardware"]["exit"].startswith("return to the sleep pose aborted by SIGINT; torque off confirmed")
     assert m["hardware"]["safe"] is True and m["hardware"]["fault"] is None
+
+
+@needs_sdk
+def test_the_runner_logs_while_the_arm_moves_between_the_goal_write_and_the_deadline(arm_at_q0):
+    """issue 13: the backend calls the runner's logging (``set_idle``) once per cycle, after
+    the goals are on the servos and before the deadline, so neither the input just applied
+    nor the next measurement waits on it."""
+    from rampc_cli.dxl.servo import rad_to_ticks
+    from rampc_cli.scenario import load_scenario
+
+    emu, port = arm_at_q0()
+    scn = load_scenario(str(HW_SCENARIO), [f"backend.port={port}"])
+    plant = scn.plant.build()
+    backend = scn.backend.build(plant, None, scn.plant.x0)
+    calls = []
+
+    def idle():  # the goal write was sent before this call iff the servos show it meanwhile
+        entered = time.perf_counter()
+        time.sleep(0.15)  # the emulator thread handles the (unacknowledged) sync write
+        calls.append((entered, [emu.register(i, 116) for i in range(1, 5)]))
+
+    backend.set_idle(idle)
+    os.environ["RAMPC_ARMED"] = "1"
+    try:
+        y, _ = backend.reset(0)
+        t = 0.0
+        for cycle in range(3):
+            y, info = backend.advance(-0.2 * np.sign(y), t + 0.75)
+            t += 0.75
+            assert len(calls) == cycle + 1
+            when, goals = calls[-1]
+            assert goals == [rad_to_ticks(q) for q in info["q_goal"]]  # this cycle's goals
+            assert when < backend._t0 + t - 0.5  # well before the deadline
+            assert not info["timing"]["deadline_miss"]
+    finally:
+        os.environ.pop("RAMPC_ARMED", None)
+        backend.close()

@@ -149,6 +149,7 @@ class DynamixelBackend(BusIO, SafetyChecks, SafeStop):
         self._closed = False
         self._close_lock = threading.Lock()
         self._pending_events: list[tuple[str, str]] = []
+        self._idle = None  # called once per cycle between the goal write and the deadline
         self._restore_signals: dict = {}
         self._ik_state = None
         self._follow: list = []
@@ -167,6 +168,12 @@ class DynamixelBackend(BusIO, SafetyChecks, SafeStop):
         self._exiting = False  # close has begun its safe stop
         self.report: dict = {"fault": None, "exit": None, "safe": None, "servos": {},
                              "watchdog_ms": cfg.watchdog_ms, "no_watchdog": False}
+
+    def set_idle(self, work) -> None:
+        """``work()`` is called once per ``advance`` after the goals are written, while the
+        cycle waits for its deadline (the runner logs the update just applied): time it
+        takes past the deadline shows as a late wake-up, a deadline miss."""
+        self._idle = work
 
     def reset(self, seed: int | None = None):
         import dataclasses
@@ -356,6 +363,8 @@ class DynamixelBackend(BusIO, SafetyChecks, SafeStop):
         # --- wait for the deadline on the run's wall clock, then ONE sync read
         deadline = self._t0 + float(until)
         late_enter = t_w1 - deadline
+        if self._idle is not None:  # the runner logs the update just applied while the arm moves
+            self._idle()
         self._sleep_until(deadline)
         t_r0 = time.perf_counter()
         ticks = self._read_positions()
