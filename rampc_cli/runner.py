@@ -132,8 +132,10 @@ def closed_loop(scn: Scenario, comp: Components, sink, stop: StopFlag, progress=
 
     Messages carry numpy arrays as they are: the sinks encode them (orjson, no copies)."""
     ctrl, backend = comp.controller, comp.backend
+    flush = None
     if hasattr(backend, "set_idle"):  # a wall-clock backend: log while it waits (log_update)
         sink = QueuedWrites(sink)
+        flush = sink.flush
     log_prediction = scn.logging.prediction
     duration = scn.duration
     ctrl.reset(scn.seed)
@@ -154,8 +156,8 @@ def closed_loop(scn: Scenario, comp: Components, sink, stop: StopFlag, progress=
             for topic, data in info_k.items():
                 if topic != "/controller/prediction" or log_prediction:
                     sink.write(topic, t_k, k_k, data)
-        if isinstance(sink, QueuedWrites):
-            sink.flush()
+        if flush is not None:
+            flush()
 
     if hasattr(backend, "set_idle"):
         backend.set_idle(log_update)

@@ -74,8 +74,7 @@ class CondensedQP:
         np.linalg.cholesky(self.H)  # H ≻ 0 or LinAlgError now, not at the first solve
         self._cho = None  # scipy's factor of H, for the unconstrained problem (made on first use)
         self._zero_w = np.zeros(N * n)
-        self.E_rows = np.ascontiguousarray(self.E[self.rows])
-        self._nE_rows = -self.E_rows
+        self._nE_rows = -np.ascontiguousarray(self.E[self.rows])  # −E on the constrained rows
         self._lo_rows, self._hi_rows = self.x_lo[self.rows], self.x_hi[self.rows]
         self._Gc = np.ascontiguousarray(self.G)  # a view into Gall; BLAS is faster contiguous
         # DAQP's data for one solve is affine in p: z = [f; bupper; blower] = M p + o with
@@ -221,13 +220,13 @@ class QpSolveResult:
     runner logs them after the input is applied (issue 13)."""
 
     __slots__ = ("U", "success", "flag", "iterations", "solve_time", "path", "extra",
-                 "_qp", "_x0", "_rest", "_status", "_cost", "_x_pred")
+                 "_qp", "_x0", "_rest", "_status", "_cost", "_x_pred", "_pv")
 
     def __init__(self, qp: CondensedQP, U, x0, rest, flag, iterations, solve_time, status=None):
         self.U, self.flag, self.success, self.iterations = U, flag, flag > 0, iterations
         self.solve_time, self.path, self.extra, self._status = solve_time, "qp", _NO_EXTRA, status
         self._qp, self._x0, self._rest = qp, x0, rest
-        self._cost = self._x_pred = None
+        self._cost = self._x_pred = self._pv = None
 
     @property
     def u_seq(self) -> np.ndarray:
@@ -238,7 +237,10 @@ class QpSolveResult:
         return self._status or _STATUS.get(self.flag) or daqp_status(self.flag)
 
     def _p(self) -> np.ndarray:
-        return np.concatenate([self._x0, self._rest])
+        """``p = [x̄; w; x_r; u_r]`` of this solve (made once, for cost and x_pred alike)."""
+        if self._pv is None:
+            self._pv = np.concatenate([self._x0, self._rest])
+        return self._pv
 
     @property
     def cost(self) -> float:
