@@ -55,9 +55,9 @@ from rampc_cli.record.mcap_read import read_mcap  # noqa: E402
 from rampc_cli.record.sink import NullSink  # noqa: E402
 from rampc_cli.runner import StopFlag, build, closed_loop, execute  # noqa: E402
 from rampc_cli.scenario import load_scenario  # noqa: E402
-from rampc_cli.solvers.mpqp import Partition  # noqa: E402
-from rampc_cli.solvers.mpqp_blocks import build_explicit  # noqa: E402
-from rampc_cli.solvers.mpqp_build import BuildSettings, build_partition  # noqa: E402
+from rampc_cli.solvers.explicit.blocks import build_explicit  # noqa: E402
+from rampc_cli.solvers.explicit.build import BuildSettings, build_partition  # noqa: E402
+from rampc_cli.solvers.explicit.mpqp import Partition  # noqa: E402
 
 BEFORE_COMMIT = "669337b"  # the partitioner before issue 12 (geometric, HiGHS LPs, numpy location)
 
@@ -127,7 +127,7 @@ def run_case(path, out_dir, *sets, loops: int = 5) -> dict:
 
 def load_before():
     """The mpqp module of :data:`BEFORE_COMMIT`, imported from ``git show`` (self-contained)."""
-    src = subprocess.run(["git", "show", f"{BEFORE_COMMIT}:rampc_cli/solvers/mpqp.py"], cwd=ROOT,
+    src = subprocess.run(["git", "show", f"{BEFORE_COMMIT}:rampc_cli/solvers/explicit/mpqp.py"], cwd=ROOT,
                          capture_output=True, text=True, check=True).stdout
     path = Path(tempfile.mkdtemp(prefix="rampc-bench-")) / "mpqp_before.py"
     path.write_text(src)

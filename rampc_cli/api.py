@@ -217,14 +217,14 @@ def run_scenario(scenario: str | Path | Mapping, overrides: Mapping[str, Any] | 
     the scenario's fields. ``overrides``: ``{"controller.horizon": 0.5, …}``, the same as
     ``--set`` (a string value is parsed as YAML). The run directory is created under ``out``
     as by ``rampc run``; ``rerun`` as ``--rerun`` (default ``off``). Raises
-    :class:`rampc_cli.yamlio.ScenarioError` for an invalid scenario and RuntimeError when
+    :class:`rampc_cli.config.ScenarioError` for an invalid scenario and RuntimeError when
     the run fails (the run directory and its ``error.txt`` stay)."""
     import yaml
 
+    from rampc_cli.config.load import load_model
+    from rampc_cli.config.shipped import find_scenario
     from rampc_cli.runner import execute
     from rampc_cli.scenario import Scenario, load_scenario
-    from rampc_cli.shipped import find_scenario
-    from rampc_cli.yamlio import load_model
 
     sets = [_override(k, v) for k, v in (overrides or {}).items()]
     if isinstance(scenario, Mapping):

@@ -14,12 +14,12 @@ from typing import Annotated, Union
 
 from pydantic import BaseModel, Field
 
-from rampc_cli import capabilities
 from rampc_cli.backends.disturbances import DISTURBANCES
 from rampc_cli.backends.dynamixel import DynamixelConfig
 from rampc_cli.backends.noise import GaussianConfig, NoNoiseConfig, UniformBallConfig
 from rampc_cli.backends.pincherx_sim import PincherxSimConfig
 from rampc_cli.backends.sim import SimConfig
+from rampc_cli.config import capabilities
 from rampc_cli.controllers.ampc import AmpcConfig, MinmaxConfig
 from rampc_cli.controllers.costs import FlowNormCostConfig, QuadraticCostConfig
 from rampc_cli.controllers.eampc import EampcConfig

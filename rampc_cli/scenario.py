@@ -7,7 +7,7 @@ the JSON Schema). Cross-field checks run here, so a bad file never reaches the r
 every component's ``size_problems(n, m)`` and ``plant_problems(plant)`` (the same two
 hooks on every config, :class:`rampc_cli.config.Strict`; the plant's own include
 ``x0 ∈ X``), the controller's needs against the plant's capabilities
-(:mod:`rampc_cli.capabilities`), and the first controller period against the duration.
+(:mod:`rampc_cli.config.capabilities`), and the first controller period against the duration.
 """
 
 from __future__ import annotations
@@ -30,21 +30,18 @@ from pydantic import (
 from rampc_cli.backends.disturbances import DisturbanceSpec, NoDisturbanceConfig
 from rampc_cli.backends.noise import NoNoiseConfig
 from rampc_cli.backends.sim import SimConfig
-from rampc_cli.config import Strict, problems_of, under
+from rampc_cli.config.base import Strict, problems_of, under
+from rampc_cli.config.errors import Problem, ScenarioError
+from rampc_cli.config.load import load_model
+from rampc_cli.config.locations import validation_problems
+from rampc_cli.config.overrides import set_override
+from rampc_cli.config.yaml_loader import load_yaml
 from rampc_cli.registry import (
     BackendConfig,
     ControllerConfig,
     NoiseConfig,
     PlantConfig,
     capability_problems,
-)
-from rampc_cli.yamlio import (
-    Problem,
-    ScenarioError,
-    load_model,
-    load_yaml,
-    set_override,
-    validation_problems,
 )
 
 MAX_NAME = 100  # a run directory name; the file system allows 255 bytes, a sweep adds suffixes

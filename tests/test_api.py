@@ -12,7 +12,7 @@ from mcap.reader import make_reader
 
 from conftest import SCENARIOS, rampc_cmd
 from rampc_cli.api import PandasMissing, open_run, open_sweep, run_scenario
-from rampc_cli.yamlio import ScenarioError
+from rampc_cli.config.errors import ScenarioError
 
 # The README's "Use from Python" example (tests/test_readme.py runs the README's own copy).
 EXAMPLE = '''

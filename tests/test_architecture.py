@@ -1,6 +1,6 @@
 """The layering of rampc_cli, held by walking every import (ast), also those inside functions.
 
-Layers, lowest first (docs/conventions.md "Layout"): a module may import its own layer and
+Layers, lowest first, read from the table in docs/conventions.md "Layout" (its only list): a module may import its own layer and
 lower ones, never a higher one; only ``rampc_cli.cli`` imports click; the module graph has
 no cycle.
 """
@@ -8,21 +8,29 @@ no cycle.
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 
 PKG = Path(__file__).resolve().parents[1] / "rampc_cli"
 
-LAYERS = [
-    {"config", "yamlio", "interfaces", "lazy", "capabilities"},
-    {"plants", "dxl"},
-    {"solvers"},
-    {"controllers", "backends"},
-    {"registry", "scenario", "shipped", "guarantees"},
-    {"record"},
-    {"analysis", "monitors"},
-    {"runner", "sweep", "api"},
-    {"cli", "__main__"},
-]
+DOCS = Path(__file__).resolve().parents[1] / "docs" / "conventions.md"
+MAX_TOP_LEVEL = 7  # modules directly in rampc_cli/ (the faces), __init__ and __main__ included
+
+
+def read_layers(text: str) -> list[set[str]]:
+    """The layer table of docs/conventions.md ("| 0 | `interfaces.py`, `config/` | …"): one
+    set of top-level names per layer, lowest first."""
+    layers: dict[int, set[str]] = {}
+    for line in text.splitlines():
+        m = re.match(r"^\|\s*(\d+)\s*\|([^|]*)\|", line)
+        if m:
+            names = {n.rstrip("/").removesuffix(".py") for n in re.findall(r"`([^`]+)`", m.group(2))}
+            layers[int(m.group(1))] = names
+    assert layers and sorted(layers) == list(range(len(layers))), "docs/conventions.md: no layer table"
+    return [layers[i] for i in range(len(layers))]
+
+
+LAYERS = read_layers(DOCS.read_text(encoding="utf-8"))
 RANK = {top: i for i, tops in enumerate(LAYERS) for top in tops}
 
 
@@ -119,3 +127,33 @@ def test_interfaces_stand_alone():
     mods = modules()
     deps = {i for i in imports(mods["rampc_cli.interfaces"], "rampc_cli.interfaces") if i.startswith("rampc_cli")}
     assert deps == set(), deps
+
+
+def test_the_top_level_holds_only_the_faces():
+    tops = sorted(p.name for p in PKG.glob("*.py"))
+    assert len(tops) <= MAX_TOP_LEVEL, f"{len(tops)} modules directly in rampc_cli/: {tops}"
+
+
+def test_the_layer_table_is_read_from_the_docs():
+    """The table parses as the docs show it, and a row naming a module moves that module."""
+    assert {"interfaces", "config", "record"} <= LAYERS[0] and "cli" in LAYERS[-1]
+    moved = read_layers("| 0 | `cli/` |\n| 1 | `interfaces.py` |\n")
+    assert moved == [{"cli"}, {"interfaces"}]
+
+
+def test_no_controller_type_string_is_compared_outside_its_module():
+    """A controller's ``type`` tag is compared only in its own module (and the registry): the
+    checks, monitors and figures find what they need through the config (``theory``) instead."""
+    from rampc_cli.registry import CONTROLLERS, type_name
+
+    tags = {type_name(c) for c in CONTROLLERS}
+    pat = re.compile(r"""(==|!=|\bin)\s*\(?\s*["'](%s)["']|["'](%s)["']\s*(==|!=)"""
+                     % ("|".join(tags), "|".join(tags)))
+    bad = []
+    for name, path in modules().items():
+        if name == "rampc_cli.registry" or name.startswith("rampc_cli.controllers."):
+            continue
+        for i, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
+            if pat.search(line):
+                bad.append(f"{path.relative_to(PKG.parent)}:{i}: {line.strip()}")
+    assert not bad, "\n".join(bad)

@@ -1,4 +1,4 @@
-"""The plant × controller matrix (rampc_cli.capabilities, registry.compatibility): every
+"""The plant × controller matrix (rampc_cli.config.capabilities, registry.compatibility): every
 plant × controller × solver option either runs a short smoke run or is refused by
 validation at the controller's ``type:``/``solver:`` line, never a run-time ValueError."""
 
@@ -12,10 +12,11 @@ import pytest
 import yaml
 
 from conftest import SCENARIOS, rampc_cmd
+from rampc_cli.config.errors import ScenarioError
+from rampc_cli.config.load import load_model
 from rampc_cli.registry import CONTROLLERS, PLANTS, compatibility, solver_options, type_name, works
 from rampc_cli.runner import execute
 from rampc_cli.scenario import Scenario
-from rampc_cli.yamlio import ScenarioError, load_model
 
 RAW = {p.stem: yaml.safe_load(p.read_text()) for p in sorted(SCENARIOS.glob("*.yaml"))}
 PLANT_CLS = {type_name(c): c for c in PLANTS}
@@ -191,7 +192,7 @@ def test_independent_problems_come_in_one_pass(tmp_path):
 def test_a_plant_provides_what_it_declares(plant):
     """The declaration against the built plant: linear ⇔ A, B; control-affine ⇔ drift and
     input matrix reproduce f; l_x / L_f ⇔ the constant is there."""
-    from rampc_cli.capabilities import Capability as C
+    from rampc_cli.config.capabilities import Capability as C
 
     cls = PLANT_CLS[plant]
     built = cls.example().build()

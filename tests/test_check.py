@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from conftest import SCENARIOS, rampc_cmd
-from rampc_cli.guarantees import check_scenario, eampc_sets, table
+from rampc_cli.guarantees.check import check_scenario, table
+from rampc_cli.guarantees.eampc import eampc_sets
 from rampc_cli.runner import execute
 from rampc_cli.scenario import load_scenario
 

@@ -22,7 +22,7 @@ from pydantic import TypeAdapter
 from conftest import SCENARIOS, rampc_cmd
 from rampc_cli import interfaces
 from rampc_cli.backends.disturbances import build_disturbance
-from rampc_cli.config import Strict
+from rampc_cli.config.base import Strict
 from rampc_cli.interfaces import Box, Command, TheoryConstants
 from rampc_cli.record.mcap_read import read_mcap
 from rampc_cli.record.sink import SINKS, RunMeta, SignalInfo, make_sink
@@ -417,7 +417,8 @@ def test_validate_every_shipped_scenario():
 def test_scenario_checks_x0_against_the_plants_own_box():
     """A plant whose bounds are not called x_max still gets the x0 ∈ X check, in the same
     words as every plant, at the x0 field."""
-    from rampc_cli.yamlio import ScenarioError, load_model
+    from rampc_cli.config.errors import ScenarioError
+    from rampc_cli.config.load import load_model
 
     text = ("name: di\nduration: 1.0\nplant: {type: double_integrator, x0: [0.5, 0.0], position_limit: 0.2}\n"
             "controller: {type: nmpc, horizon: 0.5, period: 0.1, cost: {Q: [1, 1], R: [1]}}\n")

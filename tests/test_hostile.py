@@ -158,7 +158,7 @@ def test_grid_product_that_does_not_fit_is_refused(tmp_path):
 
 def test_unreachable_dask_scheduler_fails_with_a_message(monkeypatch):
     pytest.importorskip("dask.distributed")
-    import rampc_cli.sweep as sweep
+    import rampc_cli.sweep.executors as sweep
 
     monkeypatch.setattr(sweep, "DASK_TIMEOUT_S", 2)
     with pytest.raises(RuntimeError, match=r"cannot reach the Dask scheduler at tcp://127.0.0.1:9 "

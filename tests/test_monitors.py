@@ -1,4 +1,4 @@
-"""Run-time monitors (rampc_cli.monitors): the lemmas' bounds against the simulated truth.
+"""Run-time monitors (rampc_cli.guarantees.monitors): the lemmas' bounds against the simulated truth.
 
 Outside Ω (Δ three times the amplitude the constants allow) Lemma 1 and the W_k sets must
 break; inside Ω no bound may break over 10 000 estimator samples."""
@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from conftest import SCENARIOS, rampc_cmd
-from rampc_cli.monitors import MAX_EVENTS, guarantee_note
+from rampc_cli.guarantees.monitors import MAX_EVENTS, guarantee_note
 from rampc_cli.record.mcap_read import read_mcap
 from rampc_cli.runner import execute
 from rampc_cli.scenario import load_scenario

@@ -1,4 +1,4 @@
-"""Tests for rampc_cli.yamlio on a toy scenario model (not rampc's real one)."""
+"""Tests for rampc_cli.config on a toy scenario model (not rampc's real one)."""
 
 from __future__ import annotations
 
@@ -20,15 +20,11 @@ from pydantic import (
     model_validator,
 )
 
-from rampc_cli.yamlio import (
-    Problem,
-    ScenarioError,
-    load_model,
-    load_yaml,
-    locate,
-    set_override,
-    validation_problems,
-)
+from rampc_cli.config.errors import Problem, ScenarioError
+from rampc_cli.config.load import load_model
+from rampc_cli.config.locations import locate, validation_problems
+from rampc_cli.config.overrides import set_override
+from rampc_cli.config.yaml_loader import load_yaml
 
 # --------------------------------------------------------------------------- toy model
 

@@ -21,7 +21,7 @@
   share of updates served by the explicit law) and ``grown_regions``; ``relaxed``: updates
   that applied the optimum of the ℓ1-softened problem;
 - ``monitors.<name>.violations``, ``.worst_ratio``: per run-time monitor
-  (``/monitor/<name>``, :mod:`rampc_cli.monitors`), the updates whose bound was broken and
+  (``/monitor/<name>``, :mod:`rampc_cli.guarantees.monitors`), the updates whose bound was broken and
   the largest ``value/bound``.
 """
 
@@ -135,7 +135,7 @@ def compute_metrics(log: RunLog) -> dict:
     out["updates"] = len(paths)
     out["fallbacks"] = sum(1 for p in paths if p not in OK_PATHS | RELAXED_PATHS)
     out["relaxed"] = sum(1 for p in paths if p in RELAXED_PATHS)
-    if "explicit" in paths or scn.get("controller", {}).get("type") == "eampc":
+    if "explicit" in paths or "/controller/region" in log.messages:  # an explicit law (EAMPC)
         out["explicit_share"] = paths.count("explicit") / len(paths) if paths else 0.0
         out["grown_regions"] = sum(1 for m in log.messages.get("/controller/status", []) if m.get("region") == "grown")
     out.update(monitor_metrics(log))
@@ -145,7 +145,7 @@ def compute_metrics(log: RunLog) -> dict:
 def monitor_metrics(log: RunLog) -> dict:
     """``monitors.<name>.violations`` / ``.worst_ratio`` from the ``/monitor/<name>`` topics
     (bound 0, the excursions: a violation is any ratio > 0)."""
-    from rampc_cli.monitors import TOL
+    from rampc_cli.guarantees.monitors import TOL
 
     out = {}
     for topic in log.topics():

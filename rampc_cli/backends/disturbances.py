@@ -18,7 +18,7 @@ from typing import Annotated, Literal, Union
 import numpy as np
 from pydantic import Field
 
-from rampc_cli.config import Matrix, Strict, Vector, check_len
+from rampc_cli.config.base import Matrix, Strict, Vector, check_len
 
 
 class NoDisturbanceConfig(Strict):

@@ -18,7 +18,7 @@ from typing import Annotated, Literal, Union
 import numpy as np
 from pydantic import Field
 
-from rampc_cli.config import Strict, Vector, check_len
+from rampc_cli.config.base import Strict, Vector, check_len
 
 
 class NoNoiseConfig(Strict):

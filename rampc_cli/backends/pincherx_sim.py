@@ -47,7 +47,7 @@ import numpy as np
 from pydantic import Field, NonNegativeFloat, NonNegativeInt, PositiveFloat, PositiveInt
 
 from rampc_cli.backends.disturbances import Zero
-from rampc_cli.config import Strict
+from rampc_cli.config.base import Strict
 from rampc_cli.dxl.servo import ServoModel, rad_to_ticks, ticks_to_rad
 from rampc_cli.plants.base import saturate
 from rampc_cli.plants.pincherx.kinematics import ik_events

@@ -21,7 +21,7 @@ from typing import Literal
 import numpy as np
 from pydantic import Field, FiniteFloat, PositiveFloat, PositiveInt
 
-from rampc_cli.config import Strict
+from rampc_cli.config.base import Strict
 from rampc_cli.plants.base import Plant, saturate
 
 

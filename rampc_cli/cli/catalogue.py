@@ -93,7 +93,7 @@ def print_component(family: str, name: str, cls) -> None:
 
 
 def list_shipped() -> None:
-    from rampc_cli.shipped import describe, shipped, shipped_dir
+    from rampc_cli.config.shipped import describe, shipped, shipped_dir
 
     found = shipped()
     click.echo(f"scenarios (shipped in {shipped_dir()}; run one by name, copy one with `rampc init`):")
@@ -110,7 +110,7 @@ def list_command(kind: str | None, name: str | None) -> None:
         kind = SINGULAR.get(kind, kind)
     if kind == "scenarios":
         if name:
-            from rampc_cli.shipped import shipped
+            from rampc_cli.config.shipped import shipped
 
             path = shipped().get(name)
             if path is None:
@@ -157,7 +157,7 @@ def init(name, source, force):
     """
     import re
 
-    from rampc_cli.shipped import find_scenario
+    from rampc_cli.config.shipped import find_scenario
 
     stem = name[:-5] if name.endswith(".yaml") else name
     if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", Path(stem).name):

@@ -23,9 +23,9 @@ def check(scenario, sets, as_json):
       rampc check scenarios/poly2_eampc.yaml
       rampc check scenarios/crane_lampc.yaml --json
     """
-    from rampc_cli.guarantees import check_scenario, table
+    from rampc_cli.config.errors import ScenarioError
+    from rampc_cli.guarantees.check import check_scenario, table
     from rampc_cli.scenario import load_scenario  # every config class: not for `rampc --help`
-    from rampc_cli.yamlio import ScenarioError
 
     try:
         scn = load_scenario(scenario, sets)

@@ -25,8 +25,8 @@ def _one_line(text: str) -> str:
 
 def describe(exc: BaseException) -> tuple[str, int]:
     """(one-line message, exit code) of an exception that reached the boundary."""
+    from rampc_cli.config.errors import ScenarioError
     from rampc_cli.record.salvage import DamagedFile
-    from rampc_cli.yamlio import ScenarioError
 
     if isinstance(exc, ScenarioError):
         return str(exc), EXIT_INVALID

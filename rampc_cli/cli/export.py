@@ -22,16 +22,18 @@ def export(scenario, out_dir, name, sets):
     Example:
       rampc export scenarios/pincherx_reach.yaml --out law/
     """
+    from rampc_cli.config.errors import ScenarioError
     from rampc_cli.scenario import load_scenario
-    from rampc_cli.solvers.mpqp_export import write_c
-    from rampc_cli.yamlio import ScenarioError
+    from rampc_cli.solvers.explicit.export import write_c
 
     try:
         scn = load_scenario(scenario, list(sets))
     except ScenarioError as err:
         click.echo(str(err), err=True)
         sys.exit(2)
-    if scn.controller.type != "eampc":
+    from rampc_cli.controllers.eampc import EampcConfig
+
+    if not isinstance(scn.controller, EampcConfig):
         click.echo(f"{scenario}: controller.type is {scn.controller.type!r}; only eampc has an "
                    "explicit law to export", err=True)
         sys.exit(2)

@@ -180,8 +180,8 @@ def states(run, out):
 def partition(scenario, out, ax_idx, fix, grid, run):
     """A 2-D slice of the explicit partition of an EAMPC SCENARIO, and its complexity report."""
     from rampc_cli.analysis.figures.eampc import plot_partition
+    from rampc_cli.config.errors import ScenarioError
     from rampc_cli.scenario import load_scenario
-    from rampc_cli.yamlio import ScenarioError
 
     try:
         scn = load_scenario(scenario)

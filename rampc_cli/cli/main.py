@@ -37,7 +37,7 @@ def complete_scenario(ctx, param, incomplete: str):
     """Shell completion of a scenario argument: the shipped names, then .yaml files."""
     from click.shell_completion import CompletionItem
 
-    from rampc_cli.shipped import shipped
+    from rampc_cli.config.shipped import shipped
 
     items = [CompletionItem(n) for n in shipped() if n.startswith(incomplete)]
     return items + [CompletionItem(incomplete, type="file")]
@@ -74,9 +74,9 @@ def run(scenario, out, sets, seed, duration, rerun, rerun_addr, quiet, verbose, 
       rampc run scenarios/aircraft_nmpc.yaml --set controller.horizon=0.5 --seed 3
       R=$(rampc run aircraft_nmpc -q --rerun off) && rampc show $R
     """
+    from rampc_cli.config.errors import ScenarioError
     from rampc_cli.runner import execute
     from rampc_cli.scenario import load_scenario
-    from rampc_cli.yamlio import ScenarioError
 
     scenario = scenario_file(scenario)
     try:
@@ -103,7 +103,9 @@ def run(scenario, out, sets, seed, duration, rerun, rerun_addr, quiet, verbose, 
             f"{simulated_text(outcome.run_dir.path / 'log.mcap', scn.duration)}"
             f" after {m.get('updates', 0)} updates in "
             f"{outcome.wall_time:.2f} s wall ({m.get('fallbacks', 0)} fallbacks)")
-        from rampc_cli.monitors import guarantee_note  # a broken bound the theory promised
+        from rampc_cli.guarantees.monitors import (
+            guarantee_note,  # a broken bound the theory promised
+        )
 
         note = guarantee_note(m, json.loads(outcome.run_dir.manifest_path.read_text()).get("check"))
         if note:
@@ -202,8 +204,8 @@ def validate(scenarios):
     Example:
       rampc validate scenarios/*.yaml
     """
+    from rampc_cli.config.errors import ScenarioError
     from rampc_cli.scenario import load_scenario
-    from rampc_cli.yamlio import ScenarioError
 
     bad = 0
     for path in map(scenario_file, scenarios):
@@ -316,7 +318,7 @@ def show(run_dir, repair):
     if log.note:
         click.echo(f"log:       {log.note}")
     if isinstance(manifest.get("check"), dict):  # rampc_cli.guarantees, recorded at the start
-        from rampc_cli.guarantees import table
+        from rampc_cli.guarantees.check import table
 
         try:
             click.echo("\n".join(table(manifest["check"])))
@@ -438,8 +440,8 @@ def sweep(scenario, seeds, grid, executor, workers, address, name, resume, out, 
     """
     import signal
 
+    from rampc_cli.config.errors import ScenarioError
     from rampc_cli.sweep import parse_grid, parse_seeds, render_summary, run_sweep
-    from rampc_cli.yamlio import ScenarioError
 
     scenario = scenario_file(scenario)  # a file or a shipped scenario's name
     try:
@@ -490,7 +492,7 @@ def sweep(scenario, seeds, grid, executor, workers, address, name, resume, out, 
 def scenario_file(arg: str) -> str:
     """A scenario argument as a file path: the file, or the shipped scenario of that name;
     exits 2 with the known names otherwise."""
-    from rampc_cli.shipped import find_scenario
+    from rampc_cli.config.shipped import find_scenario
 
     try:
         return str(find_scenario(arg))

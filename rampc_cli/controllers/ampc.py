@@ -38,10 +38,12 @@ from typing import ClassVar, Literal
 import numpy as np
 from pydantic import Field, NonNegativeFloat, NonNegativeInt, PositiveFloat, model_validator
 
-from rampc_cli.capabilities import Capability as C
-from rampc_cli.config import Strict
+from rampc_cli.config.base import Strict
+from rampc_cli.config.capabilities import Capability as C
 from rampc_cli.controllers.nmpc import MpcConfigBase, NmpcController
 from rampc_cli.controllers.uncertainty import Bounds, DeltaConstants, PlantConstants, SetPredictor
+from rampc_cli.guarantees.ampc import AMPC, MINMAX
+from rampc_cli.guarantees.check import Theory
 from rampc_cli.interfaces import Command
 from rampc_cli.plants.base import Plant
 from rampc_cli.solvers.ocp import OcpSpec
@@ -129,12 +131,14 @@ class MinmaxConfig(MinmaxBase):
     """Classic min-max MPC baseline: Problem 2 with W_k(t) ≡ Ω = B(θ) (Yang 2021 §2.2)."""
 
     type: Literal["minmax"] = "minmax"
+    theory: ClassVar[Theory] = MINMAX  # rampc_cli.guarantees.ampc: its check and monitors
 
 
 class AmpcConfig(MinmaxBase):
     """Adaptive min-max MPC: piecewise-constant estimator + predicted sets W_k(t) (Yang 2021 Ch. 2)."""
 
     type: Literal["ampc"] = "ampc"
+    theory: ClassVar[Theory] = AMPC  # rampc_cli.guarantees.ampc: its check and monitors
     a: PositiveFloat = Field(description="estimator gain a > 0 in (2.8) [1/s]")
     T_s: PositiveFloat = Field(description="estimator sample period T_s in s (T_s ≪ δ); δ/T_s whole")
     estimator: Literal["auto", "exact", "rk4"] = Field(

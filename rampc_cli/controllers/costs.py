@@ -14,7 +14,7 @@ from typing import Literal, Union
 import numpy as np
 from pydantic import Field
 
-from rampc_cli.config import (
+from rampc_cli.config.base import (
     Strict,
     Vector,
     VectorOrMatrix,

@@ -39,10 +39,10 @@ Config keys use the dissertation's letters, one meaning each: ``T`` the sampling
 ``Gamma`` the estimator gain Γ (γ_j are the bounds (4.20)); the old ``period``/``gamma``
 keys are refused with the new name (:func:`migrate_legacy` converts a stored run's dict).
 
-**Solvers** (``solver``): ``explicit`` — the offline partition of :mod:`rampc_cli.solvers.mpqp`
+**Solvers** (``solver``): ``explicit`` — the offline partition of :mod:`rampc_cli.solvers.explicit.mpqp`
 evaluated by point location (blockwise when the matrices decouple,
-:mod:`rampc_cli.solvers.mpqp_blocks`; ``explicit.grow`` adds the critical region of every new
-θ met online to the partition and its cache, :func:`rampc_cli.solvers.mpqp_build.grow`); ``online`` — the same QP solved by DAQP every step; ``auto`` —
+:mod:`rampc_cli.solvers.explicit.blocks`; ``explicit.grow`` adds the critical region of every new
+θ met online to the partition and its cache, :func:`rampc_cli.solvers.explicit.build.grow`); ``online`` — the same QP solved by DAQP every step; ``auto`` —
 explicit where the partition has a region at ``θ``, DAQP otherwise (outside the parameter
 box, in a part the build did not reach, or when the build stopped at its limits; an event
 says so). When no solution exists the previous plan shifted by one step is applied
@@ -64,23 +64,23 @@ not see the truth): :mod:`rampc_cli.analysis.figures.eampc` computes it from ``/
 
 from __future__ import annotations
 
-import itertools
 import time
-from dataclasses import dataclass
 from typing import ClassVar, Literal, Union
 
 import numpy as np
 from pydantic import Field, PositiveFloat, PositiveInt, model_validator
 
-from rampc_cli.capabilities import Capability as C
-from rampc_cli.config import BoxSpec, HorizonPeriod, Strict
+from rampc_cli.config.base import BoxSpec, HorizonPeriod, Strict
+from rampc_cli.config.capabilities import Capability as C
 from rampc_cli.controllers.costs import QuadraticCostConfig
+from rampc_cli.guarantees.check import Theory
+from rampc_cli.guarantees.eampc import EAMPC, Tightening, max_norm_over_box
 from rampc_cli.interfaces import Command
 from rampc_cli.plants.base import Box, Plant
-from rampc_cli.solvers.mpqp import OnlineQP, ParametricQP, Partition
-from rampc_cli.solvers.mpqp_blocks import BlockPartition, build_explicit
-from rampc_cli.solvers.mpqp_build import BuildSettings, grow
-from rampc_cli.solvers.mpqp_kernel import STATUS as kernel_status
+from rampc_cli.solvers.explicit.blocks import BlockPartition, build_explicit
+from rampc_cli.solvers.explicit.build import BuildSettings, grow
+from rampc_cli.solvers.explicit.kernel import STATUS as kernel_status
+from rampc_cli.solvers.explicit.mpqp import OnlineQP, ParametricQP, Partition
 
 MAX_SWITCH_EVENTS = 10  # explicit ↔ online changes reported as events per run (all are in the status)
 
@@ -113,66 +113,6 @@ class DiscreteAdaptiveEstimator:
         x, eps, sigma = self._last
         self.x_hat = self.Gamma * eps + x + self.T * (self.B @ np.asarray(u, float)) + self.T * sigma
         return self.x_hat
-
-
-# --------------------------------------------------------------------------- tightening
-
-
-def max_norm_over_box(M, lo, hi, norm: str) -> float:
-    """``max_{z ∈ [lo, hi]} ‖M z‖`` (convex, so attained at a vertex)."""
-    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
-    M = np.atleast_2d(np.asarray(M, float))
-    ordv = np.inf if norm == "inf" else 2
-    if norm == "inf":
-        return float(np.max(np.maximum(M.clip(min=0) @ hi + M.clip(max=0) @ lo,
-                                       -(M.clip(min=0) @ lo + M.clip(max=0) @ hi))))
-    if lo.size > 16:
-        raise ValueError("2-norm bound over a box of more than 16 dimensions is not supported")
-    return float(max(np.linalg.norm(M @ np.array(v), ordv)
-                     for v in itertools.product(*zip(lo, hi))))
-
-
-@dataclass
-class Tightening:
-    """The bounds (4.13), (4.19)–(4.21) and the radii ``ε_0..ε_N``."""
-
-    l_x: float
-    f_max: float
-    bu_max: float
-    T: float
-    Gamma: float
-    N: int
-    rule: str = "theory"  # theory | example | none
-
-    @property
-    def guaranteed(self) -> bool:
-        """Only the printed (4.21) backs Theorem 1; ``example``/``none`` are heuristics."""
-        return self.rule == "theory"
-
-    def phi(self, tau: float) -> float:
-        return self.l_x * (self.f_max + self.bu_max) * (tau + self.Gamma * self.T)
-
-    @property
-    def Lambda(self) -> float:
-        return self.T * (self.Gamma * self.l_x + self.Gamma + self.l_x) * (self.f_max + self.bu_max)
-
-    @property
-    def gammas(self) -> np.ndarray:
-        return self.T * self.phi(self.T) + np.arange(self.N) * self.T * self.Lambda
-
-    def eps_of(self, rule: str) -> np.ndarray:
-        """``ε_0..ε_N`` under ``rule`` (ε_0 = 0: node 0 is not constrained)."""
-        s = np.concatenate([[0.0], np.cumsum(self.gammas)])
-        if rule == "theory":  # (4.21) as printed: (i+1)Tφ + Σ_{p<i} pTΛ
-            s[1:] += self.T * self.phi(self.T)
-        elif rule == "none":
-            s[:] = 0.0
-        return s
-
-    @property
-    def eps(self) -> np.ndarray:
-        """The radii the FHOCP uses (``rule``)."""
-        return self.eps_of(self.rule)
 
 
 # --------------------------------------------------------------------------- config
@@ -224,6 +164,7 @@ class EampcConfig(HorizonPeriod):
     """Explicit adaptive MPC (Ch. 4): discrete estimator + mp-QP partition, online-QP fallback."""
 
     type: Literal["eampc"] = "eampc"
+    theory: ClassVar[Theory] = EAMPC  # rampc_cli.guarantees.eampc: its check and monitors
     needs: ClassVar[frozenset[C]] = frozenset({C.CONTROL_AFFINE, C.L_X})
     waivers: ClassVar[dict] = {C.L_X: "l_x"}  # a given l_x stands in for the plant's
     symbols: ClassVar[tuple[str, str]] = ("T", "N·T")
@@ -317,7 +258,7 @@ def node_bounds(cfg: EampcConfig, X: Box, tight: Tightening):
 
 def problem3(cfg: EampcConfig, plant: Plant, Bu: np.ndarray, tight: Tightening,
              theta_lo, theta_hi) -> tuple[ParametricQP, dict]:
-    """Condense Problem 3 into the mp-QP of :mod:`rampc_cli.solvers.mpqp` in ``θ = (x_k, σ_k)``."""
+    """Condense Problem 3 into the mp-QP of :mod:`rampc_cli.solvers.explicit.mpqp` in ``θ = (x_k, σ_k)``."""
     n, m, N, T = plant.n, plant.m, cfg.N, cfg.T
     d, nu = 2 * n, N * m
     Q, R, P = _weights(cfg, n, m)
@@ -510,7 +451,7 @@ class EampcController:
             info["n_regions"] = part.n_regions
             for b, sub in zip(info.get("blocks", []), part.parts):
                 b["n_regions"] = sub.n_regions
-            from rampc_cli.solvers.mpqp import OnlineResult
+            from rampc_cli.solvers.explicit.mpqp import OnlineResult
 
             return U, OnlineResult(U, True, "optimal", iters, dt, np.zeros(0)), grown
         new, res = grow(part, self.qp, theta, self.online)

@@ -40,8 +40,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 
+from rampc_cli.config.lazy import lazy
 from rampc_cli.controllers.uncertainty import upsilon
-from rampc_cli.lazy import lazy
 from rampc_cli.plants.base import Plant
 
 ca = lazy("casadi")

@@ -85,17 +85,18 @@ theory_epsilon, theory_L_s, dt_min = log(1 + δ)/L_f}.
 
 from __future__ import annotations
 
-import itertools
 from typing import Annotated, ClassVar, Literal, Union
 
 import numpy as np
 from pydantic import Field, NonNegativeFloat, PositiveFloat, PositiveInt
 
-from rampc_cli.capabilities import Capability as C
-from rampc_cli.config import BoxSpec, Strict, VectorOrMatrix, as_matrix, weight_shape_problem
+from rampc_cli.config.base import BoxSpec, Strict, VectorOrMatrix, as_matrix, weight_shape_problem
+from rampc_cli.config.capabilities import Capability as C
+from rampc_cli.config.lazy import lazy
 from rampc_cli.controllers.costs import FlowNormCostConfig, QuadraticCostConfig
+from rampc_cli.guarantees.check import Theory
+from rampc_cli.guarantees.lampc import LAMPC, theory_constants, tightening_radii
 from rampc_cli.interfaces import Command
-from rampc_cli.lazy import lazy
 from rampc_cli.plants.base import Box, Plant
 from rampc_cli.solvers.lam import LamModel, LamNlp, LamSolve
 
@@ -134,6 +135,7 @@ class LampcConfig(Strict):
     type: Literal["lampc"] = "lampc"
     needs: ClassVar[frozenset[C]] = frozenset({C.L_F})
     waivers: ClassVar[dict] = {C.L_F: "lipschitz"}  # a given L_f stands in for the plant's
+    theory: ClassVar[Theory] = LAMPC
     N: PositiveInt = Field(description="LAM iterations per FHOCP (the horizon T_k varies)")
     rho: float = Field(gt=0.0, lt=1.0, description="ρ ∈ (0, 1) of the threshold (3.14)")
     threshold_floor: PositiveFloat = Field(
@@ -182,6 +184,14 @@ class LampcConfig(Strict):
 
     def build(self, plant: Plant) -> LampcController:
         return LampcController(self, plant)
+
+    def lam_model(self, plant: Plant, L_f: float) -> LamModel:
+        """The LAM model this config builds on ``plant`` (:func:`lam_model`)."""
+        return lam_model(self, plant, L_f)
+
+    def terminal_gain(self, plant: Plant) -> np.ndarray:
+        """``K`` of the terminal law ``h(x) = −K x`` (:func:`terminal_gain`)."""
+        return terminal_gain(self, plant)
 
 
 # ------------------------------------------------------------------ model pieces (CasADi)
@@ -251,51 +261,6 @@ def lam_model(cfg: LampcConfig, plant: Plant, L_f: float) -> LamModel:
         ls_exact=ca.Function("ls_exact", [x, u], [ca.vec(jac)]),
         flow=ca.Function("f", [x, u], [fx]),
     )
-
-
-# ------------------------------------------------------------------ theory constants
-
-
-def _sup_over_box(fun, lo: np.ndarray, hi: np.ndarray, grid: int, refine: int = 4) -> float:
-    """``max fun(z)`` over the box ``lo ≤ z ≤ hi``: grid, then Powell from the best points."""
-    from scipy.optimize import minimize
-
-    axes = [np.linspace(a, b, grid) if b > a else np.array([a]) for a, b in zip(lo, hi)]
-    Z = np.array(list(itertools.product(*axes)))
-    vals = fun(Z)
-    best = float(np.nanmax(vals))
-    for z0 in Z[np.argsort(np.nan_to_num(vals, nan=-np.inf))[::-1][:refine]]:
-        res = minimize(lambda z: -float(fun(z[None, :])[0]), z0, method="Powell",
-                       bounds=list(zip(lo, hi)), options={"xtol": 1e-6, "ftol": 1e-10, "maxfev": 2000})
-        if np.isfinite(res.fun):
-            best = max(best, -float(res.fun))
-    return best
-
-
-def theory_constants(model: LamModel, plant: Plant, grid: int) -> tuple[float, float]:
-    """``(ε, L_s)`` from their definitions over ``X × U`` (module docstring)."""
-    n = plant.n
-    lo = np.concatenate([plant.X.lower, plant.U.lower])
-    hi = np.concatenate([plant.X.upper, plant.U.upper])
-    if not np.all(np.isfinite(lo) & np.isfinite(hi)):
-        return float("inf"), float("inf")
-    grid = grid + (grid % 2)  # even: no grid coordinate is 0, where the norms have kinks
-
-    def eps_fun(Z):
-        return np.asarray(model.eps_exact.map(len(Z))(Z[:, :n].T, Z[:, n:].T), float).reshape(-1)
-
-    def ls_fun(Z):
-        J = np.asarray(model.ls_exact.map(len(Z))(Z[:, :n].T, Z[:, n:].T), float)
-        return np.linalg.norm(J.T.reshape(len(Z), n, n), 2, axis=(1, 2))
-
-    return _sup_over_box(eps_fun, lo, hi, grid), _sup_over_box(ls_fun, lo, hi, grid)
-
-
-def tightening_radii(epsilon: float, L_s: float, N: int) -> np.ndarray:
-    """``r_i = ε (Σ_{p=1}^{i} (L_s+1)^{p−1} + 1)`` of (3.12) for ``i = 0..N`` (``r_0 = ε``)."""
-    q = L_s + 1.0
-    return np.array([epsilon * (sum(q ** (p - 1) for p in range(1, i + 1)) + 1.0)
-                     for i in range(N + 1)])
 
 
 def shrink(box: Box, r: float) -> Box:

@@ -23,11 +23,13 @@ from typing import ClassVar, Literal, Union
 import numpy as np
 from pydantic import Field, PositiveFloat
 
-from rampc_cli.capabilities import Capability as C
-from rampc_cli.config import Matrix
+from rampc_cli.config.base import Matrix
+from rampc_cli.config.capabilities import Capability as C
 from rampc_cli.controllers.ampc import UncertaintyConfig
 from rampc_cli.controllers.nmpc import MpcConfigBase, NmpcController
 from rampc_cli.controllers.uncertainty import Bounds
+from rampc_cli.guarantees.check import Theory
+from rampc_cli.guarantees.multistage import MULTISTAGE
 from rampc_cli.interfaces import Command
 from rampc_cli.plants.base import Plant
 
@@ -36,6 +38,7 @@ class MultistageConfig(MpcConfigBase):
     """Multi-stage MPC, robust horizon 1: branches at Ω's box vertices and centre (QP or NLP)."""
 
     type: Literal["multistage"] = "multistage"
+    theory: ClassVar[Theory] = MULTISTAGE  # rampc_cli.guarantees.multistage: its check and monitors
     needs: ClassVar[frozenset[C]] = frozenset({C.L_X})  # solver qp: LINEAR (MpcConfigBase)
     uncertainty: UncertaintyConfig = Field(description="constants of Assumption 1 for Δ: Ω = B(θ), (2.6)")
     branches: Union[Literal["vertices"], Matrix] = Field(

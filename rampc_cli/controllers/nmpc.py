@@ -19,9 +19,11 @@ from typing import ClassVar, Literal, Union
 import numpy as np
 from pydantic import Field, PositiveFloat, PositiveInt, StrictBool, model_validator
 
-from rampc_cli.capabilities import Capability as C
-from rampc_cli.config import BoxSpec, HorizonPeriod
+from rampc_cli.config.base import BoxSpec, HorizonPeriod
+from rampc_cli.config.capabilities import Capability as C
 from rampc_cli.controllers.costs import QuadraticCostConfig
+from rampc_cli.guarantees.check import Theory
+from rampc_cli.guarantees.nmpc import NMPC
 from rampc_cli.interfaces import Command, SolveResult
 from rampc_cli.plants.base import Box, Plant
 from rampc_cli.solvers.ocp import OcpSpec, riccati_terminal_weight, shifted_plan
@@ -35,7 +37,7 @@ except ImportError:  # numpy < 2
 class MpcConfigBase(HorizonPeriod):
     """Fields every sampled-data MPC shares: horizon, period, cost, constraints."""
 
-    needs: ClassVar[frozenset[C]] = frozenset()  # rampc_cli.capabilities
+    needs: ClassVar[frozenset[C]] = frozenset()  # rampc_cli.config.capabilities
     solver_needs: ClassVar[dict] = {"qp": frozenset({C.LINEAR})}
 
     horizon: PositiveFloat = Field(description="prediction horizon T in s (docs/algorithms.md §5 aircraft: 1.5)")
@@ -95,6 +97,7 @@ class NmpcConfig(MpcConfigBase):
     """Nominal MPC baseline (Δ̂ ≡ 0): exact condensed QP or multiple-shooting NLP."""
 
     type: Literal["nmpc"] = "nmpc"
+    theory: ClassVar[Theory] = NMPC  # rampc_cli.guarantees.nmpc: its check and monitors
     soft_constraints: PositiveFloat | None = Field(
         default=1e3, description="QP path: when the hard problem is infeasible, solve it with the node "
                                  "constraints softened by this exact ℓ1 penalty per unit violation and "

@@ -34,11 +34,13 @@ from typing import ClassVar, Literal, Union
 import numpy as np
 from pydantic import Field, PositiveFloat
 
-from rampc_cli.capabilities import Capability as C
-from rampc_cli.config import Matrix
+from rampc_cli.config.base import Matrix
+from rampc_cli.config.capabilities import Capability as C
 from rampc_cli.controllers.ampc import UncertaintyConfig
 from rampc_cli.controllers.nmpc import QpOnlyConfig
 from rampc_cli.controllers.uncertainty import Bounds
+from rampc_cli.guarantees.check import Theory
+from rampc_cli.guarantees.tube import TUBE
 from rampc_cli.interfaces import Command
 from rampc_cli.plants.base import Plant
 from rampc_cli.solvers.invariant_sets import (
@@ -54,6 +56,7 @@ class TubeConfig(QpOnlyConfig):
     """Tube MPC (Mayne et al. 2005) with the RKKM mRPI outer approximation, linear plants."""
 
     type: Literal["tube"] = "tube"
+    theory: ClassVar[Theory] = TUBE  # rampc_cli.guarantees.tube: its check and monitors
     needs: ClassVar[frozenset[C]] = frozenset({C.LINEAR, C.L_X})
     solver_needs: ClassVar[dict] = {"nlp": None}  # only the QP path exists
     uncertainty: UncertaintyConfig = Field(description="constants of Assumption 1 for Δ: Ω = B(θ), (2.6)")

@@ -22,8 +22,8 @@ from typing import ClassVar, Literal
 import numpy as np
 from pydantic import Field
 
-from rampc_cli.capabilities import Capability as C
-from rampc_cli.config import Vector
+from rampc_cli.config.base import Vector
+from rampc_cli.config.capabilities import Capability as C
 from rampc_cli.plants.base import Box, Plant, SymmetricBoxPlantConfig, TheoryConstants, linear_plant
 
 A = np.array([[-0.1686, 0.9562], [-0.4002, -0.3393]])

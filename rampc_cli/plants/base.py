@@ -14,10 +14,10 @@ from typing import ClassVar
 
 import numpy as np
 
-from rampc_cli.capabilities import Capability
-from rampc_cli.config import Strict, check_len
+from rampc_cli.config.base import Strict, check_len
+from rampc_cli.config.capabilities import Capability
+from rampc_cli.config.lazy import lazy
 from rampc_cli.interfaces import Box, TheoryConstants
-from rampc_cli.lazy import lazy
 
 ca = lazy("casadi")
 

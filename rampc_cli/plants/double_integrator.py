@@ -26,8 +26,8 @@ from typing import ClassVar, Literal
 import numpy as np
 from pydantic import Field, PositiveFloat
 
-from rampc_cli.capabilities import Capability as C
-from rampc_cli.config import Vector
+from rampc_cli.config.base import Vector
+from rampc_cli.config.capabilities import Capability as C
 from rampc_cli.plants.base import Box, Plant, PlantConfigBase, TheoryConstants, linear_plant
 
 A = np.array([[0.0, 1.0], [0.0, 0.0]])

@@ -39,9 +39,9 @@ from typing import ClassVar, Literal
 import numpy as np
 from pydantic import Field
 
-from rampc_cli.capabilities import Capability as C
-from rampc_cli.config import Vector
-from rampc_cli.lazy import lazy
+from rampc_cli.config.base import Vector
+from rampc_cli.config.capabilities import Capability as C
+from rampc_cli.config.lazy import lazy
 from rampc_cli.plants.base import (
     Box,
     ControlAffinePlant,

@@ -3,7 +3,7 @@
 Every QP in rampc that is re-solved with the same Hessian ``H`` (and usually the same
 constraint matrix ``A``) — the condensed nominal QP (:mod:`~rampc_cli.solvers.qp`), the
 scenario min-max QP (:mod:`~rampc_cli.solvers.minmax`), the online explicit-MPC fallback
-(:mod:`~rampc_cli.solvers.mpqp`) — goes through :class:`DaqpWorkspace`:
+(:mod:`~rampc_cli.solvers.explicit.mpqp`) — goes through :class:`DaqpWorkspace`:
 
 - the first solve calls ``daqp.Model.setup`` (allocates the workspace and factors ``H``),
   every later one ``update`` (``f``, the bounds and, if given, ``A``) then ``solve``: DAQP

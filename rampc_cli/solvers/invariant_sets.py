@@ -35,7 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rampc_cli.lazy import lazy
+from rampc_cli.config.lazy import lazy
 
 sla = lazy("scipy.linalg")  # on first use (loading a scenario needs none)
 

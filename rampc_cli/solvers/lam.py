@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rampc_cli.lazy import lazy
+from rampc_cli.config.lazy import lazy
 from rampc_cli.solvers.nlp import ipopt_options
 
 ca = lazy("casadi")

@@ -48,7 +48,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rampc_cli.lazy import lazy
+from rampc_cli.config.lazy import lazy
 from rampc_cli.solvers.minmax import (
     ball_sets,
     shifted_directions,

@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 
-from rampc_cli.lazy import lazy
+from rampc_cli.config.lazy import lazy
 from rampc_cli.solvers.ocp import OcpSpec, SolveResult
 
 ca = lazy("casadi")

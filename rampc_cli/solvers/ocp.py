@@ -29,8 +29,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rampc_cli.config.lazy import lazy
 from rampc_cli.interfaces import SolveResult  # noqa: F401 - the solvers' result record, re-exported
-from rampc_cli.lazy import lazy
 from rampc_cli.plants.base import Box, Plant
 
 sla = lazy("scipy.linalg")  # on first use: loading a scenario (its config classes) needs none

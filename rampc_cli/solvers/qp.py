@@ -23,7 +23,7 @@ from types import MappingProxyType
 
 import numpy as np
 
-from rampc_cli.lazy import lazy
+from rampc_cli.config.lazy import lazy
 from rampc_cli.solvers.daqp_workspace import BIG, DAQP_STATUS, DaqpWorkspace, daqp_status
 from rampc_cli.solvers.ocp import ExactDiscretisation, OcpSpec, SolveResult
 

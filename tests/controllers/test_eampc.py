@@ -17,10 +17,10 @@ from rampc_cli.controllers.eampc import (
 from rampc_cli.record.mcap_read import read_mcap
 from rampc_cli.runner import execute
 from rampc_cli.scenario import load_scenario
-from rampc_cli.solvers import mpqp_build
-from rampc_cli.solvers.mpqp import Partition
-from rampc_cli.solvers.mpqp_blocks import BlockPartition, split
-from rampc_cli.solvers.mpqp_build import BuildSettings, build_partition
+from rampc_cli.solvers.explicit import build as mpqp_build
+from rampc_cli.solvers.explicit.blocks import BlockPartition, split
+from rampc_cli.solvers.explicit.build import BuildSettings, build_partition
+from rampc_cli.solvers.explicit.mpqp import Partition
 
 ROOT = Path(__file__).resolve().parents[2]
 POLY2 = ROOT / "scenarios" / "poly2_eampc.yaml"
@@ -106,7 +106,7 @@ def test_poly2_tightened_sets_from_scenario_constants():
 
 
 def test_renamed_and_scenario_chosen_keys_are_refused_with_the_fix():
-    from rampc_cli.yamlio import ScenarioError
+    from rampc_cli.config.errors import ScenarioError
 
     for sets, want in ((["controller.period=0.05"], "renamed: write `T:`"),
                        (["controller.gamma=0.04"], "renamed: write `Gamma:`"),
@@ -411,7 +411,7 @@ def test_figure_partition_prints_the_complexity_report(cache_dir, tmp_path):
 
 
 def test_progress_bar_only_on_a_terminal(capsys):
-    from rampc_cli.solvers.mpqp_build import _progress
+    from rampc_cli.solvers.explicit.build import _progress
 
     assert _progress("x", None) is None  # pytest's stderr is not a terminal
     bar = _progress("x", True)

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from rampc_cli.scenario import load_scenario
-from rampc_cli.solvers.mpqp_export import write_c
+from rampc_cli.solvers.explicit.export import write_c
 
 ROOT = Path(__file__).resolve().parents[2]
 CC = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")

@@ -12,8 +12,9 @@ import numpy as np
 import pytest
 
 from rampc_cli.scenario import load_scenario
-from rampc_cli.solvers import mpqp_cache, mpqp_kernel
-from rampc_cli.solvers.mpqp_build import BuildSettings, build_partition
+from rampc_cli.solvers.explicit import cache as mpqp_cache
+from rampc_cli.solvers.explicit import kernel as mpqp_kernel
+from rampc_cli.solvers.explicit.build import BuildSettings, build_partition
 
 ROOT = Path(__file__).resolve().parents[2]
 POLY2 = ROOT / "scenarios" / "poly2_eampc.yaml"
@@ -86,7 +87,7 @@ def test_controller_reports_a_rebuilt_cache_entry_as_a_warning(tmp_path, monkeyp
 
 
 def _kernel_in_subprocess(cache: Path, code: str = "") -> subprocess.CompletedProcess:
-    prog = ("from rampc_cli.solvers import mpqp_kernel as k\n"
+    prog = ("from rampc_cli.solvers.explicit import kernel as k\n"
             "lib = k.c_kernel()\n"
             "print(k.STATUS['kernel'], k.STATUS['path'], '|', k.STATUS['note'])\n" + code)
     env = {**os.environ, "RAMPC_CACHE_DIR": str(cache)}
@@ -140,7 +141,7 @@ def test_kernel_directory_open_to_others_is_refused(tmp_path):
 
 
 def test_scenario_chosen_cache_is_refused(tmp_path):
-    from rampc_cli.yamlio import ScenarioError
+    from rampc_cli.config.errors import ScenarioError
 
     with pytest.raises(ScenarioError, match="RAMPC_CACHE_DIR"):
         load_scenario(str(POLY2), [f"controller.explicit.cache_dir={tmp_path}"])
@@ -161,7 +162,7 @@ def test_a_nan_parameter_is_in_no_region(qp, tmp_path):
     th[1] = np.nan
     assert part.evaluate(th, hint=-1) == (-1, None)
     assert part.locate_batch(th[None])[0] == -1
-    from rampc_cli.solvers.mpqp import Partition
+    from rampc_cli.solvers.explicit.mpqp import Partition
 
     ref = Partition(part.d, part.nu, part.n_out, part.theta_lo, part.theta_hi, part.A, part.b,
                     part.offsets, part.K, part.k, part.active, part.info, kernel="numpy")

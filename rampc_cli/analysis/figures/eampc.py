@@ -54,9 +54,10 @@ def sigma_data(log) -> dict:
 def lemma1_phi0(scn: dict, plant) -> tuple[float, str] | None:
     """``φ(0)`` of (4.13) from the scenario's controller constants, and the norm."""
     from rampc_cli.controllers.eampc import EampcConfig, EampcController, migrate_legacy
+    from rampc_cli.registry import catalogue
 
     c = scn.get("controller", {})
-    if c.get("type") != "eampc":
+    if catalogue("controllers").get(c.get("type")) is not EampcConfig:
         return None
     cfg = EampcConfig.model_validate({**migrate_legacy(c), "solver": "online"})
     ctrl = EampcController(cfg, plant)
@@ -120,7 +121,9 @@ def plot_partition(scn, out: Path, axes: tuple[int, int] = (0, 1), fix: str = ""
     plt = pyplot()
     from matplotlib.colors import ListedColormap
 
-    if scn.controller.type != "eampc":
+    from rampc_cli.controllers.eampc import EampcConfig
+
+    if not isinstance(scn.controller, EampcConfig):
         raise ValueError("not an EAMPC scenario")
     plant = scn.plant.build()
     cfg = scn.controller.model_copy(update={"solver": "explicit"})

@@ -6,7 +6,7 @@ from typing import Literal
 
 from pydantic import Field, NonNegativeInt, PositiveFloat, field_validator, model_validator
 
-from rampc_cli.config import Strict
+from rampc_cli.config.base import Strict
 from rampc_cli.dxl import pincherx as px
 
 

@@ -9,8 +9,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from rampc_cli.config.lazy import lazy
 from rampc_cli.dxl import pincherx as bus
-from rampc_cli.lazy import lazy
 
 optimize = lazy("scipy.optimize")  # imported on first use (not by `rampc validate`)
 

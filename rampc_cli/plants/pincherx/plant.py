@@ -141,9 +141,9 @@ from typing import ClassVar, Literal
 import numpy as np
 from pydantic import Field, PrivateAttr, model_validator
 
-from rampc_cli.capabilities import Capability as C
-from rampc_cli.config import BoxSpec, Vector
-from rampc_cli.lazy import lazy
+from rampc_cli.config.base import BoxSpec, Vector
+from rampc_cli.config.capabilities import Capability as C
+from rampc_cli.config.lazy import lazy
 from rampc_cli.plants.base import Box, ControlAffinePlant, PlantConfigBase, TheoryConstants
 from rampc_cli.plants.pincherx.kinematics import (
     OMEGA_MAX,

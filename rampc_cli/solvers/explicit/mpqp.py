@@ -1,9 +1,9 @@
 """Explicit solution of a multiparametric QP: the problem, its critical regions, point location.
 
-The build lives in :mod:`rampc_cli.solvers.mpqp_build`, the disk cache in
-:mod:`rampc_cli.solvers.mpqp_cache`, the C kernel in :mod:`rampc_cli.solvers.mpqp_kernel`,
-separable problems in :mod:`rampc_cli.solvers.mpqp_blocks`, the C export in
-:mod:`rampc_cli.solvers.mpqp_export`.
+The build lives in :mod:`rampc_cli.solvers.explicit.build`, the disk cache in
+:mod:`rampc_cli.solvers.explicit.cache`, the C kernel in :mod:`rampc_cli.solvers.explicit.kernel`,
+separable problems in :mod:`rampc_cli.solvers.explicit.blocks`, the C export in
+:mod:`rampc_cli.solvers.explicit.export`.
 
 The problem (condensed; parameter ``θ ∈ Θ = [θ_lo, θ_hi] ⊂ R^d``, decision ``U ∈ R^{n_U}``)::
 
@@ -40,7 +40,7 @@ reason); a partial partition is still exact where it has regions.
 
 **Point location**: every region's non-redundant rows ``[a | −b]`` (unit normals, Θ's own
 rows included where they are facets) are stacked; ``θ`` is in region ``r`` iff all its rows
-give ``aᵀθ − b ≤ tol``. A small C kernel (:mod:`rampc_cli.solvers.mpqp_kernel`: compiled
+give ``aᵀθ − b ≤ tol``. A small C kernel (:mod:`rampc_cli.solvers.explicit.kernel`: compiled
 with the system C compiler into a private, hash-checked cache directory; called through
 ``ctypes``) scans the regions with early exit, trying the
 previous step's region first: on poly2 (143–169 regions) a query costs ~2 µs from Python
@@ -70,7 +70,7 @@ from dataclasses import dataclass
 import daqp
 import numpy as np
 
-from rampc_cli.solvers.mpqp_kernel import c_kernel
+from rampc_cli.solvers.explicit.kernel import c_kernel
 
 ALGORITHM_VERSION = "geometric-facet-step/mc-gap-fill v2"
 BIG = 1e30  # DAQP's infinity

@@ -3,7 +3,7 @@
 Location: :func:`rampc_cli.solvers.cachedir.default_cache_dir` — chosen by the user's
 environment, never by a scenario.
 An entry is ``mpqp/<key>.npz`` (the key: SHA-256 of the problem data and the build
-settings, :meth:`~rampc_cli.solvers.mpqp.ParametricQP.key`) holding the regions, the laws,
+settings, :meth:`~rampc_cli.solvers.explicit.mpqp.ParametricQP.key`) holding the regions, the laws,
 the build facts and ``sha256``: a hash over every array and the facts, recomputed on load.
 An entry whose hash does not match (damaged or edited), whose arrays are not finite, or whose
 offsets do not index its rows is not used: the caller rebuilds it and says why
@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from rampc_cli.solvers.cachedir import default_cache_dir  # noqa: F401 - re-exported
-from rampc_cli.solvers.mpqp import Partition
+from rampc_cli.solvers.explicit.mpqp import Partition
 
 FIELDS = ("d", "nu", "n_out", "theta_lo", "theta_hi", "A", "b", "offsets", "K", "k", "active")
 

@@ -4,7 +4,7 @@ Every config is strict (``extra="forbid"``) so a typo is an error, not a silentl
 key, and every number in it is finite (``allow_inf_nan=False``: ``.inf``/``.nan``/``1e400``
 are refused where they are read, not met as an OverflowError or a run that never ends). Cross-field checks raise ``ValueError("[field.path] message")``: the bracketed path,
 relative to the model that raises, lets the YAML loader point at the right line
-(see :mod:`rampc_cli.yamlio`).
+(see :mod:`rampc_cli.config`).
 """
 
 from __future__ import annotations

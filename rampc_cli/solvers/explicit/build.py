@@ -1,12 +1,12 @@
 """The offline build of an explicit partition (geometric exploration + Monte Carlo gap check).
 
-See :mod:`rampc_cli.solvers.mpqp` for the regions and the exploration. The per-region cost
+See :mod:`rampc_cli.solvers.explicit.mpqp` for the regions and the exploration. The per-region cost
 is kept low by: Chebyshev LPs in DAQP (C) rather than HiGHS, point location in the C kernel
 during the build, and solving the Monte Carlo sample online only where no region holds it
 (a point inside a region is feasible by construction, so only the rest needs the QP). None of
 these changes what is computed: the regions are the same critical regions (4.4).
 
-:func:`build_partition` reads/writes the disk cache (:mod:`rampc_cli.solvers.mpqp_cache`);
+:func:`build_partition` reads/writes the disk cache (:mod:`rampc_cli.solvers.explicit.cache`);
 an entry that fails its integrity check is rebuilt and ``info["cache_warning"]`` says so.
 A progress bar (tqdm, on a terminal only) shows the regions found and the gap-check pass.
 """
@@ -21,8 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-from rampc_cli.solvers import mpqp_cache
-from rampc_cli.solvers.mpqp import (
+from rampc_cli.solvers.explicit import cache as mpqp_cache
+from rampc_cli.solvers.explicit.mpqp import (
     ALGORITHM_VERSION,
     OnlineQP,
     ParametricQP,

@@ -33,13 +33,13 @@ import traceback
 from dataclasses import dataclass
 from pathlib import Path
 
-from rampc_cli.backends.guard import FallbackGuard
-from rampc_cli.guarantees import check_record
+from rampc_cli.guarantees.check import check_record
+from rampc_cli.guarantees.monitors import Monitors
 from rampc_cli.interfaces import Backend, Controller, Plant
-from rampc_cli.monitors import Monitor
 from rampc_cli.record.logger import LoggerClient
 from rampc_cli.record.rundir import RunDir, git_commit, utc_now, versions
 from rampc_cli.record.sink import Fanout, RunMeta, SignalInfo, make_sink
+from rampc_cli.runner.guard import FallbackGuard
 from rampc_cli.scenario import Scenario
 
 
@@ -140,7 +140,7 @@ def closed_loop(scn: Scenario, comp: Components, sink, stop: StopFlag, progress=
     duration = scn.duration
     ctrl.reset(scn.seed)
     y, info = backend.reset(scn.seed)
-    monitor = Monitor(scn, getattr(comp, "plant", None), ctrl)  # rampc_cli.monitors: bounds vs truth
+    monitor = Monitors(scn, getattr(comp, "plant", None), ctrl)  # rampc_cli.guarantees.monitors: bounds vs truth
     t, k = 0.0, 0
     if hasattr(backend, "set_stop"):  # honoured inside long integrations, not only between steps
         backend.set_stop(lambda: stop.signal is not None)

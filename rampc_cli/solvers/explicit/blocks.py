@@ -1,6 +1,6 @@
 """Separable mp-QPs: detect independent blocks from the matrices, one partition per block.
 
-The mp-QP of :mod:`rampc_cli.solvers.mpqp` (cost ``½UᵀHU + θᵀFᵀU``, bounds on ``U``, rows
+The mp-QP of :mod:`rampc_cli.solvers.explicit.mpqp` (cost ``½UᵀHU + θᵀFᵀU``, bounds on ``U``, rows
 ``c_lo − Sθ ≤ CU ≤ c_hi − Sθ``, box ``Θ``) **decouples** when its variables split into
 groups that no matrix links: decision ``U_i`` and ``U_j`` are linked by ``H_ij ≠ 0`` or a
 shared row of ``C``; ``U_i`` and parameter ``θ_p`` by ``F_ip ≠ 0`` or a row with
@@ -27,8 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rampc_cli.solvers.mpqp import ParametricQP, Partition
-from rampc_cli.solvers.mpqp_build import BuildSettings, build_partition
+from rampc_cli.solvers.explicit.build import BuildSettings, build_partition
+from rampc_cli.solvers.explicit.mpqp import ParametricQP, Partition
 
 
 @dataclass

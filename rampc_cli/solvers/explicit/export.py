@@ -1,8 +1,8 @@
 """The explicit law as dependency-free C99 (what an embedded user of explicit MPC takes away).
 
 :func:`write_c` writes ``<name>.h``, ``<name>.c`` and ``README.md`` for a
-:class:`~rampc_cli.solvers.mpqp.Partition` or a separable
-:class:`~rampc_cli.solvers.mpqp_blocks.BlockPartition`: per block its regions' rows
+:class:`~rampc_cli.solvers.explicit.mpqp.Partition` or a separable
+:class:`~rampc_cli.solvers.explicit.blocks.BlockPartition`: per block its regions' rows
 ``[a | −b]`` (θ in region r iff aᵀθ − b ≤ tol on every row, Yang (2021) (4.4)), the affine law
 of the first move ``u = K_r θ + k_r`` (``U[:n_out]``, the applied input), and the indices of
 θ and u it reads and writes. ``<name>_evaluate(theta, u, hint)`` locates θ block by block —

@@ -13,7 +13,7 @@ from pathlib import Path
 
 def shipped_dir() -> Path:
     """The directory of the shipped scenario files."""
-    return Path(__file__).resolve().parent / "scenarios"
+    return Path(__file__).resolve().parents[1] / "scenarios"
 
 
 def shipped() -> dict[str, Path]:

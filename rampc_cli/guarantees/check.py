@@ -1,0 +1,125 @@
+"""The check machinery: items with how they were obtained and their verdict, one verdict line
+per scenario (``guaranteed`` or ``heuristic: …``), and the :class:`Theory` a controller
+config declares (``theory`` class attribute: its check and its run-time monitors).
+
+``check_scenario`` asks the scenario's controller config for its theory; nothing here knows
+a controller by name. The result is a plain dict (recorded in every run's manifest under
+``check``)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+
+SECTIONS = ("constants", "sets", "assumptions", "run time")
+
+
+@dataclass
+class Item:
+    """One row: ``section`` (constants | assumptions | sets | run time), a name with its
+    equation, the value, how it was obtained, the verdict and whether it departs from the
+    theory (``heuristic``)."""
+
+    section: str
+    name: str
+    value: str
+    source: str
+    verdict: str
+    heuristic: bool = False
+    short: str = ""  # what departs, for the verdict line
+
+
+@dataclass
+class Check:
+    controller: str
+    theorem: str
+    items: list[Item] = field(default_factory=list)
+
+    def add(self, section, name, value, source, verdict, heuristic=False, short="") -> None:
+        self.items.append(Item(section, name, value, source, verdict, heuristic, short))
+
+    @property
+    def departures(self) -> list[str]:
+        out = [i.short or f"{i.name} {i.verdict}" for i in self.items
+               if i.heuristic or i.verdict.startswith(("fails", "wrong"))]
+        unchecked = [i.name for i in self.items  # an assumption nobody checked backs nothing
+                     if i.verdict.startswith("not checked") and i.section != "run time" and not i.heuristic]
+        return out + ([f"not checked: {'; '.join(unchecked)}"] if unchecked else [])
+
+    @property
+    def verdict(self) -> str:
+        d = self.departures
+        return "guaranteed" if not d else "heuristic: " + "; ".join(d)
+
+    @property
+    def guaranteed(self) -> bool:
+        return not self.departures
+
+    def as_dict(self) -> dict:
+        return {"controller": self.controller, "theorem": self.theorem,
+                "items": [asdict(i) for i in self.items], "verdict": self.verdict,
+                "guaranteed": self.guaranteed}
+
+
+@dataclass(frozen=True)
+class Theory:
+    """What a controller family can promise: ``check(scn, plant) -> Check`` (``rampc check``,
+    the manifest's ``check``) and ``monitors(scn, plant, controller) -> [monitor]`` (the
+    run-time monitors of its lemmas, :mod:`rampc_cli.guarantees.monitors`)."""
+
+    check: Callable
+    monitors: Callable = lambda scn, plant, controller: []
+
+
+def theory_of(cfg) -> Theory | None:
+    """The theory a controller config declares (``None``: it declares none)."""
+    return getattr(type(cfg), "theory", None)
+
+
+def table(check: dict) -> list[str]:
+    """The check (``Check.as_dict()``) as text lines."""
+    lines = [f"check: {check['controller']} — {check['theorem']}"]
+    section = None
+    order = {s: i for i, s in enumerate(SECTIONS)}
+    for it in sorted(check["items"], key=lambda i: order.get(i["section"], len(order))):
+        if it["section"] != section:
+            section = it["section"]
+            lines.append(f"  {section}:")
+        src = f" [{it['source']}]" if it["source"] else ""
+        val = f" = {it['value']}" if it["value"] else ""
+        lines.append(f"    {it['name']}{val}{src}" + (f": {it['verdict']}" if it["verdict"] else ""))
+    lines.append(f"  verdict: {check['verdict']}")
+    return lines
+
+
+_RECORDS: dict[str, dict] = {}
+
+
+def check_record(scn) -> dict:
+    """``check_scenario(scn).as_dict()``, never raising (a check that cannot be made says
+    why), computed once per plant + controller + disturbance in a process (sweeps)."""
+    import json
+
+    r = scn.resolved()
+    key = json.dumps([r["plant"], r["controller"], r["disturbance"], r["noise"], r["duration"]],
+                     sort_keys=True)
+    if key not in _RECORDS:
+        try:
+            _RECORDS[key] = check_scenario(scn).as_dict()
+        except Exception as exc:  # noqa: BLE001 - the check is a report, never a reason to fail a run
+            _RECORDS[key] = {"controller": scn.controller.type, "theorem": "", "items": [],
+                             "verdict": f"heuristic: the check could not be made ({type(exc).__name__}: {exc})",
+                             "guaranteed": False}
+    return _RECORDS[key]
+
+
+def check_scenario(scn) -> Check:
+    """The check of a validated :class:`rampc_cli.scenario.Scenario`, from its controller's
+    :class:`Theory`."""
+    theory = theory_of(scn.controller)
+    if theory is None:
+        c = Check(scn.controller.type, "no theorem recorded for this controller")
+        c.add("assumptions", "guarantee", "", "",
+              "not checked (its config declares no theory: docs/adding-a-component.md)", True)
+        return c
+    return theory.check(scn, scn.plant.build())

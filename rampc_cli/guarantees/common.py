@@ -1,0 +1,126 @@
+"""What every controller family's check shares: sample grids, and the constants of Δ and f
+checked against the scenario (Assumption 1 (2.4)–(2.6); l_x, l_u (2.3)).
+
+The sampled values are lower estimates: an item backed only by them is ``sampled``."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+
+from rampc_cli.guarantees.check import Check
+
+SAMPLES_PER_AXIS = 0  # grid points per coordinate (0: as many as fit in the cap; box edges included)
+SEED = 0  # the random part of the samples (reproducible)
+
+
+def fmt(v: float) -> str:
+    return f"{v:.4g}"
+
+
+def grid(lo, hi, per_axis: int = SAMPLES_PER_AXIS, cap: int = 10000) -> np.ndarray:
+    """Points of the box ``[lo, hi]``: a full grid (edges included) when it has at most
+    ``cap`` points, else the vertices plus ``cap`` uniform random points."""
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    k = per_axis if per_axis else min(101, int(round(cap ** (1.0 / lo.size))))
+    while k > 2 and k ** lo.size > cap:
+        k -= 1
+    if k ** lo.size <= cap and k > 2:
+        axes = [np.linspace(a, b, k) for a, b in zip(lo, hi)]
+        return np.array(list(itertools.product(*axes)), float)
+    rng = np.random.default_rng(SEED)
+    verts = np.array(list(itertools.product(*zip(lo, hi))), float) if lo.size <= 14 else np.empty((0, lo.size))
+    return np.vstack([verts, rng.uniform(lo, hi, size=(cap, lo.size))])
+
+
+def norm_order(norm: str):
+    return np.inf if norm == "inf" else 2
+
+
+def disturbance_samples(scn, plant, per_axis: int = 5, times: int = 201):
+    """Δ(t, x) on a grid of X × [0, duration]: ``(t (k,), x (k, n), Δ (k, n))``."""
+    from rampc_cli.backends.disturbances import build_disturbance
+
+    delta = build_disturbance(scn.disturbance, plant.n)
+    xs = grid(plant.X.lower, plant.X.upper, per_axis, cap=2000)
+    ts = np.linspace(0.0, scn.duration, times)
+    T, Xs = np.repeat(ts, len(xs)), np.tile(xs, (len(ts), 1))
+    D = np.array([np.asarray(delta(t, x), float).reshape(-1) for t, x in zip(T, Xs)])
+    return T, Xs, D, delta
+
+
+def omega_items(c: Check, scn, plant, dc, bounds, derivatives: bool = True) -> None:
+    """Assumption 1 (2.4)–(2.5) and Δ ∈ Ω = B(θ), against the scenario's Δ, sampled."""
+    T, Xs, D, delta = disturbance_samples(scn, plant)
+    k = len(T)
+    nD = np.linalg.norm(D, axis=1)
+    worst = float(nD.max())
+    c.add("constants", "θ = l_Δ X̄ + b_Δ (2.6)", fmt(bounds.theta), "from the given constants",
+          "holds" if worst <= bounds.theta * (1 + 1e-9) else
+          f"fails (max ‖Δ‖ = {fmt(worst)} > θ by {fmt(worst - bounds.theta)})")
+    c.items[-1].source += f"; Δ sampled at {k} points of X × [0, {scn.duration:g}] s, max ‖Δ‖ = {fmt(worst)}"
+    ts = np.linspace(0.0, scn.duration, 2001)
+    b0 = float(max(np.linalg.norm(delta(t, np.zeros(plant.n))) for t in ts))
+    c.add("constants", "b_Δ ≥ ‖Δ(t, 0)‖ (2.5)", fmt(dc.b_delta), f"given; sampled max {fmt(b0)} over 2001 t",
+          "holds" if b0 <= dc.b_delta * (1 + 1e-9) + 1e-12 else
+          f"wrong (given {fmt(dc.b_delta)} < sampled {fmt(b0)})")
+    # l_Δ: pairs of grid points at the same t; l_t: the same x at neighbouring t
+    rng = np.random.default_rng(SEED)
+    nx = k // len(np.unique(T))
+    Dg = D.reshape(-1, nx, plant.n)  # (times, points, n)
+    Xg = Xs[:nx]
+    ti, i, j = rng.integers(0, len(Dg), 4000), rng.integers(0, nx, 4000), rng.integers(0, nx, 4000)
+    dx = np.linalg.norm(Xg[i] - Xg[j], axis=1)
+    ok = dx > 0
+    ld = float(np.max(np.linalg.norm(Dg[ti, i] - Dg[ti, j], axis=1)[ok] / dx[ok])) if ok.any() else 0.0
+    x_pts = Xs[rng.integers(0, k, 8)]  # 8 states × 2001 times
+    h = scn.duration / 2000
+    lt = 0.0
+    for x in x_pts:
+        vals = np.array([delta(t, x) for t in ts])
+        lt = max(lt, float(np.max(np.linalg.norm(np.diff(vals, axis=0), axis=1)) / h))
+    for name, given_v, seen, eq in (("l_Δ", dc.l_delta, ld, "(2.4)"), ("l_t", dc.l_t, lt, "(2.4)")):
+        c.add("constants", f"{name} {eq}", fmt(given_v), f"given; sampled max ratio {fmt(seen)}",
+              "holds" if seen <= given_v * (1 + 1e-6) + 1e-9 else
+              f"wrong (given {fmt(given_v)} < sampled {fmt(seen)})")
+    if not derivatives:  # θ = l_Δ X̄ + b_Δ is all a tube or a scenario tree uses
+        return
+    c.add("constants", "l_Δt, b_Δt, l_Δx, b_Δx (2.5)",
+          f"{fmt(dc.l_delta_t)}, {fmt(dc.b_delta_t)}, {fmt(dc.l_delta_x)}, {fmt(dc.b_delta_x)}",
+          "given", "not checked (derivative bounds of Δ are not sampled)")
+
+
+def plant_lipschitz_items(c: Check, plant, pc, given_lx, given_lu) -> None:
+    """l_x, l_u (2.3): exact for a linear plant; otherwise sampled difference quotients of
+    ``f`` on X × U (pairs differing in x only, resp. u only) against the value used."""
+    if plant.is_linear and given_lx is None and given_lu is None:
+        for name, v in (("l_x (2.3)", pc.l_x), ("l_u (2.3)", pc.l_u)):
+            c.add("constants", name, fmt(v), "analytic (‖A‖₂, ‖B‖₂: exact for a linear plant)", "holds")
+        return
+    seen_x, seen_u, k = lipschitz_samples(plant)
+    for name, v, given, seen in (("l_x (2.3)", pc.l_x, given_lx, seen_x), ("l_u (2.3)", pc.l_u, given_lu, seen_u)):
+        src = "given by the scenario" if given is not None else "plant constant"
+        src += f"; sampled max ratio {fmt(seen)} over {k} pairs of X × U"
+        c.add("constants", name, fmt(v), src,
+              "holds (on the samples)" if seen <= v * (1 + 1e-9) else
+              f"wrong (used {fmt(v)} < sampled {fmt(seen)})")
+
+
+def lipschitz_samples(plant, pairs: int = 20000) -> tuple[float, float, int]:
+    """Largest ``‖f(x,u) − f(y,u)‖/‖x − y‖`` and ``‖f(x,u) − f(x,v)‖/‖u − v‖`` seen on random
+    pairs of X × U (one vectorised call of ``f`` per batch; a lower estimate)."""
+    rng = np.random.default_rng(SEED)
+    n = plant.n
+    X = rng.uniform(plant.X.lower, plant.X.upper, (pairs, n))
+    Y = rng.uniform(plant.X.lower, plant.X.upper, (pairs, n))
+    U = rng.uniform(plant.U.lower, plant.U.upper, (pairs, plant.m))
+    V = rng.uniform(plant.U.lower, plant.U.upper, (pairs, plant.m))
+    # half the pairs close together: the local slope is what a Lipschitz bound must cover
+    Y[: pairs // 2] = X[: pairs // 2] + 1e-3 * (Y[: pairs // 2] - X[: pairs // 2])
+    V[: pairs // 2] = U[: pairs // 2] + 1e-3 * (V[: pairs // 2] - U[: pairs // 2])
+    f = plant.f.map(pairs)
+    fXU, fYU, fXV = (np.asarray(f(a.T, b.T), float).T for a, b in ((X, U), (Y, U), (X, V)))
+    rx = np.linalg.norm(fXU - fYU, axis=1) / np.maximum(np.linalg.norm(X - Y, axis=1), 1e-300)
+    ru = np.linalg.norm(fXU - fXV, axis=1) / np.maximum(np.linalg.norm(U - V, axis=1), 1e-300)
+    return float(rx.max()), float(ru.max()), pairs

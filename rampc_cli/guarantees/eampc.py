@@ -1,0 +1,234 @@
+"""Ch. 4, EAMPC: the tightening (4.13), (4.19)–(4.21) the controller uses, the check of
+Theorems 1–3's assumptions and the monitors of Lemmas 1–2.
+
+Check: ``l_x`` (4.6) and ``f_max`` (4.7) against sampled values, φ(T), Λ(T) (4.13), (4.19),
+the sets (4.21) (``tightening``: theory ⇒ printed (4.21); example ⇒ §4.7's numbers,
+heuristic), Theorem 1's ``x_0 ∈ X ⊖ B(Tφ(T))``, (4.22)–(4.25).
+
+Monitors: ``sigma_error`` (Lemma 1 (4.13)): ``‖f(x(t)) − σ_k‖ ≤ φ(t − t_k)`` on the dense
+truth over ``[t_k, t_{k+1}]`` (``f`` the drift; a scenario Δ is not part of it);
+``model_mismatch`` (Lemma 2 (4.16)): ``‖x(t) − z_k(t)‖ ≤ Tφ(T)`` with
+``z_k(t) = x(t_k) + (t − t_k)(σ_k + B u_k)`` on the dense truth. Norms: the config's ``norm``.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+
+from rampc_cli.guarantees.check import Check, Theory
+from rampc_cli.guarantees.common import fmt, grid, norm_order
+
+
+def max_norm_over_box(M, lo, hi, norm: str) -> float:
+    """``max_{z ∈ [lo, hi]} ‖M z‖`` (convex, so attained at a vertex)."""
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    M = np.atleast_2d(np.asarray(M, float))
+    ordv = np.inf if norm == "inf" else 2
+    if norm == "inf":
+        return float(np.max(np.maximum(M.clip(min=0) @ hi + M.clip(max=0) @ lo,
+                                       -(M.clip(min=0) @ lo + M.clip(max=0) @ hi))))
+    if lo.size > 16:
+        raise ValueError("2-norm bound over a box of more than 16 dimensions is not supported")
+    return float(max(np.linalg.norm(M @ np.array(v), ordv)
+                     for v in itertools.product(*zip(lo, hi))))
+
+
+@dataclass
+class Tightening:
+    """The bounds (4.13), (4.19)–(4.21) and the radii ``ε_0..ε_N``."""
+
+    l_x: float
+    f_max: float
+    bu_max: float
+    T: float
+    Gamma: float
+    N: int
+    rule: str = "theory"  # theory | example | none
+
+    @property
+    def guaranteed(self) -> bool:
+        """Only the printed (4.21) backs Theorem 1; ``example``/``none`` are heuristics."""
+        return self.rule == "theory"
+
+    def phi(self, tau: float) -> float:
+        return self.l_x * (self.f_max + self.bu_max) * (tau + self.Gamma * self.T)
+
+    @property
+    def Lambda(self) -> float:
+        return self.T * (self.Gamma * self.l_x + self.Gamma + self.l_x) * (self.f_max + self.bu_max)
+
+    @property
+    def gammas(self) -> np.ndarray:
+        return self.T * self.phi(self.T) + np.arange(self.N) * self.T * self.Lambda
+
+    def eps_of(self, rule: str) -> np.ndarray:
+        """``ε_0..ε_N`` under ``rule`` (ε_0 = 0: node 0 is not constrained)."""
+        s = np.concatenate([[0.0], np.cumsum(self.gammas)])
+        if rule == "theory":  # (4.21) as printed: (i+1)Tφ + Σ_{p<i} pTΛ
+            s[1:] += self.T * self.phi(self.T)
+        elif rule == "none":
+            s[:] = 0.0
+        return s
+
+    @property
+    def eps(self) -> np.ndarray:
+        """The radii the FHOCP uses (``rule``)."""
+        return self.eps_of(self.rule)
+
+
+def eampc_sets(l_x, f_max, bu_max, T, Gamma, N, mode: str) -> dict:
+    """φ(T), Λ(T) (4.13), (4.19), γ_i (4.20) and ε_0..ε_N under ``mode`` (``theory``: the
+    printed (4.21); ``example``: §4.7's ``ε_i = Σ_{j<i} γ_j``; ``none``), from the very
+    :class:`Tightening` the controller uses."""
+    t = Tightening(float(l_x), float(f_max), float(bu_max), float(T), float(Gamma), int(N), mode)
+    return {"phi_T": t.phi(T), "Lambda": t.Lambda, "gammas": t.gammas, "eps": t.eps,
+            "phi_NT": t.phi(N * T)}
+
+
+def eampc_constants(cfg, plant) -> dict:
+    """``l_x``, ``f_max``, ``max_U ‖Bu‖`` as the EAMPC config uses them (given, else the
+    plant's ``l_x`` and ``f_max = l_x max_X ‖x‖`` (4.7)) and ``phi(τ)`` (4.13)."""
+    X, U, n = plant.X, plant.U, plant.n
+    l_x = cfg.l_x if cfg.l_x is not None else plant.constants.get("l_x")
+    f_max = cfg.f_max if cfg.f_max is not None else l_x * max_norm_over_box(np.eye(n), X.lower, X.upper, cfg.norm)
+    bu_max = max_norm_over_box(np.asarray(plant.input_matrix, float), U.lower, U.upper, cfg.norm)
+    GT = cfg.Gamma * cfg.T
+    return {"l_x": l_x, "f_max": f_max, "bu_max": bu_max,
+            "phi": lambda tau: l_x * (f_max + bu_max) * (tau + GT)}
+
+
+def check(scn, plant) -> Check:
+    import casadi as ca
+
+    cfg = scn.controller
+    c = Check("eampc", "Ch. 4 Theorems 1–3 (x ∈ X between samples, recursive feasibility, UUB)")
+    n, N, T, G = plant.n, cfg.N, cfg.T, cfg.Gamma
+    ordv, X, U = norm_order(cfg.norm), plant.X, plant.U
+    Bu = np.asarray(plant.input_matrix, float)
+    pts = grid(X.lower, X.upper)
+    x = ca.SX.sym("x", n)
+    jac = ca.Function("J", [x], [ca.jacobian(plant.drift(x), x)])
+    Js = np.asarray(jac.map(len(pts))(pts.T), float).reshape(n, len(pts), n).transpose(1, 0, 2)
+    lx_seen = float(np.max(np.linalg.norm(Js, ordv, axis=(1, 2))))
+    F = np.array([plant.drift_numpy(p) for p in pts])
+    f_seen = float(np.max(np.linalg.norm(F, ordv, axis=1)))
+    l_x = cfg.l_x if cfg.l_x is not None else plant.constants.get("l_x")
+    src = "given by the scenario" if cfg.l_x is not None else "plant constant"
+    norm = "∞" if cfg.norm == "inf" else "2"
+    verdict = ("holds" if lx_seen <= l_x * (1 + 1e-9) else
+               f"wrong (given {fmt(l_x)} < sampled sup ‖∂f/∂x‖{norm} = {fmt(lx_seen)}; Lemma 1 (4.13) is not backed)")
+    c.add("constants", f"l_x (4.6), ‖·‖{norm}", fmt(l_x),
+          f"{src}; sampled {len(pts)} points of X, max ‖∂f/∂x‖{norm} = {fmt(lx_seen)}, bound used {fmt(l_x)}",
+          verdict, short=f"l_x = {fmt(l_x)} below the sampled {fmt(lx_seen)}")
+    x_max = max_norm_over_box(np.eye(n), X.lower, X.upper, cfg.norm)
+    f_max = cfg.f_max if cfg.f_max is not None else l_x * x_max
+    fsrc = "given by the scenario" if cfg.f_max is not None else "l_x · max_X ‖x‖ (4.7)"
+    c.add("constants", f"f_max (4.7), ‖·‖{norm}", fmt(f_max),
+          f"{fsrc}; sampled max ‖f(x)‖{norm} = {fmt(f_seen)} over {len(pts)} points",
+          "holds" if f_seen <= f_max * (1 + 1e-9) else f"wrong (given {fmt(f_max)} < sampled {fmt(f_seen)})",
+          short=f"f_max = {fmt(f_max)} below the sampled {fmt(f_seen)}")
+    bu_max = max_norm_over_box(Bu, U.lower, U.upper, cfg.norm)
+    c.add("constants", "max_U ‖Bu‖", fmt(bu_max), "analytic (box vertices)", "holds")
+    c.add("constants", "Γ ∈ (0, 1) (4.11)", f"{G:g}", "given", "holds")
+    mode = cfg.tightening  # theory | example | none
+    s = eampc_sets(l_x, f_max, bu_max, T, G, N, mode)
+    th = eampc_sets(l_x, f_max, bu_max, T, G, N, "theory")
+    c.add("constants", "Tφ(T) (4.13)", fmt(T * s["phi_T"]), f"φ(T) = {fmt(s['phi_T'])}", "holds")
+    c.add("constants", "Λ(T) (4.19)", fmt(s["Lambda"]), "", "holds")
+    half = np.minimum(X.upper, -X.lower)  # the box is shrunk by ε on every side
+    radii = ", ".join(fmt(e) for e in s["eps"])
+    widths = ", ".join(fmt(float(np.min(half)) - e) for e in s["eps"])
+    used = {"theory": "the printed (4.21) ε_i = (i+1)Tφ(T) + Σ_{p<i} pTΛ(T)",
+            "example": "§4.7's ε_i = Σ_{j<i} γ_j (leaves out Tφ(T))",
+            "none": "no tightening"}[mode]
+    empty = [i for i, e in enumerate(s["eps"]) if e >= float(np.min(half))]
+    if mode == "theory":
+        v = "holds" if not empty else f"fails (X̄_{empty[0]} is empty: ε = {fmt(s['eps'][empty[0]])} ≥ {fmt(float(np.min(half)))})"
+        heur = False
+    else:
+        short = float(th["eps"][N] - s["eps"][N])
+        v = f"heuristic ({used}: ε_N short of (4.21) by {fmt(short)})"
+        heur = True
+    c.add("sets", f"ε_0..ε_{N} [tightening: {mode}]", radii, used, v, heur,
+          {"theory": "", "example": "tightening: example (§4.7's sets, without the inter-sample "
+           "margin Tφ(T))", "none": "no tightening (tightening: none)"}[mode])
+    c.add("sets", f"X̄_0..X̄_{N} = X ⊖ B(ε_i), min half-width", widths, "", "")
+    if mode != "theory":
+        c.add("sets", "(4.21) as printed would give", ", ".join(fmt(float(np.min(half)) - e) for e in th["eps"]),
+              "", "")
+    # Theorem 1: x0 ∈ X ⊖ B(Tφ(T))
+    x0 = np.asarray(scn.plant.x0, float)
+    margin = float(np.min(np.minimum(X.upper - x0, x0 - X.lower)))
+    need = T * s["phi_T"]
+    c.add("assumptions", "Theorem 1: x_0 ∈ X ⊖ B(Tφ(T))", f"margin {fmt(margin)}", f"needs {fmt(need)}",
+          "holds" if margin >= need else f"fails (by {fmt(need - margin)})")
+    # (4.22): 0 ∈ int X̄_N; X̄_N ⊕ B(γ_{N−1}) ⊂ X_U = {x ∈ X̄_{N−1} | h(x) ∈ U}, h = −B⁺(x/T + f(x))
+    epsN = s["eps"][N]
+    c.add("assumptions", "(4.22) 0 ∈ int X̄_N", f"ε_N = {fmt(epsN)}", "",
+          "holds" if epsN < float(np.min(half)) else "fails (X̄_N empty)")
+    g1 = float(s["gammas"][N - 1]) if N >= 1 else 0.0
+    grow = epsN - g1
+    inner = s["eps"][N - 1] if N >= 2 else 0.0
+    c.add("assumptions", "(4.22) X̄_N ⊕ B(γ_{N−1}) ⊂ X̄_{N−1}", f"ε_N − γ_{{N−1}} = {fmt(grow)}",
+          f"ε_{{N−1}} = {fmt(inner)}",
+          "holds" if grow >= inner - 1e-12 else f"fails (by {fmt(inner - grow)})")
+    Binv = np.linalg.pinv(Bu)
+    lo, hi = X.lower + epsN - g1, X.upper - epsN + g1
+    if np.all(lo <= hi):
+        P = grid(lo, hi)
+        H = np.array([-Binv @ (p / T + plant.drift_numpy(p)) for p in P])
+        excess = float(np.max(U.violation(H)))
+        c.add("assumptions", "(4.22) h(x) = −B⁺(x/T + f(x)) ∈ U on X̄_N ⊕ B(γ_{N−1})",
+              f"max excess {fmt(excess)}", f"sampled {len(P)} points",
+              "holds" if excess <= 1e-9 else f"fails (h leaves U by up to {fmt(excess)})",
+              short=f"(4.22) fails: h leaves U by up to {fmt(excess)}")
+        nxt = np.array([p + T * (Bu @ h) + T * plant.drift_numpy(p) for p, h in zip(P, H)])
+        lim = float(np.min(half)) - epsN - T * s["phi_NT"]
+        out = float(np.max(np.linalg.norm(nxt, np.inf, axis=1)))
+        c.add("assumptions", "(4.23) x + BTh(x) + Tf(x) ∈ X̄_N ⊖ B(Tφ(NT))",
+              f"max ‖·‖∞ {fmt(out)}", f"bound {fmt(lim)}; sampled {len(P)} points",
+              "holds" if out <= lim + 1e-9 else f"fails (by {fmt(out - lim)})")
+    else:
+        c.add("assumptions", "(4.22)–(4.23) on X̄_N ⊕ B(γ_{N−1})", "", "", "fails (X̄_N is empty)")
+    c.add("assumptions", "(4.24) Lipschitz L, V_f; L ≥ η(‖x‖)", "", "quadratic cost on bounded X",
+          "holds" if np.all(np.linalg.eigvalsh(cfg.cost.matrices(n, plant.m)[0]) > 0)
+          else "fails (Q not positive definite: no class-K lower bound η)")
+    c.add("assumptions", "(4.25) V_f decrease under h up to d", "", "",
+          "not checked (holds for some d on a bounded set; d is not computed)")
+    c.add("run time", "Ch. 4 Lemma 1 ‖f(x) − σ_k‖ ≤ φ(t − t_k)", "", "", "not checked (a run-time fact: monitor sigma_error)")
+    c.add("run time", "Ch. 4 Lemma 2 ‖x(t) − z_k(t)‖ ≤ Tφ(T)", fmt(T * s["phi_T"]), "",
+          "not checked (a run-time fact: monitor model_mismatch)")
+    return c
+
+
+class LemmaBounds:
+    """``sigma_error`` and ``model_mismatch`` (Ch. 4 Lemmas 1–2) on the dense truth."""
+
+    def __init__(self, cfg, plant):
+        self.plant = plant
+        self.ord = np.inf if cfg.norm == "inf" else 2
+        self.phi = eampc_constants(cfg, plant)["phi"]
+        self.T, self.Bu = cfg.T, np.asarray(plant.input_matrix, float)
+
+    def update(self, t, t_next, cmd, before, after, emit) -> None:
+        if "/estimator/sigma" not in cmd.info:
+            return
+        ts, xs = after["segment"]
+        xs = np.atleast_2d(np.asarray(xs, float))
+        sigma = np.asarray(cmd.info["/estimator/sigma"]["sigma"], float)
+        tau = np.asarray(ts, float) - ts[0]
+        F = np.array([self.plant.drift_numpy(x) for x in xs])
+        err = np.linalg.norm(F - sigma, self.ord, axis=1)
+        bound = np.array([self.phi(v) for v in tau])
+        j = int(np.argmax(err / bound))
+        emit("sigma_error", float(err[j]), float(bound[j]))
+        u = np.asarray(after["u_applied"], float)
+        z = xs[0] + tau[:, None] * (sigma + self.Bu @ u)[None, :]
+        mis = float(np.max(np.linalg.norm(xs - z, self.ord, axis=1)))
+        emit("model_mismatch", mis, self.T * self.phi(self.T))
+
+
+EAMPC = Theory(check=check, monitors=lambda scn, plant, controller: [LemmaBounds(scn.controller, plant)])
