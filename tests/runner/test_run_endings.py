@@ -90,7 +90,7 @@ def check_interrupted(proc, run_dir, out, first: str) -> dict:
 
 
 def test_an_interrupted_run_reports_the_time_it_ran_not_the_planned_duration(tmp_path):
-    """(SIGINT and SIGTERM both interrupt: tests/test_run.py; here the time it ran.)"""
+    """(SIGINT and SIGTERM both interrupt: tests/runner/test_run.py; here the time it ran.)"""
     proc, run_dir = start_long_run(tmp_path)
     proc.send_signal(signal.SIGTERM)
     out, _ = proc.communicate(timeout=60)
