@@ -27,7 +27,7 @@ import numpy as np
 from rampc_cli.record.mcap_read import RunLog, read_mcap
 from rampc_cli.record.table import Table, topic_table
 
-__all__ = ["Run", "Sweep", "open_run", "open_sweep", "run_scenario", "PandasMissing"]
+__all__ = ["Run", "Sweep", "find_runs", "open_run", "open_sweep", "run_scenario", "PandasMissing"]
 
 
 class PandasMissing(ImportError):
@@ -44,10 +44,14 @@ def _pandas():
     return pandas
 
 
-def _run_dir(path: str | Path) -> Path:
+def _run_dir(path: str | Path, root: str | Path = "runs") -> Path:
+    from rampc_cli.record.index import resolve
+
     p = Path(path)
     if p.is_file() and p.suffix in (".mcap", ".json"):
         p = p.parent
+    elif str(path) == "latest" or str(path).startswith("@"):
+        p = resolve(str(path), root)[0]
     if not (p / "log.mcap").exists():
         raise FileNotFoundError(f"{path}: not a run directory (no log.mcap in it)")
     return p
@@ -134,10 +138,23 @@ class Run:
         return self.log.trajectory()
 
 
-def open_run(path: str | Path) -> Run:
-    """Open a run directory (or its ``log.mcap``); raises FileNotFoundError."""
-    d = _run_dir(path)
+def open_run(path: str | Path, root: str | Path = "runs") -> Run:
+    """Open a run: its directory (or ``log.mcap``), ``"latest"`` or ``"@NAME"`` (looked up
+    under ``root``); returns a :class:`Run`; raises FileNotFoundError, or
+    :class:`rampc_cli.record.index.RunRefError` (a ValueError) for a name that names no run."""
+    d = _run_dir(path, root)
     return Run(d, read_mcap(d / "log.mcap"))
+
+
+def find_runs(where: list[str] | tuple = (), sort: str | None = None, root: str | Path = "runs") -> list[dict]:
+    """The runs under ``root`` as rows of the run index (``rampc runs``): ``where`` holds
+    ``"KEY OP VALUE"`` filters (``"controller=ampc"``, ``"total_cost<10"``, ``"tags=baseline"``),
+    ``sort`` a key (``"-total_cost"`` descending). Returns a list of dicts (``run``, ``name``,
+    ``scenario``, ``plant``, ``controller``, ``ending``, ``verdict``, ``tags``, every metric …);
+    ``open_run(row["run"])`` opens one."""
+    from rampc_cli.record.index import RunIndex
+
+    return RunIndex(root).query(list(where), sort)
 
 
 @dataclass
@@ -210,13 +227,14 @@ def _override(path: str, value: Any) -> str:
 
 def run_scenario(scenario: str | Path | Mapping, overrides: Mapping[str, Any] | None = None,
                  seed: int | None = None, duration: float | None = None, out: str | Path = "runs",
-                 rerun: str = "off") -> Run:
+                 rerun: str = "off", name: str | None = None, tags=(), note: str | None = None) -> Run:
     """Validate and run a scenario; return the finished :class:`Run`.
 
     ``scenario``: a file, a shipped scenario's name (``"aircraft_nmpc"``) or a mapping with
     the scenario's fields. ``overrides``: ``{"controller.horizon": 0.5, …}``, the same as
     ``--set`` (a string value is parsed as YAML). The run directory is created under ``out``
-    as by ``rampc run``; ``rerun`` as ``--rerun`` (default ``off``). Raises
+    as by ``rampc run``; ``rerun`` as ``--rerun`` (default ``off``); ``name``, ``tags``,
+    ``note`` as ``--name``, ``--tag``, ``--note`` (found again by :func:`find_runs`). Raises
     :class:`rampc_cli.config.ScenarioError` for an invalid scenario and RuntimeError when
     the run fails (the run directory and its ``error.txt`` stay)."""
     import yaml
@@ -238,7 +256,8 @@ def run_scenario(scenario: str | Path | Mapping, overrides: Mapping[str, Any] | 
         scn = load_scenario(source, sets, seed, duration)
     outcome = execute(scn, Path(out), rerun=rerun, source=source,
                       argv=[Path(sys.argv[0]).name, "(rampc_cli.api.run_scenario)"],
-                      warn=lambda msg: print(f"warning: {msg}", file=sys.stderr))
+                      warn=lambda msg: print(f"warning: {msg}", file=sys.stderr),
+                      labels={k: v for k, v in (("name", name), ("tags", list(tags)), ("note", note)) if v})
     if outcome.status == "failed":
         raise RuntimeError(f"the run failed: {outcome.error} (see {outcome.run_dir.path / 'error.txt'})")
     return open_run(outcome.run_dir.path)

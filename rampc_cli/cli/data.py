@@ -51,7 +51,7 @@ def _topics_arg(values) -> list[str]:
 
 
 @click.command(name="export-data")
-@click.argument("run", type=click.Path(exists=True))
+@click.argument("run")
 @click.option("--format", "form", type=click.Choice(["parquet", "csv"]), default="parquet",
               show_default=True)
 @click.option("--topics", "topics", multiple=True, metavar="TOPIC[,TOPIC…]",
@@ -69,8 +69,11 @@ def export_data(run, form, topics, out_dir, quiet):
       python -c "import pyarrow.parquet as pq; print(pq.read_table('data/plant.y.parquet'))"
     """
     from rampc_cli.analysis.compare import resolve_run
+    from rampc_cli.cli.runs import resolve_refs
     from rampc_cli.record.mcap_read import read_mcap
     from rampc_cli.record.table import topic_table
+
+    run = str(resolve_refs([run], one=True)[0])  # a directory, latest or @NAME
 
     try:
         d = resolve_run(run)

@@ -32,6 +32,10 @@ def describe(exc: BaseException) -> tuple[str, int]:
         return str(exc), EXIT_INVALID
     if isinstance(exc, DamagedFile):
         return f"error: {exc}", EXIT_INVALID
+    from rampc_cli.record.index import RunRefError
+
+    if isinstance(exc, RunRefError):
+        return f"error: {exc}", EXIT_INVALID
     if isinstance(exc, KeyboardInterrupt):
         return "interrupted", EXIT_INTERRUPTED
     if isinstance(exc, RecursionError):

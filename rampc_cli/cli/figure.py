@@ -23,10 +23,12 @@ def figure():
 
 
 def _run_dir(run) -> Path:
+    """The run a reference names (a directory, its log, ``latest``, ``@NAME``)."""
     from rampc_cli.analysis.compare import resolve_run
+    from rampc_cli.cli.runs import resolve_refs
 
     try:
-        return resolve_run(run)
+        return resolve_run(resolve_refs([run], one=True)[0])
     except FileNotFoundError as exc:
         raise click.ClickException(str(exc)) from None
 
@@ -52,7 +54,7 @@ def _report(path, summary=None) -> None:
 
 
 @figure.command()
-@click.argument("run", type=click.Path(exists=True))
+@click.argument("run")
 @click.option("--at", "at", type=float, default=3.0, show_default=True,
               help="Re-plan time t_k [s] (the nearest logged one is used).")
 @click.option("--out", type=click.Path(dir_okay=False),
@@ -89,7 +91,7 @@ def lampc_targets(run_dir: Path, out: str | None) -> list[Path]:
 
 
 @figure.command()
-@click.argument("run", type=click.Path(exists=True))
+@click.argument("run")
 @click.option("--out", type=click.Path(),
               help="A file stem (fig3.png → fig3_states.png, fig3_value.png, fig3_intervals.png) "
                    "or a directory for fig3_3_states.png, fig3_4_value.png, fig3_5_intervals.png "
@@ -128,7 +130,7 @@ def lampc(run, out):
 
 
 @figure.command()
-@click.argument("run", type=click.Path(exists=True))
+@click.argument("run")
 @click.option("--out", type=click.Path(dir_okay=False),
               help="PNG to write (default: RUN/fig_sigma.png).")
 def sigma(run, out):
@@ -148,7 +150,7 @@ def sigma(run, out):
 
 
 @figure.command()
-@click.argument("run", type=click.Path(exists=True))
+@click.argument("run")
 @click.option("--out", type=click.Path(dir_okay=False),
               help="PNG to write (default: RUN/fig_states.png).")
 def states(run, out):

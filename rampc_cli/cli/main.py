@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import sys
 from pathlib import Path
 
@@ -63,7 +64,12 @@ def complete_scenario(ctx, param, incomplete: str):
 @click.option("--armed", is_flag=True, help="Allow a hardware backend to move the robot (torque on).")
 @click.option("--no-watchdog", is_flag=True,
               help="Allow an armed run without the servos' Bus Watchdog (recorded in the manifest).")
-def run(scenario, out, sets, seed, duration, rerun, rerun_addr, quiet, verbose, armed, no_watchdog):
+@click.option("--name", "run_name", metavar="NAME",
+              help="Name the run (find it later as @NAME; letters, digits, _ . -).")
+@click.option("--tag", "tags", multiple=True, metavar="TAG", help="Tag the run (repeatable).")
+@click.option("--note", help="A free-text note kept in the manifest.")
+def run(scenario, out, sets, seed, duration, rerun, rerun_addr, quiet, verbose, armed, no_watchdog,
+        run_name, tags, note):
     """Validate SCENARIO, run its closed loop and log it; prints the run directory last.
 
     SCENARIO is a file, or the name of a shipped scenario (`rampc list scenarios`).
@@ -78,6 +84,7 @@ def run(scenario, out, sets, seed, duration, rerun, rerun_addr, quiet, verbose, 
     from rampc_cli.runner import execute
     from rampc_cli.scenario import load_scenario
 
+    labels = run_labels(run_name, tags, note)
     scenario = scenario_file(scenario)
     try:
         scn = load_scenario(scenario, sets, seed, duration)
@@ -93,7 +100,7 @@ def run(scenario, out, sets, seed, duration, rerun, rerun_addr, quiet, verbose, 
     say(f"rampc: {scn.name} — {scn.plant.type} / {scn.controller.type} / {scn.backend.type}, "
         f"{scn.duration:g} s simulated (planned), seed {scn.seed}")
     outcome = execute(scn, Path(out), rerun=rerun, source=scenario, argv=["rampc", *sys.argv[1:]],
-                      show_progress=not quiet and sys.stdout.isatty(), warn=warn)
+                      show_progress=not quiet and sys.stdout.isatty(), warn=warn, labels=labels)
     m = outcome.metrics
     if not quiet:
         if outcome.rerun_destination:
@@ -253,6 +260,23 @@ def schema():
     click.echo(json.dumps(Scenario.model_json_schema(), indent=2))
 
 
+LABEL = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,99}$")
+
+
+def run_labels(name, tags, note) -> dict:
+    """``--name``, ``--tag``, ``--note`` as manifest fields; exits 2 on a malformed one."""
+    for flag, value in [("--name", name), *(("--tag", t) for t in tags)]:
+        if value is not None and not LABEL.match(value):
+            click.echo(f"error: {flag} {value!r}: use 1–100 letters, digits, '_', '.' or '-', "
+                       "starting with a letter or digit", err=True)
+            sys.exit(EXIT_INVALID)
+    if note is not None and len(note) > 10_000:
+        click.echo("error: --note: at most 10 000 characters", err=True)
+        sys.exit(EXIT_INVALID)
+    labels = {"name": name, "tags": list(dict.fromkeys(tags)), "note": note}
+    return {k: v for k, v in labels.items() if v}
+
+
 def pid_alive(pid) -> bool:
     try:
         os.kill(int(pid), 0)
@@ -262,7 +286,7 @@ def pid_alive(pid) -> bool:
 
 
 @cli.command()
-@click.argument("run_dir", type=click.Path(exists=True))
+@click.argument("run_dir")
 @click.option("--repair", is_flag=True,
               help="Rebuild a missing or damaged metrics.json / manifest.json from the log.")
 def show(run_dir, repair):
@@ -271,18 +295,19 @@ def show(run_dir, repair):
     \b
     Examples:
       rampc show runs/aircraft_nmpc/20261212T075905Z-978e01
+      rampc show latest                # the newest run; @NAME: the newest run of that name
       rampc show runs/horizon          # a sweep directory
       rampc show RUN --repair          # rebuild a damaged metrics.json / manifest.json
     """
     from rampc_cli.analysis.compare import fmt, resolve_run
+    from rampc_cli.cli.runs import resolve_refs
     from rampc_cli.record.salvage import read_log, repair_run, try_json_object
     from rampc_cli.sweep import is_sweep, render_summary
 
     if is_sweep(Path(run_dir)):
         click.echo(render_summary(Path(run_dir)))
         return
-    d = Path(run_dir)
-    d = d.parent if d.is_file() else d
+    d = resolve_refs([run_dir], one=True)[0]
     manifest, manifest_problem = try_json_object(d / "manifest.json")
     if manifest_problem and not (d / "manifest.json").exists():
         manifest_problem = None  # no manifest at all: said below if nothing else is there
@@ -357,7 +382,7 @@ def show(run_dir, repair):
 
 
 @cli.command()
-@click.argument("runs", nargs=-1, required=True, type=click.Path(exists=True))
+@click.argument("runs", nargs=-1, required=True)
 @click.option("--format", "form", type=click.Choice(["table", "markdown", "json"]), default="table",
               show_default=True)
 @click.option("--plot", type=click.Path(dir_okay=False), help="Write an overlay of states and inputs (PNG).")
@@ -376,6 +401,7 @@ def compare(runs, form, plot, metric):
     \b
     Examples:
       rampc compare runs/aircraft_ampc/<run> runs/aircraft_nmpc/<run> --plot fig23.png
+      rampc compare runs/aircraft_nmpc @baseline   # all runs of a scenario folder, a named run
       rampc compare runs/horizon --metric total_cost --plot horizon.png
     """
     compare_command(runs, form, plot, metric)
@@ -384,10 +410,11 @@ def compare(runs, form, plot, metric):
 def compare_command(runs, form, plot, metric) -> None:
     from rampc_cli.analysis.compare import load_runs, overlay_problem, render
     from rampc_cli.analysis.compare import plot as draw
+    from rampc_cli.cli.runs import resolve_refs
     from rampc_cli.sweep import is_sweep, plot_sweep, render_summary
 
     sweeps = [Path(r) for r in runs if is_sweep(Path(r))]
-    singles = [r for r in runs if not is_sweep(Path(r))]
+    singles = resolve_refs([r for r in runs if not is_sweep(Path(r))]) if len(sweeps) < len(runs) else []
     for i, sw in enumerate(sweeps):
         click.echo(render_summary(sw, form))
         if plot:
@@ -524,6 +551,7 @@ def _register_commands() -> None:
     from rampc_cli.cli.emulate import emulate
     from rampc_cli.cli.export import export
     from rampc_cli.cli.figure import figure
+    from rampc_cli.cli.runs import runs
 
     cli.add_command(figure)
     cli.add_command(emulate)
@@ -531,6 +559,7 @@ def _register_commands() -> None:
     cli.add_command(export_data)
     cli.add_command(init)
     cli.add_command(check)
+    cli.add_command(runs)
 
 
 _register_commands()

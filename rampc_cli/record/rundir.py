@@ -92,6 +92,7 @@ class RunDir:
 
     def write_scenario(self, resolved: dict) -> None:
         """``scenario.yaml``: the resolved scenario as UTF-8 YAML (Δ stays Δ, not \\u0394)."""
+        self.resolved = resolved
         with open(self.path / "scenario.yaml", "w", encoding="utf-8") as f:
             yaml.safe_dump(resolved, f, sort_keys=False, default_flow_style=None, width=100,
                            allow_unicode=True)
@@ -108,12 +109,20 @@ class RunDir:
     def read_manifest(self) -> dict:
         return json.loads(self.manifest_path.read_text())
 
-    def start_manifest(self, scenario_name: str, source: str | None, argv: list[str]) -> dict:
+    def start_manifest(self, scenario_name: str, source: str | None, argv: list[str],
+                       labels: dict | None = None) -> dict:
+        """The first manifest (status ``running``): what ran, where, and the user's ``labels``
+        (``name``, ``tags``, ``note``); the setup (plant, controller, backend, seed) comes from
+        the scenario written before (:meth:`write_scenario`), for the run index."""
+        r = getattr(self, "resolved", None) or {}
+        part = lambda key: (r.get(key) or {}).get("type") if isinstance(r.get(key), dict) else None  # noqa: E731
         manifest = {
             "status": "running", "run_id": self.run_id, "scenario": scenario_name,
             "scenario_file": source, "created": utc_now(), "ended": None,
             "command": " ".join(argv or sys.argv), "pid": os.getpid(),
             "host": platform.node(), "versions": dict(versions()), "git_commit": git_commit(),
+            "plant": part("plant"), "controller": part("controller"), "backend": part("backend"),
+            "seed": r.get("seed"), **(labels or {}),
         }
         self.write_json(self.manifest_path, manifest)
         return manifest

@@ -237,9 +237,10 @@ def make_sinks(scn: Scenario, rd: RunDir, rerun: str, logger: str, warn) -> list
 
 def execute(scn: Scenario, out: Path, *, rerun: str = "auto", show_progress: bool = False,
             source: str | None = None, argv: list[str] | None = None, warn=None,
-            run_dir: Path | None = None, logger: str = "process") -> RunOutcome:
+            run_dir: Path | None = None, logger: str = "process", labels: dict | None = None) -> RunOutcome:
     """Create the run directory (or use ``run_dir``), run the loop with MCAP (+ Rerun)
-    logging, finalise it. How the run ended is :func:`run_ending`."""
+    logging, finalise it. How the run ended is :func:`run_ending`. ``labels`` (``name``,
+    ``tags``, ``note``) go into the manifest, for the run index."""
     warn = warn or (lambda msg: print(f"warning: {msg}", file=sys.stderr))
     # the manifest's package versions and git commit (cached per process) are looked up
     # while the run directory is made and the logger process starts
@@ -258,7 +259,7 @@ def execute(scn: Scenario, out: Path, *, rerun: str = "auto", show_progress: boo
         resolved = scn.resolved()
         rd.write_scenario(resolved)
         facts.join()
-        manifest = rd.start_manifest(scn.name, source, argv)
+        manifest = rd.start_manifest(scn.name, source, argv, labels)
         manifest["check"] = check_record(scn)  # rampc_cli.guarantees: what the controller can promise
     except BaseException:
         for sink in early:  # never opened: the child just exits
