@@ -27,6 +27,8 @@ import os
 import sqlite3
 from pathlib import Path
 
+import orjson
+
 INDEX_FILE = ".rampc-index.sqlite"
 SCHEMA = 1  # bump when the row layout changes: the index is then rebuilt
 COLUMNS = ("run", "name", "scenario", "plant", "controller", "backend", "seed", "status", "ending",
@@ -97,12 +99,14 @@ class RunIndex:
     def _manifests(self) -> dict[str, str]:
         """``{run dir: "size:mtime_ns"}`` of every run two levels below the root."""
         out = {}
-        for mf in glob.iglob(os.path.join(glob.escape(str(self.root)), "*", "*", "manifest.json")):
-            try:
-                st = os.stat(mf)
-            except OSError:
-                continue
-            out[os.path.dirname(mf)] = f"{st.st_size}:{st.st_mtime_ns}"
+        top = str(self.root)
+        for group in _subdirs(top):
+            for run in _subdirs(group):
+                try:
+                    st = os.stat(run + "/manifest.json")
+                except OSError:
+                    continue
+                out[run] = f"{st.st_size}:{st.st_mtime_ns}"
         return out
 
     def refresh(self, db: sqlite3.Connection | None = None) -> int:
@@ -117,7 +121,7 @@ class RunIndex:
             with db:
                 db.executemany("DELETE FROM runs WHERE run = ?", [(r,) for r in gone])
                 db.executemany("INSERT OR REPLACE INTO runs VALUES (?, ?, ?)",
-                               [(r, seen[r], json.dumps(row_of(Path(r)))) for r in stale])
+                               [(r, seen[r], orjson.dumps(row_of(Path(r)))) for r in stale])
             return len(stale)
         finally:
             if own:
@@ -136,7 +140,7 @@ class RunIndex:
                 self.refresh(db)
             except sqlite3.Error:
                 pass  # another process holds it, or the file is damaged: what it holds is read
-            rows = [json.loads(r) for (r,) in db.execute("SELECT row FROM runs")]
+            rows = [orjson.loads(r) for (r,) in db.execute("SELECT row FROM runs")]
         except sqlite3.DatabaseError:
             db.close()
             self.path.unlink(missing_ok=True)  # damaged: rebuilt from the manifests
@@ -158,6 +162,15 @@ class RunIndex:
 
     def names(self) -> list[str]:
         return sorted({r["name"] for r in self.rows() if r.get("name")})
+
+
+def _subdirs(path: str) -> list[str]:
+    """The sub-folders of ``path`` (not following links to folders elsewhere)."""
+    try:
+        with os.scandir(path) as it:
+            return [e.path for e in it if e.is_dir(follow_symlinks=False) and not e.name.startswith(".")]
+    except OSError:
+        return []
 
 
 def _created(row: dict) -> str:
