@@ -27,7 +27,7 @@ import numpy as np
 from rampc_cli.record.mcap_read import RunLog, read_mcap
 from rampc_cli.record.table import Table, topic_table
 
-__all__ = ["Run", "Sweep", "find_runs", "open_run", "open_sweep", "run_scenario", "PandasMissing"]
+__all__ = ["Run", "Sweep", "find_runs", "open_run", "open_sweep", "run_scenario", "run_sweep", "PandasMissing"]
 
 
 class PandasMissing(ImportError):
@@ -121,21 +121,64 @@ class Run:
         """One topic as flat columns (numpy), without pandas."""
         return topic_table(self.log, topic)
 
-    def frame(self, topic: str):
-        """One topic as a pandas DataFrame: a row per message (per grid point for
-        ``/truth/segment`` and ``/controller/prediction``), vector fields as ``y[0]`` …;
-        ``df.attrs["units"]`` and ``df.attrs["names"]`` map each column to its unit and the
-        plant's signal name."""
+    def frame(self, topic: str | None = None):
+        """A pandas DataFrame. ``frame()``: one row per step, the run at a glance — ``t``,
+        ``step`` and every state (``/truth/x``), input (``/plant/u``), measurement
+        (``/plant/y``) and disturbance (``/truth/delta``) by its signal name (``x1``, ``u``,
+        ``x1 measured``, ``Δ1``; topics the run lacks, e.g. the truth on hardware, are left
+        out). ``frame(topic)``: one topic, a row per message (per grid point for
+        ``/truth/segment`` and ``/controller/prediction``), ``t`` and ``step`` kept, vector
+        elements named by their signal name where it has one (else ``y[0]`` …). Either way
+        ``df.attrs["units"]`` maps each column to its unit and ``df.attrs["fields"]`` to the
+        logged element (``"x2"`` → ``"/truth/x x[1]"``)."""
+        if topic is None:
+            return self._wide_frame()
         pd = _pandas()
         tab = self.table(topic)
-        df = pd.DataFrame({c.name: c.values for c in tab.columns})
-        df.attrs.update(topic=topic, units={c.name: c.unit for c in tab.columns},
-                        names={c.name: c.signal for c in tab.columns})
+        names = _column_names(tab)
+        df = pd.DataFrame({n: c.values for n, c in zip(names, tab.columns)})
+        df.attrs.update(topic=topic, units={n: c.unit for n, c in zip(names, tab.columns)},
+                        fields={n: c.name for n, c in zip(names, tab.columns)})
         return df
+
+    def _wide_frame(self):
+        pd = _pandas()
+        wide, units, fields = None, {}, {}
+        for topic in WIDE_TOPICS:
+            if topic not in self.log.messages:
+                continue
+            df = self.frame(topic)
+            keep = [c for c in df.columns if c not in ("t", "step")]
+            taken = set(wide.columns) if wide is not None else set()
+            rename = {c: f"{c} ({topic})" for c in keep if c in taken}
+            part = df[["t", "step", *keep]].rename(columns=rename)
+            units.update({rename.get(c, c): df.attrs["units"][c] for c in keep})
+            fields.update({rename.get(c, c): f"{topic} {df.attrs['fields'][c]}" for c in keep})
+            wide = part if wide is None else wide.merge(part.drop(columns="t"), on="step", how="outer")
+        if wide is None:
+            return pd.DataFrame({"t": [], "step": []})
+        wide = wide.sort_values("step", kind="stable").reset_index(drop=True)
+        wide.attrs.update(units={"t": "s", "step": "", **units}, fields=fields)
+        return wide
 
     def trajectory(self) -> tuple[np.ndarray, np.ndarray]:
         """The dense true state trajectory ``(t (k,), x (k, n))``."""
         return self.log.trajectory()
+
+
+WIDE_TOPICS = ("/truth/x", "/plant/u", "/plant/y", "/truth/delta")  # Run.frame(), in column order
+
+
+def _column_names(tab: Table) -> list[str]:
+    """Each column's signal name where the plant gives one (unique, not ``t``/``step``),
+    else the logged element name (``y[0]``)."""
+    wanted = [c.signal or c.name for c in tab.columns]
+    fixed = {"t", "step", "t0"}
+    out = []
+    for c, w in zip(tab.columns, wanted):
+        clash = wanted.count(w) > 1 or (w in fixed and c.name != w)
+        out.append(c.name if clash or c.name in fixed else w)
+    return out
 
 
 def open_run(path: str | Path, root: str | Path = "runs") -> Run:
@@ -193,6 +236,11 @@ class Sweep:
             out.append(flat)
         return out
 
+    def __repr__(self) -> str:
+        done = sum(r["status"] == "completed" for r in self.rows)
+        return (f"Sweep({str(self.path)!r}: {len(self.rows)} points, {done} completed, "
+                f"parameters {self.parameters}, status {self.status})")
+
     def frame(self):
         """Points × metrics as a pandas DataFrame (index: point name)."""
         pd = _pandas()
@@ -207,6 +255,7 @@ def open_sweep(path: str | Path) -> Sweep:
         raise FileNotFoundError(f"{path}: not a sweep directory (no sweep.json in it)")
     state = json.loads((p / "sweep.json").read_text())
     rows = []
+    typed = _grid_types(p, state)
     for rec in state["points"]:
         run_dir = Path(rec["run_dir"])
         if not run_dir.is_absolute() and not run_dir.exists():
@@ -214,10 +263,71 @@ def open_sweep(path: str | Path) -> Sweep:
         metrics = {}
         if (run_dir / "log.mcap").exists() and rec["status"] == "completed":
             metrics = open_run(run_dir).metrics
-        rows.append({"point": rec["name"], "seed": rec["seed"], "grid": dict(rec["grid"]),
+        rows.append({"point": rec["name"], "seed": rec["seed"],
+                     "grid": {k: typed(k, v) for k, v in dict(rec["grid"]).items()},
                      "status": rec["status"], "error": rec.get("error"), "metrics": metrics,
                      "run_dir": str(run_dir)})
     return Sweep(p, state["definition"], state.get("status", "unknown"), rows)
+
+
+def run_sweep(scenario: str | Path, grid: Mapping[str, list] | None = None, seeds=None,
+              overrides: Mapping[str, Any] | None = None, duration: float | None = None,
+              executor: str = "local", workers: int | None = None, address: str | None = None,
+              name: str | None = None, out: str | Path = "runs", resume: bool = False) -> Sweep:
+    """Run a sweep as ``rampc sweep`` does and return it opened (:class:`Sweep`).
+
+    ``scenario``: a file or a shipped scenario's name; ``grid``: ``{"controller.horizon":
+    [0.5, 1.0], …}`` (the product of all lists); ``seeds``: a list of ints or ``"0..63"``;
+    ``overrides`` as in :func:`run_scenario` (for every point); ``executor``, ``workers``,
+    ``address``, ``name``, ``resume`` as the command's options. Raises
+    :class:`rampc_cli.config.errors.ScenarioError` when a point is invalid."""
+    from rampc_cli.config.shipped import find_scenario
+    from rampc_cli.sweep import parse_seeds
+    from rampc_cli.sweep import run_sweep as sweep
+
+    source = str(find_scenario(scenario))
+    if isinstance(seeds, str):
+        seeds = parse_seeds(seeds)
+    cells = [(path, [v if isinstance(v, str) else json.dumps(v) for v in values])
+             for path, values in (grid or {}).items()]
+    sets = [_override(k, v) for k, v in (overrides or {}).items()]
+    result = sweep(source, sets=sets, duration=duration, grid=cells,
+                   seeds=list(seeds) if seeds is not None else None, executor=executor,
+                   workers=workers, address=address, name=name, out=str(out), resume=resume)
+    return open_sweep(result.path)
+
+
+def _grid_types(sweep_dir: Path, state: dict):
+    """``typed(path, text)``: a grid value (given on the command line as text) as the type the
+    scenario schema gave it in the resolved scenario of a point (float for
+    ``controller.horizon``), so that sweep frames sort and plot numerically."""
+    import yaml
+
+    kinds: dict[str, type] = {}
+    for rec in state.get("points", []):
+        f = Path(rec.get("run_dir", "")) / "scenario.yaml"
+        if not f.is_file():
+            f = sweep_dir / str(rec.get("name")) / "scenario.yaml"
+        if f.is_file() and f.stat().st_size < 1 << 20:
+            resolved = yaml.safe_load(f.read_text(encoding="utf-8")) or {}
+            for path in dict(rec.get("grid", {})):
+                value = resolved
+                for part in path.split("."):
+                    value = value.get(part) if isinstance(value, dict) else None
+                if isinstance(value, (bool, int, float, str)):
+                    kinds[path] = type(value)
+            break
+
+    def typed(path: str, text):
+        kind = kinds.get(path)
+        if kind is None or not isinstance(text, str):
+            return text
+        try:
+            value = yaml.safe_load(text)
+            return kind(value) if kind is not bool or isinstance(value, bool) else text
+        except (ValueError, TypeError, yaml.YAMLError):
+            return text
+    return typed
 
 
 def _override(path: str, value: Any) -> str:

@@ -16,18 +16,22 @@ from rampc_cli.config.errors import ScenarioError
 
 # The README's "Use from Python" example (tests/test_readme.py runs the README's own copy).
 EXAMPLE = '''
-from rampc_cli.api import open_run, run_scenario
+from rampc_cli.api import open_run, run_scenario, run_sweep
 
 run = run_scenario("aircraft_nmpc", overrides={"controller.horizon": 0.5}, seed=3, duration=2.0)
 print(run.path, run.status)                  # runs/aircraft_nmpc/<time>-<id> completed
 print(run.metrics["total_cost"])             # the number `rampc show` prints
 t, y = run.series("/plant/y", "y")           # numpy: t (20,), y (20, 2), the measurements
 t, x = run.series("/truth/segment", "x")     # the dense true trajectory
-df = run.frame("/truth/x")                   # pandas: columns t, step, x[0], x[1]
-print(df.attrs["units"]["x[1]"], df.attrs["names"]["x[1]"])   # rad/s x2
+df = run.frame()                             # pandas, a row per step: t, step, x1, x2, u, x1 measured, …
+print(df.attrs["units"]["x2"], df.attrs["fields"]["x2"])       # rad/s /truth/x x[1]
+states = run.frame("/truth/x")               # one topic: columns t, step, x1, x2
 
-same = open_run(run.path)                    # any run directory, e.g. one `rampc run` printed
+same = open_run(run.path)                    # any run directory, latest, @NAME
 assert same.metrics == run.metrics
+
+sweep = run_sweep("aircraft_nmpc", grid={"controller.horizon": [0.5, 1.0]}, seeds="0..1", duration=1.0)
+costs = sweep.frame().groupby("controller.horizon")["total_cost"].mean()   # horizon as float
 '''
 
 
@@ -76,7 +80,11 @@ def test_the_readme_example_gives_the_numbers_of_rampc_show(tmp_path):
     for k, v in run.metrics.items():
         assert shown[k].strip() == fmt(v), k
     assert ns["y"].shape == (20, 2) and ns["t"].shape == ns["x"].shape[:1]
-    assert "rad/s x2" in printed
+    assert "rad/s /truth/x x[1]" in printed
+    assert list(ns["df"].columns[:5]) == ["t", "step", "x1", "x2", "u"] and len(ns["df"]) == 20
+    assert list(ns["states"].columns) == ["t", "step", "x1", "x2"]
+    costs = ns["costs"]
+    assert list(costs.index) == [0.5, 1.0] and costs.index.dtype == float
     scn = run.scenario
     assert scn["seed"] == 3 and scn["controller"]["horizon"] == 0.5 and scn["duration"] == 2.0
 
@@ -90,18 +98,29 @@ def test_series_and_frames_are_the_logged_values(tmp_path):
         assert np.array_equal(t, [lt / 1e9 for lt, _ in raw[topic]])
         assert np.array_equal(v, [m[key] for _, m in raw[topic]])  # exact, not close
         df = run.frame(topic)
-        assert list(df.columns) == ["t", "step"] + [f"{key}[{i}]" for i in range(v.shape[1])]
-        assert np.array_equal(df[[f"{key}[{i}]" for i in range(v.shape[1])]].to_numpy(), v)
-    assert run.frame("/truth/x").attrs["units"]["x[0]"] == "m"  # crane position
+        names = run.signals[topic][key]["names"]  # the plant's signal names, from the MCAP metadata
+        assert list(df.columns) == ["t", "step", *names]
+        assert np.array_equal(df[names].to_numpy(), v)
+        assert df.attrs["fields"][names[-1]] == f"{key}[{v.shape[1] - 1}]"
+    assert run.frame("/truth/x").attrs["units"]["p"] == "m"  # crane position p
     seg = run.frame("/truth/segment")
     t_dense, x_dense = run.series("/truth/segment", "x")
     assert np.array_equal(seg["t"].to_numpy(), t_dense)
-    assert np.array_equal(seg[[f"x[{i}]" for i in range(4)]].to_numpy(), x_dense)
+    assert np.array_equal(seg[run.frame("/truth/x").columns[2:]].to_numpy(), x_dense)
     pred = run.frame("/controller/prediction")
     first = raw["/controller/prediction"][0][1]
     rows = pred[pred["step"] == 0]
-    assert np.array_equal(rows["u[0]"].to_numpy()[:-1], np.asarray(first["u"])[:, 0])
-    assert np.isnan(rows["u[0]"].to_numpy()[-1])  # N inputs on N+1 nodes
+    u0 = run.signals["/plant/u"]["u"]["names"][0]
+    assert np.array_equal(rows[u0].to_numpy()[:-1], np.asarray(first["u"])[:, 0])
+    assert np.isnan(rows[u0].to_numpy()[-1])  # N inputs on N+1 nodes
+    # the wide frame: one row per step, every state, input, measurement and Δ, equal to the series
+    wide = run.frame()
+    assert len(wide) == len(raw["/plant/y"]) and list(wide["step"]) == list(range(len(wide)))
+    for topic, key in [("/truth/x", "x"), ("/plant/u", "u"), ("/plant/y", "y"), ("/truth/delta", "delta")]:
+        cols = [c for c, f in wide.attrs["fields"].items() if f.startswith(topic + " ")]
+        assert np.array_equal(wide[cols].to_numpy(), run.series(topic, key)[1]), topic
+    assert np.array_equal(wide["t"].to_numpy(), run.frame("/truth/x")["t"].to_numpy())
+    assert "Table('/plant/y': 10 rows" in repr(run.table("/plant/y"))
     with pytest.raises(KeyError, match="topics: "):
         run.series("/nope", "y")
     with pytest.raises(KeyError, match="fields: "):
@@ -142,6 +161,8 @@ def test_open_sweep_is_points_by_metrics(tmp_path):
     for name in df.index:
         assert df.loc[name, "total_cost"] == open_run(tmp_path / "h" / name).metrics["total_cost"]
     assert sw.run("p0002").scenario["controller"]["horizon"] == 1.0
+    assert df["controller.horizon"].dtype == float and sorted(df["controller.horizon"]) == [0.5, 0.5, 1.0, 1.0]
+    assert "4 points, 4 completed" in repr(sw)
 
 
 def test_export_data_parquet_reads_back_to_the_mcap_values(tmp_path):

@@ -50,6 +50,9 @@ class Table:
     def __len__(self) -> int:
         return len(self.columns[0].values) if self.columns else 0
 
+    def __repr__(self) -> str:
+        return f"Table({self.topic!r}: {len(self)} rows × {len(self.columns)} columns {self.names})"
+
 
 def _units(info: dict, k: int) -> list[str]:
     units = [u.strip() for u in (info.get("unit") or "").split(",")]
