@@ -120,7 +120,7 @@ def test_series_and_frames_are_the_logged_values(tmp_path):
         cols = [c for c, f in wide.attrs["fields"].items() if f.startswith(topic + " ")]
         assert np.array_equal(wide[cols].to_numpy(), run.series(topic, key)[1]), topic
     assert np.array_equal(wide["t"].to_numpy(), run.frame("/truth/x")["t"].to_numpy())
-    assert "Table('/plant/y': 10 rows" in repr(run.table("/plant/y"))
+    assert repr(run.table("/plant/y")).startswith(f"Table('/plant/y': {len(wide)} rows × 6 columns")
     with pytest.raises(KeyError, match="topics: "):
         run.series("/nope", "y")
     with pytest.raises(KeyError, match="fields: "):

@@ -147,8 +147,8 @@ def test_no_controller_type_string_is_compared_outside_its_module():
     from rampc_cli.registry import CONTROLLERS, type_name
 
     tags = {type_name(c) for c in CONTROLLERS}
-    pat = re.compile(r"""(==|!=|\bin)\s*\(?\s*["'](%s)["']|["'](%s)["']\s*(==|!=)"""
-                     % ("|".join(tags), "|".join(tags)))
+    alt = "|".join(sorted(tags))
+    pat = re.compile(rf"""(==|!=|\bin)\s*\(?\s*["']({alt})["']|["']({alt})["']\s*(==|!=)""")
     bad = []
     for name, path in modules().items():
         if name == "rampc_cli.registry" or name.startswith("rampc_cli.controllers."):
