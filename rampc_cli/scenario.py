@@ -12,6 +12,7 @@ hooks on every config, :class:`rampc_cli.config.Strict`; the plant's own include
 
 from __future__ import annotations
 
+import re
 from typing import Literal
 
 from pydantic import (
@@ -31,7 +32,7 @@ from rampc_cli.backends.disturbances import DisturbanceSpec, NoDisturbanceConfig
 from rampc_cli.backends.noise import NoNoiseConfig
 from rampc_cli.backends.sim import SimConfig
 from rampc_cli.config.base import Strict, problems_of, under
-from rampc_cli.config.errors import Problem, ScenarioError
+from rampc_cli.config.errors import SET_MARK, Problem, ScenarioError
 from rampc_cli.config.load import load_model
 from rampc_cli.config.locations import validation_problems
 from rampc_cli.config.overrides import set_override
@@ -138,13 +139,101 @@ def load_scenario(path: str, sets=(), seed=None, duration=None):
     if duration is not None:
         sets.append(f"duration={duration}")
     text = read_scenario_text(path)
+    sets = component_sets(text, sets)
     try:
         return load_model(Scenario, text, path, sets)
     except ScenarioError as err:
-        more = _independent_problems(text, path, sets, err.problems)
+        more = _independent_problems(text, path, sets, err.problems) + _swap_hints(sets)
         if not more:
             raise
         raise ScenarioError(sorted(err.problems + more, key=lambda p: (p.line == 0, p.line, p.col))) from None
+
+
+def _swap_hints(sets) -> list[Problem]:
+    """For ``--set controller.type=lampc`` that failed: how to swap the whole section."""
+    return [Problem(SET_MARK + s.strip(), 0, 0, "", f"this changes only the type and keeps the other "
+                    f"fields of {m[1]}; to swap the whole {m[1]} for {m[2]}'s preset use "
+                    f"--set {m[1]}={m[2]}")
+            for s in sets if isinstance(s, str) and (m := _TYPE_SET.match(s))]
+
+
+SWAPPABLE = {"plant": "plants", "controller": "controllers", "noise": "noise",
+             "disturbance": "disturbances", "backend": "backends"}  # --set SECTION=NAME
+_SECTIONS = "|".join(SWAPPABLE)
+_SWAP = re.compile(rf"^\s*({_SECTIONS})\s*=\s*([A-Za-z_][A-Za-z0-9_-]*)\s*$")
+_TYPE_SET = re.compile(rf"^\s*({_SECTIONS})\.type\s*=\s*([A-Za-z_][A-Za-z0-9_-]*)\s*$")
+
+
+def component_sets(text: str, sets) -> list:
+    """``--set controller=lampc`` (also ``plant=``, ``noise=``, ``disturbance=``, ``backend=``):
+    the whole section replaced by that component's preset for this plant, as Hydra's config
+    groups do — the section of a shipped scenario with the same plant (any plant, for
+    ``plant=``), else the component's ``example()``. Problems in the preset name the
+    override, not the file the preset came from. Other overrides pass through unchanged."""
+    import json
+
+    import yaml
+
+    swaps = [(i, m) for i, s in enumerate(sets) if isinstance(s, str) and (m := _SWAP.match(s))]
+    if not swaps:
+        return list(sets)
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError:
+        return list(sets)  # the loader reports the file's own problem
+    plant = ((data or {}).get("plant") or {}).get("type") if isinstance(data, dict) else None
+    out = list(sets)
+    for i, m in sorted(swaps, key=lambda im: im[1][1] != "plant"):  # a new plant first
+        section, name = m[1], m[2]
+        preset = _preset(section, name, plant, sets[i])
+        if section == "plant":
+            plant = name
+        out[i] = (f"{section}={json.dumps(preset)}", sets[i].strip())
+    return out
+
+
+def _preset(section: str, name: str, plant: str | None, arg: str) -> dict:
+    import difflib
+
+    import yaml
+
+    from rampc_cli.config.shipped import shipped
+    from rampc_cli.registry import catalogue
+
+    def refuse(why: str):
+        return ScenarioError([Problem(SET_MARK + arg.strip(), 0, 0, "", why)])
+
+    family = catalogue(SWAPPABLE[section])
+    if name not in family:
+        close = difflib.get_close_matches(name, list(family), n=3)
+        hint = f"did you mean {', '.join(close)}? " if close else ""
+        raise refuse(f"unknown {section} {name!r}; {hint}known: {', '.join(family)}")
+    cls = family[name]
+    if section == "controller" and plant in catalogue("plants"):
+        from rampc_cli.config import capabilities
+
+        gaps = capabilities.missing(cls, catalogue("plants")[plant].provides)
+        lacking = {c for _, need in gaps if need for c in need} - set(getattr(cls, "waivers", {}))
+        if lacking:
+            raise refuse(f"{name} needs {capabilities.describe(frozenset(lacking))}; plant "
+                         f"{plant!r} does not provide it")
+    found = None
+    for path in shipped().values():
+        try:
+            scn = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
+        except (OSError, yaml.YAMLError):
+            continue
+        part = scn.get(section) if isinstance(scn, dict) else None
+        same_plant = section == "plant" or (scn.get("plant") or {}).get("type") == plant
+        if isinstance(part, dict) and part.get("type") == name and same_plant:
+            found = part
+            break
+    if found is None and hasattr(cls, "example"):
+        found = cls.example().model_dump(mode="json")
+    if found is None:
+        raise refuse(f"no preset of {section} {name!r} for plant {plant!r} (no shipped scenario "
+                     f"pairs them); give the section's fields instead (rampc schema lists them)")
+    return found
 
 
 def read_scenario_text(path) -> str:
@@ -192,8 +281,9 @@ def _independent_problems(text: str, path: str, sets, found: list[Problem]) -> l
     quiet: list[Problem] = []
     try:
         data, root = load_yaml(text, path, quiet)
-        for assignment in sets:
-            set_override(data, root, assignment)
+        for item in sets:
+            assignment, label = item if isinstance(item, tuple) else (item, None)
+            set_override(data, root, assignment, label)
     except ScenarioError:
         return []
     if not isinstance(data, dict):

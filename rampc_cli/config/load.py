@@ -50,17 +50,19 @@ from rampc_cli.config.overrides import set_override
 from rampc_cli.config.yaml_loader import load_yaml
 
 
-def load_model(model: type[BaseModel], text: str, path: str, sets: Sequence[str] = ()):
-    """Load YAML ``text``, apply ``--set`` overrides and validate as ``model``.
+def load_model(model: type[BaseModel], text: str, path: str, sets: Sequence = ()):
+    """Load YAML ``text``, apply ``--set`` overrides and validate as ``model``. An override is
+    ``PATH=VALUE`` or ``(PATH=VALUE, label)``, the label being what problems name.
 
     Raises one ScenarioError listing every problem found (duplicate keys, bad overrides and
     validation errors), file positions in order, --set problems last.
     """
     problems: list[Problem] = []
     data, root = load_yaml(text, path, problems)
-    for assignment in sets:
+    for item in sets:
+        assignment, label = item if isinstance(item, tuple) else (item, None)
         try:
-            set_override(data, root, assignment)
+            set_override(data, root, assignment, label)
         except ScenarioError as e:
             problems += e.problems
     result = None

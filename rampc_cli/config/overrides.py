@@ -39,13 +39,14 @@ def _put(node, part: str, key, key_node, new_node) -> None:
         node.value.append(pair)
 
 
-def set_override(data: dict, root_node, assignment: str) -> None:
+def set_override(data: dict, root_node, assignment: str, label: str | None = None) -> None:
     """Apply ``PATH=VALUE`` (e.g. ``controller.horizon=2.0``, ``disturbance.0.amplitude=[1,1]``)
     to the loaded data and node tree. VALUE is parsed by the same YAML loader. Missing
     mapping keys are created; bad syntax, a path into a scalar or an index out of range
-    raise ScenarioError naming the ``--set`` argument.
+    raise ScenarioError naming the ``--set`` argument (``label``: the argument as the user
+    typed it, when ``assignment`` was expanded from it, e.g. ``controller=lampc``).
     """
-    where = SET_MARK + assignment
+    where = SET_MARK + (label or assignment)
     dotted, eq, text = assignment.partition("=")
     parts = dotted.strip().split(".")
     if not eq or not all(parts):

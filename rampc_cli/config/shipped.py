@@ -48,10 +48,16 @@ def find_scenario(arg: str | Path) -> Path:
         return p
     if p.is_dir():
         raise FileNotFoundError(f"{arg}: is a directory, not a scenario file")
-    name = p.stem if p.suffix in (".yaml", ".yml") else p.name
     found = shipped()
-    if len(p.parts) == 1 and name in found:
-        return found[name]
-    known = ", ".join(found) or "none"
+    if len(p.parts) == 1 and not p.suffix and p.name in found:
+        return found[p.name]
+    import difflib
+
+    stem = p.stem if p.suffix in (".yaml", ".yml") else p.name
+    if len(p.parts) > 1 or p.suffix:  # an explicit path: never silently a shipped scenario
+        hint = (f"; the shipped scenario of that name is run as `{stem}`" if stem in found else "")
+        raise FileNotFoundError(f"{arg}: no such file{hint}")
+    close = difflib.get_close_matches(p.name, list(found), n=3)
+    hint = f"did you mean {', '.join(close)}? " if close else ""
     raise FileNotFoundError(f"{arg}: no such scenario file, and no shipped scenario of that name "
-                            f"(shipped: {known}; `rampc list scenarios`)")
+                            f"({hint}`rampc list scenarios` lists them)")
