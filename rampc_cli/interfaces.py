@@ -96,7 +96,9 @@ class TheoryConstants:
     ``f_max``: a bound on ``‖f‖`` over ``X`` (× ``U``) (4.7);
     ``l_x_inf_true``, ``f_inf_max_true``: the true ∞-norm values where the dissertation's
     differ (poly2, docs/algorithms.md §6); ``parameters``: the plant's physical parameters (for
-    reference, never read by a controller).
+    reference, never read by a controller); ``exact``: the names of the constants the plant
+    derives in closed form (its manual page gives the derivation): ``rampc check`` calls them
+    ``analytic`` and checks them against the certified lower bound.
 
     ``get(name, default)``, ``name in c`` and ``c[name]`` read it like the dict it replaced.
     """
@@ -108,6 +110,7 @@ class TheoryConstants:
     l_x_inf_true: float | None = None
     f_inf_max_true: float | None = None
     parameters: dict[str, float] = field(default_factory=dict)
+    exact: tuple[str, ...] = ()
 
     def get(self, name: str, default=None):
         if name in _THEORY_FIELDS:
@@ -125,7 +128,7 @@ class TheoryConstants:
         return value
 
 
-_THEORY_FIELDS = {f.name for f in fields(TheoryConstants)} - {"parameters"}
+_THEORY_FIELDS = {f.name for f in fields(TheoryConstants)} - {"parameters", "exact"}
 
 
 @runtime_checkable

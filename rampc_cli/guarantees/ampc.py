@@ -41,7 +41,7 @@ def check(scn, plant, adaptive: bool) -> Check:
     a = getattr(cfg, "a", math.nan)
     T_s = getattr(cfg, "T_s", math.nan)
     b = Bounds.compute(dc, pc, a, T_s)
-    plant_lipschitz_items(c, plant, pc, u.l_x, u.l_u)
+    plant_lipschitz_items(c, plant, pc, u.l_x, u.l_u, scn.plant)
     c.add("constants", "X̄ = max_X ‖x‖, Ū = max_U ‖u‖", f"{fmt(pc.X_bar)}, {fmt(pc.U_bar)}",
           "analytic (box vertices)", "holds")
     c.add("constants", "F̄ = max_{X×U} ‖f‖", fmt(pc.F_bar),

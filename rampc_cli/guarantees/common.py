@@ -1,11 +1,16 @@
-"""What every controller family's check shares: sample grids, and the constants of Δ and f
-checked against the scenario (Assumption 1 (2.4)–(2.6); l_x, l_u (2.3)).
+"""What every controller family's check shares: sample grids, the certified constants of f
+(l_x, l_u (2.3), (4.6); f_max (4.7); L_f (3.13): :mod:`rampc_cli.solvers.certified`) and the
+constants of Δ checked against the scenario (Assumption 1 (2.4)–(2.6)).
 
-The sampled values are lower estimates: an item backed only by them is ``sampled``."""
+A constant of f is reported as ``certified ≤ U (lower bound L, gap g)``: a value used below
+L is ``wrong``, between L and U ``unproven`` (heuristic), at or above U ``holds
+(certified)``. Sampled values are lower estimates: an item backed only by them is never
+``holds``."""
 
 from __future__ import annotations
 
 import itertools
+import math
 
 import numpy as np
 
@@ -17,6 +22,11 @@ SEED = 0  # the random part of the samples (reproducible)
 
 def fmt(v: float) -> str:
     return f"{v:.4g}"
+
+
+def fmt5(v: float) -> str:
+    """A certificate's bounds (five significant digits, as its summary prints them)."""
+    return f"{v:.5g}"
 
 
 def grid(lo, hi, per_axis: int = SAMPLES_PER_AXIS, cap: int = 10000) -> np.ndarray:
@@ -91,20 +101,97 @@ def omega_items(c: Check, scn, plant, dc, bounds, derivatives: bool = True) -> N
           "given", "not checked (derivative bounds of Δ are not sampled)")
 
 
-def plant_lipschitz_items(c: Check, plant, pc, given_lx, given_lu) -> None:
-    """l_x, l_u (2.3): exact for a linear plant; otherwise sampled difference quotients of
-    ``f`` on X × U (pairs differing in x only, resp. u only) against the value used."""
-    if plant.is_linear and given_lx is None and given_lu is None:
-        for name, v in (("l_x (2.3)", pc.l_x), ("l_u (2.3)", pc.l_u)):
-            c.add("constants", name, fmt(v), "analytic (‖A‖₂, ‖B‖₂: exact for a linear plant)", "holds")
+REL_GAP = 0.05  # the relative gap a certificate is refined to
+BUDGET = 10.0  # seconds per certificate
+_CERTS: dict = {}
+
+
+def certificate(plant_cfg, plant, what: str, norm: str, over: str = "XU", target: float | None = None):
+    """The :class:`~rampc_cli.solvers.certified.Certificate` of ``what`` (``l_x``, ``l_u``,
+    ``f_max``) in ``norm`` over X × U (``over="XU"``, of ``f(x, u)``) or over X (``"X"``, of
+    the drift ``f(x)``), refined until ``target`` is decided; cached per plant config, norm
+    and target in the process (sweeps check once per point). Raises ``NotCertifiable``."""
+    import json
+
+    from rampc_cli.solvers.certified import certify_constant
+
+    cfg_key = json.dumps(plant_cfg.model_dump(mode="json"), sort_keys=True) if plant_cfg is not None else id(plant)
+    key = (cfg_key, what, norm, over, None if target is None else float(target))
+    if key not in _CERTS:
+        if over == "X":
+            _CERTS[key] = certify_constant(plant.drift, plant.X, None, what, norm, target=target,
+                                           rel_gap=REL_GAP, budget=BUDGET)
+        else:
+            _CERTS[key] = certify_constant(plant.f, plant.X, plant.U, what, norm, target=target,
+                                           rel_gap=REL_GAP, budget=BUDGET)
+    return _CERTS[key]
+
+
+def certified_verdict(name: str, value: float, cert, analytic: bool = False) -> tuple[str, bool, str]:
+    """``(verdict, heuristic, short)`` of the value used for a constant against its
+    certificate (module docstring); ``analytic``: the plant derives it in closed form, so a
+    value not below the certified lower bound holds (analytic)."""
+    v, L, U = float(value), cert.lower, cert.upper
+    if not math.isfinite(v) or v < L * (1 - 1e-12) - 1e-300:
+        return (f"wrong ({fmt(v)} < the certified lower bound {fmt5(L)})", False,
+                f"{name} = {fmt(v)} below the certified lower bound {fmt5(L)}")
+    if v >= U:
+        return "holds (certified)", False, ""
+    if analytic:
+        return f"holds (analytic; within the certified bracket [{fmt5(L)}, {fmt5(U)}])", False, ""
+    return (f"unproven ({fmt(v)} is between the lower bound {fmt5(L)} and the certified upper bound {fmt5(U)})",
+            True, f"{name} = {fmt(v)} unproven (certified ≤ {fmt5(U)}, lower bound {fmt5(L)})")
+
+
+def certified_item(c: Check, section: str, name: str, short_name: str, value: float, src: str,
+                   plant_cfg, plant, what: str, norm: str, over: str = "XU", analytic: bool = False,
+                   domain: str = "X × U") -> bool:
+    """Add the item of one constant of f against its certificate; ``False`` when no
+    certificate can be made (the caller then adds a sampled item, never ``holds``)."""
+    from rampc_cli.solvers.certified import NotCertifiable
+
+    try:
+        cert = certificate(plant_cfg, plant, what, norm, over, target=value)
+    except NotCertifiable:
+        return False
+    tail = "" if cert.converged else f"; {'; '.join(cert.notes) or 'not refined to the gap'}"
+    verdict, heur, short = certified_verdict(short_name, value, cert, analytic)
+    c.add(section, name, fmt(value), f"{src}; {cert.summary()} over {domain}{tail}", verdict, heur, short)
+    return True
+
+
+def plant_lipschitz_items(c: Check, plant, pc, given_lx, given_lu, plant_cfg=None) -> None:
+    """l_x, l_u (2.3) in the 2-norm: exact (‖A‖₂, ‖B‖₂) for a linear plant; otherwise
+    certified bounds of sup ‖∂f/∂x‖₂, sup ‖∂f/∂u‖₂ over X × U (a convex box: these are the
+    Lipschitz constants) against the value used; sampled difference quotients only when no
+    certificate can be made (then never ``holds``)."""
+    if plant.is_linear:
+        for name, v, given, M in (("l_x (2.3)", pc.l_x, given_lx, plant.A), ("l_u (2.3)", pc.l_u, given_lu, plant.B)):
+            exact = float(np.linalg.norm(M, 2))
+            src = ("given by the scenario; " if given is not None else "") + \
+                f"analytic (‖{'A' if name[2] == 'x' else 'B'}‖₂ = {fmt(exact)}: exact for a linear plant)"
+            c.add("constants", name, fmt(v), src, "holds" if v >= exact * (1 - 1e-12) else
+                  f"wrong ({fmt(v)} < ‖{'A' if name[2] == 'x' else 'B'}‖₂ = {fmt(exact)})")
+        return
+    done = {}
+    for name, v, given, what in (("l_x (2.3)", pc.l_x, given_lx, "l_x"), ("l_u (2.3)", pc.l_u, given_lu, "l_u")):
+        src = "given by the scenario" if given is not None else "plant constant"
+        analytic = given is None and what in plant.constants.exact
+        done[what] = certified_item(c, "constants", name, what, v, src, plant_cfg, plant, what, "2",
+                                    analytic=analytic)
+    if all(done.values()):
         return
     seen_x, seen_u, k = lipschitz_samples(plant)
-    for name, v, given, seen in (("l_x (2.3)", pc.l_x, given_lx, seen_x), ("l_u (2.3)", pc.l_u, given_lu, seen_u)):
+    for name, v, given, seen, what in (("l_x (2.3)", pc.l_x, given_lx, seen_x, "l_x"),
+                                       ("l_u (2.3)", pc.l_u, given_lu, seen_u, "l_u")):
+        if done[what]:
+            continue
         src = "given by the scenario" if given is not None else "plant constant"
-        src += f"; sampled max ratio {fmt(seen)} over {k} pairs of X × U"
+        src += f"; no certificate (f is not an SX expression); sampled max ratio {fmt(seen)} over {k} pairs of X × U"
         c.add("constants", name, fmt(v), src,
-              "holds (on the samples)" if seen <= v * (1 + 1e-9) else
-              f"wrong (used {fmt(v)} < sampled {fmt(seen)})")
+              "unproven (sampled: a lower estimate)" if seen <= v * (1 + 1e-9) else
+              f"wrong (used {fmt(v)} < sampled {fmt(seen)})", seen <= v * (1 + 1e-9),
+              f"{what} = {fmt(v)} only sampled")
 
 
 def lipschitz_samples(plant, pairs: int = 20000) -> tuple[float, float, int]:

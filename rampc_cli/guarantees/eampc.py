@@ -1,7 +1,7 @@
 """Ch. 4, EAMPC: the tightening (4.13), (4.19)–(4.21) the controller uses, the check of
 Theorems 1–3's assumptions and the monitors of Lemmas 1–2.
 
-Check: ``l_x`` (4.6) and ``f_max`` (4.7) against sampled values, φ(T), Λ(T) (4.13), (4.19),
+Check: ``l_x`` (4.6) and ``f_max`` (4.7) against certified bounds over X (``common``), φ(T), Λ(T) (4.13), (4.19),
 the sets (4.21) (``tightening``: theory ⇒ printed (4.21); example ⇒ §4.7's numbers,
 heuristic), Theorem 1's ``x_0 ∈ X ⊖ B(Tφ(T))``, (4.22)–(4.25).
 
@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rampc_cli.guarantees.check import Check, Theory
-from rampc_cli.guarantees.common import fmt, grid, norm_order
+from rampc_cli.guarantees.common import certified_item, fmt, grid, norm_order
 
 
 def max_norm_over_box(M, lo, hi, norm: str) -> float:
@@ -108,28 +108,41 @@ def check(scn, plant) -> Check:
     n, N, T, G = plant.n, cfg.N, cfg.T, cfg.Gamma
     ordv, X, U = norm_order(cfg.norm), plant.X, plant.U
     Bu = np.asarray(plant.input_matrix, float)
-    pts = grid(X.lower, X.upper)
-    x = ca.SX.sym("x", n)
-    jac = ca.Function("J", [x], [ca.jacobian(plant.drift(x), x)])
-    Js = np.asarray(jac.map(len(pts))(pts.T), float).reshape(n, len(pts), n).transpose(1, 0, 2)
-    lx_seen = float(np.max(np.linalg.norm(Js, ordv, axis=(1, 2))))
-    F = np.array([plant.drift_numpy(p) for p in pts])
-    f_seen = float(np.max(np.linalg.norm(F, ordv, axis=1)))
     l_x = cfg.l_x if cfg.l_x is not None else plant.constants.get("l_x")
     src = "given by the scenario" if cfg.l_x is not None else "plant constant"
     norm = "∞" if cfg.norm == "inf" else "2"
-    verdict = ("holds" if lx_seen <= l_x * (1 + 1e-9) else
-               f"wrong (given {fmt(l_x)} < sampled sup ‖∂f/∂x‖{norm} = {fmt(lx_seen)}; Lemma 1 (4.13) is not backed)")
-    c.add("constants", f"l_x (4.6), ‖·‖{norm}", fmt(l_x),
-          f"{src}; sampled {len(pts)} points of X, max ‖∂f/∂x‖{norm} = {fmt(lx_seen)}, bound used {fmt(l_x)}",
-          verdict, short=f"l_x = {fmt(l_x)} below the sampled {fmt(lx_seen)}")
     x_max = max_norm_over_box(np.eye(n), X.lower, X.upper, cfg.norm)
     f_max = cfg.f_max if cfg.f_max is not None else l_x * x_max
     fsrc = "given by the scenario" if cfg.f_max is not None else "l_x · max_X ‖x‖ (4.7)"
-    c.add("constants", f"f_max (4.7), ‖·‖{norm}", fmt(f_max),
-          f"{fsrc}; sampled max ‖f(x)‖{norm} = {fmt(f_seen)} over {len(pts)} points",
-          "holds" if f_seen <= f_max * (1 + 1e-9) else f"wrong (given {fmt(f_max)} < sampled {fmt(f_seen)})",
-          short=f"f_max = {fmt(f_max)} below the sampled {fmt(f_seen)}")
+    exact = plant.constants.exact
+    ok_l = certified_item(c, "constants", f"l_x (4.6), ‖·‖{norm}", "l_x", l_x, src, scn.plant, plant,
+                          "l_x", cfg.norm, over="X", domain="X",
+                          analytic=cfg.l_x is None and "l_x" in exact)
+    ok_f = certified_item(c, "constants", f"f_max (4.7), ‖·‖{norm}", "f_max", f_max, fsrc, scn.plant, plant,
+                          "f_max", cfg.norm, over="X", domain="X",
+                          analytic=cfg.f_max is None and "f_max" in exact)
+    if not (ok_l and ok_f):  # no certificate: sampled, never holds
+        pts = grid(X.lower, X.upper)
+        x = ca.SX.sym("x", n)
+        jac = ca.Function("J", [x], [ca.jacobian(plant.drift(x), x)])
+        Js = np.asarray(jac.map(len(pts))(pts.T), float).reshape(n, len(pts), n).transpose(1, 0, 2)
+        lx_seen = float(np.max(np.linalg.norm(Js, ordv, axis=(1, 2))))
+        F = np.array([plant.drift_numpy(p) for p in pts])
+        f_seen = float(np.max(np.linalg.norm(F, ordv, axis=1)))
+        if not ok_l:
+            c.add("constants", f"l_x (4.6), ‖·‖{norm}", fmt(l_x),
+                  f"{src}; no certificate; sampled {len(pts)} points of X, max ‖∂f/∂x‖{norm} = {fmt(lx_seen)}",
+                  "unproven (sampled: a lower estimate)" if lx_seen <= l_x * (1 + 1e-9) else
+                  f"wrong (given {fmt(l_x)} < sampled sup ‖∂f/∂x‖{norm} = {fmt(lx_seen)}; Lemma 1 (4.13) is not backed)",
+                  lx_seen <= l_x * (1 + 1e-9), f"l_x = {fmt(l_x)} only sampled" if lx_seen <= l_x * (1 + 1e-9)
+                  else f"l_x = {fmt(l_x)} below the sampled {fmt(lx_seen)}")
+        if not ok_f:
+            c.add("constants", f"f_max (4.7), ‖·‖{norm}", fmt(f_max),
+                  f"{fsrc}; no certificate; sampled max ‖f(x)‖{norm} = {fmt(f_seen)} over {len(pts)} points",
+                  "unproven (sampled: a lower estimate)" if f_seen <= f_max * (1 + 1e-9) else
+                  f"wrong (given {fmt(f_max)} < sampled {fmt(f_seen)})", f_seen <= f_max * (1 + 1e-9),
+                  f"f_max = {fmt(f_max)} only sampled" if f_seen <= f_max * (1 + 1e-9)
+                  else f"f_max = {fmt(f_max)} below the sampled {fmt(f_seen)}")
     bu_max = max_norm_over_box(Bu, U.lower, U.upper, cfg.norm)
     c.add("constants", "max_U ‖Bu‖", fmt(bu_max), "analytic (box vertices)", "holds")
     c.add("constants", "Γ ∈ (0, 1) (4.11)", f"{G:g}", "given", "holds")

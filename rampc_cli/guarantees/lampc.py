@@ -1,7 +1,7 @@
 """Ch. 3, LAMPC: the constants ε (Lemma 1) and L_s (3.7) from their definitions, the
 back-offs (3.12), and the check of Theorems 1–2's assumptions.
 
-Check: ``L_f`` (3.13), ε and ``L_s`` sampled, (3.12), (3.8), (3.9), (3.16) on sampled
+Check: ``L_f`` (3.13) against its certified bound (``common``), ε and ``L_s`` sampled, (3.12), (3.8), (3.9), (3.16) on sampled
 points, (3.10), (3.15), (3.18) not checked.
 """
 
@@ -12,7 +12,7 @@ import itertools
 import numpy as np
 
 from rampc_cli.guarantees.check import Check, Theory
-from rampc_cli.guarantees.common import fmt, grid
+from rampc_cli.guarantees.common import certified_item, fmt, grid
 from rampc_cli.plants.base import Plant
 from rampc_cli.solvers.lam import LamModel
 
@@ -63,9 +63,14 @@ def check(scn, plant) -> Check:
     cfg = scn.controller
     c = Check("lampc", "Ch. 3 Theorem 1 (feasibility, (3.8)–(3.10), (3.12)) and Theorem 2 (UUB, Assumption 2, (3.18))")
     L_f = cfg.lipschitz if cfg.lipschitz is not None else plant.constants.get("L_f")
-    src = "given by the scenario" if cfg.lipschitz is not None else "analytic (the plant's sup ‖∂f/∂x‖₂ over X × U)"
-    c.add("constants", "L_f (3.13)", fmt(L_f), src, "holds" if cfg.lipschitz is None else
-          "not checked (a given constant)")
+    given = cfg.lipschitz is not None
+    analytic = not given and "L_f" in plant.constants.exact
+    src = "given by the scenario" if given else \
+        ("analytic (the plant's sup ‖∂f/∂x‖₂ over X × U)" if analytic else "plant constant")
+    if L_f is None or not certified_item(c, "constants", "L_f (3.13)", "L_f", L_f, src, scn.plant, plant,
+                                         "l_x", "2", analytic=analytic):
+        c.add("constants", "L_f (3.13)", fmt(L_f) if L_f is not None else "", src,
+              "not checked (no certificate: f is not an SX expression)", True, "L_f not certified")
     model = cfg.lam_model(plant, L_f)
     eps_th, ls_th = theory_constants(model, plant, cfg.theory_grid)
     g = cfg.theory_grid + (cfg.theory_grid % 2)

@@ -17,7 +17,7 @@ def check(scn, plant) -> Check:
     u = cfg.uncertainty
     dc, pc = u.constants(), u.plant_constants(plant)
     b = Bounds.compute(dc, pc, math.nan, math.nan)
-    plant_lipschitz_items(c, plant, pc, u.l_x, u.l_u)
+    plant_lipschitz_items(c, plant, pc, u.l_x, u.l_u, scn.plant)
     omega_items(c, scn, plant, dc, b, derivatives=False)
     c.add("assumptions", "scope of the guarantee", "", "",
           "holds at sampling instants, for w in the one-period set W̄ ⊇ W (from Ω); not between "

@@ -105,5 +105,5 @@ class CraneConfig(SymmetricBoxPlantConfig):
             Box(-xm, xm), Box(-um, um), f,
             constants=TheoryConstants(L_f=crane_lipschitz(float(xm[2]), float(um[0])),
                                       f_max=crane_f_max(xm, float(um[0])),
-                                      parameters={"g": G, "b": B_DAMP}),
+                                      parameters={"g": G, "b": B_DAMP}, exact=("L_f", "f_max")),
         )

@@ -488,7 +488,11 @@ def norm_upper(LO, HI, norm: str, vector: bool) -> np.ndarray:
         mid = 0.5 * LO + 0.5 * HI
         rad = _up(np.maximum(HI - mid, mid - LO))
     rad = np.where(np.isnan(rad), INF, rad)
-    return np.minimum(_cw_norm2(mag), _up(_svd_norm2(mid) + _cw_norm2(rad)))
+    out = np.minimum(_cw_norm2(mag), _up(_svd_norm2(mid) + _cw_norm2(rad)))
+    # at most one nonzero per row and column (a scaled partial permutation): ‖J‖₂ = max |J_ij|
+    nz = mag > 0
+    perm = (nz.sum(axis=2) <= 1).all(axis=1) & (nz.sum(axis=1) <= 1).all(axis=1)
+    return np.where(perm, mag.reshape(len(mag), -1).max(axis=1, initial=0.0), out)
 
 
 def _isum(lo, hi, axis):
@@ -551,7 +555,10 @@ def norm_lower(LO, HI, norm: str, vector: bool) -> np.ndarray:
     mid = np.where(np.isfinite(LO) & np.isfinite(HI), 0.5 * LO + 0.5 * HI, 0.0)
     rad = np.where(np.isfinite(LO) & np.isfinite(HI), np.maximum(HI - mid, mid - LO), INF)
     s = np.linalg.svd(mid, compute_uv=False)[:, 0] * (1 - 1e-10)
-    return np.maximum(s - _cw_norm2(rad), 0.0)
+    out = np.maximum(s - _cw_norm2(rad), 0.0)
+    nz = np.maximum(np.abs(LO), np.abs(HI)) > 0  # a scaled partial permutation: max |J_ij| (module)
+    perm = (nz.sum(axis=2) <= 1).all(axis=1) & (nz.sum(axis=1) <= 1).all(axis=1)
+    return np.where(perm, np.maximum(out, mig.reshape(len(mig), -1).max(axis=1, initial=0.0)), out)
 
 
 def point_norm(values: np.ndarray, norm: str, vector: bool) -> np.ndarray:
@@ -609,10 +616,11 @@ def _fmt(v: float) -> str:
 
 def sup_norm(fun, lo, hi, norm: str = "inf", what: str = "", rel_gap: float = 0.05,
              budget: float = 10.0, samples: int = 4096, seed: int = 0, batch: int = 256,
-             max_boxes: int = 400_000, mean_value: bool = True) -> Certificate:
+             max_boxes: int = 400_000, mean_value: bool = True, target: float | None = None) -> Certificate:
     """Rigorous ``lower ≤ sup_{z ∈ [lo, hi]} ‖fun(z)‖ ≤ upper`` (module docstring); ``fun`` a
     one-input SX ``Function``; a vector output (one column) is a vector norm, else the
-    induced matrix norm."""
+    induced matrix norm. With ``target`` (a value to check), refining also goes on until it is
+    decided: ``upper ≤ target`` or ``lower > target`` (or the budget is spent)."""
     t0 = time.perf_counter()
     prog = Program.of(fun)
     vector = prog.cols == 1
@@ -651,8 +659,12 @@ def sup_norm(fun, lo, hi, norm: str = "inf", what: str = "", rel_gap: float = 0.
     heap = [(-ub0, 0, lo.copy(), hi.copy(), -1)]
     done = 0.0  # the largest bound of a box set aside (its bound is within the gap)
     count, boxes = 1, 1
-    while heap:
+    def settle(lower):  # a box whose bound is at most this needs no more splitting
         thr = lower + rel_gap * lower + ABS_TOL
+        return thr if target is None or lower > target else min(thr, target)
+
+    while heap:
+        thr = settle(lower)
         if -heap[0][0] <= thr:
             break
         if time.perf_counter() - t0 > budget:
@@ -703,7 +715,7 @@ def sup_norm(fun, lo, hi, norm: str = "inf", what: str = "", rel_gap: float = 0.
         if lb[i] > lower:
             lower, best_z = float(lb[i]), C[i].copy()
         boxes += k
-        thr = lower + rel_gap * lower + ABS_TOL
+        thr = settle(lower)
         for q in range(k):
             if ub[q] <= thr:
                 done = max(done, float(ub[q]))
@@ -755,13 +767,14 @@ def _ascend(fun, prog, starts, lo, hi, norm, vector, lower, best_z):
 # ----------------------------------------------------------------------------- plant constants
 def constant_function(f, n: int, m: int, what: str):
     """The one-input SX ``Function`` z = (x, u) ↦ ∂f/∂x (``l_x``), ∂f/∂u (``l_u``) or f
-    (``f_max``) of a plant's ``f(x, u)``."""
+    (``f_max``) of a plant's ``f(x, u)`` (or of a drift ``f(x)``: then ``m = 0``)."""
     x, u = ca.SX.sym("x", n), ca.SX.sym("u", m)
+    args = [x, u][: f.n_in()]
     try:
-        F = f(x, u)
+        F = f(*args)
     except Exception as exc:  # noqa: BLE001 - an MX-only function
         try:
-            F = f.expand()(x, u)
+            F = f.expand()(*args)
         except Exception:  # noqa: BLE001
             raise NotCertifiable(f"f is not an SX expression ({exc})") from exc
     expr = {"l_x": lambda: ca.jacobian(F, x), "l_u": lambda: ca.jacobian(F, u), "f_max": lambda: F}[what]()
@@ -770,7 +783,9 @@ def constant_function(f, n: int, m: int, what: str):
 
 def certify_constant(f, X, U, what: str, norm: str = "2", **kw) -> Certificate:
     """:func:`sup_norm` of :func:`constant_function` over ``X × U`` (``X``, ``U`` with
-    ``lower``/``upper``)."""
-    n, m = len(X.lower), len(U.lower)
+    ``lower``/``upper``; ``U = None`` for a drift ``f(x)``)."""
+    n, m = len(X.lower), (0 if U is None else len(U.lower))
+    if U is None:
+        return sup_norm(constant_function(f, n, 0, what), X.lower, X.upper, norm, what, **kw)
     fun = constant_function(f, n, m, what)
     return sup_norm(fun, np.r_[X.lower, U.lower], np.r_[X.upper, U.upper], norm, what, **kw)

@@ -55,17 +55,20 @@ def test_poly2_example_tightening_is_heuristic_and_l_x_is_wrong():
     scn = load_scenario(str(SCENARIOS / "poly2_eampc.yaml"), ["controller.tightening=example"])
     c = check_scenario(scn)
     lx = items(c, "l_x (4.6)")
-    assert lx.value == "2.5" and lx.verdict.startswith("wrong (given 2.5 < sampled sup ‖∂f/∂x‖∞ = 8")
-    assert "max ‖∂f/∂x‖∞ = 8" in lx.source and "points of X" in lx.source
-    assert items(c, "f_max (4.7)").verdict.startswith("wrong (given 12.5 < sampled 15")
+    # certified: sup ‖∂f/∂x‖∞ = 8 and max ‖f‖∞ = 15 in closed form (poly2's manual page)
+    assert lx.value == "2.5" and lx.verdict == "wrong (2.5 < the certified lower bound 8)"
+    assert "certified ≤ 8" in lx.source and "(lower bound 8, gap" in lx.source and "over X" in lx.source
+    assert items(c, "f_max (4.7)").verdict == "wrong (12.5 < the certified lower bound 15)"
     sets = items(c, "ε_0..ε_4 [tightening: example]")
     assert sets.heuristic and items(c, "X̄_0..X̄_4").value == "5, 4.854, 4.559, 4.116, 3.524"
-    assert c.verdict.startswith("heuristic: l_x = 2.5 below the sampled 8")
+    assert c.verdict.startswith("heuristic: l_x = 2.5 below the certified lower bound 8")
     assert "tightening: example" in c.verdict and not c.guaranteed
-    # the true constant: l_x holds, and the printed (4.21) then empties a set (docs §5)
+    # just above the true constant: l_x holds (certified), and the printed (4.21) then empties
+    # a set (docs §5); the exact sup 8 itself can be bracketed, never certified
     c8 = check_scenario(with_tightening(load_scenario(str(SCENARIOS / "poly2_eampc.yaml"),
-                                                      ["controller.l_x=8", "controller.f_max=40"]), "theory"))
-    assert items(c8, "l_x (4.6)").verdict == "holds"
+                                                      ["controller.l_x=8.01", "controller.f_max=40"]), "theory"))
+    assert items(c8, "l_x (4.6)").verdict == "holds (certified)"
+    assert items(c8, "f_max (4.7)").verdict == "holds (certified)"
     assert items(c8, "ε_0..ε_4").verdict.startswith("fails (X̄_")
 
 
@@ -107,7 +110,7 @@ def test_every_shipped_scenario_has_its_table(path):
     assert lines[-1].startswith(("  verdict: guaranteed", "  verdict: heuristic: "))
     for it in c["items"]:
         assert it["verdict"] == "" or it["verdict"].startswith(
-            ("holds", "fails (", "wrong (", "not checked (", "heuristic (", "none claimed", "softened",
+            ("holds", "fails (", "wrong (", "unproven (", "not checked (", "heuristic (", "none claimed", "softened",
              "robust only", "not covered")), it
 
 
