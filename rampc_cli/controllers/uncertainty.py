@@ -85,7 +85,7 @@ class PlantConstants:
     U_bar: float
     l_x: float
     l_u: float
-    F_bar_exact: bool = True  # False when F̄ was sampled (nonlinear f)
+    F_bar_exact: bool = True  # exact (linear f) or certified; False when F̄ was sampled
 
     @classmethod
     def from_plant(cls, plant: Plant, **overrides) -> PlantConstants:
@@ -93,8 +93,8 @@ class PlantConstants:
 
         ``X̄``, ``Ū``: the max of a norm over a box is at a vertex (exact).
         ``F̄``: for linear ``f`` the max of the convex ``‖Ax + Bu‖`` over the box ``X × U``
-        is at one of its ``2^{n+m}`` vertices (exact); for nonlinear ``f`` the vertices and
-        a grid are sampled (a lower estimate: give ``F_bar`` in the scenario to be safe).
+        is at one of its ``2^{n+m}`` vertices (exact); for nonlinear ``f`` the certified
+        upper bound (:func:`max_norm_f`).
         """
         ov = {k: v for k, v in overrides.items() if v is not None}
         X_bar = ov.get("X_bar", plant.X.max_norm())
@@ -120,11 +120,21 @@ def box_vertices(box: Box) -> np.ndarray:
 
 
 def max_norm_f(plant: Plant, grid: int = 7) -> tuple[float, bool]:
-    """``max_{X×U} ‖f(x, u)‖``: exact (vertices) for linear plants, sampled otherwise."""
+    """``max_{X×U} ‖f(x, u)‖``: exact (vertices) for linear plants; otherwise the certified
+    upper bound (interval branch and bound, ``solvers.certified``; ``True``: a proven bound);
+    sampled (``False``) only when no certificate can be made."""
     Vx, Vu = box_vertices(plant.X), box_vertices(plant.U)
     if plant.is_linear:
         vals = [np.linalg.norm(plant.A @ x + plant.B @ u) for x in Vx for u in Vu]
         return float(max(vals)), True
+    from rampc_cli.solvers.certified import NotCertifiable, certify_constant
+
+    try:
+        cert = certify_constant(plant.f, plant.X, plant.U, "f_max", "2", rel_gap=0.05, budget=10.0)
+        if cert.finite:
+            return float(cert.upper), True
+    except NotCertifiable:
+        pass
     axes = [np.linspace(lo, hi, grid) for lo, hi in zip(np.r_[plant.X.lower, plant.U.lower],
                                                          np.r_[plant.X.upper, plant.U.upper])]
     pts = np.array(list(itertools.product(*axes)))

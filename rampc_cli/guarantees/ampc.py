@@ -21,7 +21,7 @@ import numpy as np
 
 from rampc_cli.controllers.uncertainty import Bounds
 from rampc_cli.guarantees.check import Check, Theory
-from rampc_cli.guarantees.common import fmt, omega_items, plant_lipschitz_items
+from rampc_cli.guarantees.common import certified_item, fmt, omega_items, plant_lipschitz_items
 from rampc_cli.guarantees.monitors import Omega, ratio
 
 
@@ -44,9 +44,14 @@ def check(scn, plant, adaptive: bool) -> Check:
     plant_lipschitz_items(c, plant, pc, u.l_x, u.l_u, scn.plant)
     c.add("constants", "X̄ = max_X ‖x‖, Ū = max_U ‖u‖", f"{fmt(pc.X_bar)}, {fmt(pc.U_bar)}",
           "analytic (box vertices)", "holds")
-    c.add("constants", "F̄ = max_{X×U} ‖f‖", fmt(pc.F_bar),
-          "analytic (vertices, linear f)" if pc.F_bar_exact else "sampled (a lower estimate)",
-          "holds" if pc.F_bar_exact else "not checked (sampled: a lower estimate)", not pc.F_bar_exact)
+    given_F = getattr(u, "F_bar", None) is not None
+    if plant.is_linear and not given_F:
+        c.add("constants", "F̄ = max_{X×U} ‖f‖", fmt(pc.F_bar), "analytic (vertices, linear f)", "holds")
+    elif not certified_item(c, "constants", "F̄ = max_{X×U} ‖f‖", "F̄", pc.F_bar,
+                            "given by the scenario" if given_F else "the certified bound", scn.plant, plant,
+                            "f_max", "2"):
+        c.add("constants", "F̄ = max_{X×U} ‖f‖", fmt(pc.F_bar), "sampled (a lower estimate)",
+              "not checked (sampled: a lower estimate)", True)
     omega_items(c, scn, plant, dc, b)
     if adaptive:
         c.add("constants", "r (2.11)", fmt(b.r), "from the given constants", "holds")

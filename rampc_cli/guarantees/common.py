@@ -103,28 +103,19 @@ def omega_items(c: Check, scn, plant, dc, bounds, derivatives: bool = True) -> N
 
 REL_GAP = 0.05  # the relative gap a certificate is refined to
 BUDGET = 10.0  # seconds per certificate
-_CERTS: dict = {}
 
 
 def certificate(plant_cfg, plant, what: str, norm: str, over: str = "XU", target: float | None = None):
     """The :class:`~rampc_cli.solvers.certified.Certificate` of ``what`` (``l_x``, ``l_u``,
     ``f_max``) in ``norm`` over X × U (``over="XU"``, of ``f(x, u)``) or over X (``"X"``, of
-    the drift ``f(x)``), refined until ``target`` is decided; cached per plant config, norm
-    and target in the process (sweeps check once per point). Raises ``NotCertifiable``."""
-    import json
-
+    the drift ``f(x)``), refined until ``target`` is decided; cached in the process by plant
+    (its expression graph and boxes), norm and target (sweeps check once per point). Raises
+    ``NotCertifiable``."""
     from rampc_cli.solvers.certified import certify_constant
 
-    cfg_key = json.dumps(plant_cfg.model_dump(mode="json"), sort_keys=True) if plant_cfg is not None else id(plant)
-    key = (cfg_key, what, norm, over, None if target is None else float(target))
-    if key not in _CERTS:
-        if over == "X":
-            _CERTS[key] = certify_constant(plant.drift, plant.X, None, what, norm, target=target,
-                                           rel_gap=REL_GAP, budget=BUDGET)
-        else:
-            _CERTS[key] = certify_constant(plant.f, plant.X, plant.U, what, norm, target=target,
-                                           rel_gap=REL_GAP, budget=BUDGET)
-    return _CERTS[key]
+    f, U = (plant.drift, None) if over == "X" else (plant.f, plant.U)
+    return certify_constant(f, plant.X, U, what, norm, target=None if target is None else float(target),
+                            rel_gap=REL_GAP, budget=BUDGET)
 
 
 def certified_verdict(name: str, value: float, cert, analytic: bool = False) -> tuple[str, bool, str]:

@@ -441,9 +441,11 @@ def enclose_mpmath(fun, lo, hi) -> list:
 
 
 def _sum_up(M, axis):
-    """An upper bound of the exact sum of nonnegative terms (summation error ≤ k·u·Σ)."""
+    """An upper bound of the exact sum of nonnegative terms (summation error ≤ k·u·Σ; a sum
+    of zeros is exactly 0)."""
     k = M.shape[axis]
-    return _up(M.sum(axis) * (1 + (k + 1) * EPS))
+    s = M.sum(axis)
+    return np.where(s == 0, 0.0, _up(s * (1 + (k + 1) * EPS)))
 
 
 def _cw_norm2(M):
@@ -481,7 +483,8 @@ def norm_upper(LO, HI, norm: str, vector: bool) -> np.ndarray:
         mag = mag.reshape(len(mag), -1)
         if norm == "inf":
             return mag.max(axis=1)
-        return _up(np.sqrt(_sum_up(mag * mag * (1 + 2 * EPS), 1)) * (1 + 2 * EPS))
+        s2 = _sum_up(mag * mag * (1 + 2 * EPS), 1)
+        return np.where(s2 == 0, 0.0, _up(np.sqrt(s2) * (1 + 2 * EPS)))
     if norm == "inf":
         return _sum_up(mag, 2).max(axis=1)
     with np.errstate(invalid="ignore", over="ignore"):
@@ -781,11 +784,25 @@ def constant_function(f, n: int, m: int, what: str):
     return ca.Function(what, [ca.vertcat(x, u)], [expr])
 
 
+_CACHE: dict = {}
+
+
 def certify_constant(f, X, U, what: str, norm: str = "2", **kw) -> Certificate:
     """:func:`sup_norm` of :func:`constant_function` over ``X × U`` (``X``, ``U`` with
-    ``lower``/``upper``; ``U = None`` for a drift ``f(x)``)."""
+    ``lower``/``upper``; ``U = None`` for a drift ``f(x)``). Cached in the process by the
+    serialised expression graph, the boxes, the norm and the options (a sweep builds the
+    same plant once per point)."""
     n, m = len(X.lower), (0 if U is None else len(U.lower))
-    if U is None:
-        return sup_norm(constant_function(f, n, 0, what), X.lower, X.upper, norm, what, **kw)
-    fun = constant_function(f, n, m, what)
-    return sup_norm(fun, np.r_[X.lower, U.lower], np.r_[X.upper, U.upper], norm, what, **kw)
+    lo = np.r_[X.lower] if U is None else np.r_[X.lower, U.lower]
+    hi = np.r_[X.upper] if U is None else np.r_[X.upper, U.upper]
+    try:
+        graph = f.serialize()
+    except Exception:  # noqa: BLE001 - not serialisable: no cache
+        graph = None
+    key = (graph, tuple(lo.tolist()), tuple(hi.tolist()), what, norm, tuple(sorted(kw.items())))
+    if graph is not None and key in _CACHE:
+        return _CACHE[key]
+    cert = sup_norm(constant_function(f, n, m, what), lo, hi, norm, what, **kw)
+    if graph is not None:
+        _CACHE[key] = cert
+    return cert

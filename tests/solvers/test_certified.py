@@ -21,7 +21,6 @@ from rampc_cli.solvers.certified import (
     sup_norm,
 )
 
-
 PLANT_TYPES = {cfg.model_fields["type"].default: cfg for cfg in PLANTS}
 
 
