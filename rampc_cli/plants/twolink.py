@@ -40,8 +40,10 @@ Bounds — the dissertation prints none, these are this plant's choices:
 Constants (``plant.constants``): ``parameters`` = the parameters above, ``G1_max``, ``G2_max``; and
 ``l_x = 213.3``: a sampled estimate of the ∞-norm Lipschitz constant of ``f`` on ``X``
 (largest induced ∞-norm of ``∂f/∂x`` over 20 000 uniform points of ``X``; a lower bound of
-the supremum). It is large because ``M22 = 0.0186`` kg·m² makes ``∂θ̇2/∂p`` ≈ 60; with it the
-tightening (4.21) over 40 steps is thousands of radians, so the §5.2 scenario does without.
+the supremum). Certified (``rampc check``, interval branch and bound): the supremum lies in
+[230.39, 241.88] (230.396 at x = (2.985, 0.1548, −2, 2)), so 213.3 is ``wrong``. It is
+large because ``M22 = 0.0186`` kg·m² makes ``∂θ̇2/∂p`` ≈ 60; with it the tightening (4.21)
+over 40 steps is thousands of radians, so the §5.2 scenario does without.
 ``plant.drift`` is ``x -> f(x)`` (CasADi; ``plant.drift_numpy`` its fast numpy twin),
 ``plant.input_matrix`` is ``B``; ``plant.f`` is the full field. ``plant.energy(x)``
 returns ``H``.
