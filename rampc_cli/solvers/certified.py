@@ -191,7 +191,8 @@ def i_log(a):
     with np.errstate(all="ignore"):
         rl, rh = _wdn(np.log(lo)), _wup(np.log(hi))
     rl = np.where(lo <= 0, -INF, rl)  # log → −∞ at 0
-    return _clean(np.where(hi <= 0, -INF, rl), np.where(hi <= 0, INF, rh))
+    bad = lo < 0  # log of a negative number is NaN: f is not defined on the whole box
+    return _clean(np.where(bad, -INF, rl), np.where(bad, INF, rh))
 
 
 def i_sqrt(a):
@@ -326,6 +327,12 @@ def _ops():
     return table
 
 
+def _discontinuous() -> frozenset:
+    return frozenset(getattr(ca, n) for n in (
+        "OP_FLOOR", "OP_CEIL", "OP_SIGN", "OP_COPYSIGN", "OP_IF_ELSE_ZERO", "OP_LT", "OP_LE", "OP_EQ",
+        "OP_NE", "OP_NOT", "OP_AND", "OP_OR", "OP_FMOD", "OP_REMAINDER"))
+
+
 # ----------------------------------------------------------------------------- the walk
 @dataclass
 class Program:
@@ -337,6 +344,14 @@ class Program:
     out_nz: list  # (row, col) of each output nonzero
     code: list  # (op, fn, out register, input registers) | ("in", reg, nz) | ("out", reg, nz) | ("const", reg, value)
     n_work: int
+    ops: frozenset = frozenset()  # the CasADi op codes in the graph
+
+    @property
+    def continuous(self) -> bool:
+        """No jump (floor, sign, a comparison, if-else): the mean-value form is valid (for
+        fabs, fmin, fmax through Lebourg's theorem: their derivative enclosures cover the
+        generalised gradient)."""
+        return not (self.ops & _discontinuous())
 
     @classmethod
     def of(cls, fun) -> Program:
@@ -368,7 +383,8 @@ class Program:
                 code.append(("op", fn, o[0], tuple(i[:arity])))
             else:
                 raise NotCertifiable(f"CasADi operation {op} has no interval rule")
-        return cls(fun.sparsity_in(0).nnz(), rows, cols, out_nz, code, fun.sz_w())
+        ids = frozenset(fun.instruction_id(k) for k in range(fun.n_instructions()))
+        return cls(fun.sparsity_in(0).nnz(), rows, cols, out_nz, code, fun.sz_w(), ids)
 
     def enclose(self, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Enclosures ``(LO, HI)`` of shape ``(K, rows, cols)`` of the output over the ``K``
@@ -528,8 +544,9 @@ def norm_upper_mv(LO, HI, CLO, CHI, DLO, DHI, rad, norm: str, vector: bool) -> n
         s = np.where(LO > 0, 1.0, np.where(HI < 0, -1.0, 0.0))  # entries of a fixed sign
         sl, sh = np.where(s > 0, CLO, -CHI), np.where(s > 0, CHI, -CLO)
         g_c = _isum(np.where(s != 0, sl, 0.0), np.where(s != 0, sh, 0.0), 2)[1]  # (K, r)
-        gl, gh = _isum(np.where(s[..., None] > 0, DLO, -DHI) * (s[..., None] != 0),
-                       np.where(s[..., None] > 0, DHI, -DLO) * (s[..., None] != 0), 2)  # (K, r, d)
+        fixed = s[..., None] != 0
+        gl, gh = _isum(np.where(fixed, np.where(s[..., None] > 0, DLO, -DHI), 0.0),
+                       np.where(fixed, np.where(s[..., None] > 0, DHI, -DLO), 0.0), 2)  # (K, r, d)
         gmag = np.where(np.isnan(gl) | np.isnan(gh), INF, np.maximum(np.abs(gl), np.abs(gh)))
         with np.errstate(invalid="ignore"):
             g_up = _up(g_c + np.einsum("krd,kd->kr", gmag, rad) * (1 + (rad.shape[1] + 2) * EPS))
@@ -556,7 +573,7 @@ def norm_lower(LO, HI, norm: str, vector: bool) -> np.ndarray:
     if norm == "inf":
         return mig.sum(axis=2).max(axis=1) * (1 - 4 * mig.shape[2] * EPS)
     mid = np.where(np.isfinite(LO) & np.isfinite(HI), 0.5 * LO + 0.5 * HI, 0.0)
-    rad = np.where(np.isfinite(LO) & np.isfinite(HI), np.maximum(HI - mid, mid - LO), INF)
+    rad = np.where(np.isfinite(LO) & np.isfinite(HI), _up(np.maximum(HI - mid, mid - LO)), INF)
     s = np.linalg.svd(mid, compute_uv=False)[:, 0] * (1 - 1e-10)
     out = np.maximum(s - _cw_norm2(rad), 0.0)
     nz = np.maximum(np.abs(LO), np.abs(HI)) > 0  # a scaled partial permutation: max |J_ij| (module)
@@ -634,7 +651,7 @@ def sup_norm(fun, lo, hi, norm: str = "inf", what: str = "", rel_gap: float = 0.
     Fz = fun(z)
     dep = np.array(ca.which_depends(ca.vec(Fz), z, 1, False), bool) & (hi > lo)
     dprog = None
-    if mean_value and dep.any():
+    if mean_value and dep.any() and prog.continuous:
         dprog = Program.of(ca.Function("dF", [z], [ca.jacobian(ca.vec(Fz), z)]))
     scale = np.where(hi > lo, hi - lo, 1.0)
     notes: list[str] = []

@@ -130,3 +130,31 @@ def test_the_check_is_in_the_manifest_and_in_show(tmp_path):
     assert manifest["check"]["verdict"] == check_scenario(scn).verdict
     res = subprocess.run(rampc_cmd("show", out.run_dir.path), capture_output=True, text=True)
     assert res.returncode == 0 and f"  verdict: {manifest['check']['verdict']}" in res.stdout
+
+
+def test_twolink_l_x_is_wrong_against_its_certificate():
+    """Issue 22: the plant's sampled l_x = 213.3 is below sup ‖∂f/∂x‖∞ (≥ 230.38 by a local
+    search at x = (−π, −0.1545, 2, −2)); the check brackets it by a certificate."""
+    import re
+
+    c = check_scenario(load_scenario(str(SCENARIOS / "twolink_eampc.yaml")))
+    lx = items(c, "l_x (4.6)")
+    assert lx.value == "213.3" and lx.verdict.startswith(("wrong (", "unproven ("))
+    upper = float(re.search(r"certified ≤ ([0-9.]+)", lx.source).group(1))
+    lower = float(re.search(r"lower bound ([0-9.]+)", lx.source).group(1))
+    assert upper >= 230.38 and 213.3 < lower <= upper
+    assert items(c, "f_max (4.7)").verdict == "holds (certified)"  # l_x · π = 670 ≥ the certified 219
+    assert "l_x = 213.3 below the certified lower bound" in c.verdict
+
+
+def test_a_value_inside_the_bracket_is_unproven_and_heuristic():
+    from rampc_cli.guarantees.common import certified_verdict
+    from rampc_cli.solvers.certified import Certificate
+
+    cert = Certificate("l_x", "inf", upper=10.0, lower=9.0, argmax=[], seconds=0.0, boxes=1,
+                       rel_gap=0.05, budget=1.0)
+    assert certified_verdict("l_x", 8.9, cert)[0].startswith("wrong (")
+    v, heur, short = certified_verdict("l_x", 9.5, cert)
+    assert v.startswith("unproven (") and heur and "unproven" in short
+    assert certified_verdict("l_x", 10.0, cert) == ("holds (certified)", False, "")
+    assert certified_verdict("l_x", 9.5, cert, analytic=True)[0].startswith("holds (analytic")

@@ -170,3 +170,33 @@ def test_twolink_l_x_is_certified_above_the_local_search():
     at = float(np.linalg.norm(np.asarray(J([-np.pi, -0.1545, 2, -2]), float), np.inf))
     assert at == pytest.approx(230.38, abs=0.01)
     assert 213.3 < at <= c.lower <= c.upper and c.upper >= 230.38 and c.converged
+
+
+def test_a_jump_turns_the_mean_value_form_off_and_stays_sound():
+    """``floor`` has derivative 0 where it is smooth; the mean-value form would miss its jumps."""
+    x = ca.SX.sym("x")
+    f = ca.Function("f", [x], [ca.floor(x) + 0.1 * x])
+    from rampc_cli.solvers.certified import Program
+
+    assert not Program.of(f).continuous
+    c = sup_norm(f, [0.0], [3.5], "inf", budget=2.0)
+    assert c.lower <= 3.35 <= c.upper  # the sup is floor(3.5) + 0.35 at x = 3.5
+
+
+def test_fabs_keeps_the_mean_value_form_and_is_sound():
+    z = ca.SX.sym("z", 2)
+    f = ca.Function("f", [z], [ca.vertcat(ca.fabs(z[0] - z[1]) + z[0] * z[1], ca.fmax(z[0], -z[1]))])
+    c = sup_norm(f, [-1.0, -2.0], [2.0, 1.0], "2", budget=3.0)
+    rng = np.random.default_rng(0)
+    P = rng.uniform([-1, -2], [2, 1], (20000, 2))
+    vals = np.asarray(f.map(len(P))(P.T), float)
+    assert np.linalg.norm(vals, axis=0).max() <= c.upper and c.lower <= c.upper
+
+
+def test_certificates_are_cached_per_plant_and_norm():
+    """A sweep checks once per point: the same plant (rebuilt) and norm reuse the certificate."""
+    a = PLANT_TYPES["poly2"].example().build()
+    b = PLANT_TYPES["poly2"].example().build()
+    c1 = certify_constant(a.drift, a.X, None, "l_x", "inf")
+    assert certify_constant(b.drift, b.X, None, "l_x", "inf") is c1
+    assert certify_constant(b.drift, b.X, None, "l_x", "2") is not c1
