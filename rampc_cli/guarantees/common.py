@@ -142,7 +142,8 @@ def certified_item(c: Check, section: str, name: str, short_name: str, value: fl
     from rampc_cli.solvers.certified import NotCertifiable
 
     try:
-        cert = certificate(plant_cfg, plant, what, norm, over, target=value)
+        # an analytic value needs only v ≥ L (the exact sup cannot be certified from above)
+        cert = certificate(plant_cfg, plant, what, norm, over, target=None if analytic else value)
     except NotCertifiable:
         return False
     tail = "" if cert.converged else f"; {'; '.join(cert.notes) or 'not refined to the gap'}"
