@@ -55,17 +55,20 @@ def test_poly2_example_tightening_is_heuristic_and_l_x_is_wrong():
     scn = load_scenario(str(SCENARIOS / "poly2_eampc.yaml"), ["controller.tightening=example"])
     c = check_scenario(scn)
     lx = items(c, "l_x (4.6)")
-    assert lx.value == "2.5" and lx.verdict.startswith("wrong (given 2.5 < sampled sup ‖∂f/∂x‖∞ = 8")
-    assert "max ‖∂f/∂x‖∞ = 8" in lx.source and "points of X" in lx.source
-    assert items(c, "f_max (4.7)").verdict.startswith("wrong (given 12.5 < sampled 15")
+    # certified: sup ‖∂f/∂x‖∞ = 8 and max ‖f‖∞ = 15 in closed form (poly2's manual page)
+    assert lx.value == "2.5" and lx.verdict == "wrong (2.5 < the certified lower bound 8)"
+    assert "certified ≤ 8" in lx.source and "(lower bound 8, gap" in lx.source and "over X" in lx.source
+    assert items(c, "f_max (4.7)").verdict == "wrong (12.5 < the certified lower bound 15)"
     sets = items(c, "ε_0..ε_4 [tightening: example]")
     assert sets.heuristic and items(c, "X̄_0..X̄_4").value == "5, 4.854, 4.559, 4.116, 3.524"
-    assert c.verdict.startswith("heuristic: l_x = 2.5 below the sampled 8")
+    assert c.verdict.startswith("heuristic: l_x = 2.5 below the certified lower bound 8")
     assert "tightening: example" in c.verdict and not c.guaranteed
-    # the true constant: l_x holds, and the printed (4.21) then empties a set (docs §5)
+    # just above the true constant: l_x holds (certified), and the printed (4.21) then empties
+    # a set (docs §5); the exact sup 8 itself can be bracketed, never certified
     c8 = check_scenario(with_tightening(load_scenario(str(SCENARIOS / "poly2_eampc.yaml"),
-                                                      ["controller.l_x=8", "controller.f_max=40"]), "theory"))
-    assert items(c8, "l_x (4.6)").verdict == "holds"
+                                                      ["controller.l_x=8.01", "controller.f_max=40"]), "theory"))
+    assert items(c8, "l_x (4.6)").verdict == "holds (certified)"
+    assert items(c8, "f_max (4.7)").verdict == "holds (certified)"
     assert items(c8, "ε_0..ε_4").verdict.startswith("fails (X̄_")
 
 
@@ -107,7 +110,7 @@ def test_every_shipped_scenario_has_its_table(path):
     assert lines[-1].startswith(("  verdict: guaranteed", "  verdict: heuristic: "))
     for it in c["items"]:
         assert it["verdict"] == "" or it["verdict"].startswith(
-            ("holds", "fails (", "wrong (", "not checked (", "heuristic (", "none claimed", "softened",
+            ("holds", "fails (", "wrong (", "unproven (", "not checked (", "heuristic (", "none claimed", "softened",
              "robust only", "not covered")), it
 
 
@@ -127,3 +130,31 @@ def test_the_check_is_in_the_manifest_and_in_show(tmp_path):
     assert manifest["check"]["verdict"] == check_scenario(scn).verdict
     res = subprocess.run(rampc_cmd("show", out.run_dir.path), capture_output=True, text=True)
     assert res.returncode == 0 and f"  verdict: {manifest['check']['verdict']}" in res.stdout
+
+
+def test_twolink_l_x_is_wrong_against_its_certificate():
+    """Issue 22: the plant's sampled l_x = 213.3 is below sup ‖∂f/∂x‖∞ (≥ 230.38 by a local
+    search at x = (−π, −0.1545, 2, −2)); the check brackets it by a certificate."""
+    import re
+
+    c = check_scenario(load_scenario(str(SCENARIOS / "twolink_eampc.yaml")))
+    lx = items(c, "l_x (4.6)")
+    assert lx.value == "213.3" and lx.verdict.startswith(("wrong (", "unproven ("))
+    upper = float(re.search(r"certified ≤ ([0-9.]+)", lx.source).group(1))
+    lower = float(re.search(r"lower bound ([0-9.]+)", lx.source).group(1))
+    assert upper >= 230.38 and 213.3 < lower <= upper
+    assert items(c, "f_max (4.7)").verdict == "holds (certified)"  # l_x · π = 670 ≥ the certified 219
+    assert "l_x = 213.3 below the certified lower bound" in c.verdict
+
+
+def test_a_value_inside_the_bracket_is_unproven_and_heuristic():
+    from rampc_cli.guarantees.common import certified_verdict
+    from rampc_cli.solvers.certified import Certificate
+
+    cert = Certificate("l_x", "inf", upper=10.0, lower=9.0, argmax=[], seconds=0.0, boxes=1,
+                       rel_gap=0.05, budget=1.0)
+    assert certified_verdict("l_x", 8.9, cert)[0].startswith("wrong (")
+    v, heur, short = certified_verdict("l_x", 9.5, cert)
+    assert v.startswith("unproven (") and heur and "unproven" in short
+    assert certified_verdict("l_x", 10.0, cert) == ("holds (certified)", False, "")
+    assert certified_verdict("l_x", 9.5, cert, analytic=True)[0].startswith("holds (analytic")
