@@ -30,13 +30,10 @@ COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none":
 
 
 JSON_SCHEMA_DIALECT = "https://json-schema.org/draft/2020-12/schema"
-BASE_FIELDS = {"t": "simulated time [s] (for a trajectory: its time grid)", "step": "controller step"}
-
-
 def _field_description(key: str, info: dict | None) -> str:
     """``measurement y = x + ω: x1 measured [rad], x2 measured [rad/s]`` from the signal metadata."""
     if info is None:
-        return BASE_FIELDS.get(key, "")
+        return ""
     names = info.get("names") or []
     units = [u.strip() for u in (info.get("unit") or "").split(",")]
     units = units * len(names) if len(units) == 1 else units
@@ -45,13 +42,30 @@ def _field_description(key: str, info: dict | None) -> str:
     return f"{desc}: {', '.join(parts)}" if desc and parts else desc or ", ".join(parts)
 
 
+def _catalogue_description(topic: str, key: str, signals: dict) -> str:
+    """A field's meaning and unit from :mod:`rampc_cli.record.fields`, units resolved for the plant."""
+    from rampc_cli.record.fields import field_entry, resolve_unit
+
+    entry = field_entry(topic, key)
+    if entry is None:
+        return ""
+    text, unit = entry
+    xs = (signals.get("/truth/x", {}).get("x", {}).get("unit")
+          or signals.get("/plant/y", {}).get("y", {}).get("unit", ""))
+    us = signals.get("/plant/u", {}).get("u", {}).get("unit", "")
+    unit = resolve_unit(unit, xs, us)
+    return f"{text} [{'dimensionless' if unit == '1' else unit}]" if unit else text
+
+
 def message_schema(topic: str, msg: dict, signals: dict | None = None) -> dict:
     """The JSON Schema of a topic's messages: types from the first message, every field
-    ``required``, names and units in each field's ``description``."""
+    ``required``, each field's meaning with its unit in its ``description`` (the plant's
+    signal names and units, else :mod:`rampc_cli.record.fields`)."""
     schema = {"$schema": JSON_SCHEMA_DIALECT, "title": topic, **json_schema_of(msg)}
-    fields = (signals or {}).get(topic, {})
+    signals = signals or {}
+    fields = signals.get(topic, {})
     for key, prop in schema.get("properties", {}).items():
-        desc = _field_description(key, fields.get(key))
+        desc = _field_description(key, fields.get(key)) or _catalogue_description(topic, key, signals)
         if desc:
             prop["description"] = desc
     schema["required"] = list(msg)
