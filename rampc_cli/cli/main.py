@@ -552,6 +552,7 @@ def _register_commands() -> None:
     from rampc_cli.cli.export import export
     from rampc_cli.cli.figure import figure
     from rampc_cli.cli.runs import runs
+    from rampc_cli.cli.view import view
 
     cli.add_command(figure)
     cli.add_command(emulate)
@@ -560,6 +561,7 @@ def _register_commands() -> None:
     cli.add_command(init)
     cli.add_command(check)
     cli.add_command(runs)
+    cli.add_command(view)
 
 
 _register_commands()
