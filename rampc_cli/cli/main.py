@@ -11,6 +11,7 @@ from pathlib import Path
 import click
 
 from rampc_cli.cli.errors import BoundaryGroup
+from rampc_cli.cli.rerun_addr import set_rerun_addr
 
 EXIT_INVALID = 2
 
@@ -129,21 +130,6 @@ def run(scenario, out, sets, seed, duration, rerun, rerun_addr, quiet, verbose, 
                    err=True)
     click.echo(str(outcome.run_dir.path))
     sys.exit({"completed": 0, "interrupted": 130}.get(outcome.status, 1))
-
-
-def set_rerun_addr(addr: str | None) -> None:
-    """Check --rerun-addr / $RAMPC_RERUN_ADDR (exit 2 when malformed) and hand it to the
-    Rerun sink, which may live in the logger process, through the environment."""
-    if not addr:
-        return
-    from rampc_cli.record.rerun_sink import ADDR_ENV, rerun_url  # imports Rerun: only when needed
-
-    try:
-        rerun_url(addr)
-    except ValueError as exc:
-        click.echo(f"error: --rerun-addr: {exc}", err=True)
-        sys.exit(EXIT_INVALID)
-    os.environ[ADDR_ENV] = addr
 
 
 def simulated_text(mcap_path: Path, planned: float) -> str:
@@ -552,7 +538,7 @@ def _register_commands() -> None:
     from rampc_cli.cli.export import export
     from rampc_cli.cli.figure import figure
     from rampc_cli.cli.runs import runs
-    from rampc_cli.cli.view import view
+    from rampc_cli.cli.view import replay, view
 
     cli.add_command(figure)
     cli.add_command(emulate)
@@ -562,6 +548,7 @@ def _register_commands() -> None:
     cli.add_command(check)
     cli.add_command(runs)
     cli.add_command(view)
+    cli.add_command(replay)
 
 
 _register_commands()
