@@ -75,6 +75,9 @@ def compute_metrics(log: RunLog) -> dict:
     common = {k: catalogue("costs")[k]() for k in getattr(plant_cfg, "comparison_costs", ())}
     common_total = dict.fromkeys(common, 0.0)
     total, t_all, x_all, u_all = 0.0, [], [], []
+    delays = log.messages.get("/plant/delay")  # a computation delay: u is piecewise constant
+    if delays:
+        segs, u, tu = _delay_pieces(segs, delays)
     for seg, uk in zip(segs, u):
         ts, xs = np.asarray(seg["t"], float), np.asarray(seg["x"], float)
         if len(ts) < 2:
@@ -131,6 +134,8 @@ def compute_metrics(log: RunLog) -> dict:
         out["solve_time_ms.p95"] = float(np.percentile(st, 95) * 1e3)
         out["solve_time_ms.max"] = float(st.max() * 1e3)
         out["solve_time_s.total"] = float(st.sum())
+    if delays:
+        out.update(delay_metrics(delays))
     paths = log.field("/controller/status", "path")
     out["updates"] = len(paths)
     out["fallbacks"] = sum(1 for p in paths if p not in OK_PATHS | RELAXED_PATHS)
@@ -139,6 +144,42 @@ def compute_metrics(log: RunLog) -> dict:
         out["explicit_share"] = paths.count("explicit") / len(paths) if paths else 0.0
         out["grown_regions"] = sum(1 for m in log.messages.get("/controller/status", []) if m.get("region") == "grown")
     out.update(monitor_metrics(log))
+    return out
+
+
+def _delay_pieces(segs: list[dict], delays: list[dict]):
+    """The segments cut at the input switches of ``/plant/delay`` (``t_switch``; the switch
+    time is in a segment twice, end of one piece and start of the next), each piece with its
+    constant input: ``(pieces, u (p, m), t_start (p,))``. ``/truth/segment`` and
+    ``/plant/delay`` are written once per period, in the same order."""
+    pieces, us, starts = [], [], []
+    for seg, d in zip(segs, delays):
+        ts, xs = np.asarray(seg["t"], float), np.asarray(seg["x"], float)
+        switch = list(d.get("t_switch") or [])
+        u_p = [np.asarray(v, float) for v in d.get("u_pieces") or []]
+        cuts = [0]
+        for s in switch[1:]:
+            i = int(np.searchsorted(ts, s, side="left"))  # the first of the two samples at s
+            cuts.append(min(i + 1, len(ts)))  # the next piece starts at the second
+        cuts.append(len(ts))
+        for j in range(len(cuts) - 1):
+            pieces.append({"t": ts[cuts[j]:cuts[j + 1]], "x": xs[cuts[j]:cuts[j + 1]]})
+            us.append(u_p[min(j, len(u_p) - 1)])
+            starts.append(switch[min(j, len(switch) - 1)])
+    m = us[0].size if us else 0
+    return pieces, np.array(us, float).reshape(len(us), m), np.array(starts, float)
+
+
+def delay_metrics(delays: list[dict]) -> dict:
+    """``deadline_misses``, ``skipped_updates`` and ``compute_delay_ms`` median / p95 / max
+    of the computation times τ_k (``/plant/delay``, :mod:`rampc_cli.backends.delay`)."""
+    tau = np.array([d["tau"] for d in delays if d.get("tau") is not None], float)
+    out = {"deadline_misses": sum(1 for d in delays if d.get("missed")),
+           "skipped_updates": sum(1 for d in delays if d.get("action") in ("skipped", "late_applied"))}
+    if tau.size:
+        out["compute_delay_ms.median"] = float(np.median(tau) * 1e3)
+        out["compute_delay_ms.p95"] = float(np.percentile(tau, 95) * 1e3)
+        out["compute_delay_ms.max"] = float(tau.max() * 1e3)
     return out
 
 

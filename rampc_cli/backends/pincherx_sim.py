@@ -46,6 +46,7 @@ from typing import Literal
 import numpy as np
 from pydantic import Field, NonNegativeFloat, NonNegativeInt, PositiveFloat, PositiveInt
 
+from rampc_cli.backends.delay import COMPUTE_DELAY_FIELD, ComputeDelay
 from rampc_cli.backends.disturbances import Zero
 from rampc_cli.config.base import Strict
 from rampc_cli.dxl.servo import ServoModel, rad_to_ticks, ticks_to_rad
@@ -71,13 +72,16 @@ class PincherxSimConfig(Strict):
     vibration_decay: PositiveFloat = Field(default=1.5, description="vibration decay time constant, s")
     quantize_goals: bool = Field(default=True, description="write goals as integer ticks, as the bus does")
     dense_points: PositiveInt = Field(default=11, ge=2, description="samples of the true path logged per cycle")
+    compute_delay: ComputeDelay = COMPUTE_DELAY_FIELD
 
-    def build(self, plant, disturbance, x0) -> PincherxSimBackend:
-        return PincherxSimBackend(self, plant, disturbance, x0)
+    def build(self, plant, disturbance, x0):
+        return self.compute_delay.wrap(PincherxSimBackend(self, plant, disturbance, x0), plant)
 
 
 class PincherxSimBackend:
     """The PincherX-100 at servo level (a Backend, rampc_cli.interfaces): IK in, FK of the encoders out."""
+
+    delta_is_interval_mismatch = True  # ``delta`` is the model's mismatch over the interval
 
     def __init__(self, cfg: PincherxSimConfig, plant, disturbance, x0):
         if getattr(plant, "arm", None) is None:

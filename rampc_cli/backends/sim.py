@@ -21,6 +21,7 @@ from typing import Literal
 import numpy as np
 from pydantic import Field, FiniteFloat, PositiveFloat, PositiveInt
 
+from rampc_cli.backends.delay import COMPUTE_DELAY_FIELD, ComputeDelay
 from rampc_cli.config.base import Strict
 from rampc_cli.plants.base import Plant, saturate
 
@@ -41,9 +42,10 @@ class SimConfig(Strict):
         default=1_000_000, le=100_000_000,
         description="right-hand-side evaluations allowed per held interval (bounds a stiff or "
                     "non-finite integration)")
+    compute_delay: ComputeDelay = COMPUTE_DELAY_FIELD
 
-    def build(self, plant: Plant, disturbance, x0) -> SimBackend:
-        return SimBackend(self, plant, disturbance, x0)
+    def build(self, plant: Plant, disturbance, x0):
+        return self.compute_delay.wrap(SimBackend(self, plant, disturbance, x0), plant)
 
 
 class SimBackend:

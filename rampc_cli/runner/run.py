@@ -162,6 +162,7 @@ def closed_loop(scn: Scenario, comp: Components, sink, stop: StopFlag, progress=
     if hasattr(backend, "set_idle"):
         backend.set_idle(log_update)
     guard = FallbackGuard()
+    note_update = getattr(backend, "note_update", None)  # optional: a backend that models delay
     try:  # whatever ends the loop, the applied update and everything queued are logged
         while t < duration - 1e-9 and stop.signal is None:
             sink.write("/plant/y", t, k, {"y": y})
@@ -179,6 +180,8 @@ def closed_loop(scn: Scenario, comp: Components, sink, stop: StopFlag, progress=
             t_next = min(cmd.t_next, duration)
             if not t_next > t:
                 raise RuntimeError(f"controller asked for t_next={cmd.t_next} ≤ t={t}")
+            if note_update is not None:  # e.g. backends.delay: the update's solve time, its plan
+                note_update(cmd)
             y, info = backend.advance(cmd.u, until=t_next)
             log_update()
             for level, message in cmd.events + info.get("events", []):
