@@ -1,0 +1,181 @@
+"""backend.compute_delay (rampc_cli.backends.delay): the input computed from y(t_k) acts at
+t_k + τ_k, read back from the MCAP and checked against an independent integration."""
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from scipy.integrate import solve_ivp
+
+from rampc_cli.cli import cli
+from rampc_cli.record.mcap_read import read_mcap
+from rampc_cli.runner import execute
+from rampc_cli.scenario import Scenario
+
+A = np.array([[-0.1686, 0.9562], [-0.4002, -0.3393]])  # the aircraft, Yang (2021) (2.33)
+B = np.array([0.0, -1.5313])
+DELTA = 0.1  # δ of aircraft_nmpc
+
+
+def run(tmp_path, aircraft_nmpc, delay, duration=2.0, **changes):
+    data = {**aircraft_nmpc, "duration": duration, **changes}
+    data["backend"] = {**data["backend"], "compute_delay": delay}
+    out = execute(Scenario.model_validate(data), tmp_path, rerun="off", logger="inline")
+    assert out.status == "completed", out.error
+    return read_mcap(out.run_dir.path / "log.mcap"), out.metrics
+
+
+def first_inputs(log):
+    """The input each update computed: the first of its plan (/controller/prediction)."""
+    return [np.clip(np.asarray(p["u"], float)[0], -2.0, 2.0) for p in log.messages["/controller/prediction"]]
+
+
+def test_fixed_delay_switches_at_t_k_plus_tau_as_an_independent_integration(tmp_path, aircraft_nmpc):
+    tau = 0.04
+    log, metrics = run(tmp_path, aircraft_nmpc, {"type": "fixed", "tau": tau})
+    segs, delays = log.messages["/truth/segment"], log.messages["/plant/delay"]
+    computed = first_inputs(log)
+    assert len(segs) == len(delays) == len(computed) == 20
+    held = np.zeros(1)
+    x = np.array(aircraft_nmpc["plant"]["x0"], float)
+    worst = worst_undelayed = 0.0
+    for k, (seg, d) in enumerate(zip(segs, delays)):
+        t_k = k * DELTA
+        ts, xs = np.asarray(seg["t"]), np.asarray(seg["x"])
+        assert d["applied_at"] == pytest.approx(t_k + tau, abs=1e-12) and not d["missed"]
+        assert np.count_nonzero(ts == d["applied_at"]) == 2  # the switch: end of one piece, start of the next
+        np.testing.assert_allclose(d["u_pieces"], [held, computed[k]], atol=1e-12)
+        # independently: ẋ = A x + B u + [1, 1] sin(0.4πt), u held, then u_k from t_k + τ
+        def rhs(t, z, u):
+            return A @ z + B * u + np.sin(0.4 * np.pi * t)
+        first = solve_ivp(rhs, (t_k, t_k + tau), x, args=(held[0],), rtol=1e-11, atol=1e-12, dense_output=True)
+        second = solve_ivp(rhs, (t_k + tau, t_k + DELTA), first.y[:, -1], args=(computed[k][0],),
+                           rtol=1e-11, atol=1e-12, dense_output=True)
+        cut = int(np.flatnonzero(np.diff(ts) == 0)[0]) + 1  # the second sample at the switch
+        ref = np.concatenate([first.sol(ts[:cut]).T, second.sol(ts[cut:]).T])
+        worst = max(worst, float(np.max(np.abs(xs - ref))))
+        # the same interval without the delay (u_k from t_k): visibly different
+        undelayed = solve_ivp(rhs, (t_k, t_k + DELTA), x, args=(computed[k][0],), rtol=1e-11,
+                              atol=1e-12, dense_output=True)
+        worst_undelayed = max(worst_undelayed, float(np.max(np.abs(xs - undelayed.sol(ts).T))))
+        x, held = xs[-1], np.asarray(d["u_pieces"][-1], float)
+    assert worst < 1e-7
+    assert worst_undelayed > 1e3 * worst
+    np.testing.assert_allclose(np.asarray(log.series("/plant/u", "u")[1]), computed, atol=1e-12)
+    assert metrics["deadline_misses"] == 0
+    assert metrics["compute_delay_ms.median"] == pytest.approx(40.0)
+    assert metrics["compute_delay_ms.max"] == pytest.approx(40.0)
+
+
+def test_fixed_delay_cost_is_integrated_piece_by_piece(tmp_path, aircraft_nmpc):
+    """total_cost = ∫ xᵀx + 0.01 u² dt with the held input before each switch (trapezoid on
+    a fine re-integration as the independent yardstick)."""
+    log, metrics = run(tmp_path, aircraft_nmpc, {"type": "fixed", "tau": 0.05}, duration=1.0,
+                       backend={**aircraft_nmpc["backend"], "dense_points": 41})
+    total = 0.0
+    for seg, d in zip(log.messages["/truth/segment"], log.messages["/plant/delay"]):
+        ts, xs = np.asarray(seg["t"]), np.asarray(seg["x"])
+        u = np.where(ts < d["t_switch"][1], d["u_pieces"][0][0], d["u_pieces"][1][0])
+        cut = np.flatnonzero(np.diff(ts) == 0)[0] + 1
+        for lo, hi in ((0, cut), (cut, len(ts))):
+            total += np.trapezoid(np.sum(xs[lo:hi] ** 2, 1) + 0.01 * u[lo:hi] ** 2, ts[lo:hi])
+    assert metrics["total_cost"] == pytest.approx(total, rel=1e-4)
+
+
+def test_hold_drops_a_late_input_and_keeps_the_previous_one(tmp_path, aircraft_nmpc):
+    # uniform on [0, 2δ]: about half the updates miss their deadline
+    log, metrics = run(tmp_path, aircraft_nmpc, {"type": "distribution", "law": "uniform", "low": 0.0,
+                                                 "high": 0.2, "deadline": "hold"}, seed=5)
+    delays = log.messages["/plant/delay"]
+    u = np.asarray(log.series("/plant/u", "u")[1])
+    computed = first_inputs(log)
+    missed = [d["missed"] for d in delays]
+    assert 3 <= sum(missed) <= 17 and metrics["deadline_misses"] == sum(missed)
+    for k, d in enumerate(delays):
+        assert d["missed"] == (d["tau"] >= DELTA - 1e-12)
+        if d["missed"]:
+            assert d["applied_at"] is None and d["action"] == "hold" and len(d["u_pieces"]) == 1
+            np.testing.assert_array_equal(u[k], u[k - 1] if k else [0.0])
+        else:
+            np.testing.assert_allclose(u[k], computed[k], atol=1e-12)
+    events = [e["message"] for e in log.messages["/controller/event"]]
+    assert sum("deadline miss" in m for m in events) == sum(missed)
+
+
+def test_skip_applies_the_late_input_on_arrival_and_skips_the_next_update(tmp_path, aircraft_nmpc):
+    tau = 0.15  # 1.5 δ: update 0 acts at 0.15 s, update 1 is skipped, update 2 acts at 0.35 s, …
+    log, metrics = run(tmp_path, aircraft_nmpc, {"type": "fixed", "tau": tau, "deadline": "skip"},
+                       duration=1.0)
+    delays, computed = log.messages["/plant/delay"], first_inputs(log)
+    for k, d in enumerate(delays):
+        if k % 2 == 0:
+            assert d["missed"] and d["action"] == "skip" and d["applied_at"] is None
+            assert len(d["u_pieces"]) == 1
+        else:
+            assert d["action"] == "late_applied" and d["tau"] is None
+            assert d["applied_at"] == pytest.approx((k - 1) * DELTA + tau)
+            np.testing.assert_allclose(d["u_pieces"][1], computed[k - 1], atol=1e-12)
+            np.testing.assert_allclose(d["u_pieces"][0], computed[k - 3] if k >= 3 else [0.0], atol=1e-12)
+    assert metrics["deadline_misses"] == 5 and metrics["skipped_updates"] == 5
+
+
+def test_shifted_plan_applies_the_previous_plan_on_a_miss(tmp_path, aircraft_nmpc):
+    log, _ = run(tmp_path, aircraft_nmpc, {"type": "distribution", "law": "uniform", "low": 0.0,
+                                           "high": 0.2, "deadline": "shifted_plan"}, seed=5)
+    delays = log.messages["/plant/delay"]
+    plans = [np.asarray(p["u"], float) for p in log.messages["/controller/prediction"]]
+    last_on_time, checked = None, 0
+    for k, d in enumerate(delays):
+        if not d["missed"]:
+            last_on_time = k
+            continue
+        assert d["action"] == "shifted_plan" and len(d["u_pieces"]) == 1
+        if last_on_time is not None:  # the plan on the actuator, k − j periods on
+            np.testing.assert_allclose(d["u_pieces"][0], np.clip(plans[last_on_time][k - last_on_time], -2, 2),
+                                       atol=1e-12)
+            checked += 1
+    assert checked >= 2
+
+
+def test_distribution_is_reproducible_by_seed_and_leaves_the_noise_alone(tmp_path, aircraft_nmpc):
+    noise = {"type": "gaussian", "std": [0.01, 0.01], "clip": 0.05}
+    lognormal = {"type": "distribution", "law": "lognormal", "median": 0.03, "sigma": 0.5}
+    a, _ = run(tmp_path, aircraft_nmpc, lognormal, seed=1, noise=noise)
+    b, _ = run(tmp_path, aircraft_nmpc, lognormal, seed=1, noise=noise)
+    c, _ = run(tmp_path, aircraft_nmpc, lognormal, seed=2, noise=noise)
+    none, _ = run(tmp_path, aircraft_nmpc, {"type": "none"}, seed=1, noise=noise)
+    taus = [[d["tau"] for d in log.messages["/plant/delay"]] for log in (a, b, c)]
+    assert taus[0] == taus[1] and taus[0] != taus[2]
+    assert a.messages["/truth/segment"] == b.messages["/truth/segment"]
+    # lognormal: ln τ has median ln 0.03 (20 draws: loosely)
+    assert abs(np.median(np.log(taus[0])) - np.log(0.03)) < 0.5
+    # the delay is stream 1 of the seed: the noise (stream 0) is the run without delay's
+    assert a.messages["/truth/noise"] == none.messages["/truth/noise"]
+    assert "/plant/delay" not in none.messages
+
+
+def test_empirical_resamples_the_given_times(tmp_path, aircraft_nmpc):
+    log, metrics = run(tmp_path, aircraft_nmpc, {"type": "distribution", "law": "empirical",
+                                                 "samples": [0.01, 0.02, 0.03]})
+    taus = {d["tau"] for d in log.messages["/plant/delay"]}
+    assert taus <= {0.01, 0.02, 0.03} and len(taus) >= 2
+
+
+def test_measured_uses_the_updates_own_solve_time(tmp_path, aircraft_nmpc):
+    log, _ = run(tmp_path, aircraft_nmpc, {"type": "measured", "scale": 10.0}, duration=1.0)
+    solve = [m["solve_time"] for m in log.messages["/controller/solve_time"]]
+    taus = [d["tau"] for d in log.messages["/plant/delay"]]
+    np.testing.assert_allclose(taus, 10.0 * np.asarray(solve), rtol=1e-12)
+
+
+def test_bad_delay_config_is_one_located_line(tmp_path):
+    from conftest import SCENARIOS
+
+    text = (SCENARIOS / "aircraft_nmpc.yaml").read_text().replace(
+        "  atol: 1.0e-10", "  atol: 1.0e-10\n  compute_delay: {type: distribution, law: lognormal, median: 0.01}")
+    path = tmp_path / "s.yaml"
+    path.write_text(text)
+    result = CliRunner().invoke(cli, ["validate", str(path)])
+    assert result.exit_code == 2
+    assert "Traceback" not in result.output
+    line = [ln for ln in result.output.splitlines() if "compute_delay" in ln]
+    assert line and line[0].startswith(f"{path}:") and "needs median and sigma" in line[0], result.output
