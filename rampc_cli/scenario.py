@@ -126,6 +126,17 @@ class Scenario(Strict):
                              f"periods; at most {MAX_UPDATES:.0e} per run (shorten it)")
         return self
 
+    @model_validator(mode="after")
+    def _declared_delay(self):
+        """``delay_compensation: predict`` without ``delay_estimate``: τ̂ is the delay the
+        backend declares (``compute_delay`` fixed: τ; distribution: its median), written into
+        the resolved scenario (rampc_cli.controllers.compensation)."""
+        ctrl, delay = self.controller, getattr(self.backend, "compute_delay", None)
+        if (getattr(ctrl, "delay_compensation", "none") == "predict" and ctrl.delay_estimate is None
+                and hasattr(delay, "nominal")):
+            ctrl.delay_estimate = delay.nominal()
+        return self
+
     def resolved(self) -> dict:
         """The scenario with every default filled in, JSON-able (written to the run dir)."""
         return self.model_dump(mode="json")

@@ -124,7 +124,7 @@ class MinmaxBase(MpcConfigBase):
                          substeps=self.substeps, **tol)
 
     def build(self, plant: Plant) -> AmpcController:
-        return AmpcController(self, plant)
+        return self.compensated(AmpcController(self, plant), plant)
 
 
 class MinmaxConfig(MinmaxBase):

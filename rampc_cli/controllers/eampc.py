@@ -72,6 +72,7 @@ from pydantic import Field, PositiveFloat, PositiveInt, model_validator
 
 from rampc_cli.config.base import BoxSpec, HorizonPeriod, Strict
 from rampc_cli.config.capabilities import Capability as C
+from rampc_cli.controllers.compensation import DelayCompensation
 from rampc_cli.controllers.costs import QuadraticCostConfig
 from rampc_cli.guarantees.check import Theory
 from rampc_cli.guarantees.eampc import EAMPC, Tightening, max_norm_over_box
@@ -160,7 +161,7 @@ class ExplicitConfig(Strict):
     grow: bool = Field(default=False, description="outside the known regions: solve online, add that θ's critical region to the partition and the disk cache (partial enumeration)")
 
 
-class EampcConfig(HorizonPeriod):
+class EampcConfig(HorizonPeriod, DelayCompensation):
     """Explicit adaptive MPC (Ch. 4): discrete estimator + mp-QP partition, online-QP fallback."""
 
     type: Literal["eampc"] = "eampc"
@@ -212,7 +213,7 @@ class EampcConfig(HorizonPeriod):
         return problems
 
     def build(self, plant: Plant) -> EampcController:
-        return EampcController(self, plant)
+        return self.compensated(EampcController(self, plant), plant)
 
 
 # --------------------------------------------------------------------------- Problem 3

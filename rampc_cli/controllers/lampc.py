@@ -93,6 +93,7 @@ from pydantic import Field, NonNegativeFloat, PositiveFloat, PositiveInt
 from rampc_cli.config.base import BoxSpec, Strict, VectorOrMatrix, as_matrix, weight_shape_problem
 from rampc_cli.config.capabilities import Capability as C
 from rampc_cli.config.lazy import lazy
+from rampc_cli.controllers.compensation import DelayCompensation
 from rampc_cli.controllers.costs import FlowNormCostConfig, QuadraticCostConfig
 from rampc_cli.guarantees.check import Theory
 from rampc_cli.guarantees.lampc import LAMPC, theory_constants, tightening_radii
@@ -129,7 +130,7 @@ class LqrLaw(Strict):
     R: VectorOrMatrix = Field(description="LQR input weight (m diagonal entries or m×m)")
 
 
-class LampcConfig(Strict):
+class LampcConfig(DelayCompensation):
     """LAMPC: Lebesgue-approximation MPC with self-triggered sampling (Yang 2021, Ch. 3)."""
 
     type: Literal["lampc"] = "lampc"
@@ -183,7 +184,7 @@ class LampcConfig(Strict):
         return problems
 
     def build(self, plant: Plant) -> LampcController:
-        return LampcController(self, plant)
+        return self.compensated(LampcController(self, plant), plant)
 
     def lam_model(self, plant: Plant, L_f: float) -> LamModel:
         """The LAM model this config builds on ``plant`` (:func:`lam_model`)."""

@@ -82,7 +82,7 @@ class MultistageConfig(MpcConfigBase):
         return MultistageNLP(spec, self.branch_offsets(plant), soft, self.substeps)
 
     def build(self, plant: Plant) -> MultistageController:
-        return MultistageController(self, plant)
+        return self.compensated(MultistageController(self, plant), plant)
 
 
 class MultistageController(NmpcController):

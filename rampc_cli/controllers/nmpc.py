@@ -21,6 +21,7 @@ from pydantic import Field, PositiveFloat, PositiveInt, StrictBool, model_valida
 
 from rampc_cli.config.base import BoxSpec, HorizonPeriod
 from rampc_cli.config.capabilities import Capability as C
+from rampc_cli.controllers.compensation import DelayCompensation
 from rampc_cli.controllers.costs import QuadraticCostConfig
 from rampc_cli.guarantees.check import Theory
 from rampc_cli.guarantees.nmpc import NMPC
@@ -34,7 +35,7 @@ except ImportError:  # numpy < 2
     from numpy.core.umath import clip as _clip
 
 
-class MpcConfigBase(HorizonPeriod):
+class MpcConfigBase(HorizonPeriod, DelayCompensation):
     """Fields every sampled-data MPC shares: horizon, period, cost, constraints."""
 
     needs: ClassVar[frozenset[C]] = frozenset()  # rampc_cli.config.capabilities
@@ -113,7 +114,7 @@ class NmpcConfig(MpcConfigBase):
         return solver
 
     def build(self, plant: Plant) -> NmpcController:
-        return NmpcController(self, plant)
+        return self.compensated(NmpcController(self, plant), plant)
 
 
 class NmpcController:

@@ -110,7 +110,7 @@ class TubeConfig(QpOnlyConfig):
         return []
 
     def build(self, plant: Plant) -> TubeController:
-        return TubeController(self, plant)
+        return self.compensated(TubeController(self, plant), plant)
 
 
 class TubeDesign:

@@ -179,3 +179,37 @@ def test_bad_delay_config_is_one_located_line(tmp_path):
     assert "Traceback" not in result.output
     line = [ln for ln in result.output.splitlines() if "compute_delay" in ln]
     assert line and line[0].startswith(f"{path}:") and "needs median and sigma" in line[0], result.output
+
+
+def switch_states(log):
+    """The true state at each update's switch t_k + τ (the first of its two samples)."""
+    out = []
+    for seg in log.messages["/truth/segment"]:
+        ts = np.asarray(seg["t"])
+        out.append(np.asarray(seg["x"])[int(np.flatnonzero(np.diff(ts) == 0)[0])])
+    return np.array(out)
+
+
+def test_predict_reproduces_the_delay_free_loop_shifted_by_tau(tmp_path, aircraft_nmpc):
+    """On the linear aircraft without Δ the prediction over [t_k, t_k + τ] is exact, so the
+    delayed loop with ``predict`` sampled at t_k + τ *is* the delay-free loop started from
+    x(τ) (sampled at t_k); without compensation it is not."""
+    tau = 0.05
+    quiet = {"disturbance": {"type": "none"}, "duration": 3.0}
+    fixed = {"type": "fixed", "tau": tau}
+    pred, _ = run(tmp_path, aircraft_nmpc, fixed, controller={**aircraft_nmpc["controller"],
+                                                              "delay_compensation": "predict"}, **quiet)
+    plain, _ = run(tmp_path, aircraft_nmpc, fixed, **quiet)
+    comp = pred.messages["/controller/delay_compensation"]
+    assert all(m["tau_hat"] == tau for m in comp)  # τ̂ filled in from the declared delay
+    xs_pred, xs_plain = switch_states(pred), switch_states(plain)
+    np.testing.assert_allclose([m["x_hat"] for m in comp], xs_pred, atol=1e-7)  # exact prediction
+    x_tau = xs_pred[0]  # x(τ): u = 0 held over [0, τ] in both delayed runs
+    np.testing.assert_allclose(xs_plain[0], x_tau, atol=1e-12)
+    free, _ = run(tmp_path, aircraft_nmpc, {"type": "none"}, plant={**aircraft_nmpc["plant"],
+                                                                    "x0": x_tau.tolist()}, **quiet)
+    x_free = np.asarray(free.series("/truth/x", "x")[1])
+    err_pred = float(np.abs(xs_pred - x_free).max())
+    err_plain = float(np.abs(xs_plain - x_free).max())
+    assert err_pred < 1e-5 and err_plain > 0.01
+    assert err_plain > 1000 * err_pred
