@@ -101,8 +101,8 @@ def check_record(scn) -> dict:
     import json
 
     r = scn.resolved()
-    key = json.dumps([r["plant"], r["controller"], r["disturbance"], r["noise"], r["duration"]],
-                     sort_keys=True)
+    key = json.dumps([r["plant"], r["controller"], r["disturbance"], r["noise"], r["duration"],
+                      r.get("backend", {}).get("compute_delay")], sort_keys=True)
     if key not in _RECORDS:
         try:
             _RECORDS[key] = check_scenario(scn).as_dict()
@@ -121,5 +121,28 @@ def check_scenario(scn) -> Check:
         c = Check(scn.controller.type, "no theorem recorded for this controller")
         c.add("assumptions", "guarantee", "", "",
               "not checked (its config declares no theory: docs/adding-a-component.md)", True)
+        computation_delay(scn, c)
         return c
-    return theory.check(scn, scn.plant.build())
+    c = theory.check(scn, scn.plant.build())
+    computation_delay(scn, c)
+    return c
+
+
+def computation_delay(scn, c: Check) -> None:
+    """A configured ``backend.compute_delay`` (rampc_cli.backends.delay): no theorem of the
+    dissertation covers an input that acts after its sample time (each assumes the input
+    computed from x(t_k) is applied on [t_k, t_k+1)), so the item is ``not covered`` and the
+    verdict heuristic; ``delay_compensation: predict`` is named, and is a heuristic too (it
+    predicts with the nominal model)."""
+    delay = getattr(getattr(scn, "backend", None), "compute_delay", None)
+    if delay is None or delay.type == "none":
+        return
+    value = {"fixed": lambda: f"τ = {delay.tau:g} s", "measured": lambda: f"{delay.scale:g} × solve time",
+             "distribution": lambda: f"{delay.law}"}[delay.type]()
+    comp = getattr(scn.controller, "delay_compensation", "none")
+    how = (f"; compensated by predict (τ̂ = {scn.controller.delay_estimate if scn.controller.delay_estimate is not None else 'last solve time'}"
+           f"{' s' if scn.controller.delay_estimate is not None else ''}, nominal model)" if comp == "predict" else "")
+    c.add("assumptions", "computation delay (backend.compute_delay)", value,
+          f"deadline {delay.deadline}",
+          "not covered: the theorem applies u(t_k) from t_k; a delayed input is outside it" + how,
+          heuristic=True, short="not covered: computation delay")

@@ -213,3 +213,16 @@ def test_predict_reproduces_the_delay_free_loop_shifted_by_tau(tmp_path, aircraf
     err_plain = float(np.abs(xs_plain - x_free).max())
     assert err_pred < 1e-5 and err_plain > 0.01
     assert err_plain > 1000 * err_pred
+
+
+def test_check_reports_a_computation_delay_as_not_covered(aircraft_nmpc):
+    from rampc_cli.guarantees.check import check_scenario
+
+    plain = check_scenario(Scenario.model_validate(aircraft_nmpc))
+    data = {**aircraft_nmpc, "backend": {**aircraft_nmpc["backend"],
+                                         "compute_delay": {"type": "fixed", "tau": 0.05}}}
+    delayed = check_scenario(Scenario.model_validate(data))
+    assert "computation delay" not in plain.verdict
+    assert not delayed.guaranteed and "not covered: computation delay" in delayed.verdict
+    item = [i for i in delayed.items if i.name.startswith("computation delay")][0]
+    assert item.heuristic and item.value == "τ = 0.05 s"
