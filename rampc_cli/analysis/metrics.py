@@ -175,7 +175,7 @@ def delay_metrics(delays: list[dict]) -> dict:
     of the computation times τ_k (``/plant/delay``, :mod:`rampc_cli.backends.delay`)."""
     tau = np.array([d["tau"] for d in delays if d.get("tau") is not None], float)
     out = {"deadline_misses": sum(1 for d in delays if d.get("missed")),
-           "skipped_updates": sum(1 for d in delays if d.get("action") in ("skipped", "late_applied"))}
+           "skipped_updates": sum(1 for d in delays if d.get("action") == "skip")}
     if tau.size:
         out["compute_delay_ms.median"] = float(np.median(tau) * 1e3)
         out["compute_delay_ms.p95"] = float(np.percentile(tau, 95) * 1e3)

@@ -17,32 +17,42 @@ it consists of, one ``advance`` of the wrapped backend per piece:
   :data:`DELAY_STREAM` of the run's ``SeedSequence``: reproducible by seed, and the
   measurement noise (stream 0) is unchanged by it.
 
-**Deadline.** ``τ_k ≥ T_k = t_{k+1} − t_k`` (the input would arrive after the next
-measurement) is a deadline miss, handled by ``deadline``:
+**Updates.** A step that carries ``/controller/solve_time`` is an update: its input is
+computed for ``τ_k`` and takes effect at ``t_k + τ_k`` (in the period it was released in,
+or a later one: the delay may span several of a controller's samples, e.g. AMPC's estimator
+samples ``T_s`` between its re-plans every ``δ``). A step without one (AMPC's estimator
+samples) re-applies the plan already computed: its input is ignored, the actuator is left
+as it is.
+
+**Deadline.** An update's deadline is the next update: one released while the previous
+input has not arrived yet (``τ_k ≥ t_{k+1} − t_k``, ``t_{k+1}`` the next update) is a
+deadline miss of the previous update, handled at that instant by ``deadline``:
 
 - ``hold``: the late input is dropped (its computation is abandoned at the deadline); the
-  previous input is held over the whole period;
-- ``skip``: the computation runs on; its input takes effect when it arrives, at
-  ``t_k + τ_k`` in a later period, and every update released while it runs is skipped
-  (its input dropped: the processor is busy);
-- ``shifted_plan``: the late input is dropped and the previous applied plan, shifted to
-  ``t_k`` (its input for the period that starts at ``t_k``, from its
-  ``/controller/prediction``), is applied at ``t_k``; without such a plan, ``hold``.
+  input on the actuator stays, the new update is computed as usual;
+- ``skip``: the late computation runs on and its input takes effect when it arrives; the
+  new update is skipped (its input dropped: the processor is busy);
+- ``shifted_plan``: the late input is dropped and the plan on the actuator (the last
+  update's that took effect), shifted to ``t_{k+1}`` (its input for that instant, from its
+  ``/controller/prediction``), is applied at once; without a plan, ``hold``.
 
-Each miss is a ``warning`` event (``/controller/event``). In simulation the controller is
-still called at every ``t_k`` and keeps its own state (estimator, warm start) as if its
-input had been applied: only the actuator sees the delay.
+Each miss is a ``warning`` event (``/controller/event``) and counts in ``deadline_misses``
+(releases that found the previous update unfinished; a late update whose input has not
+arrived when the run ends is not counted). In simulation the controller is still called at
+every ``t_k`` and keeps its own state (estimator, warm start) as if its input had been
+applied: only the actuator sees the delay.
 
-**Logged.** ``/plant/u`` is the input in effect at the end of the period (from
-``applied_at`` on: the update's own input when it took effect, else the one held), and
-``/plant/delay`` {``tau`` (s, null for a skipped update), ``applied_at`` (s, null when the
-update's input never took effect), ``missed`` (bool), ``action`` (``on_time`` | ``hold`` |
-``skip`` | ``shifted_plan`` | ``skipped`` | ``late_applied``), ``t_switch`` (the start of
-each piece of constant input, s), ``u_pieces`` (the input of each piece)} the
-piecewise-constant input over the period. ``/truth/segment`` is the concatenation of the
-pieces' dense trajectories: the switch time appears twice (end of one piece, start of the
+**Logged.** ``/plant/u`` is the input on the actuator at the end of the period, and
+``/plant/delay`` per period {``tau`` (s: the computation time of the update released at
+its start; null when none was: a skipped update, an estimator sample), ``applied_at`` (s:
+when an update's input took effect in this period; null when none did), ``missed`` (a
+deadline miss at its start), ``action`` (``on_time`` | ``hold`` | ``skip`` |
+``shifted_plan`` | ``none``), ``t_switch`` (the start of each piece of constant input, s),
+``u_pieces`` (the input of each piece)}. ``/truth/segment`` is the concatenation of the
+pieces' dense trajectories: a switch time appears twice (end of one piece, start of the
 next). The metrics (:mod:`rampc_cli.analysis.metrics`) integrate the cost piece by piece
-and count ``deadline_misses`` and ``compute_delay_ms`` median / p95 / max.
+and count ``deadline_misses``, ``skipped_updates`` and ``compute_delay_ms`` median / p95 /
+max.
 
 The runner gives the wrapper each update before it applies it (``note_update(cmd)``, an
 optional backend method): the measured solve time and, for ``shifted_plan``, the plan.
@@ -184,7 +194,8 @@ class DelayedBackend:
     def reset_state(self, seed) -> None:
         self.rng = delay_rng(seed)
         self.held = self.U.clip(np.zeros(self._m))  # the actuator before the first input: at rest
-        self.pending = None  # skip: (arrival time, u) of a late input still being computed
+        self.pending = None  # the update being computed: (arrival time, u, release time, τ)
+        self._pending_plan = None  # its plan (shifted_plan)
         self.plan = None  # shifted_plan: (t grid, u rows) of the plan on the actuator
         self.cmd = None
         self.t = 0.0
@@ -231,56 +242,62 @@ class DelayedBackend:
         j = int(np.searchsorted(tg, t0 + TINY, side="right")) - 1
         return self.U.clip(u[min(max(j, 0), len(u) - 1)])
 
+    def _solves(self) -> bool:
+        """Whether the update brings a new input: it carries ``/controller/solve_time`` (a
+        step without one — AMPC's estimator samples between re-plans — re-applies the plan
+        already computed: no computation, the actuator is left as it is)."""
+        info = getattr(self.cmd, "info", None)
+        return info is None or "/controller/solve_time" in info
+
     def advance(self, u, until: float):
         t0, until = self.t, float(until)
-        T = until - t0
         events: list = []
-        u = np.asarray(u, float)
         cfg = self.cfg
-        solve_time = self._solve_time(events) if isinstance(cfg, MeasuredDelayConfig) else 0.0
-        record = {"tau": None, "applied_at": None, "missed": False, "action": "on_time"}
-        pieces: list[tuple[float, np.ndarray, bool]] = [(t0, self.held, False)]  # (start, u, is new)
-        if self.pending is not None:  # skip: the processor is still busy with a late update
-            t_arr, u_late = self.pending
-            record["action"] = "skipped"
-            events.append(("warning", f"t={t0:.4g}s: update skipped (the late update is still "
-                                      f"computing until t={t_arr:.4g}s)"))
-            if t_arr < until - TINY:
-                pieces.append((t_arr, u_late, True))
+        record = {"tau": None, "applied_at": None, "missed": False, "action": "none"}
+        pieces: list[tuple[float, np.ndarray]] = [(t0, self.held)]  # (start, input)
+        release = self._solves()
+        if release and self.pending is not None:  # the previous update is late: its deadline is now
+            t_arr, _, t_rel, tau_late = self.pending
+            record["missed"], record["action"] = True, cfg.deadline
+            what = {"hold": "dropped; the previous input is held",
+                    "skip": f"applied late at t={t_arr:.4g}s; this update is skipped",
+                    "shifted_plan": "dropped; the previous plan, shifted, is applied"}[cfg.deadline]
+            events.append(("warning", f"t={t0:.4g}s: deadline miss: the update of t={t_rel:.4g}s "
+                                      f"took τ={tau_late:.4g}s; its input is {what}"))
+            if cfg.deadline == "skip":
+                release = False  # the processor is busy: this update is dropped
+            else:
                 self.pending = None
-                record["action"] = "late_applied"
-        else:
+                shifted = self._shifted(t0) if cfg.deadline == "shifted_plan" else None
+                if shifted is not None:
+                    pieces = [(t0, shifted)]
+        if release:
+            solve_time = self._solve_time(events) if isinstance(cfg, MeasuredDelayConfig) else 0.0
             tau = float(cfg.draw(self.rng, solve_time))
             record["tau"] = tau
-            if tau < T:
-                record["applied_at"] = t0 + tau if tau > TINY else t0
-                pieces = [(t0, u, True)] if tau <= TINY else [*pieces, (t0 + tau, u, True)]
-                if cfg.deadline == "shifted_plan":
-                    self.plan = self._plan_of(self.cmd)
+            if record["action"] == "none":
+                record["action"] = "on_time"
+            self.pending = (t0 + max(tau, 0.0), np.asarray(u, float), t0, tau)
+            self._pending_plan = self._plan_of(self.cmd) if cfg.deadline == "shifted_plan" else None
+        if self.pending is not None and self.pending[0] < until - TINY:  # the input arrives
+            t_arr, u_new = self.pending[0], self.pending[1]
+            if t_arr <= t0 + TINY:
+                pieces = [(t0, u_new)]
             else:
-                record["missed"], record["action"] = True, cfg.deadline
-                what = {"hold": "dropped; the previous input is held",
-                        "skip": f"applied late at t={t0 + tau:.4g}s; updates until then are skipped",
-                        "shifted_plan": "dropped; the previous plan, shifted, is applied"}[cfg.deadline]
-                events.append(("warning", f"t={t0:.4g}s: deadline miss: computation time "
-                                          f"τ={tau:.4g}s ≥ period {T:.4g}s; the input is {what}"))
-                if cfg.deadline == "skip":
-                    self.pending = (t0 + tau, u)
-                elif cfg.deadline == "shifted_plan":
-                    shifted = self._shifted(t0)
-                    if shifted is not None:
-                        pieces = [(t0, shifted, False)]
+                pieces = [*pieces, (t_arr, u_new)]
+            record["applied_at"] = max(t_arr, t0)
+            self.pending = None
+            if cfg.deadline == "shifted_plan":
+                self.plan = self._pending_plan
         return self._run(pieces, until, events, record)
 
     def _run(self, pieces, until: float, events: list, record: dict):
         infos, applied = [], []
-        for i, (start, ui, new) in enumerate(pieces):
+        for i, (start, ui) in enumerate(pieces):
             end = pieces[i + 1][0] if i + 1 < len(pieces) else until
             y, info = self.inner.advance(ui, end)
             infos.append(info)
             applied.append(np.asarray(info["u_applied"], float))
-            if new and record["applied_at"] is None and record["action"] == "late_applied":
-                record["applied_at"] = start
             if len(info["segment"][0]) < 2 and end > start:  # stopped inside: nothing past it
                 break
         last = infos[-1]

@@ -160,6 +160,9 @@ class AmpcController(NmpcController):
 
     def __init__(self, cfg: MinmaxBase, plant: Plant):
         super().__init__(cfg, plant)
+        # the state a re-plan solves from, given y (None: y itself); the estimator always
+        # gets y. Set by rampc_cli.controllers.compensation (delay_compensation: predict).
+        self.start_state = None
         from rampc_cli.controllers.estimators import PiecewiseConstantEstimator
 
         self.adaptive = isinstance(cfg, AmpcConfig)
@@ -232,8 +235,9 @@ class AmpcController(NmpcController):
             info["/estimator/sigma_hat"] = {"sigma_hat": est.sigma_hat.tolist()}
             info["/estimator/x_tilde"] = {"x_tilde": est.x_tilde.tolist()}
         if self._i % self.ratio == 0:
-            pred = self.sets.predict(t, y, sigma_hat)
-            res, path, ev = self.plan(t, y, sets=(pred.centres, pred.radii))
+            x0 = y if self.start_state is None else self.start_state(y)  # delay_compensation
+            pred = self.sets.predict(t, x0, sigma_hat)
+            res, path, ev = self.plan(t, x0, sets=(pred.centres, pred.radii))
             u_seq, x_pred = res.u_seq, res.x_pred
             self._u = u_seq[0] if self.U is None else self.U.clip(u_seq[0])
             info.update({

@@ -16,7 +16,13 @@ hands the controller the predicted state ``x̂(t_k + τ̂)`` instead of ``y(t_k)
 - ``Δ`` and the noise are not predicted (the nominal model): under a disturbance the
   predicted state is off by up to ``∫ ‖Δ‖`` over ``τ̂`` (a heuristic, no guarantee);
 - the input in flight is the controller's own previous input (saturated to ``U``), as if it
-  had been applied: a dropped late input (``deadline: hold``) is not known to it.
+  had been applied: a dropped late input (``deadline: hold``) is not known to it;
+- a controller that re-plans less often than it samples (``ampc``: estimator every ``T_s``,
+  re-plan every ``δ``) has a ``start_state`` hook: only its re-plans solve from ``x̂``, its
+  estimator keeps the measurement ``y``. Its estimate ``σ̂`` is not added to the prediction:
+  under a delay the estimator, which assumes its own input acted from ``t_k``, folds the
+  actuation mismatch ``B(u_{k−1} − u_k)`` over ``[t_k, t_k + τ]`` into ``σ̂`` (measured:
+  adding it raised the cost of aircraft_ampc at τ = 0.5 δ from 7.43 to 7.67).
 
 Logged per update: ``/controller/delay_compensation`` {``tau_hat`` (s), ``x_hat`` (n), the
 state the controller solved from}. The wrapped controller keeps its own clock (``t_k``).
@@ -68,43 +74,56 @@ class PredictedStart:
         self.u_flight = self.U.clip(np.zeros(self.plant.m))  # the actuator before the first input
         self.tau_measured = 0.0
 
-    def predict(self, x, u, tau: float) -> np.ndarray:
-        """``x(τ)`` of ``ẋ = f(x, u)`` from ``x`` with ``u`` held (exact when linear)."""
+    def predict(self, x, u, tau: float, d=None) -> np.ndarray:
+        """``x(τ)`` of ``ẋ = f(x, u) + d`` from ``x`` with ``u`` and ``d`` held (``d``: a
+        controller's disturbance estimate, 0 when None; exact when linear)."""
         x = np.asarray(x, float)
         if tau <= 0:
             return x.copy()
+        n, m = self.plant.n, self.plant.m
+        d = np.zeros(n) if d is None else np.asarray(d, float).reshape(n)
         if self.plant.is_linear:
             flow = self._flow_cache.get(tau)
             if flow is None:
                 from scipy.linalg import expm
 
-                n, m = self.plant.n, self.plant.m
-                M = np.zeros((n + m, n + m))
-                M[:n, :n], M[:n, n:] = self.plant.A, self.plant.B
+                M = np.zeros((2 * n + m, 2 * n + m))  # [x; u; d]' = [A x + B u + d; 0; 0]
+                M[:n, :n], M[:n, n:n + m], M[:n, n + m:] = self.plant.A, self.plant.B, np.eye(n)
                 E = expm(M * tau)
-                flow = self._flow_cache.setdefault(tau, (E[:n, :n], E[:n, n:]))
-            return flow[0] @ x + flow[1] @ u
+                flow = self._flow_cache.setdefault(tau, (E[:n, :n], E[:n, n:n + m], E[:n, n + m:]))
+            return flow[0] @ x + flow[1] @ u + flow[2] @ d
         f = self.plant.f_numpy
         steps = max(1, math.ceil(tau / RK4_STEP))
         h = tau / steps
         for _ in range(steps):
-            k1 = f(x, u)
-            k2 = f(x + 0.5 * h * k1, u)
-            k3 = f(x + 0.5 * h * k2, u)
-            k4 = f(x + h * k3, u)
+            k1 = f(x, u) + d
+            k2 = f(x + 0.5 * h * k1, u) + d
+            k3 = f(x + 0.5 * h * k2, u) + d
+            k4 = f(x + h * k3, u) + d
             x = x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
         return np.asarray(x, float).reshape(-1)
 
     def step(self, t: float, y) -> Command:
         tau = self.tau_declared if self.tau_declared is not None else self.tau_measured
-        x_hat = self.predict(y, self.u_flight, tau)
-        cmd = self.inner.step(t, x_hat)
+        predicted = []
+        if getattr(self.inner, "start_state", False) is not False:  # predicts at its re-plans only
+            def start(y_k):
+                predicted.append(self.predict(y_k, self.u_flight, tau))
+                return predicted[-1]
+
+            self.inner.start_state = start
+            cmd = self.inner.step(t, y)
+        else:
+            predicted.append(self.predict(y, self.u_flight, tau))
+            cmd = self.inner.step(t, predicted[-1])
         self.u_flight = self.U.clip(np.asarray(cmd.u, float))
         if self.tau_declared is None:
             st = cmd.info.get("/controller/solve_time")
             if isinstance(st, dict) and st.get("solve_time") is not None:
                 self.tau_measured = float(st["solve_time"])
-        extra = {"/controller/delay_compensation": {"tau_hat": float(tau), "x_hat": x_hat}}
+        if not predicted:
+            return cmd
+        extra = {"/controller/delay_compensation": {"tau_hat": float(tau), "x_hat": predicted[-1]}}
         return Command(cmd.u, cmd.t_next, ChainMap(extra, cmd.info), cmd.events)
 
     def __getattr__(self, name):  # the wrapped controller's own (its monitors read them)

@@ -82,23 +82,27 @@ def test_fixed_delay_cost_is_integrated_piece_by_piece(tmp_path, aircraft_nmpc):
 
 
 def test_hold_drops_a_late_input_and_keeps_the_previous_one(tmp_path, aircraft_nmpc):
-    # uniform on [0, 2δ]: about half the updates miss their deadline
+    # uniform on [0, 2δ]: about half the updates miss their deadline (the next update)
     log, metrics = run(tmp_path, aircraft_nmpc, {"type": "distribution", "law": "uniform", "low": 0.0,
                                                  "high": 0.2, "deadline": "hold"}, seed=5)
     delays = log.messages["/plant/delay"]
     u = np.asarray(log.series("/plant/u", "u")[1])
     computed = first_inputs(log)
-    missed = [d["missed"] for d in delays]
-    assert 3 <= sum(missed) <= 17 and metrics["deadline_misses"] == sum(missed)
+    late = [d["tau"] >= DELTA - 1e-12 for d in delays]
+    assert 3 <= sum(late) <= 17
     for k, d in enumerate(delays):
-        assert d["missed"] == (d["tau"] >= DELTA - 1e-12)
-        if d["missed"]:
-            assert d["applied_at"] is None and d["action"] == "hold" and len(d["u_pieces"]) == 1
+        if late[k]:  # nothing arrives in its own period; flagged at the next update, then dropped
+            assert d["applied_at"] is None and len(d["u_pieces"]) == 1
             np.testing.assert_array_equal(u[k], u[k - 1] if k else [0.0])
+            if k + 1 < len(delays):
+                assert delays[k + 1]["missed"] and delays[k + 1]["action"] == "hold"
         else:
+            assert d["applied_at"] == pytest.approx(k * DELTA + d["tau"], abs=1e-12)
             np.testing.assert_allclose(u[k], computed[k], atol=1e-12)
+        assert d["missed"] == (k > 0 and late[k - 1])
+    assert metrics["deadline_misses"] == sum(late[:-1])
     events = [e["message"] for e in log.messages["/controller/event"]]
-    assert sum("deadline miss" in m for m in events) == sum(missed)
+    assert sum("deadline miss" in m for m in events) == sum(late[:-1])
 
 
 def test_skip_applies_the_late_input_on_arrival_and_skips_the_next_update(tmp_path, aircraft_nmpc):
@@ -108,10 +112,10 @@ def test_skip_applies_the_late_input_on_arrival_and_skips_the_next_update(tmp_pa
     delays, computed = log.messages["/plant/delay"], first_inputs(log)
     for k, d in enumerate(delays):
         if k % 2 == 0:
-            assert d["missed"] and d["action"] == "skip" and d["applied_at"] is None
+            assert not d["missed"] and d["tau"] == tau and d["applied_at"] is None
             assert len(d["u_pieces"]) == 1
         else:
-            assert d["action"] == "late_applied" and d["tau"] is None
+            assert d["missed"] and d["action"] == "skip" and d["tau"] is None
             assert d["applied_at"] == pytest.approx((k - 1) * DELTA + tau)
             np.testing.assert_allclose(d["u_pieces"][1], computed[k - 1], atol=1e-12)
             np.testing.assert_allclose(d["u_pieces"][0], computed[k - 3] if k >= 3 else [0.0], atol=1e-12)
@@ -123,16 +127,17 @@ def test_shifted_plan_applies_the_previous_plan_on_a_miss(tmp_path, aircraft_nmp
                                            "high": 0.2, "deadline": "shifted_plan"}, seed=5)
     delays = log.messages["/plant/delay"]
     plans = [np.asarray(p["u"], float) for p in log.messages["/controller/prediction"]]
-    last_on_time, checked = None, 0
+    on_actuator, checked = None, 0  # the update whose plan is on the actuator
     for k, d in enumerate(delays):
-        if not d["missed"]:
-            last_on_time = k
-            continue
-        assert d["action"] == "shifted_plan" and len(d["u_pieces"]) == 1
-        if last_on_time is not None:  # the plan on the actuator, k − j periods on
-            np.testing.assert_allclose(d["u_pieces"][0], np.clip(plans[last_on_time][k - last_on_time], -2, 2),
-                                       atol=1e-12)
-            checked += 1
+        if d["missed"]:
+            assert d["action"] == "shifted_plan"
+            if on_actuator is not None:  # the plan on the actuator, k − j periods on, at t_k
+                assert d["t_switch"][0] == pytest.approx(k * DELTA)
+                np.testing.assert_allclose(d["u_pieces"][0], np.clip(plans[on_actuator][k - on_actuator], -2, 2),
+                                           atol=1e-12)
+                checked += 1
+        if d["applied_at"] is not None:
+            on_actuator = k
     assert checked >= 2
 
 
