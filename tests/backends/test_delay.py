@@ -231,3 +231,22 @@ def test_check_reports_a_computation_delay_as_not_covered(aircraft_nmpc):
     assert not delayed.guaranteed and "not covered: computation delay" in delayed.verdict
     item = [i for i in delayed.items if i.name.startswith("computation delay")][0]
     assert item.heuristic and item.value == "τ = 0.05 s"
+
+
+def test_ampc_deadline_is_its_replan_and_predict_acts_at_replans_only(tmp_path):
+    """AMPC samples every T_s and re-plans every δ: a delay of 0.5 δ > T_s spans estimator
+    samples (their input is the plan already computed) and is no deadline miss; with
+    ``predict`` only the re-plans solve from x̂ (the estimator keeps y)."""
+    import yaml
+    from conftest import SCENARIOS
+
+    data = yaml.safe_load((SCENARIOS / "aircraft_ampc.yaml").read_text())
+    delta, tau = data["controller"]["period"], 0.05
+    log, metrics = run(tmp_path, data, {"type": "fixed", "tau": tau}, duration=1.0,
+                       controller={**data["controller"], "delay_compensation": "predict"})
+    replans = log.messages["/controller/solve_time"]
+    assert metrics["deadline_misses"] == 0
+    assert len(log.messages["/controller/delay_compensation"]) == len(replans) == round(1.0 / delta)
+    switches = [d["applied_at"] for d in log.messages["/plant/delay"] if d["applied_at"] is not None]
+    np.testing.assert_allclose(switches, [m["t"] + tau for m in replans], atol=1e-9)
+    assert len(log.messages["/plant/delay"]) > len(replans)  # the estimator samples in between
