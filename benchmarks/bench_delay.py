@@ -14,7 +14,12 @@ A second table repeats it without the disturbance (``disturbance: none``): there
 nominal prediction is exact and shows what ``predict`` can recover; under the shipped
 Δ = [1, 1] sin(0.4πt) the prediction error is dominated by the unmodelled Δ.
 
-    python benchmarks/bench_delay.py [--scenarios aircraft_nmpc aircraft_ampc] [--ratio 0.5]
+A third table: crane_lampc (self-triggered) with a fixed τ: solves, the median and shortest
+interval between samples, cost, violation and misses, without delay, with τ and no
+compensation (next sample at ``t_k + Δt_0*``) and with ``predict`` (solve from ``x̂(t_k + τ)``,
+next sample at ``t_k + τ + Δt_0*``: the computation time is accounted for).
+
+    python benchmarks/bench_delay.py [--scenarios aircraft_nmpc aircraft_ampc] [--ratio 0.5] [--crane-tau 0.05]
 """
 
 from __future__ import annotations
@@ -67,15 +72,43 @@ def table(names: list[str], ratio: float, out: Path, disturbance: bool) -> list[
     return lines
 
 
+def crane_table(tau: float, out: Path) -> list[str]:
+    """crane_lampc: intervals and solves without delay, with ``τ`` and no compensation (the
+    next sample at ``t_k + Δt_0*``), and with ``predict`` (solve from ``x̂(t_k + τ)``, next
+    sample at ``t_k + τ + Δt_0*``)."""
+    data = yaml.safe_load((ROOT / "scenarios" / "crane_lampc.yaml").read_text())
+    lines = ["| delay | compensation | solves | interval median / min (s) | cost | total_cost.flow_norm | max viol | misses |",
+             "|---|---|---|---|---|---|---|---|"]
+    for delay, comp in (({"type": "none"}, "none"), ({"type": "fixed", "tau": tau}, "none"),
+                        ({"type": "fixed", "tau": tau}, "predict")):
+        d = {**data, "backend": {**data.get("backend", {"type": "sim"}), "compute_delay": delay},
+             "controller": {**data["controller"], "delay_compensation": comp}}
+        res = execute(Scenario.model_validate(d), out, rerun="off", logger="inline", warn=lambda msg: None)
+        log = read_mcap(res.run_dir.path / "log.mcap")
+        ts = np.array([m["t"] for m in log.messages["/controller/solve_time"]] + [res.metrics["duration"]])
+        dt = np.diff(ts)
+        m = res.metrics
+        viol = max((v for k, v in m.items() if k.startswith("max_violation.")), default=0.0)
+        label = "none" if delay["type"] == "none" else f"τ = {tau:g} s"
+        lines.append(f"| {label} | {comp} | {m['updates']} | {np.median(dt):.4f} / {dt.min():.4f} | "
+                     f"{m.get('total_cost', float('nan')):.4f} | {m.get('total_cost.flow_norm', float('nan')):.4f} | "
+                     f"{viol:.3g} | {m.get('deadline_misses', 0)} |")
+    return lines
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenarios", nargs="+", default=["aircraft_nmpc", "aircraft_ampc"])
     ap.add_argument("--ratio", type=float, default=0.5, help="τ/δ")
     ap.add_argument("--out", type=Path, default=Path("/tmp/bench_delay"))
+    ap.add_argument("--crane-tau", type=float, default=0.05, help="τ (s) for crane_lampc; 0: skip it")
     args = ap.parse_args()
     for disturbance in (True, False):
         print(f"\n### τ = {args.ratio:g} δ, {'shipped disturbance' if disturbance else 'no disturbance'}\n")
         print("\n".join(table(args.scenarios, args.ratio, args.out, disturbance)))
+    if args.crane_tau > 0:
+        print(f"\n### crane_lampc, τ = {args.crane_tau:g} s (Δt_0* ∈ [0.065, 0.166] s)\n")
+        print("\n".join(crane_table(args.crane_tau, args.out)))
 
 
 if __name__ == "__main__":

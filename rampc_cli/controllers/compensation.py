@@ -24,6 +24,12 @@ hands the controller the predicted state ``x̂(t_k + τ̂)`` instead of ``y(t_k)
   actuation mismatch ``B(u_{k−1} − u_k)`` over ``[t_k, t_k + τ]`` into ``σ̂`` (measured:
   adding it raised the cost of aircraft_ampc at τ = 0.5 δ from 7.43 to 7.67).
 
+A self-triggered controller (``lampc``, ``self_triggered = True``) plans its first interval
+``Δt_0*`` from ``x̂(t_k + τ̂)``, i.e. from the instant its input acts: the next sample is then
+``t_k + τ̂ + Δt_0*`` (the next measurement cannot come before the input is applied, and the
+input is held for the whole LAM step it was planned for), instead of ``t_k + Δt_0*``, where
+the input would act for only ``Δt_0* − τ`` and a ``τ ≥ Δt_0*`` would miss its deadline.
+
 Logged per update: ``/controller/delay_compensation`` {``tau_hat`` (s), ``x_hat`` (n), the
 state the controller solved from}. The wrapped controller keeps its own clock (``t_k``).
 """
@@ -123,8 +129,11 @@ class PredictedStart:
                 self.tau_measured = float(st["solve_time"])
         if not predicted:
             return cmd
+        t_next = cmd.t_next
+        if getattr(self.inner, "self_triggered", False):  # its interval starts when u acts
+            t_next = cmd.t_next + tau
         extra = {"/controller/delay_compensation": {"tau_hat": float(tau), "x_hat": predicted[-1]}}
-        return Command(cmd.u, cmd.t_next, ChainMap(extra, cmd.info), cmd.events)
+        return Command(cmd.u, t_next, ChainMap(extra, cmd.info), cmd.events)
 
     def __getattr__(self, name):  # the wrapped controller's own (its monitors read them)
         if name == "inner":

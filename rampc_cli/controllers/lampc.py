@@ -291,6 +291,8 @@ def terminal_gain(cfg: LampcConfig, plant: Plant) -> np.ndarray:
 class LampcController:
     """LAMPC (a Controller, rampc_cli.interfaces): solve the LAM problem at each self-triggered sample t_k + Δt_0*."""
 
+    self_triggered = True  # t_next is its own: delay_compensation counts it from when u acts
+
     def __init__(self, cfg: LampcConfig, plant: Plant):
         self.cfg, self.plant = cfg, plant
         n, m, N = plant.n, plant.m, cfg.N

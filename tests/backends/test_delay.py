@@ -3,9 +3,11 @@ t_k + τ_k, read back from the MCAP and checked against an independent integrati
 
 import numpy as np
 import pytest
+import yaml
 from click.testing import CliRunner
 from scipy.integrate import solve_ivp
 
+from conftest import SCENARIOS
 from rampc_cli.cli import cli
 from rampc_cli.record.mcap_read import read_mcap
 from rampc_cli.runner import execute
@@ -173,8 +175,6 @@ def test_measured_uses_the_updates_own_solve_time(tmp_path, aircraft_nmpc):
 
 
 def test_bad_delay_config_is_one_located_line(tmp_path):
-    from conftest import SCENARIOS
-
     text = (SCENARIOS / "aircraft_nmpc.yaml").read_text().replace(
         "  atol: 1.0e-10", "  atol: 1.0e-10\n  compute_delay: {type: distribution, law: lognormal, median: 0.01}")
     path = tmp_path / "s.yaml"
@@ -237,9 +237,6 @@ def test_ampc_deadline_is_its_replan_and_predict_acts_at_replans_only(tmp_path):
     """AMPC samples every T_s and re-plans every δ: a delay of 0.5 δ > T_s spans estimator
     samples (their input is the plan already computed) and is no deadline miss; with
     ``predict`` only the re-plans solve from x̂ (the estimator keeps y)."""
-    import yaml
-    from conftest import SCENARIOS
-
     data = yaml.safe_load((SCENARIOS / "aircraft_ampc.yaml").read_text())
     delta, tau = data["controller"]["period"], 0.05
     log, metrics = run(tmp_path, data, {"type": "fixed", "tau": tau}, duration=1.0,
@@ -250,3 +247,18 @@ def test_ampc_deadline_is_its_replan_and_predict_acts_at_replans_only(tmp_path):
     switches = [d["applied_at"] for d in log.messages["/plant/delay"] if d["applied_at"] is not None]
     np.testing.assert_allclose(switches, [m["t"] + tau for m in replans], atol=1e-9)
     assert len(log.messages["/plant/delay"]) > len(replans)  # the estimator samples in between
+
+
+def test_lampc_with_predict_counts_its_interval_from_when_the_input_acts(tmp_path):
+    """Self-triggered: with ``predict`` the next sample is t_k + τ + Δt_0* (Δt_0* planned from
+    x̂(t_k + τ)), so the input is held for its whole LAM step and no deadline is missed."""
+    data = yaml.safe_load((SCENARIOS / "crane_lampc.yaml").read_text())
+    tau = 0.05
+    log, metrics = run(tmp_path, data, {"type": "fixed", "tau": tau}, duration=1.0,
+                       controller={**data["controller"], "delay_compensation": "predict"})
+    t = np.array([m["t"] for m in log.messages["/lampc/interval"]])
+    dt0 = np.array([m["dt0"] for m in log.messages["/lampc/interval"]])
+    np.testing.assert_allclose(np.diff(t), tau + dt0[:-1], atol=1e-9)
+    held = [d["t_switch"] for d in log.messages["/plant/delay"]]
+    np.testing.assert_allclose([h[1] for h in held], t + tau, atol=1e-9)  # acts at t_k + τ
+    assert metrics["deadline_misses"] == 0
