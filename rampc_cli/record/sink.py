@@ -5,7 +5,11 @@ published on a topic at simulated time ``t`` (seconds) and controller step ``ste
 Topics form one hierarchy shared by MCAP channels and Rerun entity paths:
 
     /plant/y              {"y": [n]}            measurement y = x + ω the controller sees
-    /plant/u              {"u": [m]}            input applied (zero-order hold until next step)
+    /plant/u              {"u": [m]}            input applied (zero-order hold until next step;
+                                                with a computation delay: the input on the
+                                                actuator at the end of the interval)
+    /plant/delay          {"tau", "applied_at", "missed", "action", "t_switch": [p], "u_pieces": [[m]]*p}
+                                                backend.compute_delay only (backends/delay.py)
     /truth/x              {"x": [n]}            true state at the step (sim only)
     /truth/delta          {"delta": [n]}        true Δ(t, x) at the step (sim only)
     /truth/noise          {"omega": [n]}        measurement noise ω

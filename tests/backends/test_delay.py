@@ -13,7 +13,7 @@ from rampc_cli.record.mcap_read import read_mcap
 from rampc_cli.runner import execute
 from rampc_cli.scenario import Scenario
 
-A = np.array([[-0.1686, 0.9562], [-0.4002, -0.3393]])  # the aircraft, Yang (2021) (2.33)
+A = np.array([[-0.1686, 0.9562], [-0.4002, -0.3393]])  # the aircraft (docs/algorithms.md §5)
 B = np.array([0.0, -1.5313])
 DELTA = 0.1  # δ of aircraft_nmpc
 
