@@ -201,3 +201,28 @@ def partition(scenario, out, ax_idx, fix, grid, run):
     except (ValueError, OSError) as exc:
         raise click.ClickException(str(exc)) from None
     _report(path, summary)
+
+
+@figure.command()
+@click.argument("sweep", type=click.Path(exists=True, file_okay=False))
+@click.option("--out", type=click.Path(dir_okay=False),
+              help="PNG to write (default: SWEEP/fig_delay.png).")
+def delay(sweep, out):
+    """Cost and largest violation against τ/δ, with and without delay compensation, from a
+    SWEEP over backend.compute_delay.tau (and controller.delay_compensation).
+
+    \b
+    Example:
+      rampc sweep scenarios/aircraft_nmpc.yaml --set backend.compute_delay.type=fixed \\
+        --grid backend.compute_delay.tau=0,0.05 --grid controller.delay_compensation=none,predict
+      rampc figure delay runs/sweeps/<sweep>
+    """
+    from rampc_cli.record.salvage import DamagedFile
+    from rampc_cli.sweep.delay_figure import plot_delay
+
+    target = Path(out) if out else Path(sweep) / "fig_delay.png"
+    try:
+        path, summary = plot_delay(Path(sweep), target)
+    except (ValueError, OSError, DamagedFile) as exc:
+        raise click.ClickException(str(exc)) from None
+    _report(path, summary)

@@ -1,6 +1,8 @@
 """backend.compute_delay (rampc_cli.backends.delay): the input computed from y(t_k) acts at
 t_k + τ_k, read back from the MCAP and checked against an independent integration."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import yaml
@@ -262,3 +264,26 @@ def test_lampc_with_predict_counts_its_interval_from_when_the_input_acts(tmp_pat
     held = [d["t_switch"] for d in log.messages["/plant/delay"]]
     np.testing.assert_allclose([h[1] for h in held], t + tau, atol=1e-9)  # acts at t_k + τ
     assert metrics["deadline_misses"] == 0
+
+
+def test_figure_delay_draws_a_sweep_over_tau(tmp_path):
+    import json
+
+    runner = CliRunner()
+    res = runner.invoke(cli, ["sweep", str(SCENARIOS / "aircraft_nmpc.yaml"), "--set",
+                              "backend.compute_delay={type: fixed, tau: 0}", "--grid",
+                              "backend.compute_delay.tau=0,0.05", "--grid",
+                              "controller.delay_compensation=none,predict", "--seeds", "0",
+                              "--duration", "1", "--out", str(tmp_path), "--name", "d", "--quiet"])
+    assert res.exit_code == 0, res.output
+    res = runner.invoke(cli, ["figure", "delay", str(tmp_path / "d")])
+    assert res.exit_code == 0, res.output
+    assert (tmp_path / "d" / "fig_delay.png").stat().st_size > 10_000
+    points = json.loads((tmp_path / "d" / "sweep.json").read_text())["points"]
+    cost = {(p["grid"]["controller.delay_compensation"], float(p["grid"]["backend.compute_delay.tau"])):
+            json.loads((Path(p["run_dir"]) / "metrics.json").read_text())["total_cost"] for p in points}
+    line = [ln for ln in res.output.splitlines() if ln.startswith("predict:")][0]
+    assert f"τ=0.05: cost {cost[('predict', 0.05)]:.4g}" in line
+    assert cost[("none", 0.0)] == pytest.approx(cost[("predict", 0.0)])  # τ = 0: nothing to compensate
+    bad = runner.invoke(cli, ["figure", "delay", str(tmp_path)])  # not a sweep: one line, no traceback
+    assert bad.exit_code == 1 and "Traceback" not in bad.output and len(bad.output.strip().splitlines()) == 1
