@@ -287,3 +287,19 @@ def test_figure_delay_draws_a_sweep_over_tau(tmp_path):
     assert cost[("none", 0.0)] == pytest.approx(cost[("predict", 0.0)])  # τ = 0: nothing to compensate
     bad = runner.invoke(cli, ["figure", "delay", str(tmp_path)])  # not a sweep: one line, no traceback
     assert bad.exit_code == 1 and "Traceback" not in bad.output and len(bad.output.strip().splitlines()) == 1
+
+
+def test_pincherx_sim_delay_keeps_delta_the_mismatch_over_the_whole_period(tmp_path):
+    data = yaml.safe_load((SCENARIOS / "pincherx_reach.yaml").read_text())
+    tau = 0.1
+    log, metrics = run(tmp_path, data, {"type": "fixed", "tau": tau}, duration=3.0)
+    x = np.asarray(log.series("/truth/x", "x")[1])
+    delta = np.asarray(log.series("/truth/delta", "delta")[1])
+    delays = log.messages["/plant/delay"]
+    T = data["controller"]["T"]
+    assert metrics["deadline_misses"] == 0 and len(delays) >= 3
+    for k, d in enumerate(delays[:len(x) - 1]):
+        (t0, t1), (u0, u1) = d["t_switch"], np.asarray(d["u_pieces"], float)
+        assert t1 - t0 == pytest.approx(tau)
+        moved = tau * u0 + (T - tau) * u1  # the task-space model ẋ = u over the two pieces
+        np.testing.assert_allclose(delta[k + 1], (x[k + 1] - x[k] - moved) / T, atol=1e-9)
