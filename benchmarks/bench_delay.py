@@ -7,7 +7,10 @@ Columns, from each run's ``metrics.json`` (computed from its MCAP):
 - ``cost``: ``total_cost`` ``∫ℓ(x, u) dt`` on the dense true trajectory, the input piecewise
   constant (held input before each switch at ``t_k + τ``), and its ratio to the delay-free run;
 - ``max viol``: the largest ``max_violation.*`` (state on the dense truth, applied input);
-- ``dev``: the largest ``|x(t_k) − x_free(t_k)|`` against the delay-free run, at the samples;
+- ``dev``: the largest ``|x(t_k) − x_free(t_k)|`` against the delay-free run, at the samples
+  (dominated by the first period, where both delayed runs hold u = 0 over ``[0, τ]`` while
+  the input saturates: ``tests/backends/test_delay.py`` measures what ``predict`` recovers
+  against the delay-free loop started from ``x(τ)``);
 - ``misses``: ``deadline_misses``.
 
 A second table repeats it without the disturbance (``disturbance: none``): there the
@@ -85,8 +88,7 @@ def crane_table(tau: float, out: Path) -> list[str]:
              "controller": {**data["controller"], "delay_compensation": comp}}
         res = execute(Scenario.model_validate(d), out, rerun="off", logger="inline", warn=lambda msg: None)
         log = read_mcap(res.run_dir.path / "log.mcap")
-        ts = np.array([m["t"] for m in log.messages["/controller/solve_time"]] + [res.metrics["duration"]])
-        dt = np.diff(ts)
+        dt = np.diff([m["t"] for m in log.messages["/controller/solve_time"]])  # the last, cut at the end, left out
         m = res.metrics
         viol = max((v for k, v in m.items() if k.startswith("max_violation.")), default=0.0)
         label = "none" if delay["type"] == "none" else f"τ = {tau:g} s"
