@@ -215,12 +215,16 @@ def parse_where(expr: str):
 
 
 def is_run(path: Path) -> bool:
-    return (path / "manifest.json").is_file() or (path / "log.mcap").is_file()
+    """A run directory: it has a manifest.json or a log.mcap (of any kind: the readers say
+    when one is not a regular file)."""
+    return os.path.lexists(path / "manifest.json") or os.path.lexists(path / "log.mcap")
 
 
 def resolve(ref: str, root: str | Path = "runs") -> list[Path]:
     """The run directories a reference names (module docstring); raises RunRefError."""
     root = Path(root)
+    if "\0" in str(ref):
+        raise RunRefError("a path contains a NUL byte (\\0); remove it")
     p = Path(ref)
     if p.is_file() and p.suffix in (".mcap", ".json"):
         return [p.parent]
@@ -230,8 +234,8 @@ def resolve(ref: str, root: str | Path = "runs") -> list[Path]:
         runs = sorted(d for d in p.iterdir() if d.is_dir() and is_run(d))
         if runs:
             return runs
-        raise RunRefError(f"{ref}: neither a run directory nor a folder of runs (no manifest.json "
-                          "or log.mcap in it or in its subfolders)")
+        raise RunRefError(f"{ref}: not a run directory (no manifest.json or log.mcap in it), "
+                          "nor a folder of runs")
     if ref == "latest":
         rows = RunIndex(root).rows()
         if not rows:
