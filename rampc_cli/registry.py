@@ -30,11 +30,13 @@ from rampc_cli.controllers.tube import TubeConfig
 from rampc_cli.plants.aircraft import AircraftConfig
 from rampc_cli.plants.crane import CraneConfig
 from rampc_cli.plants.double_integrator import DoubleIntegratorConfig
+from rampc_cli.plants.ode import OdeConfig
 from rampc_cli.plants.pincherx import PincherxConfig
 from rampc_cli.plants.poly2 import Poly2Config
 from rampc_cli.plants.twolink import TwolinkConfig
 
-PLANTS = (AircraftConfig, Poly2Config, TwolinkConfig, CraneConfig, PincherxConfig, DoubleIntegratorConfig)
+PLANTS = (AircraftConfig, Poly2Config, TwolinkConfig, CraneConfig, PincherxConfig, DoubleIntegratorConfig,
+          OdeConfig)
 CONTROLLERS = (NmpcConfig, EampcConfig, AmpcConfig, MinmaxConfig, LampcConfig, TubeConfig,
                MultistageConfig)
 BACKENDS = (SimConfig, DynamixelConfig, PincherxSimConfig)

@@ -17,11 +17,14 @@ class Problem:
     col: int
     field: str
     message: str
+    excerpt: str = ""  # the file's line and a caret line under the offending part (an expression)
 
     def __str__(self) -> str:
         path = self.path if len(self.path) <= 100 else self.path[:97] + "..."  # a huge --set VALUE
         where = f"{path}:{self.line}:{self.col}" if self.line else path
         text = f"{where}: {self.field}: {self.message}" if self.field else f"{where}: {self.message}"
+        if self.excerpt:  # shown under the one line, as a compiler does
+            return one_line(text) + "".join("\n    " + one_line(t) for t in self.excerpt.split("\n"))
         return one_line(text)
 
 

@@ -12,7 +12,7 @@ from typing import Annotated, Literal, Union, get_args, get_origin
 import yaml
 from pydantic import BaseModel, ValidationError
 
-from rampc_cli.config.errors import Problem, field_path, short_repr
+from rampc_cli.config.errors import SET_MARK, Problem, field_path, short_repr
 from rampc_cli.config.yaml_loader import at_mark
 
 
@@ -43,6 +43,64 @@ def _walk(root, loc: Sequence, key: bool = False):
         mark = k.start_mark if key and k is not None else node.start_mark
         real.append(part)
     return mark, tuple(real)
+
+
+def _node_at(root, loc):
+    node = root
+    for part in loc:
+        found = child(node, part)
+        if found is not None:
+            node = found[1]
+    return node
+
+
+def string_position(node, offset: int) -> tuple[int, int] | None:
+    """0-based (line, column) in the file of character ``offset`` of a scalar's value, for
+    the styles where the value maps back to the source: a plain or quoted scalar on one
+    line ('' and backslash escapes counted), and a literal block scalar (``|``). None for
+    the others (folded ``>``, a plain or quoted scalar broken over lines)."""
+    buf = getattr(node.start_mark, "buffer", None)
+    start, end = node.start_mark, node.end_mark
+    if buf is None:
+        return None
+    src = buf[start.pointer:end.pointer]
+    if node.style in (None, "'", '"') and start.line == end.line:
+        if node.style is None:
+            return start.line, start.column + offset
+        i, k = 1, 0  # source index (after the quote), value characters consumed
+        while k < offset and i < len(src):
+            if node.style == "'" and src.startswith("''", i):
+                i += 2
+            elif node.style == '"' and src[i] == "\\":
+                width = {"x": 4, "u": 6, "U": 10}.get(src[i + 1:i + 2], 2)
+                i += width
+            else:
+                i += 1
+            k += 1
+        return start.line, start.column + i
+    if node.style == "|":
+        lines = src.split("\n")[1:]  # after the header "|" / "|-" / "|2"
+        body = [t for t in lines if t.strip()]
+        if not body:
+            return None
+        indent = len(body[0]) - len(body[0].lstrip(" "))
+        row = node.value[:offset].count("\n")
+        col = offset - (node.value.rfind("\n", 0, offset) + 1)
+        return start.line + 1 + row, indent + col
+    return None
+
+
+def _in_string(path: str, node, field: str, message: str, offset: int, length: int) -> Problem:
+    """A problem inside a string value: located at the offending character, with the file's
+    line and a caret under the part (``Problem.excerpt``)."""
+    at = string_position(node, offset)
+    if at is None or node.start_mark.name.startswith(SET_MARK):
+        return at_mark(path, node.start_mark, field, message)
+    line, col = at
+    text = node.start_mark.buffer.split("\n")[line] if line < node.start_mark.buffer.count("\n") + 1 else ""
+    text = text.rstrip("\r\0")
+    width = max(1, min(length, len(text) - col))
+    return Problem(path, line + 1, col + 1, field, message, excerpt=f"{text}\n{' ' * col}{'^' * width}")
 
 
 def locate(root_node, loc: tuple, key: bool = False) -> tuple[int, int]:
@@ -170,11 +228,18 @@ def _problem(e: dict, root, path: str, model, fields_at) -> Problem:
     text = str(ctx["error"]) if "error" in ctx else e["msg"]
     bracket = _BRACKET.match(text)
     if bracket:  # cross-field check: "[a.b] message", path relative to the model at loc
-        extra = tuple(int(p) if p.isdigit() else p for p in bracket[1].split("."))
+        where, _, inside = bracket[1].partition("@")  # "[a.b@12:3]": 3 characters at 12 in a string
+        extra = tuple(int(p) if p.isdigit() else p for p in where.split("."))
         prefix = _walk(root, loc)[1]
         mark, real = _walk(root, loc + extra)
         if len(real) < len(prefix + extra):  # field left at its default: point at the parent key
             mark, _ = _walk(root, loc + extra, key=True)
+        elif inside:
+            node = _node_at(root, loc + extra)
+            offset, _, length = inside.partition(":")
+            if isinstance(node, yaml.ScalarNode) and offset.isdigit():
+                return _in_string(path, node, field_path(prefix + extra), bracket[2],
+                                  int(offset), int(length) if length.isdigit() else 1)
         return at_mark(path, mark, field_path(prefix + extra), bracket[2])
     if kind == "missing":
         mark, real = _walk(root, loc[:-1], key=True)
