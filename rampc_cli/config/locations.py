@@ -99,7 +99,9 @@ def _in_string(path: str, node, field: str, message: str, offset: int, length: i
     line, col = at
     text = node.start_mark.buffer.split("\n")[line] if line < node.start_mark.buffer.count("\n") + 1 else ""
     text = text.rstrip("\r\0")
-    width = max(1, min(length, len(text) - col))
+    end = string_position(node, offset + length)
+    width = end[1] - col if end is not None and end[0] == line and end[1] > col else length
+    width = max(1, min(width, len(text) - col))
     return Problem(path, line + 1, col + 1, field, message, excerpt=f"{text}\n{' ' * col}{'^' * width}")
 
 

@@ -149,7 +149,7 @@ def test_validate_and_run_refuse_an_incompatible_pair_at_the_type_line(tmp_path)
         first = res.stderr.strip().splitlines()[0]
         assert first.startswith(f"{path}:{line}:"), first
         assert "controller.type: ampc needs the plant's Lipschitz constants l_x, l_u" in first
-        assert "works with: aircraft, poly2, twolink, pincherx, double_integrator" in first
+        assert "works with: aircraft, poly2, twolink, pincherx, double_integrator, ode" in first
         assert "Traceback" not in res.stderr
     assert not (tmp_path / "runs").exists()
 
