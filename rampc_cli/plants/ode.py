@@ -53,7 +53,7 @@ from __future__ import annotations
 
 import functools
 import keyword
-from typing import Annotated, ClassVar, Literal
+from typing import Annotated, Literal
 
 import numpy as np
 from pydantic import Field, FiniteFloat, PositiveFloat, StringConstraints, model_validator
