@@ -352,7 +352,7 @@ def run_scenario(scenario: str | Path | Mapping, overrides: Mapping[str, Any] | 
     from rampc_cli.config.load import load_model
     from rampc_cli.config.shipped import find_scenario
     from rampc_cli.runner import execute
-    from rampc_cli.scenario import Scenario, load_scenario
+    from rampc_cli.scenario import load_scenario, scenario_model
 
     sets = [_override(k, v) for k, v in (overrides or {}).items()]
     if isinstance(scenario, Mapping):
@@ -360,7 +360,7 @@ def run_scenario(scenario: str | Path | Mapping, overrides: Mapping[str, Any] | 
         sets += [f"seed={seed}"] if seed is not None else []
         sets += [f"duration={duration}"] if duration is not None else []
         text = yaml.safe_dump(dict(scenario), sort_keys=False, allow_unicode=True)
-        scn = load_model(Scenario, text, "<mapping>", sets)
+        scn = load_model(scenario_model(), text, "<mapping>", sets)
     else:
         source = str(find_scenario(scenario))
         scn = load_scenario(source, sets, seed, duration)

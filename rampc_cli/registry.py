@@ -60,15 +60,27 @@ def tagged_union(classes):
     return Annotated[Union[tuple(classes)], Field(discriminator="type")]
 
 
-def catalogue(family: str) -> dict[str, type[BaseModel]]:
-    """``{type: Config}`` of a family, in declaration order."""
-    return {type_name(c): c for c in FAMILIES[family]}
+def family(name: str) -> tuple[type[BaseModel], ...]:
+    """The config classes of a family: the built-in ones, then the loaded plugins' (in load
+    order; :func:`load_plugins`)."""
+    ensure_plugins()
+    return FAMILIES[name] + tuple(_PLUGINS.get(name, ()))
+
+
+def catalogue(family_name: str) -> dict[str, type[BaseModel]]:
+    """``{type: Config}`` of a family (built-ins and loaded plugins), in declaration order."""
+    return {type_name(c): c for c in family(family_name)}
 
 
 PlantConfig = tagged_union(PLANTS)
 ControllerConfig = tagged_union(CONTROLLERS)
 BackendConfig = tagged_union(BACKENDS)
 NoiseConfig = tagged_union(NOISE)
+
+
+def plant_from_dict(data: dict):
+    """The plant config a resolved scenario names (built-in or a loaded plugin's)."""
+    return catalogue("plants")[data["type"]].model_validate(data)
 
 
 def cost_from_dict(data: dict):
@@ -101,12 +113,12 @@ def works(ctrl_cls, plant_cls, solver: str | None = None) -> str:
 def compatibility() -> list[tuple[str, str | None, dict[str, str]]]:
     """The plant × controller matrix: ``[(controller, solver option, {plant: works(...)})]``,
     one row per controller and per ``solver:`` value that changes what it needs."""
-    rows = []
-    for c in CONTROLLERS:
-        base = {type_name(p): works(c, p) for p in PLANTS}
+    rows, plants = [], family("plants")
+    for c in family("controllers"):
+        base = {type_name(p): works(c, p) for p in plants}
         rows.append((type_name(c), None, base))
         for s in solver_options(c):
-            row = {type_name(p): works(c, p, s) for p in PLANTS}
+            row = {type_name(p): works(c, p, s) for p in plants}
             if row != base:
                 rows.append((type_name(c), s, row))
     return rows
@@ -115,7 +127,8 @@ def compatibility() -> list[tuple[str, str | None, dict[str, str]]]:
 def compatible_plants(ctrl_cfg, solver: str | None = None) -> list[str]:
     """The plants a controller config (with its waiver fields, and ``solver``) runs on."""
     cls, given = type(ctrl_cfg), capabilities.given(ctrl_cfg)
-    return [type_name(p) for p in PLANTS if not capabilities.missing(cls, p.provides, solver, given)]
+    return [type_name(p) for p in family("plants")
+            if not capabilities.missing(cls, p.provides, solver, given)]
 
 
 def capability_problems(ctrl_cfg, plant_cfg) -> list[str]:
@@ -152,3 +165,156 @@ def compatibility_table() -> list[str]:
         cells = [f"{(v if v != 'no' else '-'):<{max(len(p), 16)}}" for p, v in row.items()]
         lines.append("  " + " ".join([f"{name:<20}", *cells]).rstrip())
     return lines
+
+
+# --------------------------------------------------------------------------- plugins
+#
+# A plugin adds config classes to a family from outside the package: an installed
+# distribution's entry points (group ``rampc.<family>``, e.g. ``rampc.plants``, each naming
+# one config class), or a local ``.py`` file the user names (``rampc --plugin FILE.py``, or
+# ``RAMPC_PLUGINS``, os.pathsep-separated) whose ``rampc_plugins`` mapping lists its classes
+# per family (``{"plants": [MyPlantConfig]}``). Each class is put through
+# rampc_cli.conformance before it joins; a scenario only ever names a ``type:`` tag.
+
+PLUGIN_FAMILIES = ("plants", "controllers", "costs", "disturbances", "backends")
+ENV = "RAMPC_PLUGINS"
+_PLUGINS: dict[str, list[type[BaseModel]]] = {}
+_LOADED: dict[str, str] = {}  # type tag -> where it came from
+_SOURCES: list[str] = []  # what has been loaded (files, "entry points"), for the cache key
+_STATE = {"entry_points": False}
+
+
+class PluginError(ValueError):
+    """A plugin could not be loaded: one line naming the plugin and the reason."""
+
+
+def plugin_key() -> tuple:
+    """What is loaded (the scenario model is cached per key)."""
+    return tuple(_SOURCES)
+
+
+def plugin_origins() -> dict[str, str]:
+    """``{type tag: origin}`` of the loaded plugin classes."""
+    return dict(_LOADED)
+
+
+def ensure_plugins() -> None:
+    """Load the installed entry points (once) and the files in ``RAMPC_PLUGINS``."""
+    import os
+
+    if not _STATE["entry_points"]:
+        _STATE["entry_points"] = True
+        load_entry_points()
+    for path in filter(None, os.environ.get(ENV, "").split(os.pathsep)):
+        load_plugin_file(path)
+
+
+def load_entry_points() -> None:
+    """Every installed ``rampc.<family>`` entry point (importlib.metadata)."""
+    from importlib.metadata import entry_points
+
+    for fam in PLUGIN_FAMILIES:
+        for ep in sorted(entry_points(group=f"rampc.{fam}"), key=lambda e: e.name):
+            origin = f"entry point {ep.name} = {ep.value} (group rampc.{fam})"
+            if origin in _SOURCES:
+                continue
+            try:
+                cls = ep.load()
+            except Exception as exc:  # noqa: BLE001 - a broken plugin is reported, never a traceback
+                raise PluginError(f"plugin {origin}: raised on import: {type(exc).__name__}: "
+                                  f"{_one_line(exc)}; fix or uninstall it") from None
+            _register(fam, cls, origin)
+            _SOURCES.append(origin)
+
+
+def load_plugin_file(path) -> None:
+    """Import a local plugin file (chosen by the user) and register its ``rampc_plugins``."""
+    import importlib.util
+    import os
+    import sys
+    from pathlib import Path
+
+    where = str(Path(path).resolve())
+    if where in _SOURCES:
+        return
+    name = f"plugin {path}"
+    if not Path(where).is_file() or not where.endswith(".py"):
+        raise PluginError(f"{name}: not a .py file; give the path of a Python file "
+                          "(rampc --plugin my_plant.py)")
+    mod_name = "rampc_plugin_" + "".join(c if c.isalnum() else "_" for c in Path(where).stem) + \
+        f"_{len(_SOURCES)}"
+    try:
+        spec = importlib.util.spec_from_file_location(mod_name, where)
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[mod_name] = module
+        spec.loader.exec_module(module)
+    except Exception as exc:  # noqa: BLE001 - a broken plugin is reported, never a traceback
+        sys.modules.pop(mod_name, None)
+        line = _plugin_line(exc, where)
+        raise PluginError(f"{name}: raised on import{line}: {type(exc).__name__}: {_one_line(exc)}") from None
+    declared = getattr(module, "rampc_plugins", None)
+    if not isinstance(declared, dict) or not declared:
+        raise PluginError(f"{name}: declares no rampc_plugins; add e.g. "
+                          "rampc_plugins = {\"plants\": [MyPlantConfig]} at module level")
+    for fam, classes in declared.items():
+        if fam not in PLUGIN_FAMILIES:
+            raise PluginError(f"{name}: rampc_plugins has no family {fam!r}; families: "
+                              f"{', '.join(PLUGIN_FAMILIES)}")
+        for cls in (classes if isinstance(classes, (list, tuple)) else [classes]):
+            _register(fam, cls, str(path))
+    _SOURCES.append(where)
+    os.environ.setdefault(ENV, "")
+    if where not in os.environ[ENV].split(os.pathsep):  # child processes load it too
+        os.environ[ENV] = os.pathsep.join(filter(None, [os.environ[ENV], where]))
+
+
+def _plugin_line(exc: BaseException, where: str) -> str:
+    import traceback
+
+    frames = [f for f in traceback.extract_tb(exc.__traceback__) if f.filename == where]
+    if isinstance(exc, SyntaxError) and exc.filename == where:
+        return f" (line {exc.lineno})"
+    return f" (line {frames[-1].lineno})" if frames else ""
+
+
+def _one_line(exc) -> str:
+    return " ".join(str(exc).split()) or "(no message)"
+
+
+_CHECKS = {"plants": "check_plant", "controllers": "check_controller", "backends": "check_backend"}
+
+
+def _register(fam: str, cls, origin: str) -> None:
+    """Check a plugin class (its tag, then the family's contract) and add it to the family."""
+    from rampc_cli.config.base import Strict
+
+    what = f"plugin {origin}"
+    if not (isinstance(cls, type) and issubclass(cls, Strict) and "type" in getattr(cls, "model_fields", {})):
+        raise PluginError(f"{what}: {cls!r} is not a rampc config class (a rampc_cli.config.Strict "
+                          "subclass with a type: Literal[...] field)")
+    tag = type_name(cls)
+    if not isinstance(tag, str) or not tag.replace("_", "").isalnum():
+        raise PluginError(f"{what}: {cls.__name__}.type must default to a tag of letters, digits "
+                          f"and _ (got {tag!r})")
+    known = {type_name(c): "rampc" for c in FAMILIES[fam]} | {type_name(c): _LOADED.get(type_name(c), "")
+                                                             for c in _PLUGINS.get(fam, ())}
+    if tag in known:
+        if any(c is cls for c in _PLUGINS.get(fam, ())):
+            return
+        by = "a built-in" if known[tag] == "rampc" else known[tag]
+        raise PluginError(f"{what}: type {tag!r} is already taken ({by}); rename the plugin's type")
+    if not (cls.__doc__ or "").strip():
+        raise PluginError(f"{what}: {cls.__name__} has no docstring (the one line `rampc list` prints)")
+    check = _CHECKS.get(fam)
+    if check is not None:
+        from rampc_cli import conformance
+
+        try:
+            getattr(conformance, check)(cls)
+        except conformance.ConformanceError as exc:
+            raise PluginError(f"{what}: {cls.__name__} fails the {fam[:-1]} contract: {exc}") from None
+        except Exception as exc:  # noqa: BLE001 - its own code raised while being checked
+            raise PluginError(f"{what}: {cls.__name__} raised while checked against the {fam[:-1]} "
+                              f"contract: {type(exc).__name__}: {_one_line(exc)}") from None
+    _PLUGINS.setdefault(fam, []).append(cls)
+    _LOADED[tag] = origin

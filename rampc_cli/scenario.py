@@ -13,7 +13,7 @@ hooks on every config, :class:`rampc_cli.config.Strict`; the plant's own include
 from __future__ import annotations
 
 import re
-from typing import Literal
+from typing import Literal, Union
 
 from pydantic import (
     BaseModel,
@@ -50,6 +50,12 @@ MAX_SEED = 2**64 - 1  # the random generators take 64-bit seeds
 MAX_DURATION = 1e7  # simulated seconds (≈ 116 days): finite work
 MAX_UPDATES = 10_000_000  # controller periods per run
 MAX_FILE_BYTES = 1_000_000  # a scenario file is a few kB; anything larger is not one
+
+
+CODE_KEYS = ("module", "import", "plugin", "entry_point", "class", "path")
+NO_CODE = ("a scenario names a component by its type: tag and never makes rampc import code; "
+           "load your component with `rampc --plugin FILE.py …` (or RAMPC_PLUGINS) or install "
+           "a package with a rampc.plants/controllers/… entry point, then write its type:")
 
 
 class LoggingConfig(Strict):
@@ -109,6 +115,27 @@ class Scenario(Strict):
     backend: BackendConfig = Field(default_factory=SimConfig, description="where the plant lives")
     logging: LoggingConfig = Field(default_factory=LoggingConfig)
 
+    @model_validator(mode="before")
+    @classmethod
+    def _no_code(cls, data):
+        """A scenario names components by their ``type:`` tag; it can never make rampc
+        import code (no module paths, no ``module:`` keys)."""
+        if isinstance(data, dict):
+            problems = []
+            for part in PARTS:
+                value = data.get(part)
+                for i, v in enumerate(value if isinstance(value, list) else [value]):
+                    if not isinstance(v, dict):
+                        continue
+                    at = f"{part}.{i}" if isinstance(value, list) else part
+                    problems += [f"[{at}.{k}] {NO_CODE}" for k in CODE_KEYS if k in v]
+                    tag = v.get("type")
+                    if isinstance(tag, str) and any(c in tag for c in ".:/\\"):
+                        problems.append(f"[{at}.type] {tag!r} looks like a module path: {NO_CODE}")
+            if problems:
+                raise ValueError("\n".join(problems))
+        return data
+
     @model_validator(mode="after")
     def _cross_field(self):
         parts = {path: getattr(self, path) for path in PARTS}
@@ -131,6 +158,36 @@ class Scenario(Strict):
         return self.model_dump(mode="json")
 
 
+_MODELS: dict[tuple, type[Scenario]] = {}
+
+
+def scenario_model() -> type[Scenario]:
+    """The scenario model for the components known now: :class:`Scenario` itself, or (with
+    plugins loaded, :func:`rampc_cli.registry.load_plugins`) a subclass whose ``type:``
+    unions also hold the plugins' config classes (cached per set of plugins)."""
+    from pydantic import create_model
+
+    from rampc_cli.backends.disturbances import DISTURBANCES
+    from rampc_cli.registry import FAMILIES, family, plugin_key, tagged_union
+
+    key = plugin_key()
+    fams = {f: family(f) for f in ("plants", "controllers", "backends", "disturbances")}
+    if all(fams[f] == FAMILIES[f] for f in fams):
+        return Scenario
+    if key not in _MODELS:
+        fields = Scenario.model_fields
+        dist = tagged_union(DISTURBANCES + fams["disturbances"][len(DISTURBANCES):])
+        _MODELS[key] = create_model(
+            "Scenario", __base__=Scenario, __doc__=Scenario.__doc__,
+            plant=(tagged_union(fams["plants"]), ...),
+            controller=(tagged_union(fams["controllers"]), ...),
+            backend=(tagged_union(fams["backends"]), Field(default_factory=SimConfig,
+                                                          description=fields["backend"].description)),
+            disturbance=(Union[dist, list[dist]], Field(default_factory=NoDisturbanceConfig,
+                                                       description=fields["disturbance"].description)))
+    return _MODELS[key]
+
+
 def load_scenario(path: str, sets=(), seed=None, duration=None):
     """Read, override and validate a scenario; raises :class:`ScenarioError`."""
     sets = list(sets)
@@ -141,7 +198,7 @@ def load_scenario(path: str, sets=(), seed=None, duration=None):
     text = read_scenario_text(path)
     sets = component_sets(text, sets)
     try:
-        return load_model(Scenario, text, path, sets)
+        return load_model(scenario_model(), text, path, sets)
     except ScenarioError as err:
         more = _independent_problems(text, path, sets, err.problems) + _swap_hints(sets)
         if not more:
@@ -288,7 +345,8 @@ def _independent_problems(text: str, path: str, sets, found: list[Problem]) -> l
         return []
     if not isinstance(data, dict):
         return []
-    parts, fields = {}, Scenario.model_fields
+    model = scenario_model()
+    parts, fields = {}, model.model_fields
     for name in PARTS:
         if name not in data:
             parts[name] = fields[name].get_default(call_default_factory=True)
@@ -312,6 +370,6 @@ def _independent_problems(text: str, path: str, sets, found: list[Problem]) -> l
     try:
         _Raise.model_validate({}, context={"problems": problems})
     except ValidationError as e:
-        new = validation_problems(e, root, path, model=Scenario)
+        new = validation_problems(e, root, path, model=model)
     seen = {(p.field, p.message) for p in found}
     return [p for p in new if (p.field, p.message) not in seen]

@@ -39,11 +39,9 @@ RELAXED_PATHS = {"soft"}  # an optimum of the ℓ1-softened problem: counted as 
 
 def _plant(scn: dict):
     """The scenario's plant config and model (costs such as ‖f(x, u)‖·(…) need it)."""
-    from pydantic import TypeAdapter
+    from rampc_cli.registry import plant_from_dict
 
-    from rampc_cli.registry import PlantConfig
-
-    cfg = TypeAdapter(PlantConfig).validate_python(scn["plant"])
+    cfg = plant_from_dict(scn["plant"])
     return cfg, cfg.build()
 
 

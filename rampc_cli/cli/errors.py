@@ -27,9 +27,12 @@ def describe(exc: BaseException) -> tuple[str, int]:
     """(one-line message, exit code) of an exception that reached the boundary."""
     from rampc_cli.config.errors import ScenarioError
     from rampc_cli.record.salvage import DamagedFile
+    from rampc_cli.registry import PluginError
 
     if isinstance(exc, ScenarioError):
         return str(exc), EXIT_INVALID
+    if isinstance(exc, PluginError):
+        return f"error: {exc}", EXIT_INVALID
     if isinstance(exc, DamagedFile):
         return f"error: {exc}", EXIT_INVALID
     from rampc_cli.record.index import RunRefError

@@ -22,7 +22,10 @@ def invalid(err) -> None:
 
 @click.group(cls=BoundaryGroup, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(package_name="rampc")
-def cli():
+@click.option("--plugin", "plugins", multiple=True, metavar="FILE.py", type=click.Path(dir_okay=False),
+              help="Load components from a local Python file you trust (its rampc_plugins "
+                   "mapping); repeatable; also RAMPC_PLUGINS (os.pathsep-separated).")
+def cli(plugins):
     """Robust adaptive MPC experiments: describe one in YAML, run it, compare runs.
 
     \b
@@ -31,7 +34,13 @@ def cli():
       rampc list scenarios                  # what ships; `rampc init NAME` copies one
       rampc compare RUN_A RUN_B --plot ab.png
     Shell completion (bash): eval "$(_RAMPC_COMPLETE=bash_source rampc)"
+      rampc --plugin my_plant.py run my_scenario.yaml   # your own component (docs/your-own-system.md)
     """
+    from rampc_cli.registry import ensure_plugins, load_plugin_file
+
+    for path in plugins:
+        load_plugin_file(path)
+    ensure_plugins()
 
 
 def complete_scenario(ctx, param, incomplete: str):
@@ -255,9 +264,9 @@ def schema():
     Example:
       rampc schema > rampc.schema.json   # then, in a scenario: # yaml-language-server: $schema=rampc.schema.json
     """
-    from rampc_cli.scenario import Scenario
+    from rampc_cli.scenario import scenario_model
 
-    click.echo(json.dumps(Scenario.model_json_schema(), indent=2))
+    click.echo(json.dumps(scenario_model().model_json_schema(), indent=2))
 
 
 LABEL = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,99}$")
