@@ -242,7 +242,7 @@ def _backend_for(kind: str, plant_type: str):
     """The backend config of the first scenario pairing ``kind`` with ``plant_type`` (else
     the defaults) and that plant's scenario config (else its example)."""
     stems = [s for s in scenario_pairs("backend").get(kind, []) if RAW[s]["plant"]["type"] == plant_type]
-    raw_backend = RAW[stems[0]]["backend"] if stems else {"type": kind}
+    raw_backend = (RAW[stems[0]].get("backend") or {"type": kind}) if stems else {"type": kind}
     plant_cfg = (TypeAdapter(PlantConfig).validate_python(RAW[stems[0]]["plant"]) if stems
                  else example(plant_type))
     backend_cfg = next(c for c in BACKENDS if type_name(c) == kind).model_validate(raw_backend)

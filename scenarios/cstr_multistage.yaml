@@ -1,0 +1,97 @@
+# do-mpc's robust CSTR example (examples/CSTR/template_mpc.py: n_robust = 1, α ∈ {1, 1.05, 0.95},
+# β ∈ {1, 1.1, 0.9}, 9 scenarios) with rampc's multi-stage MPC, on the plant of
+# scenarios/cstr_nmpc.yaml (read its header: units in hours, what is the same as do-mpc and
+# what differs).
+#
+# rampc's multistage branches are constant additive offsets of ẋ, not parameter values: each
+# of do-mpc's 8 non-nominal (α, β) pairs becomes the offset f(x0, u_ref; α, β) − f(x0, u_ref; 1, 1)
+# (computed from the expressions below; the nominal pair is the zero branch), held over the
+# horizon. The plant simulated is the nominal one (α = β = 1), as in do-mpc's main.py.
+# Run time: about 4 s per update on one core (9 branches × 20 nodes, IPOPT), so the shipped
+# duration is 0.05 h (10 updates); `--duration 0.25` gives do-mpc main.py's 50 steps (~3 min).
+#   rampc run scenarios/cstr_multistage.yaml; rampc compare runs/cstr_nmpc/<run> runs/cstr_multistage/<run>
+name: cstr_multistage
+description: >
+  do-mpc's robust CSTR (4 states, 2 inputs, Arrhenius kinetics) as an ode plant; multi-stage
+  MPC with 9 branches from do-mpc's α, β values, δ = 0.005 h, N = 20, tracking C_b = 0.6 mol/l.
+seed: 0
+duration: 0.05
+
+plant:
+  type: ode
+  states:
+    - {name: C_a, unit: mol/l, min: 0.1, max: 2.0}
+    - {name: C_b, unit: mol/l, min: 0.1, max: 2.0}
+    - {name: T_R, unit: degC, min: 50.0, max: 140.0}
+    - {name: T_K, unit: degC, min: 50.0, max: 140.0}
+  inputs:
+    - {name: F, unit: 1/h, min: 5.0, max: 100.0}
+    - {name: Q_dot, unit: kJ/h, min: -8500.0, max: 0.0}
+  parameters:
+    K0_ab: 1.287e12     # 1/h
+    K0_bc: 1.287e12     # 1/h
+    K0_ad: 9.043e9      # l/(mol h)
+    E_A_ab: 9758.3      # K (E_A/R)
+    E_A_bc: 9758.3      # K
+    E_A_ad: 8560.0      # K
+    H_R_ab: 4.2         # kJ/mol A
+    H_R_bc: -11.0       # kJ/mol B (exothermic)
+    H_R_ad: -41.85      # kJ/mol A (exothermic)
+    Rou: 0.9342         # density, kg/l
+    Cp: 3.01            # heat capacity, kJ/(kg K)
+    Cp_k: 2.0           # coolant heat capacity, kJ/(kg K)
+    A_R: 0.215          # reactor wall area, m²
+    V_R: 10.01          # reactor volume, l
+    m_k: 5.0            # coolant mass, kg
+    T_in: 130.0         # inflow temperature, °C
+    K_w: 4032.0         # kJ/(h m² K)
+    C_A0: 5.1           # inflow concentration of A, mol/l ((5.7 + 4.5)/2)
+    alpha: 1.0          # uncertain in do-mpc's robust variant: 0.95, 1, 1.05
+    beta: 1.0           # uncertain in do-mpc's robust variant: 0.9, 1, 1.1
+  define:
+    K_1: beta * K0_ab * exp(-E_A_ab / (T_R + 273.15))
+    K_2: K0_bc * exp(-E_A_bc / (T_R + 273.15))
+    K_3: K0_ad * exp(-alpha * E_A_ad / (T_R + 273.15))
+    T_dif: T_R - T_K
+  rhs:
+    C_a: F*(C_A0 - C_a) - K_1*C_a - K_3*C_a**2
+    C_b: -F*C_b + K_1*C_a - K_2*C_b
+    T_R: (K_1*C_a*H_R_ab + K_2*C_b*H_R_bc + K_3*C_a**2*H_R_ad)/(-Rou*Cp) + F*(T_in - T_R) + K_w*A_R*(-T_dif)/(Rou*Cp*V_R)
+    T_K: (Q_dot + K_w*A_R*T_dif)/(m_k*Cp_k)
+  x0: [0.8, 0.5, 134.14, 130.0]
+  # ∞-norm Lipschitz constants of f over X × U, sampled (20 000 points and the 64 corners of
+  # X × U; the largest at T_R = 140): estimates, not certified bounds. nmpc does not use them;
+  # multistage needs l_x to be given (scenarios/cstr_multistage.yaml).
+  constants: {l_x: 860.0, l_u: 80.0}
+
+controller:
+  type: multistage
+  period: 0.005         # do-mpc t_step [h]
+  horizon: 0.1          # n_horizon 20 × t_step
+  substeps: 2           # RK4 steps per period (do-mpc: one Radau collocation element, degree 2)
+  cost:
+    Q: [0.0, 1.0, 0.0, 0.0]           # lterm (C_b − 0.6)²
+    P: [0.0, 1.0, 0.0, 0.0]           # mterm (C_b − 0.6)²
+    x_ref: [0.0, 0.6, 0.0, 0.0]
+    R: [1.0e-6, 1.0e-12]              # R must be positive definite: tiny, see the header
+    u_ref: [30.0, -6000.0]
+
+  # (α, β) → offset of [Ċ_a, Ċ_b, Ṫ_R, Ṫ_K] at x0, u_ref (mol/(l h), mol/(l h), K/h, K/h)
+  branches:
+    - [0.0, 0.0, 0.0, 0.0]              # (1, 1)
+    - [-4.0492, 4.0492, -6.048, 0.0]    # (1, 1.1)
+    - [4.0492, -4.0492, 6.048, 0.0]     # (1, 0.9)
+    - [2.806, 0.0, -41.7621, 0.0]       # (1.05, 1)
+    - [-1.2431, 4.0492, -47.8101, 0.0]  # (1.05, 1.1)
+    - [6.8552, -4.0492, -35.7142, 0.0]  # (1.05, 0.9)
+    - [-8.0255, 0.0, 119.4428, 0.0]     # (0.95, 1)
+    - [-12.0746, 4.0492, 113.3949, 0.0] # (0.95, 1.1)
+    - [-3.9763, -4.0492, 125.4908, 0.0] # (0.95, 0.9)
+  # Assumption 1 constants (reported by `rampc check`; the branches above are given, so they
+  # do not set them): a constant Δ with ‖Δ‖∞ ≤ 126 (the largest offset).
+  uncertainty: {l_delta: 0.0, l_t: 0.0, b_delta: 126.0, l_delta_t: 0.0, b_delta_t: 0.0, l_delta_x: 0.0, b_delta_x: 0.0}
+  constraints: soft     # exact ℓ1 penalty (ρ = 100, do-mpc's soft T_R bound penalty)
+  soft_penalty: 100.0
+
+noise:
+  type: none
