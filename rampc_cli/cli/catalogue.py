@@ -142,20 +142,31 @@ def list_command(kind: str | None, name: str | None) -> None:
         click.echo("scenarios: `rampc list scenarios`; one component's fields: `rampc list KIND NAME`")
 
 
+PLANT_TEMPLATES = {"ode": "ode_nmpc"}  # `rampc init --plant KIND`: the commented template
+
+
 @click.command()
 @click.argument("name")
-@click.option("--from", "source", default="pincherx_reach", show_default=True,
-              help="The shipped scenario (or a file) to start from.")
+@click.option("--from", "source", default=None,
+              help="The shipped scenario (or a file) to start from [default: pincherx_reach].")
+@click.option("--plant", type=click.Choice(["ode"]), default=None,
+              help="Start from the commented template of your own plant (ode: ẋ = f(x, u) "
+                   "written as expressions; the shipped ode_nmpc).")
 @click.option("--force", is_flag=True, help="Overwrite NAME.yaml if it exists.")
-def init(name, source, force):
+def init(name, source, plant, force):
     """Copy a shipped scenario into ./NAME.yaml to edit (its `name:` becomes NAME).
 
     \b
     Examples:
       rampc init my_reach                          # from pincherx_reach
       rampc init fast_crane --from crane_lampc && rampc run fast_crane.yaml
+      rampc init my_system --plant ode             # your own ẋ = f(x, u) (docs/your-own-system.md)
     """
     import re
+
+    if plant is not None and source is not None:
+        _fail("give --plant or --from, not both")
+    source = source or (PLANT_TEMPLATES[plant] if plant else "pincherx_reach")
 
     from rampc_cli.config.shipped import find_scenario
 

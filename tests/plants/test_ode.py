@@ -5,6 +5,7 @@ FILE:LINE:COL line with a caret under the offending part; capabilities are deriv
 from __future__ import annotations
 
 import subprocess
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -264,3 +265,23 @@ plant:
         load_scenario(str(path))
     p = next(p for p in err.value.problems if p.field == "controller.type")
     assert "control-affine" in p.message and "plant 'ode' does not provide it" in p.message
+
+
+def test_init_plant_ode_writes_a_template_that_validates_and_runs(tmp_path):
+    res = subprocess.run(rampc_cmd("init", "mysys", "--plant", "ode"), capture_output=True, text=True, cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    text = (tmp_path / "mysys.yaml").read_text()
+    assert text.count("\n#") + text.count("  #") > 20  # commented
+    assert "name: mysys" in text and "type: ode" in text
+    ok = subprocess.run(rampc_cmd("validate", "mysys.yaml"), capture_output=True, text=True, cwd=tmp_path)
+    assert ok.returncode == 0 and "mysys: ode / nmpc" in ok.stdout, ok.stderr
+    run = subprocess.run(rampc_cmd("run", "mysys.yaml", "--duration", "0.15", "--rerun", "off", "-q",
+                                   "--out", tmp_path / "runs"), capture_output=True, text=True, cwd=tmp_path)
+    assert run.returncode == 0, run.stderr
+    from rampc_cli.record.mcap_read import read_mcap
+
+    t, x = read_mcap(Path(run.stdout.strip().splitlines()[-1]) / "log.mcap").series("/truth/x", "x")
+    assert x[0] == pytest.approx([0.6, -0.4]) and len(t) >= 3  # one sample per update
+    both = subprocess.run(rampc_cmd("init", "x", "--plant", "ode", "--from", "crane_lampc"),
+                          capture_output=True, text=True, cwd=tmp_path)
+    assert both.returncode == 2 and "not both" in both.stderr
