@@ -164,6 +164,7 @@ def compatibility_table() -> list[str]:
         name = ctrl if solver is None else f"  solver: {solver}"
         cells = [f"{(v if v != 'no' else '-'):<{max(len(p), 16)}}" for p, v in row.items()]
         lines.append("  " + " ".join([f"{name:<20}", *cells]).rstrip())
+    lines += [f"  {p.matrix_note}" for p in family("plants") if getattr(p, "matrix_note", "")]
     return lines
 
 

@@ -53,7 +53,7 @@ from __future__ import annotations
 
 import functools
 import keyword
-from typing import Annotated, Literal
+from typing import Annotated, ClassVar, Literal
 
 import numpy as np
 from pydantic import Field, FiniteFloat, PositiveFloat, StringConstraints, model_validator
@@ -171,6 +171,9 @@ class OdeConfig(PlantConfigBase):
     constants: OdeConstants = Field(default_factory=OdeConstants,
                                     description="constants of f you know: l_x, l_u, L_f, f_max")
 
+    matrix_note: ClassVar[str] = ("ode: the column is its example's (a control-affine pendulum "
+                                  "with l_x given); a scenario's ode plant has the capabilities "
+                                  "its expressions and constants give")
     n_states = _ByModel(lambda c: len(c.states))
     n_inputs = _ByModel(lambda c: len(c.inputs))
     linear = _ByModel(lambda c: c.model().linear)
