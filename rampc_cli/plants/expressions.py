@@ -55,7 +55,7 @@ _HINTS = {ast.BitXor: "'^' is not a power here; write '**'", ast.Compare: "compa
           ast.IfExp: "conditionals are not allowed (use min, max, abs or sign)",
           ast.BoolOp: "'and'/'or' are not allowed", ast.Lambda: "lambda is not allowed"}
 MAX_LENGTH = 2000  # characters of one expression (a right-hand side is a line or two)
-MAX_DEPTH = 100  # nesting of the tree (Python's own parser gives up near 200)
+MAX_DEPTH = 300  # nesting of the tree (a sum of 300 terms; Python recursion stays far below its limit)
 
 
 def _fold(op, args):

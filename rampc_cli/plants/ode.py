@@ -75,7 +75,7 @@ ca = lazy("casadi")
 
 Identifier = Annotated[str, StringConstraints(pattern=r"^[A-Za-z_][A-Za-z0-9_]*$", max_length=40)]
 MAX_STATES = 50
-Expression = Annotated[str, StringConstraints(max_length=ex.MAX_LENGTH + 1)]
+Expression = Annotated[str, StringConstraints(max_length=100_000)]  # the grammar says more past 2000
 
 
 class SignalSpec(Strict):

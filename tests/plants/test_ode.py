@@ -285,3 +285,20 @@ def test_init_plant_ode_writes_a_template_that_validates_and_runs(tmp_path):
     both = subprocess.run(rampc_cmd("init", "x", "--plant", "ode", "--from", "crane_lampc"),
                           capture_output=True, text=True, cwd=tmp_path)
     assert both.returncode == 2 and "not both" in both.stderr
+
+
+@pytest.mark.parametrize("text,message", [
+    ("+".join(["b"] * 400), "nested more than 300 levels deep"),
+    ("-" * 1500 + "theta", "nested more than 300 levels deep"),
+    ("sin(" * 300 + "theta" + ")" * 300, "too many nested parentheses"),
+    ("theta + " * 300 + "1", "longer than 2000 characters"),
+])
+def test_huge_or_deep_expressions_are_refused_not_a_crash(tmp_path, text, message):
+    p = only_problem(scenario(tmp_path, f"    theta: '{text}'\n    omega: tau\n"))
+    assert p.field == "plant.rhs.theta" and message in p.message, str(p)
+
+
+def test_a_sum_of_many_terms_is_fine():
+    cfg = OdeConfig(states=[{"name": "a", "min": -1, "max": 1}], inputs=[{"name": "v", "min": -1, "max": 1}],
+                    rhs={"a": " + ".join(["a"] * 250) + " + v"}, x0=[0.5])
+    assert cfg.build().f_numpy([0.5], [0.25]) == pytest.approx(250 * 0.5 + 0.25)
