@@ -68,7 +68,6 @@ from rampc_cli.plants.base import (
     PlantConfigBase,
     TheoryConstants,
     control_affine_plant,
-    linear_plant,
 )
 
 ca = lazy("casadi")
@@ -301,12 +300,12 @@ class OdeConfig(PlantConfigBase):
         c = self.constants
         consts = TheoryConstants(l_x=c.l_x, l_u=c.l_u, L_f=c.L_f, f_max=c.f_max,
                                  parameters=dict(self.parameters))
-        if m.linear:
+        if m.input_constant:  # linear ones too: A x is their drift (tube and eampc both run)
             A, B = m.matrices()
-            return linear_plant("ode", A, B, X, U, sn, un, su, uu, constants=consts)
-        if m.input_constant:
-            _, B = m.matrices()
             drift = ca.substitute(m.f, m.u, ca.DM.zeros(m.u.shape[0]))
-            return control_affine_plant("ode", drift, m.x, B, X, U, sn, un, su, uu, constants=consts)
+            plant = control_affine_plant("ode", drift, m.x, B, X, U, sn, un, su, uu, constants=consts)
+            if m.linear:
+                plant.A, plant.B = A, B
+            return plant
         f = ca.Function("f", [m.x, m.u], [m.f], ["x", "u"], ["xdot"])
         return Plant("ode", sn, un, su, uu, X, U, f, constants=consts)

@@ -216,6 +216,9 @@ def test_a_linear_ode_exposes_A_B_and_a_state_dependent_input_is_not_control_aff
     plant = lin.build()
     np.testing.assert_array_equal(plant.A, [[0, 1], [-0.5, 0]])
     np.testing.assert_array_equal(plant.B, [[0], [2]])
+    assert plant.is_linear
+    np.testing.assert_array_equal(plant.input_matrix, plant.B)  # and control affine: drift = A x
+    np.testing.assert_allclose(plant.drift_numpy([0.4, -0.2]), plant.A @ [0.4, -0.2])
     offset = lin.model_copy(update={"rhs": {"p": "v", "v": "-c*p + 2*a + 1"}})
     assert not offset.linear and offset.provides == {C.CONTROL_AFFINE}  # affine, not A x + B u
     bilinear = lin.model_copy(update={"rhs": {"p": "v", "v": "-c*p + p*a"}})
