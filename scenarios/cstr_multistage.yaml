@@ -88,8 +88,10 @@ controller:
     - [-12.0746, 4.0492, 113.3949, 0.0] # (0.95, 1.1)
     - [-3.9763, -4.0492, 125.4908, 0.0] # (0.95, 0.9)
   # Assumption 1 constants (reported by `rampc check`; the branches above are given, so they
-  # do not set them): a constant Δ with ‖Δ‖∞ ≤ 126 (the largest offset).
-  uncertainty: {l_delta: 0.0, l_t: 0.0, b_delta: 126.0, l_delta_t: 0.0, b_delta_t: 0.0, l_delta_x: 0.0, b_delta_x: 0.0}
+  # do not set them): a constant Δ with ‖Δ‖∞ ≤ 126 (the largest offset); l_u as the plant's
+  # (a sampled ∞-norm estimate, see cstr_nmpc.yaml).
+  uncertainty: {l_delta: 0.0, l_t: 0.0, b_delta: 126.0, l_delta_t: 0.0, b_delta_t: 0.0, l_delta_x: 0.0,
+                b_delta_x: 0.0, l_u: 80.0}
   constraints: soft     # exact ℓ1 penalty (ρ = 100, do-mpc's soft T_R bound penalty)
   soft_penalty: 100.0
 
