@@ -56,6 +56,8 @@ def test_the_example_plugin_by_file_validates_lists_and_runs(tmp_path):
     assert "vanderpol      Forced Van der Pol oscillator" in listed.stdout
     schema = cli("--plugin", MODULE, "schema")
     assert "VanderpolConfig" in schema.stdout
+    check = cli("--plugin", MODULE, "check", SCENARIO)
+    assert check.returncode == 0 and "vanderpol" in check.stdout, check.stderr
     env = cli("list", "plants", env={"RAMPC_PLUGINS": str(MODULE)})
     assert "vanderpol" in env.stdout
     out = tmp_path / "runs"

@@ -53,12 +53,12 @@ from __future__ import annotations
 
 import functools
 import keyword
-from typing import Annotated, ClassVar, Literal
+from typing import Annotated, ClassVar, Literal, Union
 
 import numpy as np
 from pydantic import Field, FiniteFloat, PositiveFloat, StringConstraints, model_validator
 
-from rampc_cli.config.base import Strict, Vector
+from rampc_cli.config.base import Matrix, Strict, Vector
 from rampc_cli.config.capabilities import Capability as C
 from rampc_cli.config.lazy import lazy
 from rampc_cli.plants import expressions as ex
@@ -165,8 +165,9 @@ class OdeConfig(PlantConfigBase):
         default_factory=dict, description="named intermediate expressions, in order")
     rhs: dict[Identifier, Expression] = Field(description="ẋ_i for each state name, an expression")
     x0: Vector = Field(description="initial state, in the order of states")
-    disturbance_input: Literal["additive"] = Field(
-        default="additive", description="how Δ enters: added to every ẋ_i")
+    disturbance_input: Union[Literal["additive"], Matrix] = Field(
+        default="additive", description="how Δ enters: 'additive', added to every ẋ_i (the only "
+                                        "form; an input matrix is refused)")
     constants: OdeConstants = Field(default_factory=OdeConstants,
                                     description="constants of f you know: l_x, l_u, L_f, f_max")
 
@@ -201,6 +202,11 @@ class OdeConfig(PlantConfigBase):
             problems.append("[time] a discrete map x⁺ = f(x, u) is not supported: the simulator "
                             "and the controllers integrate a continuous-time ẋ = f(x, u); write "
                             "the ODE and leave time: continuous")
+        if self.disturbance_input != "additive":
+            problems.append("[disturbance_input] a disturbance input matrix is not supported: the "
+                            "simulator and the controllers' bounds take Δ(t, x) added to every "
+                            "ẋ_i; write disturbance_input: additive and give the disturbance "
+                            "zero entries on the states it does not enter")
         if problems:
             raise ValueError("\n".join(problems))
         return self

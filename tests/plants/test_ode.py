@@ -157,6 +157,14 @@ def test_names_must_be_unique_and_not_the_grammars(tmp_path):
     assert "already used by input" in msgs["plant.parameters.tau"]
 
 
+def test_a_disturbance_input_matrix_is_refused_with_the_way_out(tmp_path):
+    path = tmp_path / "s.yaml"
+    path.write_text(HEAD + "  disturbance_input: [[0], [1]]\n  rhs: {theta: omega, omega: tau}\n" + TAIL)
+    p = only_problem(str(path))
+    assert p.field == "plant.disturbance_input" and "not supported" in p.message and "additive" in p.message
+    assert p.line == 11
+
+
 def test_a_discrete_map_is_refused_with_the_way_out(tmp_path):
     path = tmp_path / "s.yaml"
     path.write_text(HEAD + "  time: discrete\n  rhs: {theta: omega, omega: tau}\n" + TAIL)
