@@ -143,9 +143,10 @@ def allowed(command: str) -> str | None:
 
 @pytest.fixture(scope="module")
 def workdir(tmp_path_factory):
-    """The user's working directory: scenarios/ as in a checkout, `rampc` the wrapper."""
+    """The user's working directory: scenarios/ and examples/ as in a checkout, `rampc` the wrapper."""
     d = tmp_path_factory.mktemp("readme")
     (d / "scenarios").symlink_to(SCENARIOS)
+    (d / "examples").symlink_to(ROOT / "examples")
     bindir = d / ".bin"
     bindir.mkdir()
     real = str(Path(sys.executable).parent / "rampc")
