@@ -202,10 +202,10 @@ def scenario_model() -> type[Scenario]:
 def load_scenario(path: str, sets=(), seed=None, duration=None):
     """Read, override and validate a scenario; raises :class:`ScenarioError`."""
     sets = list(sets)
-    if seed is not None:
-        sets.append(f"seed={seed}")
+    if seed is not None:  # problems name the option as typed, not a --set
+        sets.append((f"seed={seed}", f"--seed {seed}"))
     if duration is not None:
-        sets.append(f"duration={duration}")
+        sets.append((f"duration={duration}", f"--duration {duration}"))
     text = read_scenario_text(path)
     sets = component_sets(text, sets)
     try:

@@ -6,6 +6,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 SET_MARK = "--set "  # mark-name prefix of nodes that came from a CLI override
+CLI_MARK = "--"  # any mark name starting so is a command-line option (--set, --seed, --duration)
 
 
 @dataclass(frozen=True)

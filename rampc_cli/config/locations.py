@@ -12,7 +12,7 @@ from typing import Annotated, Literal, Union, get_args, get_origin
 import yaml
 from pydantic import BaseModel, ValidationError
 
-from rampc_cli.config.errors import SET_MARK, Problem, field_path, short_repr
+from rampc_cli.config.errors import CLI_MARK, Problem, field_path, short_repr
 from rampc_cli.config.yaml_loader import at_mark
 
 
@@ -94,7 +94,7 @@ def _in_string(path: str, node, field: str, message: str, offset: int, length: i
     """A problem inside a string value: located at the offending character, with the file's
     line and a caret under the part (``Problem.excerpt``)."""
     at = string_position(node, offset)
-    if at is None or node.start_mark.name.startswith(SET_MARK):
+    if at is None or node.start_mark.name.startswith(CLI_MARK):
         return at_mark(path, node.start_mark, field, message)
     line, col = at
     text = node.start_mark.buffer.split("\n")[line] if line < node.start_mark.buffer.count("\n") + 1 else ""

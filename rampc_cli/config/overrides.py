@@ -7,7 +7,14 @@ import copy
 
 import yaml
 
-from rampc_cli.config.errors import SET_MARK, Problem, ScenarioError, field_path, short_repr
+from rampc_cli.config.errors import (
+    CLI_MARK,
+    SET_MARK,
+    Problem,
+    ScenarioError,
+    field_path,
+    short_repr,
+)
 from rampc_cli.config.locations import child
 from rampc_cli.config.yaml_loader import parse_yaml
 
@@ -46,7 +53,7 @@ def set_override(data: dict, root_node, assignment: str, label: str | None = Non
     raise ScenarioError naming the ``--set`` argument (``label``: the argument as the user
     typed it, when ``assignment`` was expanded from it, e.g. ``controller=lampc``).
     """
-    where = SET_MARK + (label or assignment)
+    where = label if label and label.startswith(CLI_MARK) else SET_MARK + (label or assignment)
     dotted, eq, text = assignment.partition("=")
     parts = dotted.strip().split(".")
     if not eq or not all(parts):

@@ -8,7 +8,13 @@ from typing import Any
 
 import yaml
 
-from rampc_cli.config.errors import SET_MARK, Problem, ScenarioError, field_path, short_repr
+from rampc_cli.config.errors import (
+    CLI_MARK,
+    Problem,
+    ScenarioError,
+    field_path,
+    short_repr,
+)
 
 _TOP = "the scenario must be a mapping of fields such as name, plant, controller"
 _BOOL, _FLOAT = "tag:yaml.org,2002:bool", "tag:yaml.org,2002:float"
@@ -50,7 +56,7 @@ StrictLoader.add_implicit_resolver(
 
 def at_mark(where: str, mark, field: str, message: str) -> Problem:
     """Problem at a node mark: file line/col, or just the --set argument for override nodes."""
-    if mark is None or mark.name.startswith(SET_MARK):
+    if mark is None or mark.name.startswith(CLI_MARK):
         return Problem(mark.name if mark is not None else where, 0, 0, field, message)
     return Problem(where, mark.line + 1, mark.column + 1, field, message)
 

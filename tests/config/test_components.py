@@ -75,3 +75,10 @@ def test_an_explicit_path_that_does_not_exist_is_an_error_not_a_shipped_scenario
         assert not (tmp_path / "runs").exists()
     res = CliRunner().invoke(cli, ["run", "aircraft_nmcp"])
     assert res.exit_code == 2 and "did you mean aircraft_nmpc" in res.output
+
+
+def test_seed_and_duration_problems_name_the_option_as_typed():
+    for args, start in ((["--seed", "-1"], "--seed -1: seed:"), (["--duration", "-2"], "--duration -2.0: duration:"),
+                        (["--set", "seed=-1"], "--set seed=-1: seed:")):
+        res = CliRunner().invoke(cli, ["run", "aircraft_nmpc", *args])
+        assert res.exit_code == 2 and res.output.startswith(start), res.output
