@@ -11,7 +11,7 @@ import click
 
 
 @click.command()
-@click.argument("scenario", type=click.Path(exists=True, dir_okay=False))
+@click.argument("scenario")
 @click.option("--set", "sets", multiple=True, metavar="PATH=VALUE",
               help="Override a scenario value (YAML), repeatable, e.g. controller.l_x=8.")
 @click.option("--json", "as_json", is_flag=True, help="Print the check as JSON (as the manifest records it).")
@@ -23,9 +23,12 @@ def check(scenario, sets, as_json):
       rampc check scenarios/poly2_eampc.yaml
       rampc check scenarios/crane_lampc.yaml --json
     """
+    from rampc_cli.cli.arguments import scenario_file
     from rampc_cli.config.errors import ScenarioError
     from rampc_cli.guarantees.check import check_scenario, table
     from rampc_cli.scenario import load_scenario  # every config class: not for `rampc --help`
+
+    scenario = scenario_file(scenario)  # a file or a shipped scenario's name
 
     try:
         scn = load_scenario(scenario, sets)

@@ -9,7 +9,7 @@ import click
 
 
 @click.command()
-@click.argument("scenario", type=click.Path(exists=True, dir_okay=False))
+@click.argument("scenario")
 @click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False),
               help="Directory for <name>.h, <name>.c and README.md.")
 @click.option("--name", default="rampc_law", show_default=True, help="C prefix of the files and functions.")
@@ -22,8 +22,11 @@ def export(scenario, out_dir, name, sets):
     Example:
       rampc export scenarios/pincherx_reach.yaml --out law/
     """
+    from rampc_cli.cli.arguments import scenario_file
     from rampc_cli.config.errors import ScenarioError
     from rampc_cli.scenario import load_scenario
+
+    scenario = scenario_file(scenario)  # a file or a shipped scenario's name
     from rampc_cli.solvers.explicit.export import write_c
 
     try:

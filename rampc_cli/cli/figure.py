@@ -170,7 +170,7 @@ def states(run, out):
 
 
 @figure.command()
-@click.argument("scenario", type=click.Path(exists=True, dir_okay=False))
+@click.argument("scenario")
 @click.option("--out", default="partition.png", show_default=True, type=click.Path(dir_okay=False),
               help="PNG to write.")
 @click.option("--axes", "ax_idx", default="0,1", show_default=True,
@@ -182,8 +182,11 @@ def states(run, out):
 def partition(scenario, out, ax_idx, fix, grid, run):
     """A 2-D slice of the explicit partition of an EAMPC SCENARIO, and its complexity report."""
     from rampc_cli.analysis.figures.eampc import plot_partition
+    from rampc_cli.cli.arguments import scenario_file
     from rampc_cli.config.errors import ScenarioError
     from rampc_cli.scenario import load_scenario
+
+    scenario = scenario_file(scenario)  # a file or a shipped scenario's name
 
     try:
         scn = load_scenario(scenario)

@@ -10,8 +10,8 @@ from pathlib import Path
 
 import click
 
+from rampc_cli.cli.arguments import scenario_file, set_rerun_addr
 from rampc_cli.cli.errors import BoundaryGroup
-from rampc_cli.cli.rerun_addr import set_rerun_addr
 
 EXIT_INVALID = 2
 
@@ -509,18 +509,6 @@ def sweep(scenario, seeds, grid, executor, workers, address, name, resume, out, 
         click.echo(f"wall time {result.wall_time:.2f} s")
     click.echo(str(result.path))
     sys.exit({"completed": 0, "interrupted": 130}.get(result.status, 1))
-
-
-def scenario_file(arg: str) -> str:
-    """A scenario argument as a file path: the file, or the shipped scenario of that name;
-    exits 2 with the known names otherwise."""
-    from rampc_cli.config.shipped import find_scenario
-
-    try:
-        return str(find_scenario(arg))
-    except FileNotFoundError as exc:
-        click.echo(f"error: {exc}", err=True)
-        sys.exit(EXIT_INVALID)
 
 
 # An example for the --help of commands whose module gives none (added as an epilog).

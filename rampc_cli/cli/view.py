@@ -24,7 +24,7 @@ def view(run, save, rerun_addr):
       rampc view latest
       rampc view @baseline --save baseline.rrd && rerun baseline.rrd
     """
-    from rampc_cli.cli.rerun_addr import set_rerun_addr
+    from rampc_cli.cli.arguments import set_rerun_addr
     from rampc_cli.cli.runs import resolve_refs
     from rampc_cli.record.replay import view_run
     from rampc_cli.record.rerun_sink import rerun_url, viewer_listening

@@ -140,13 +140,15 @@ def _compiled(key: str) -> _Model:
 
 class _ByModel:
     """A plant fact derived from the model: on an instance, from its expressions; on the
-    class, from :meth:`OdeConfig.example` (what ``rampc list`` and the matrix show)."""
+    class, the fact of :meth:`OdeConfig.example` (what ``rampc list`` and the matrix show),
+    stated here so that the catalogue commands never import CasADi (a test checks it
+    against the example's model)."""
 
-    def __init__(self, fn):
-        self.fn = fn
+    def __init__(self, fn, of_example):
+        self.fn, self.of_example = fn, of_example
 
     def __get__(self, obj, owner):
-        return self.fn(owner.example() if obj is None else obj)
+        return self.of_example if obj is None else self.fn(obj)
 
 
 class OdeConfig(PlantConfigBase):
@@ -174,10 +176,10 @@ class OdeConfig(PlantConfigBase):
     matrix_note: ClassVar[str] = ("ode: the column is its example's (a control-affine pendulum "
                                   "with l_x given); a scenario's ode plant has the capabilities "
                                   "its expressions and constants give")
-    n_states = _ByModel(lambda c: len(c.states))
-    n_inputs = _ByModel(lambda c: len(c.inputs))
-    linear = _ByModel(lambda c: c.model().linear)
-    provides = _ByModel(lambda c: c._provides())
+    n_states = _ByModel(lambda c: len(c.states), 2)
+    n_inputs = _ByModel(lambda c: len(c.inputs), 1)
+    linear = _ByModel(lambda c: c.model().linear, False)
+    provides = _ByModel(lambda c: c._provides(), frozenset({C.CONTROL_AFFINE, C.L_X}))
 
     @classmethod
     @functools.cache

@@ -313,3 +313,12 @@ def test_a_sum_of_many_terms_is_fine():
     cfg = OdeConfig(states=[{"name": "a", "min": -1, "max": 1}], inputs=[{"name": "v", "min": -1, "max": 1}],
                     rhs={"a": " + ".join(["a"] * 250) + " + v"}, x0=[0.5])
     assert cfg.build().f_numpy([0.5], [0.25]) == pytest.approx(250 * 0.5 + 0.25)
+
+
+def test_the_class_level_facts_are_the_examples_own():
+    """`rampc list` reads them off the class without building the example (no CasADi)."""
+    from rampc_cli.plants.ode import OdeConfig
+
+    e = OdeConfig.example()
+    assert (OdeConfig.n_states, OdeConfig.n_inputs, OdeConfig.linear, OdeConfig.provides) == \
+        (e.n_states, e.n_inputs, e.linear, e.provides)

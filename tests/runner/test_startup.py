@@ -51,9 +51,12 @@ def run_dir(tmp_path_factory):
 
 @pytest.mark.parametrize("args", [("--help",), ("list",), ("schema",), ("run", "--help"),
                                   # tube scenarios are left out: validating one computes its
-                                  # tube (mRPI set, tightened sets) on the built plant, CasADi included
+                                  # tube (mRPI set, tightened sets) on the built plant, CasADi included;
+                                  # so are ode plants (ode_*, cstr_*): validation evaluates their
+                                  # expressions at x0 (the NaN check), which CasADi does
                                   ("validate", *sorted(p for p in SCENARIOS.glob("*.yaml")
-                                                       if "_tube" not in p.name))])
+                                                       if "_tube" not in p.name
+                                                       and not p.name.startswith(("ode_", "cstr_"))))])
 def test_light_commands_import_no_heavy_library(args):
     r = probe(*args)
     assert r["code"] == 0 and r["heavy"] == [], r

@@ -1,4 +1,4 @@
-"""``--rerun-addr`` / ``$RAMPC_RERUN_ADDR``, shared by ``rampc run`` and ``rampc view``."""
+"""Arguments several commands share: a scenario (a file or a shipped name), ``--rerun-addr``."""
 
 from __future__ import annotations
 
@@ -23,3 +23,15 @@ def set_rerun_addr(addr: str | None) -> None:
         click.echo(f"error: --rerun-addr: {exc}", err=True)
         sys.exit(EXIT_INVALID)
     os.environ[ADDR_ENV] = addr
+
+
+def scenario_file(arg: str) -> str:
+    """A scenario argument as a file path: the file, or the shipped scenario of that name;
+    exits 2 with the known names otherwise."""
+    from rampc_cli.config.shipped import find_scenario
+
+    try:
+        return str(find_scenario(arg))
+    except FileNotFoundError as exc:
+        click.echo(f"error: {exc}", err=True)
+        sys.exit(EXIT_INVALID)
