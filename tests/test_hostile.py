@@ -407,3 +407,45 @@ def test_ctrl_c_outside_a_run_is_exit_130_without_traceback(monkeypatch):
     monkeypatch.setattr(scenario, "read_scenario_text", interrupted)
     code, out = rampc("validate", SCN)
     assert code == 130 and out.strip() == "interrupted", out
+
+
+# =================================================================== issue 27: second round
+# ------------------------------------------------------------------ signals during start-up
+
+
+def wait_for(predicate, proc):
+    """Poll until ``predicate()`` is true (or the process has ended): no time limit of its own."""
+    while not predicate():
+        if proc.poll() is not None:
+            return False
+        time.sleep(0.002)
+    return True
+
+
+@pytest.mark.parametrize("sig", ["SIGTERM", "SIGINT"])
+@pytest.mark.parametrize("phase", ["run dir", "manifest.json", "log.mcap"])
+def test_a_signal_during_start_up_ends_the_run_interrupted(tmp_path, sig, phase):
+    """From the moment the run directory exists, SIGINT and SIGTERM end in an ``interrupted``
+    manifest and exit 130 (SIGTERM just after the directory appeared killed the run with 143
+    and left the manifest ``running``)."""
+    import signal
+
+    out = tmp_path / "runs"
+    proc = subprocess.Popen(rampc_cmd("run", SCENARIOS / "crane_lampc.yaml", "--duration", "600",
+                                      "--rerun", "off", "-q", "--out", out),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    runs = lambda: list(out.glob("crane_lampc/*"))  # noqa: E731
+    ready = (lambda: runs()) if phase == "run dir" else (lambda: any((r / phase).exists() for r in runs()))
+    try:
+        assert wait_for(ready, proc), proc.communicate()
+        proc.send_signal(getattr(signal, sig))
+        stdout, stderr = proc.communicate(timeout=300)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert "Traceback" not in stderr, stderr
+    assert proc.returncode == 130, (proc.returncode, stderr)
+    (run,) = runs()
+    manifest = json.loads((run / "manifest.json").read_text())
+    assert manifest["status"] == "interrupted" and manifest["interrupted_by"] == sig, manifest

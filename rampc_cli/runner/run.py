@@ -53,19 +53,30 @@ class RunOutcome:
     rerun_destination: str | None = None
 
 
+class StartupInterrupted(BaseException):
+    """SIGINT/SIGTERM before the loop took over (:class:`StopFlag` ``starting``): start-up
+    stops at once and the run ends ``interrupted``."""
+
+
 class StopFlag:
     """Set by SIGINT/SIGTERM; the loop checks it once per step. It stays installed until the
     manifest is final, so a second signal during shutdown is recorded (``later``), never
-    raised: the run's record is always finished."""
+    raised: the run's record is always finished. While ``starting`` (from before the run
+    directory exists until the components are built) the first signal also raises
+    :class:`StartupInterrupted`, so a long start-up phase does not run on."""
 
-    def __init__(self):
+    def __init__(self, starting: bool = False):
         self.signal: str | None = None
         self.later: list[str] = []  # signals after the first (during shutdown)
+        self.starting = starting
 
     def __call__(self, signum, frame):
         name = signal.Signals(signum).name
         if self.signal is None:
             self.signal = name
+            if self.starting:
+                self.starting = False
+                raise StartupInterrupted(name)
         else:
             self.later.append(name)
 
@@ -243,17 +254,38 @@ def execute(scn: Scenario, out: Path, *, rerun: str = "auto", show_progress: boo
             run_dir: Path | None = None, logger: str = "process", labels: dict | None = None) -> RunOutcome:
     """Create the run directory (or use ``run_dir``), run the loop with MCAP (+ Rerun)
     logging, finalise it. How the run ended is :func:`run_ending`. ``labels`` (``name``,
-    ``tags``, ``note``) go into the manifest, for the run index."""
+    ``tags``, ``note``) go into the manifest, for the run index. SIGINT/SIGTERM are
+    handled from before the run directory is made: from then on the run ends ``interrupted``
+    whatever phase is running (:class:`StopFlag`)."""
+    stop = StopFlag()  # raises from when the run directory exists (``starting``)
+    restore = {}
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            restore[sig] = signal.signal(sig, stop)
+    try:  # the handlers stay until the manifest is final (a 2nd Ctrl-C cannot cut it short)
+        return _execute(scn, out, stop, rerun=rerun, show_progress=show_progress, source=source,
+                        argv=argv, warn=warn, run_dir=run_dir, logger=logger, labels=labels)
+    finally:
+        for sig, handler in restore.items():
+            signal.signal(sig, handler)
+
+
+def _execute(scn: Scenario, out: Path, stop: StopFlag, *, rerun, show_progress, source, argv,
+             warn, run_dir, logger, labels) -> RunOutcome:
     warn = warn or (lambda msg: print(f"warning: {msg}", file=sys.stderr))
     # the manifest's package versions and git commit (cached per process) are looked up
     # while the run directory is made and the logger process starts
     facts = threading.Thread(target=lambda: (versions(), git_commit()), daemon=True)
     facts.start()
     rd = RunDir.at(run_dir) if run_dir is not None else RunDir.create(out, scn.name)
+    stop.starting = True
     # the logger process starts up while the run is prepared and built (start-up to the
     # first update); a failure to start surfaces when it is opened, inside the run
-    early = make_sinks(scn, rd, rerun, logger, warn) if logger == "process" else []
+    early = []
     try:
+        if stop.signal:  # it came while the directory was made
+            raise StartupInterrupted(stop.signal)
+        early += make_sinks(scn, rd, rerun, logger, warn) if logger == "process" else []
         for sink in early:
             try:
                 sink.start()
@@ -264,16 +296,18 @@ def execute(scn: Scenario, out: Path, *, rerun: str = "auto", show_progress: boo
         facts.join()
         manifest = rd.start_manifest(scn.name, source, argv, labels)
         manifest["check"] = check_record(scn)  # rampc_cli.guarantees: what the controller can promise
-    except BaseException:
+    except BaseException as exc:
+        stop.starting = False
         for sink in early:  # never opened: the child just exits
             sink.close()
-        raise
+        if not isinstance(exc, StartupInterrupted):
+            raise
+        manifest = rd.read_manifest() if rd.manifest_path.exists() else rd.start_manifest(scn.name, source, argv, labels)
+        manifest.update(status="interrupted", ending="interrupted", error=None, interrupted_by=stop.signal,
+                        steps=0, t_end=0.0, duration_planned=scn.duration, ended=utc_now())
+        rd.write_json(rd.manifest_path, manifest)
+        return RunOutcome(rd, "interrupted", {})
     t_wall = time.perf_counter()
-    stop = StopFlag()
-    restore = {}
-    if threading.current_thread() is threading.main_thread():
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            restore[sig] = signal.signal(sig, stop)
     status, error, steps, bar, rerun_dest = "failed", None, 0, None, None
     sinks, reached, hw = [], [0.0], None
     try:
@@ -287,6 +321,7 @@ def execute(scn: Scenario, out: Path, *, rerun: str = "auto", show_progress: boo
             for sink in sinks:
                 if hasattr(sink, "wait_ready"):
                     sink.wait_ready()
+            stop.starting = False  # the loop takes over: a signal now ends it after the step
             if show_progress:
                 from tqdm import tqdm
 
@@ -316,7 +351,10 @@ def execute(scn: Scenario, out: Path, *, rerun: str = "auto", show_progress: boo
             status, ending = run_ending(scn, error, stop, reached[0], hw)
             if hw is not None:
                 error = record_hardware_exit(fan, hw, reached[0], steps, error)
+        except StartupInterrupted:  # while the components were built: no loop ran
+            status, ending = run_ending(scn, error, stop, reached[0], hw)
         except Exception as exc:  # noqa: BLE001 - building failed: no loop ran
+            stop.starting = False
             error = error or f"{type(exc).__name__}: {exc}"
             (rd.path / "error.txt").write_text(traceback.format_exc())
             status, ending = run_ending(scn, error, stop, reached[0], hw)
@@ -353,9 +391,8 @@ def execute(scn: Scenario, out: Path, *, rerun: str = "auto", show_progress: boo
         if stop.later:
             manifest["signals_during_shutdown"] = stop.later
         rd.write_json(rd.manifest_path, manifest)
-    finally:  # the handlers stay until the manifest is final (a 2nd Ctrl-C cannot cut it short)
-        for sig, handler in restore.items():
-            signal.signal(sig, handler)
+    finally:
+        stop.starting = False
     return RunOutcome(rd, status, metrics, error, wall, rerun_dest)
 
 
