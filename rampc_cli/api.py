@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import sys
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -24,10 +25,17 @@ from typing import Any
 
 import numpy as np
 
-from rampc_cli.record.mcap_read import RunLog, read_mcap
+from rampc_cli.record.mcap_read import RunLog
+from rampc_cli.record.salvage import DamagedFile, load_json_object, read_log
 from rampc_cli.record.table import Table, topic_table
 
-__all__ = ["Run", "Sweep", "find_runs", "open_run", "open_sweep", "run_scenario", "run_sweep", "PandasMissing"]
+__all__ = ["Run", "Sweep", "find_runs", "open_run", "open_sweep", "run_scenario", "run_sweep", "PandasMissing",
+           "DamagedFile", "DamagedLog"]
+
+
+class DamagedLog(UserWarning):
+    """A run whose ``log.mcap`` was damaged and partly recovered (``Run.note`` says what
+    was read, as ``rampc show`` does)."""
 
 
 class PandasMissing(ImportError):
@@ -69,11 +77,17 @@ class Run:
         """The fully resolved scenario (every default, override and the seed)."""
         return self.log.scenario
 
+    @property
+    def note(self) -> str | None:
+        """``None`` for a sound log, else ``rampc show``'s note (``"recovered: …"``)."""
+        return self.log.note
+
     @cached_property
     def manifest(self) -> dict:
-        """``manifest.json``: status, times, command line, versions ({} when absent)."""
+        """``manifest.json``: status, times, command line, versions ({} when absent);
+        :class:`DamagedFile` (a ValueError) naming it when it is not a JSON object."""
         p = self.path / "manifest.json"
-        return json.loads(p.read_text()) if p.exists() else {}
+        return load_json_object(p) if p.exists() or p.is_symlink() else {}
 
     @property
     def status(self) -> str:
@@ -184,9 +198,16 @@ def _column_names(tab: Table) -> list[str]:
 def open_run(path: str | Path, root: str | Path = "runs") -> Run:
     """Open a run: its directory (or ``log.mcap``), ``"latest"`` or ``"@NAME"`` (looked up
     under ``root``); returns a :class:`Run`; raises FileNotFoundError, or
-    :class:`rampc_cli.record.index.RunRefError` (a ValueError) for a name that names no run."""
+    :class:`rampc_cli.record.index.RunRefError` (a ValueError) for a name that names no run.
+    The log is read as ``rampc show`` reads it: a damaged one that was partly recovered
+    warns (:class:`DamagedLog`, ``Run.note``), an unreadable one raises :class:`DamagedFile`."""
     d = _run_dir(path, root)
-    return Run(d, read_mcap(d / "log.mcap"))
+    log = read_log(d / "log.mcap")
+    if log.note and not log.messages:
+        raise DamagedFile(f"{d / 'log.mcap'}: {log.note}")
+    if log.note:
+        warnings.warn(f"{d / 'log.mcap'}: {log.note}", DamagedLog, stacklevel=2)
+    return Run(d, log)
 
 
 def find_runs(where: list[str] | tuple = (), sort: str | None = None, root: str | Path = "runs") -> list[dict]:
@@ -250,22 +271,29 @@ class Sweep:
 def open_sweep(path: str | Path) -> Sweep:
     """Open a sweep directory (``sweep.json``); each completed point's metrics are
     recomputed from its ``log.mcap``."""
+    from rampc_cli.sweep.summary import load_sweep
+
     p = Path(path)
     if not (p / "sweep.json").exists():
         raise FileNotFoundError(f"{path}: not a sweep directory (no sweep.json in it)")
-    state = json.loads((p / "sweep.json").read_text())
+    state = load_sweep(p)  # DamagedFile (a ValueError) naming sweep.json when it is not a sweep's
     rows = []
     typed = _grid_types(p, state)
     for rec in state["points"]:
-        run_dir = Path(rec["run_dir"])
+        run_dir = Path(str(rec.get("run_dir") or rec["name"]))
         if not run_dir.is_absolute() and not run_dir.exists():
             run_dir = p / rec["name"]
-        metrics = {}
+        metrics, error = {}, rec.get("error")
         if (run_dir / "log.mcap").exists() and rec["status"] == "completed":
-            metrics = open_run(run_dir).metrics
+            log = read_log(run_dir / "log.mcap")
+            if log.note:  # said per point, as `rampc show` does for the sweep
+                error = f"{run_dir / 'log.mcap'}: {log.note}"
+                warnings.warn(error, DamagedLog, stacklevel=2)
+            if log.messages:
+                metrics = Run(run_dir, log).metrics
         rows.append({"point": rec["name"], "seed": rec["seed"],
                      "grid": {k: typed(k, v) for k, v in dict(rec["grid"]).items()},
-                     "status": rec["status"], "error": rec.get("error"), "metrics": metrics,
+                     "status": rec["status"], "error": error, "metrics": metrics,
                      "run_dir": str(run_dir)})
     return Sweep(p, state["definition"], state.get("status", "unknown"), rows)
 

@@ -449,3 +449,111 @@ def test_a_signal_during_start_up_ends_the_run_interrupted(tmp_path, sig, phase)
     (run,) = runs()
     manifest = json.loads((run / "manifest.json").read_text())
     assert manifest["status"] == "interrupted" and manifest["interrupted_by"] == sig, manifest
+
+
+# ------------------------------------------------------------------ every reader salvages
+
+
+@pytest.fixture(scope="module")
+def plain_run(tmp_path_factory):
+    """A 2 s aircraft run with the default logging (zstd chunks)."""
+    out = tmp_path_factory.mktemp("plain")
+    code, text = rampc("run", SCN, "--rerun", "off", "--out", out, "-q", "--duration", "2")
+    assert code == 0, text
+    return Path(text.strip().splitlines()[-1])
+
+
+def flipped_copies(src: Path, tmp_path: Path, n: int):
+    """Copies of ``src`` with one bit flipped in the middle half of the log (the chunks)."""
+    data = (src / "log.mcap").read_bytes()
+    rng = np.random.default_rng(27)
+    for i in range(n):
+        d = copy_run(src, tmp_path, f"f{i}")
+        b = bytearray(data)
+        b[int(rng.integers(len(b) // 4, 3 * len(b) // 4))] ^= 1 << int(rng.integers(8))
+        (d / "log.mcap").write_bytes(bytes(b))
+        yield d
+
+
+@pytest.mark.parametrize("which", ["plain_run", "good_run"])
+def test_export_of_a_damaged_log_says_recovered_or_unreadable(request, which, tmp_path):
+    """One flipped bit: export-data exported 2 of 12 topics with one row each and exited 0
+    without a word, or raised ZstdError. Now it reads through the salvaging reader: a partial
+    export says ``recovered`` (stderr, also with -q, and in columns.json), an unreadable log
+    is exit 1 with ``unreadable``."""
+    from rampc_cli.record.salvage import read_log
+
+    for d in flipped_copies(request.getfixturevalue(which), tmp_path, 8):
+        note = read_log(d / "log.mcap").note
+        code, out = rampc("export-data", d, "--format", "csv", "-q", "--out", d / "data")
+        if note is None:  # the flip hit something no reader needs
+            assert code == 0 and "recovered" not in out, out
+        elif note.startswith("recovered"):
+            assert code == 0 and f"{d / 'log.mcap'}: {note}" in out, out
+            assert json.loads((d / "data" / "columns.json").read_text())["log"] == note
+        else:
+            assert code == 1 and "log unreadable" in out and len(out.strip().splitlines()) == 1, out
+
+
+def test_open_run_of_a_damaged_log_says_recovered_or_unreadable(good_run, tmp_path):
+    """``open_run`` reported ``completed``, total cost 0.0 and 0 updates for a flipped bit, or
+    raised ZstdError. Now ``Run.note`` is show's note and a recovered log warns; an
+    unreadable one is a ValueError naming it."""
+    from rampc_cli.api import DamagedLog, open_run
+    from rampc_cli.record.salvage import read_log
+
+    seen = set()
+    for d in flipped_copies(good_run, tmp_path, 8):  # several chunks: some survive
+        note = read_log(d / "log.mcap").note
+        if note is not None and note.startswith("log unreadable"):
+            with pytest.raises(ValueError, match="log unreadable"):
+                open_run(d)
+            seen.add("unreadable")
+            continue
+        if note is None:
+            run = open_run(d)
+            assert run.note is None
+            continue
+        with pytest.warns(DamagedLog, match="recovered"):
+            run = open_run(d)
+        assert run.note == note and run.metrics["updates"] > 0
+        seen.add("recovered")
+    assert "recovered" in seen, seen
+
+
+def test_export_refuses_two_topics_with_one_file_name(plain_run, tmp_path):
+    """``/plant/y`` and ``/plant.y`` are both ``plant.y.csv``: one overwrote the other and
+    the export exited 0. Now it refuses (exit 2) naming both, before writing anything."""
+    from rampc_cli.record.mcap_sink import McapSink
+    from rampc_cli.record.sink import RunMeta
+
+    d = copy_run(plain_run, tmp_path)
+    sink = McapSink(str(d / "log.mcap"))
+    sink.open(RunMeta("x/y", "aircraft_nmpc", d, {"name": "aircraft_nmpc"}))
+    for topic in ("/plant/y", "/plant.y"):
+        sink.write(topic, 0.0, 0, {"y": [1.0, 2.0]})
+    sink.close()
+    code, out = rampc("export-data", d, "--format", "csv", "--out", tmp_path / "data")
+    assert code == 2 and "/plant/y" in out and "/plant.y" in out and "plant.y.csv" in out, out
+    assert len(out.strip().splitlines()) == 1 and not (tmp_path / "data").exists(), out
+
+
+@pytest.mark.parametrize("content", [b"[]", b"null", b"[1, 2]", b'"x"', b"\xff"])
+def test_open_run_with_a_manifest_of_the_wrong_type_is_one_value_error(plain_run, tmp_path, content):
+    from rampc_cli.api import open_run
+
+    d = copy_run(plain_run, tmp_path)
+    (d / "manifest.json").write_bytes(content)
+    run = open_run(d)
+    with pytest.raises(ValueError, match="manifest.json is damaged"):
+        run.status  # noqa: B018
+    assert run.metrics["updates"] > 0  # the log is still read
+
+
+@pytest.mark.parametrize("content", [b"[]", b"null", b'{"points": 5}', b'{"points": [{"name": 1}]}', b"{"])
+def test_open_sweep_of_a_damaged_sweep_json_is_one_value_error(tmp_path, content):
+    from rampc_cli.api import open_sweep
+
+    (tmp_path / "sweep.json").write_bytes(content)
+    with pytest.raises(ValueError, match="sweep.json"):
+        open_sweep(tmp_path)

@@ -6,12 +6,18 @@ Tables follow :mod:`rampc_cli.record.table`: one row per message (per grid point
 ``description`` in their field metadata, the file the topic, run and resolved scenario;
 CSV has no metadata, so ``columns.json`` beside the files holds the same per column.
 Values are the MCAP's numbers, unchanged (CSV writes the shortest exact decimal form).
+
+The log is read as ``rampc show`` reads it (:func:`rampc_cli.record.salvage.read_log`): a
+damaged one that was partly recovered is exported with a warning on stderr and its note in
+the files (Parquet metadata ``log``, ``columns.json`` key ``"log"``); an unreadable one is
+exit 1. Two topics that would be written to one file name are refused (exit 2).
 """
 
 from __future__ import annotations
 
 import csv
 import json
+import sys
 from pathlib import Path
 
 import click
@@ -69,8 +75,9 @@ def export_data(run, form, topics, out_dir, quiet):
       python -c "import pyarrow.parquet as pq; print(pq.read_table('data/plant.y.parquet'))"
     """
     from rampc_cli.analysis.compare import resolve_run
+    from rampc_cli.cli.errors import EXIT_INVALID
     from rampc_cli.cli.runs import resolve_refs
-    from rampc_cli.record.mcap_read import read_mcap
+    from rampc_cli.record.salvage import read_log
     from rampc_cli.record.table import topic_table
 
     run = str(resolve_refs([run], one=True)[0])  # a directory, latest or @NAME
@@ -79,14 +86,30 @@ def export_data(run, form, topics, out_dir, quiet):
         d = resolve_run(run)
     except FileNotFoundError as exc:
         raise click.ClickException(str(exc)) from None
-    log = read_mcap(d / "log.mcap")
-    wanted = _topics_arg(topics) or log.topics()
+    log = read_log(d / "log.mcap")  # the salvaging reader, as `rampc show`
+    if log.note and not log.messages:
+        raise click.ClickException(f"{d / 'log.mcap'}: {log.note}")
+    wanted = list(dict.fromkeys(_topics_arg(topics))) or log.topics()
     missing = [t for t in wanted if t not in log.messages]
     if missing:
         raise click.ClickException(f"{d}: no topic {', '.join(missing)}; topics: {', '.join(log.topics())}")
+    files: dict[str, list[str]] = {}
+    for topic in wanted:
+        files.setdefault(f"{_file_stem(topic)}.{form}", []).append(topic)
+    clash = {name: ts for name, ts in files.items() if len(ts) > 1}
+    if clash:
+        name, ts = next(iter(clash.items()))
+        click.echo(f"error: topics {' and '.join(ts)} would both be written to {name}; export "
+                   f"them one at a time with --topics and different --out folders", err=True)
+        sys.exit(EXIT_INVALID)
+    if log.note:  # a partial export is never silent (also with -q)
+        click.echo(f"warning: {d / 'log.mcap'}: {log.note}; the export holds only what was "
+                   "recovered", err=True)
     out = Path(out_dir) if out_dir else d / "data"
     out.mkdir(parents=True, exist_ok=True)
     extra = {"run": str(d.resolve()), "scenario": json.dumps(log.scenario)}
+    if log.note:
+        extra["log"] = log.note
     columns = {}
     for topic in wanted:
         table = topic_table(log, topic)
@@ -101,6 +124,8 @@ def export_data(run, form, topics, out_dir, quiet):
         if not quiet:
             click.echo(f"{topic:<26} {len(table):>7} rows  {len(table.columns):>3} columns  {path}")
     if form == "csv":
+        if log.note:
+            columns = {"log": log.note, **columns}
         (out / "columns.json").write_text(json.dumps(columns, indent=2, ensure_ascii=False) + "\n",
                                           encoding="utf-8")
     click.echo(str(out))

@@ -170,10 +170,12 @@ def plot_intervals(log, out: Path) -> Path:
 
 def write_figures(run: Path | str, out_dir: Path | str | None = None) -> tuple[list[Path], dict]:
     from rampc_cli.analysis.compare import resolve_run
-    from rampc_cli.record.mcap_read import read_mcap
+    from rampc_cli.record.salvage import DamagedFile, read_log
 
     run_dir = resolve_run(run)
-    log = read_mcap(run_dir / "log.mcap")
+    log = read_log(run_dir / "log.mcap")  # the salvaging reader, as `rampc show`
+    if log.note and not log.messages:
+        raise DamagedFile(f"{run_dir / 'log.mcap'}: {log.note}")
     out_dir = Path(out_dir) if out_dir is not None else run_dir
     out_dir.mkdir(parents=True, exist_ok=True)
     summary = lampc_summary(log)
