@@ -557,3 +557,88 @@ def test_open_sweep_of_a_damaged_sweep_json_is_one_value_error(tmp_path, content
     (tmp_path / "sweep.json").write_bytes(content)
     with pytest.raises(ValueError, match="sweep.json"):
         open_sweep(tmp_path)
+
+
+# ------------------------------------------------------------------ files that are not what they seem
+
+
+def cli_in(cwd: Path, *args, timeout=120):
+    """The CLI in a subprocess in ``cwd`` (a device or FIFO must not hang it)."""
+    proc = subprocess.run(rampc_cmd(*args), cwd=cwd, capture_output=True, text=True, timeout=timeout)
+    assert "Traceback" not in proc.stderr, proc.stderr
+    return proc.returncode, proc.stdout + proc.stderr
+
+
+@pytest.mark.parametrize("force", [False, True])
+def test_init_never_writes_through_a_symlink(tmp_path, force):
+    """``rampc init x`` wrote through a (dangling) symlink ``x.yaml``, and with ``--force``
+    over the file it points to."""
+    work, elsewhere = tmp_path / "work", tmp_path / "elsewhere"
+    work.mkdir()
+    elsewhere.mkdir()
+    target = elsewhere / "precious.txt"
+    if force:
+        target.write_text("keep me\n")
+    (work / "x.yaml").symlink_to(target)
+    code, out = cli_in(work, "init", "x", "--from", "poly2_nmpc", *(["--force"] if force else []))
+    assert code == 2 and "symbolic link" in out and len(out.strip().splitlines()) == 1, out
+    assert (target.read_text() == "keep me\n") if force else not target.exists()
+
+
+@pytest.mark.parametrize("name", ["../x", "a/../../x", "/tmp/rampc_hostile_abs_x"])
+def test_init_stays_in_the_working_folder(tmp_path, name):
+    work = tmp_path / "work"
+    work.mkdir()
+    code, out = cli_in(work, "init", name, "--from", "poly2_nmpc")
+    assert code == 2 and "outside" in out, out
+    assert not (tmp_path / "x.yaml").exists() and not Path("/tmp/rampc_hostile_abs_x.yaml").exists()
+
+
+def test_init_from_a_device_or_a_large_file_is_refused(tmp_path):
+    """``init --from /dev/zero`` read until memory ran out; a 3 MB file was taken though the
+    limit of a scenario is 1 MB."""
+    big = tmp_path / "big.yaml"
+    big.write_bytes(b"name: big\n" + b"# padding\n" * 300_000)
+    for source, why in (("/dev/zero", "not a regular file"), (big, "larger than 1 MB")):
+        code, out = cli_in(tmp_path, "init", "y", "--from", source)
+        assert code == 2 and why in out and len(out.strip().splitlines()) == 1, out
+        assert not (tmp_path / "y.yaml").exists()
+
+
+def test_sweep_lock_is_never_followed_through_a_symlink(tmp_path):
+    """``sweep.lock`` was opened through a symlink and its target overwritten."""
+    from rampc_cli.config.errors import ScenarioError
+    from rampc_cli.sweep.lock import SweepLock, lock_owner
+
+    target = tmp_path / "precious.txt"
+    target.write_text("keep me\n")
+    d = tmp_path / "sweep"
+    d.mkdir()
+    (d / "sweep.lock").symlink_to(target)
+    with pytest.raises(ScenarioError, match="symbolic link"):
+        SweepLock(d).acquire()
+    assert target.read_text() == "keep me\n"
+    (d / "sweep.lock").unlink()
+    os.mkfifo(d / "sweep.lock")  # neither acquire nor the status check waits on a FIFO
+    with pytest.raises(ScenarioError, match="FIFO"):
+        SweepLock(d).acquire()
+    assert lock_owner(d) is None
+
+
+def test_export_of_a_log_linked_to_dev_zero_is_refused(plain_run, tmp_path):
+    d = copy_run(plain_run, tmp_path)
+    (d / "log.mcap").unlink()
+    (d / "log.mcap").symlink_to("/dev/zero")
+    code, out = cli_in(tmp_path, "export-data", d, "--out", tmp_path / "data")
+    assert code == 1 and "log unreadable" in out and "not a regular file" in out, out
+
+
+def test_export_never_writes_through_a_symlink_in_the_output_folder(plain_run, tmp_path):
+    target = tmp_path / "precious.txt"
+    target.write_text("keep me\n")
+    out_dir = tmp_path / "data"
+    out_dir.mkdir()
+    (out_dir / "plant.y.csv").symlink_to(target)
+    code, out = rampc("export-data", plain_run, "--format", "csv", "--out", out_dir)
+    assert code == 2 and "symbolic link" in out, out
+    assert target.read_text() == "keep me\n"

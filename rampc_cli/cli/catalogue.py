@@ -169,23 +169,37 @@ def init(name, source, plant, force):
     source = source or (PLANT_TEMPLATES[plant] if plant else "pincherx_reach")
 
     from rampc_cli.config.shipped import find_scenario
+    from rampc_cli.record import safe_files
+    from rampc_cli.scenario import MAX_FILE_BYTES
 
     stem = name[:-5] if name.endswith(".yaml") else name
     if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", Path(stem).name):
         _fail(f"{name!r}: a scenario name is letters, digits, _ . - (it names the run directory)")
-    target = Path(stem + ".yaml")
+    try:  # inside the working folder, never through a link (rampc_cli.record.safe_files)
+        target = Path(stem + ".yaml")
+        safe_files.refuse_link(target, "the scenario file")
+        safe_files.confined(target, Path.cwd(), "scenario file")
+    except safe_files.UnsafeFile as exc:
+        _fail(str(exc))
     if target.exists() and not force:
         _fail(f"{target} exists; pass --force to overwrite it or choose another NAME")
     try:
         src = find_scenario(source)
+        text = safe_files.read_regular(src, MAX_FILE_BYTES, what="the scenario").decode("utf-8")
     except FileNotFoundError as exc:
         _fail(str(exc))
-    text = src.read_text(encoding="utf-8")
+    except safe_files.UnsafeFile as exc:
+        _fail(str(exc))
+    except UnicodeDecodeError as exc:
+        _fail(f"{source}: not UTF-8 text (byte {exc.start}); a scenario is a YAML file")
     new, count = re.subn(r"(?m)^name:\s*\S+", f"name: {Path(stem).name}", text, count=1)
     if count == 0:
         new = f"name: {Path(stem).name}\n" + text
     if target.parent != Path("."):
         target.parent.mkdir(parents=True, exist_ok=True)
-    target.write_text(new, encoding="utf-8")
+    try:
+        safe_files.write_text(target, new, mode=0o644, what="the scenario file")
+    except safe_files.UnsafeFile as exc:
+        _fail(str(exc))
     shutil.copymode(src, target)
     click.echo(f"wrote {target} (from {src.name}); run it with: rampc run {target}")

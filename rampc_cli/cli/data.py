@@ -27,7 +27,8 @@ def _file_stem(topic: str) -> str:
     return topic.strip("/").replace("/", ".") or "root"
 
 
-def write_parquet(table, path: Path, extra_meta: dict) -> None:
+def write_parquet(table, path, extra_meta: dict) -> None:
+    """``table`` as Parquet into ``path`` (a file name or a binary file object)."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
@@ -41,12 +42,17 @@ def write_parquet(table, path: Path, extra_meta: dict) -> None:
     pq.write_table(pa.Table.from_arrays(arrays, schema=schema), path)
 
 
-def write_csv(table, path: Path) -> None:
+def write_csv(table, f) -> None:
+    """``table`` as CSV into the binary file object ``f``."""
+    import io
+
     cols = [c.values.tolist() for c in table.columns]
-    with open(path, "w", newline="", encoding="utf-8") as f:
-        w = csv.writer(f)
-        w.writerow(table.names)
-        w.writerows(zip(*cols))
+    text = io.TextIOWrapper(f, encoding="utf-8", newline="")
+    w = csv.writer(text)
+    w.writerow(table.names)
+    w.writerows(zip(*cols))
+    text.flush()
+    text.detach()
 
 
 def _topics_arg(values) -> list[str]:
@@ -102,10 +108,18 @@ def export_data(run, form, topics, out_dir, quiet):
         click.echo(f"error: topics {' and '.join(ts)} would both be written to {name}; export "
                    f"them one at a time with --topics and different --out folders", err=True)
         sys.exit(EXIT_INVALID)
+    out = Path(out_dir) if out_dir else d / "data"
+    from rampc_cli.record.safe_files import UnsafeFile, refuse_link, write_new
+
+    try:  # every output is a new file of ours: never written through a link (safe_files)
+        for name in [*files, "columns.json"]:
+            refuse_link(out / name, "an output file")
+    except UnsafeFile as exc:
+        click.echo(f"error: {exc}", err=True)
+        sys.exit(EXIT_INVALID)
     if log.note:  # a partial export is never silent (also with -q)
         click.echo(f"warning: {d / 'log.mcap'}: {log.note}; the export holds only what was "
                    "recovered", err=True)
-    out = Path(out_dir) if out_dir else d / "data"
     out.mkdir(parents=True, exist_ok=True)
     extra = {"run": str(d.resolve()), "scenario": json.dumps(log.scenario)}
     if log.note:
@@ -114,10 +128,13 @@ def export_data(run, form, topics, out_dir, quiet):
     for topic in wanted:
         table = topic_table(log, topic)
         path = out / f"{_file_stem(topic)}.{form}"
-        if form == "parquet":
-            write_parquet(table, path, extra)
-        else:
-            write_csv(table, path)
+        try:
+            if form == "parquet":
+                write_new(path, lambda f, table=table: write_parquet(table, f, extra))
+            else:
+                write_new(path, lambda f, table=table: write_csv(table, f))
+        except UnsafeFile as exc:
+            raise click.ClickException(str(exc)) from None
         columns[topic] = {"file": path.name, "columns": {
             c.name: {"unit": c.unit, "signal": c.signal, "description": c.description}
             for c in table.columns}}
@@ -126,6 +143,9 @@ def export_data(run, form, topics, out_dir, quiet):
     if form == "csv":
         if log.note:
             columns = {"log": log.note, **columns}
-        (out / "columns.json").write_text(json.dumps(columns, indent=2, ensure_ascii=False) + "\n",
-                                          encoding="utf-8")
+        data = (json.dumps(columns, indent=2, ensure_ascii=False) + "\n").encode("utf-8")
+        try:
+            write_new(out / "columns.json", lambda f: f.write(data))
+        except UnsafeFile as exc:
+            raise click.ClickException(str(exc)) from None
     click.echo(str(out))

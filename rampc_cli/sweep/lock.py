@@ -24,7 +24,12 @@ class SweepLock:
     def acquire(self) -> None:
         import fcntl
 
-        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        from rampc_cli.record.safe_files import UnsafeFile, open_lock
+
+        try:  # never through a symbolic link, never a FIFO (rampc_cli.record.safe_files)
+            fd = open_lock(self.path)
+        except UnsafeFile as exc:
+            raise ScenarioError([Problem(str(self.path.parent), 0, 0, "", str(exc))]) from None
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
@@ -52,10 +57,12 @@ def lock_owner(sweep_dir: Path) -> dict | None:
     live process holds its lock."""
     import fcntl
 
+    from rampc_cli.record.safe_files import UnsafeFile, open_regular
+
     path = Path(sweep_dir) / LOCK_FILE
     try:
-        fd = os.open(path, os.O_RDONLY)
-    except OSError:
+        fd = open_regular(path, follow=False, what="the lock file")
+    except UnsafeFile:  # missing, a link, a FIFO…: no live sweep holds it
         return None
     try:
         try:
