@@ -642,3 +642,145 @@ def test_export_never_writes_through_a_symlink_in_the_output_folder(plain_run, t
     code, out = rampc("export-data", plain_run, "--format", "csv", "--out", out_dir)
     assert code == 2 and "symbolic link" in out, out
     assert target.read_text() == "keep me\n"
+
+
+# ------------------------------------------------------------------ caches under one set of trust rules
+
+OTHER_UID = 54321  # a user that is not this one (the tests that chown need root)
+needs_root = pytest.mark.skipif(not hasattr(os, "geteuid") or os.geteuid() != 0,
+                                reason="giving a file to another user needs root")
+
+
+@pytest.fixture
+def qp_cache(tmp_path, monkeypatch):
+    from rampc_cli.controllers.nmpc import NmpcConfig
+    from rampc_cli.plants.aircraft import AircraftConfig
+
+    monkeypatch.setenv("RAMPC_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.delenv("RAMPC_NO_QP_CACHE", raising=False)
+    plant = AircraftConfig(x0=[1.0, 1.0]).build()
+    spec = NmpcConfig(horizon=1.5, period=0.1, cost=dict(Q=[1, 1], R=[0.01], P=[1, 1])).ocp_spec(plant)
+    return tmp_path / "cache" / "qp", spec
+
+
+def forge_qp_entry(entry: Path, **changes) -> None:
+    """Edit a QP cache entry and recompute its hash, as a forger would."""
+    from rampc_cli.solvers import qp as qpmod
+
+    with np.load(entry) as z:
+        arrays = {k: z[k] for k in z.files if k != "sha256"}
+    for name, fn in changes.items():
+        arrays[name] = fn(arrays[name].copy())
+    with open(entry, "wb") as fh:
+        np.savez(fh, **arrays, sha256=qpmod._digest(arrays))
+
+
+@pytest.mark.parametrize("how", ["folder of another user", "entry of another user", "folder open to all"])
+def test_a_forged_qp_entry_is_never_trusted(qp_cache, how, capsys):
+    """A QP entry whose hash was recomputed after forging was trusted (u changed by up to 2.0)
+    in a folder owned by another user; now the folder's and the entry's trust rules (those of
+    the kernel folder) are checked before it is opened."""
+    from rampc_cli.solvers import qp as qpmod
+
+    folder, spec = qp_cache
+    good = qpmod._matrices(spec)
+    (entry,) = folder.glob("*.npz")
+    forge_qp_entry(entry, Bd=lambda a: a * 3.0)
+    if how == "folder open to all":
+        os.chmod(folder, 0o777)
+    else:
+        if os.geteuid() != 0:
+            pytest.skip("giving a file to another user needs root")
+        os.chown(entry if how == "entry of another user" else folder, OTHER_UID, -1)
+    capsys.readouterr()
+    again = qpmod._matrices(spec)
+    assert all(np.array_equal(again[k], good[k]) for k in good), "the forged entry was used"
+    err = capsys.readouterr().err
+    assert err.startswith("warning: QP cache") and len(err.strip().splitlines()) == 1, err
+    assert ("owned by uid" in err) if "another user" in how else ("open to other users" in err), err
+
+
+def test_a_nan_qp_entry_is_rebuilt_with_a_warning(qp_cache, capsys):
+    """A NaN entry (hash recomputed) made every later run fail until it was deleted."""
+    from rampc_cli.solvers import qp as qpmod
+
+    folder, spec = qp_cache
+    good = qpmod._matrices(spec)
+    (entry,) = folder.glob("*.npz")
+
+    def poison(a):
+        a[0, 0] = np.nan
+        return a
+    forge_qp_entry(entry, K=poison)
+    capsys.readouterr()
+    again = qpmod._matrices(spec)
+    assert np.array_equal(again["K"], good["K"])
+    assert "rejected (non-finite values); rebuilt" in capsys.readouterr().err
+    qpmod._matrices(spec)  # the rebuilt entry is trusted again, silently
+    assert capsys.readouterr().err == ""
+
+
+def test_a_fifo_at_a_qp_entry_neither_hangs_a_run_nor_is_waited_on(tmp_path):
+    """A FIFO at ``qp/<key>.npz`` hung ``rampc run`` (and it then ignored SIGINT/SIGTERM)."""
+    env = {**os.environ, "RAMPC_CACHE_DIR": str(tmp_path / "cache")}
+    env.pop("RAMPC_NO_QP_CACHE", None)
+    args = rampc_cmd("run", SCN, "--duration", "0.2", "--rerun", "off", "-q", "--out", tmp_path / "runs")
+    first = subprocess.run(args, capture_output=True, text=True, timeout=300, env=env)
+    assert first.returncode == 0, first.stderr
+    (entry,) = (tmp_path / "cache" / "qp").glob("*.npz")
+    entry.unlink()
+    os.mkfifo(entry)
+    again = subprocess.run(args, capture_output=True, text=True, timeout=300, env=env)
+    assert again.returncode == 0 and "a FIFO" in again.stderr and "rebuilt" in again.stderr, again.stderr
+    assert entry.is_file() and not entry.is_symlink()  # replaced by a good entry
+
+
+@pytest.fixture(scope="module")
+def eampc_qps():
+    """Two explicit problems of different sizes (the horizon sets the number of moves)."""
+    from rampc_cli.scenario import load_scenario
+
+    out = []
+    for N in ("", "controller.horizon=0.15"):
+        scn = load_scenario(str(SCENARIOS / "poly2_eampc.yaml"), ["controller.solver=online", *([N] if N else [])])
+        out.append(scn.controller.build(scn.plant.build()).qp)
+    assert out[0].nu != out[1].nu, "the two problems must differ in size"
+    return out
+
+
+def test_a_partition_entry_of_another_problem_is_not_loaded(eampc_qps, tmp_path):
+    from rampc_cli.solvers.explicit.build import BuildSettings, build_partition, cache_path
+
+    settings = BuildSettings(samples=500)
+    small, big = eampc_qps
+    first = build_partition(small, settings, cache_dir=tmp_path)
+    target, _ = cache_path(big, settings, tmp_path)
+    shutil.copy(first.info["cache_path"], target)  # hash intact: it is a sound entry, of another problem
+    part = build_partition(big, settings, cache_dir=tmp_path)
+    assert part.info["source"] == "computed" and part.nu == big.nu
+    assert "another problem" in part.info["cache_warning"], part.info
+
+
+@needs_root
+def test_a_partition_folder_of_another_user_is_not_used(eampc_qps, tmp_path):
+    from rampc_cli.solvers.explicit.build import BuildSettings, build_partition
+
+    settings = BuildSettings(samples=500)
+    small, _ = eampc_qps
+    first = build_partition(small, settings, cache_dir=tmp_path)
+    os.chown(Path(first.info["cache_path"]).parent, OTHER_UID, -1)
+    part = build_partition(small, settings, cache_dir=tmp_path)
+    assert part.info["source"] == "computed" and "owned by uid" in part.info["cache_warning"], part.info
+
+
+def test_a_fifo_at_a_partition_entry_is_rejected_not_waited_on(eampc_qps, tmp_path):
+    from rampc_cli.solvers.explicit.build import BuildSettings, build_partition, cache_path
+
+    settings = BuildSettings(samples=500)
+    small, _ = eampc_qps
+    path, _ = cache_path(small, settings, tmp_path)
+    path.parent.mkdir(parents=True, mode=0o700)
+    os.mkfifo(path)
+    part = build_partition(small, settings, cache_dir=tmp_path)
+    assert part.info["source"] == "computed" and "FIFO" in part.info["cache_warning"], part.info
+    assert path.is_file()

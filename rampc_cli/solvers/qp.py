@@ -326,37 +326,58 @@ def _digest(arrays: dict) -> str:
     return h.hexdigest()
 
 
+MAX_QP_ENTRY_BYTES = 500_000_000  # N = 1000 (the cap) on a 2-state plant is ~100 MB
+
+
 def _matrices(spec: OcpSpec) -> dict[str, np.ndarray]:
-    """:func:`_derive`'s arrays, from the disk cache when an intact entry exists (start-up:
-    no matrix exponential, no CasADi graph). ``qp/<key>.npz`` under
-    :func:`~rampc_cli.solvers.cachedir.default_cache_dir`; the arrays are stored as they
-    were computed (dtype, memory order), so a loaded QP solves to the same bits. An entry
-    that does not match its hash or its shapes is rebuilt; a cache that cannot be written
-    is skipped."""
-    from rampc_cli.solvers.cachedir import default_cache_dir
+    """:func:`_derive`'s arrays, from the disk cache when a trusted, intact entry exists
+    (start-up: no matrix exponential, no CasADi graph). ``qp/<key>.npz`` under
+    :func:`~rampc_cli.solvers.cachedir.default_cache_dir`, under the cache folders' trust
+    rules (:mod:`rampc_cli.solvers.cachedir`: a private folder of the user's, a private
+    regular file, checked before it is opened); the arrays are stored as they were computed
+    (dtype, memory order), so a loaded QP solves to the same bits. An entry that fails a
+    check (trust, hash, shapes, finite values) is rebuilt with a warning; a cache that
+    cannot be written is skipped."""
+    from rampc_cli.solvers import cachedir
 
     if os.environ.get("RAMPC_NO_QP_CACHE"):
         return _derive(spec)
     key = _cache_key(spec)
-    path = default_cache_dir() / "qp" / f"{key}.npz"
+    try:
+        folder = cachedir.private_dir(cachedir.default_cache_dir() / "qp", tighten=True)
+    except cachedir.UnsafeDirectory as exc:
+        cachedir.warn(f"QP cache not used: {exc}")
+        return _derive(spec)
+    except OSError:  # no cache folder can be made: derive
+        return _derive(spec)
+    path = folder / f"{key}.npz"
     n, m, N = spec.plant.n, spec.plant.m, spec.N
     nv = N * m + 2 * n + N * n + m
+    why = None
     try:
-        with np.load(path, allow_pickle=False) as z:
+        with cachedir.open_entry(path, MAX_QP_ENTRY_BYTES) as fh, np.load(fh, allow_pickle=False) as z:
             arrays = {name: z[name] for name in _CACHED}
             stored = str(z["sha256"])
-        if (stored == _digest(arrays) and arrays["K"].shape == (nv, nv)
-                and arrays["Gall"].shape == (N * n, nv)):
+        if stored != _digest(arrays):
+            why = "integrity hash mismatch (damaged or edited)"
+        elif arrays["K"].shape != (nv, nv) or arrays["Gall"].shape != (N * n, nv) \
+                or arrays["Ad"].shape != (n, n) or arrays["Bd"].shape != (n, m):
+            why = "shapes do not fit the problem"
+        elif not all(np.all(np.isfinite(a)) for a in arrays.values()):
+            why = "non-finite values"
+        else:
             return arrays
-    except Exception:  # noqa: BLE001 - absent, unreadable or damaged: derive it again
+    except FileNotFoundError:
         pass
+    except cachedir.UntrustedEntry as exc:
+        why = str(exc)
+    except Exception as exc:  # noqa: BLE001 - unreadable or damaged: derive it again
+        why = f"unreadable ({type(exc).__name__})"
+    if why:
+        cachedir.warn(f"QP cache entry {path} rejected ({why}); rebuilt")
     arrays = _derive(spec)
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-        with open(tmp, "wb") as fh:
-            np.savez(fh, **arrays, sha256=_digest(arrays))
-        os.replace(tmp, path)
+        cachedir.write_entry(path, lambda fh: np.savez(fh, **arrays, sha256=_digest(arrays)))
     except OSError:
         pass
     return arrays

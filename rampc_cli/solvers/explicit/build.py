@@ -13,6 +13,7 @@ A progress bar (tqdm, on a terminal only) shows the regions found and the gap-ch
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 from collections import deque
@@ -260,10 +261,17 @@ def build_partition(qp: ParametricQP, settings: BuildSettings | None = None, *,
     settings = settings or BuildSettings()
     path, key = cache_path(qp, settings, cache_dir)
     warning = None
-    if use_cache and path.exists():
+    if use_cache:  # the cache folders' trust rules (rampc_cli.solvers.cachedir)
+        try:
+            mpqp_cache.cachedir.private_dir(path.parent, tighten=True)
+        except mpqp_cache.cachedir.UnsafeDirectory as exc:
+            warning, use_cache = f"partition cache not used: {exc}", False
+        except OSError:
+            pass  # cannot be made: saving says so below
+    if use_cache and os.path.lexists(path):  # a link or FIFO there is checked, not followed
         t0 = time.perf_counter()
         try:
-            part = mpqp_cache.load(path, kernel=kernel)
+            part = mpqp_cache.load(path, kernel=kernel, expect=qp)
             ok = part.info.get("complete") or (
                 settings.max_regions <= part.info.get("max_regions", 0)
                 and settings.time_limit <= part.info.get("time_limit", 0.0))

@@ -7,21 +7,26 @@ settings, :meth:`~rampc_cli.solvers.explicit.mpqp.ParametricQP.key`) holding the
 the build facts and ``sha256``: a hash over every array and the facts, recomputed on load.
 An entry whose hash does not match (damaged or edited), whose arrays are not finite, or whose
 offsets do not index its rows is not used: the caller rebuilds it and says why
-(:class:`CacheRejected`). The hash detects damage and naive edits; it is not a signature.
+(:class:`CacheRejected`). The hash detects damage and naive edits; it is not a signature:
+what keeps a forged entry (hash recomputed) out is the folder's trust rules, checked before
+the entry is opened (:mod:`rampc_cli.solvers.cachedir`: a private folder and a private
+regular file of the user's, no link, no FIFO, a size limit). :func:`load` with ``expect``
+also refuses an entry of another problem's dimensions.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
-import os
 from pathlib import Path
 
 import numpy as np
 
+from rampc_cli.solvers import cachedir
 from rampc_cli.solvers.cachedir import default_cache_dir  # noqa: F401 - re-exported
 from rampc_cli.solvers.explicit.mpqp import Partition
 
+MAX_ENTRY_BYTES = 500_000_000
 FIELDS = ("d", "nu", "n_out", "theta_lo", "theta_hi", "A", "b", "offsets", "K", "k", "active")
 
 
@@ -50,19 +55,23 @@ def _arrays(part: Partition) -> dict:
 
 def save(part: Partition, path: Path) -> None:
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    cachedir.private_dir(path.parent, tighten=True)  # raises UnsafeDirectory (an OSError)
     arrays = _arrays(part)
     info = json.dumps(part.info, sort_keys=True, default=str)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "wb") as fh:
-        np.savez_compressed(fh, **arrays, info=info, sha256=digest(arrays, info))
-    os.replace(tmp, path)
+    cachedir.write_entry(path, lambda fh: np.savez_compressed(fh, **arrays, info=info,
+                                                              sha256=digest(arrays, info)))
 
 
-def load(path: Path, kernel: str = "auto") -> Partition:
-    """The partition stored at ``path``; raises :class:`CacheRejected` (or OSError)."""
+def load(path: Path, kernel: str = "auto", expect=None) -> Partition:
+    """The partition stored at ``path``; raises :class:`CacheRejected` (or OSError).
+    ``expect``: the :class:`~rampc_cli.solvers.explicit.mpqp.ParametricQP` it must solve
+    (its ``d``, ``nu``, ``n_out`` and parameter box)."""
     try:
-        with np.load(Path(path), allow_pickle=False) as z:
+        fh = cachedir.open_entry(Path(path), MAX_ENTRY_BYTES)
+    except cachedir.UntrustedEntry as exc:
+        raise CacheRejected(str(exc)) from None
+    try:
+        with fh, np.load(fh, allow_pickle=False) as z:
             arrays = {name: z[name] for name in FIELDS}
             info, stored = str(z["info"]), str(z["sha256"])
     except (KeyError, ValueError, EOFError) as exc:
@@ -84,6 +93,11 @@ def load(path: Path, kernel: str = "auto") -> Partition:
     for name in ("A", "b", "K", "k", "theta_lo", "theta_hi"):
         if not np.all(np.isfinite(arrays[name])):
             raise CacheRejected(f"non-finite values in {name}")
+    if expect is not None and not (
+            d == expect.d and nu == expect.nu and int(arrays["n_out"]) == expect.n_out
+            and arrays["theta_lo"].shape == expect.theta_lo.shape
+            and np.allclose(arrays["theta_lo"], expect.theta_lo) and np.allclose(arrays["theta_hi"], expect.theta_hi)):
+        raise CacheRejected(f"an entry of another problem (d={d}, nu={nu}; want d={expect.d}, nu={expect.nu})")
     act = [tuple(int(v) for v in row if v >= 0) for row in arrays["active"]]
     return Partition(d, nu, int(arrays["n_out"]), arrays["theta_lo"], arrays["theta_hi"], A, b,
                      off, arrays["K"], arrays["k"], act, json.loads(info), kernel=kernel)

@@ -26,6 +26,7 @@ import subprocess
 import tempfile
 from pathlib import Path
 
+from rampc_cli.solvers import cachedir
 from rampc_cli.solvers.cachedir import default_cache_dir
 
 C_KERNEL = r"""
@@ -107,28 +108,8 @@ _KERNEL = None  # the loaded library; False when unavailable
 STATUS = {"kernel": None, "path": None, "note": None}  # how the kernel was obtained (for reports)
 
 
-class UnsafeDirectory(OSError):
-    """A kernel directory that is not private to the user."""
-
-
-def private_dir(path: Path) -> Path:
-    """``path`` as a private directory (created 0700); raises :class:`UnsafeDirectory` if it
-    is a symlink, not a directory, not owned by the user, or open to group/others."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    try:
-        path.mkdir(mode=0o700)
-    except FileExistsError:
-        pass
-    st = os.lstat(path)
-    if stat.S_ISLNK(st.st_mode) or not stat.S_ISDIR(st.st_mode):
-        raise UnsafeDirectory(f"{path} is not a plain directory")
-    if hasattr(os, "getuid") and st.st_uid != os.getuid():
-        raise UnsafeDirectory(f"{path} is owned by uid {st.st_uid}, not by this user")
-    if st.st_mode & 0o077:
-        raise UnsafeDirectory(f"{path} is open to other users (mode {stat.S_IMODE(st.st_mode):o}; "
-                              "want 700)")
-    return path
+# the cache folders' trust rules, shared by every cache (rampc_cli.solvers.cachedir)
+UnsafeDirectory, private_dir = cachedir.UnsafeDirectory, cachedir.private_dir
 
 
 def sha256_file(path: Path) -> str:
