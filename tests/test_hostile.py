@@ -784,3 +784,92 @@ def test_a_fifo_at_a_partition_entry_is_rejected_not_waited_on(eampc_qps, tmp_pa
     part = build_partition(small, settings, cache_dir=tmp_path)
     assert part.info["source"] == "computed" and "FIFO" in part.info["cache_warning"], part.info
     assert path.is_file()
+
+
+# ------------------------------------------------------------------ hardware: status packets, fault specs
+
+try:
+    import dynamixel_sdk as dxl_sdk
+except ImportError:  # the 'hardware' extra
+    dxl_sdk = None
+needs_sdk = pytest.mark.skipif(dxl_sdk is None, reason="dynamixel-sdk (the 'hardware' extra) is not installed")
+
+
+def position_reader(port, ph):
+    """The backend's sync read of present positions on ``port`` (the real SDK), and the
+    warnings it gives; works on the bus object and on the mixin it replaces."""
+    from rampc_cli.backends.dynamixel import bus as busmod
+    from rampc_cli.backends.dynamixel.arming import HardwareError
+
+    warnings, ids = [], [1, 2, 3, 4, 5]
+
+    def fail(why):
+        raise HardwareError(why)
+
+    if hasattr(busmod, "Bus"):
+        b = busmod.Bus(dxl_sdk, port, ph, ids, 3, fail, warnings.append)
+        return (lambda: b.read_positions(recheck_torque=False)), warnings
+
+    class Probe(busmod.BusIO):
+        def __init__(self):
+            self.sdk, self.port, self.ph, self.all_ids = dxl_sdk, port, ph, ids
+            self.cfg = type("Cfg", (), {"retries": 3})()
+            self.retry_count, self._last_read, self.t, self._touched = 0, (0.0, 0.0), 0.0, False
+            self._pending_events = []
+            self._sync_read = self._make_group_read()
+
+        def _fail(self, why):
+            fail(why)
+
+    probe = Probe()
+
+    def read():
+        out = probe._read_positions()
+        warnings.extend(m for _, m in probe._pending_events)
+        probe._pending_events.clear()
+        return out
+    return read, warnings
+
+
+@needs_sdk
+def test_a_late_status_of_another_instruction_is_never_taken_as_positions():
+    """A late status packet (``late:delay_ms=150``) ended one hardware run in 3 as ``failed:
+    IndexError: list index out of range``: the late status of a write (no data) with the right
+    ID was taken as servo 1's reply to the sync read, and its missing 4 bytes indexed. The
+    status path now checks every reply's length: the stray one is refused and the read
+    retried. Made deterministic here: the write's status is late by less than the sync
+    read's timeout, so it arrives first, in the sync read's place."""
+    from rampc_cli.dxl.emulator import ServoBusEmulator
+
+    with ServoBusEmulator(faults="late:id=1,delay_ms=15") as emu:
+        port = dxl_sdk.PortHandler(emu.port)
+        assert port.openPort() and port.setBaudRate(1_000_000)
+        ph = dxl_sdk.PacketHandler(2.0)
+        read, warnings = position_reader(port, ph)
+        for _ in range(3):
+            assert ph.write1ByteTxOnly(port, 1, 65, 1) == dxl_sdk.COMM_SUCCESS  # LED on: status late
+            positions = read()
+            assert sorted(positions) == [1, 2, 3, 4, 5]
+        assert any("succeeded on retry" in w for w in warnings), warnings
+        port.closePort()
+
+
+@pytest.mark.parametrize("spec, why", [
+    ("late:delay_ms=-5", "delay_ms"), ("late:delay_ms=nan", "delay_ms"), ("drop:after=-1", "after"),
+    ("drop:count=-2", "count"), ("drop:id=0", "id"), ("drop:id=300", "id"), ("drop:id=", "id"),
+    ("vanish:back_after=-3", "back_after"), ("drop:p=nan", "p"), ("late:delay_ms=1e9", "delay_ms"),
+    ("drop:id=3,id=4", "twice"), ("drop:delay_ms=5", "delay_ms"), ("crc:back_after=3", "back_after"),
+    ("drop:", None), ("drop:id=1;", None),
+])
+def test_malformed_fault_specs_are_one_line_and_exit_2(spec, why):
+    """``rampc emulate --faults`` took malformed specs without a word (negative delays and
+    counts, IDs no servo has, keys that mean nothing for the kind)."""
+    from rampc_cli.dxl.faults import parse_faults
+
+    if why is None:  # well-formed, if bare
+        assert parse_faults(spec)
+        return
+    with pytest.raises(ValueError, match=why):
+        parse_faults(spec, known_ids=range(1, 6))  # the emulated PincherX: IDs 1-5
+    code, out = rampc("emulate", "pincherx", "--faults", spec, "-q")
+    assert code == 2 and why in out and out.startswith("error: --faults:") and len(out.strip().splitlines()) == 1, out

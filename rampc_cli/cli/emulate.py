@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import math
 import sys
 
 import click
@@ -47,15 +48,22 @@ def pincherx(faults, seed, q0, vibration, quiet):
     (Hardware Error Status overload, torque off). Keys: id=3 or id=2+3 (default all),
     p (probability), after (packets seen first), count (max injections).
     """
+    try:  # checked like a scenario: one line naming the option, exit 2
+        fault_list = parse_faults(list(faults), seed, known_ids=range(1, 6))
+    except ValueError as exc:
+        click.echo(f"error: --faults: {exc}", err=True)
+        sys.exit(2)
     try:
-        fault_list = parse_faults(list(faults), seed)
         q = [float(v) for v in q0.split(",")] if q0 else None
         if q is not None and len(q) == 4:
             q.append(0.0)  # the gripper
         if q is not None and len(q) != 5:
-            raise ValueError(f"--q0 needs 4 or 5 angles (got {len(q)})")
+            raise ValueError(f"needs 4 or 5 angles (got {len(q)})")
+        if q is not None and not all(math.isfinite(v) for v in q):
+            raise ValueError("angles must be finite numbers of rad")
     except ValueError as exc:
-        raise click.BadParameter(str(exc)) from None
+        click.echo(f"error: --q0: {exc}", err=True)
+        sys.exit(2)
     log = None if quiet else (lambda msg: click.echo(msg, err=True))
     emu = ServoBusEmulator(q0=q, faults=fault_list, seed=seed,
                            servo_params={"vibration": vibration} if vibration else None, log=log)

@@ -266,6 +266,14 @@ def parse_packet(raw: bytes) -> Packet:
     return Packet(raw[4], inst, body[1:], None, crc_ok, bytes(raw))
 
 
+def status_fits(data, length: int) -> bool:
+    """Whether a status packet's data is the ``length`` bytes the read asked for. The SDK
+    returns the first status packet with the right ID: a late reply to an earlier
+    instruction (a write's status carries no data, a sync read's 4 bytes) can arrive in its
+    place and must be refused, never indexed or taken as the value."""
+    return data is not None and len(data) == length
+
+
 class Deframer:
     """Incremental receiver: ``feed(bytes)`` returns the complete packets found.
 

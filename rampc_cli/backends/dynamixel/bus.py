@@ -8,7 +8,7 @@ import time
 
 from rampc_cli.backends.dynamixel.arming import HardwareError
 from rampc_cli.dxl import xl430 as xl
-from rampc_cli.dxl.protocol import describe_hw_error
+from rampc_cli.dxl.protocol import describe_hw_error, status_fits
 
 
 class BusIO:
@@ -103,6 +103,8 @@ class BusIO:
                 result = sdk.COMM_RX_FAIL
                 for dxl_id in self.data_dict:
                     data, result, err = self.ph.readRx(self.port, dxl_id, self.data_length)
+                    if result == sdk.COMM_SUCCESS and not status_fits(data, self.data_length):
+                        result = sdk.COMM_RX_CORRUPT  # a late status of another instruction
                     self.errors[dxl_id] = err
                     if result != sdk.COMM_SUCCESS:
                         self.failed_id = dxl_id
