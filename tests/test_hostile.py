@@ -873,3 +873,38 @@ def test_malformed_fault_specs_are_one_line_and_exit_2(spec, why):
         parse_faults(spec, known_ids=range(1, 6))  # the emulated PincherX: IDs 1-5
     code, out = rampc("emulate", "pincherx", "--faults", spec, "-q")
     assert code == 2 and why in out and out.startswith("error: --faults:") and len(out.strip().splitlines()) == 1, out
+
+
+# ------------------------------------------------------------------ bounded work
+
+
+def test_a_huge_lampc_horizon_is_refused_with_its_size(tmp_path):
+    """``controller.N: 1000000`` on crane_lampc validated and then nothing happened for 300 s."""
+    path = tmp_path / "crane_big.yaml"
+    text = (SCENARIOS / "crane_lampc.yaml").read_text()
+    assert "\n  N: 15" in text
+    path.write_text(text.replace("\n  N: 15", "\n  N: 1000000", 1))
+    code, out = rampc("validate", path)
+    assert code == 2 and "controller.N" in out and "5000004 variables" in out and "limit 1e+06" in out, out
+    assert len(out.strip().splitlines()) == 1, out
+
+
+def test_the_largest_horizon_the_cap_allowed_is_refused_by_its_size(tmp_path):
+    """N = 1000 (the step cap) on aircraft_nmpc gave no result in 420 s."""
+    code, out = run_cmd(tmp_path, "--set", "controller.horizon=100")
+    assert code == 2 and "3005 variables × 3002 constraints" in out, out
+    assert not (tmp_path / "runs").exists()
+
+
+@pytest.mark.parametrize("style", ["block", "flow"])
+def test_a_file_with_too_many_keys_is_refused_before_it_is_parsed(tmp_path, style):
+    """20 000 unknown keys kept ``validate`` busy past 400 s (a scan of the keys per error)."""
+    text = SCN.read_text()
+    if style == "block":
+        text += "".join(f"junk_{i}: {i}\n" for i in range(20_000))
+    else:  # no space after the colon: counted on the parsed tree
+        text += "junk: {" + ",".join(f'"k{i}":{i}' for i in range(6_000)) + "}\n"
+    path = tmp_path / "keys.yaml"
+    path.write_text(text)
+    code, out = rampc("validate", path)
+    assert code == 2 and "more than 5000 keys" in out and len(out.strip().splitlines()) == 1, out

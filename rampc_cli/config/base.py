@@ -108,6 +108,23 @@ class BoxSpec(Strict):
 MAX_HORIZON_STEPS = 1000  # N beyond this takes minutes and gigabytes to build (N = 10⁴: > 60 s, 1.5 GB)
 
 
+# The size of one optimisation problem, estimated as variables × constraints (the entries of
+# its constraint matrix): building and solving grow faster than this (aircraft NMPC, N = 100:
+# 305 × 302 ≈ 9·10⁴, 36 s to build; N = 200: 3.6·10⁵, 260 s; N = 1000: 9·10⁶, no result in
+# 420 s). The limit keeps every pair the capability table runs (twolink multistage: 1.8·10⁵).
+MAX_PROBLEM_SIZE = 1_000_000
+
+
+def problem_size_problems(path: str, variables: int, constraints: int, fix: str) -> list[str]:
+    """``["[path] …"]`` when ``variables × constraints`` is beyond ``MAX_PROBLEM_SIZE``."""
+    size = variables * constraints
+    if size <= MAX_PROBLEM_SIZE:
+        return []
+    return [f"[{path}] the optimisation problem has about {variables} variables × {constraints} "
+            f"constraints = {size:.3g}, more than the limit {MAX_PROBLEM_SIZE:.0e} (it would take "
+            f"minutes to hours to build); {fix}"]
+
+
 class HorizonPeriod(Strict):
     """A horizon that is a whole number ``N`` of periods (subclasses declare the fields
     ``horizon`` and ``period``; ``symbols`` names them in messages, e.g. ("δ", "T")),

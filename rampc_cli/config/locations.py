@@ -17,12 +17,27 @@ from rampc_cli.config.yaml_loader import at_mark
 
 
 def child(node, part):
-    """(key node or None, value node) for a key/index in a mapping/sequence node, else None."""
+    """(key node or None, value node) for a key/index in a mapping/sequence node, else None.
+
+    A mapping's keys are indexed once per node (a scan per lookup made K errors in a
+    mapping of K keys cost K² comparisons: 20 000 unknown keys kept ``validate`` busy for
+    minutes)."""
     if isinstance(node, yaml.MappingNode):
-        for k, v in reversed(node.value):  # the last duplicate wins, as in the data
-            if isinstance(k, yaml.ScalarNode) and k.value == str(part):
+        name, pairs = str(part), node.value
+        for _ in range(2):
+            index = getattr(node, "_rampc_keys", None)
+            if index is None or index[0] != len(pairs):  # a key added (--set): index again
+                index = node._rampc_keys = (len(pairs), {  # positions; the last duplicate wins
+                    k.value: i for i, (k, _) in enumerate(pairs) if isinstance(k, yaml.ScalarNode)})
+            i = index[1].get(name)
+            if i is None:
+                return None
+            k, v = pairs[i]  # read now: a value replaced in place (--set) is the one returned
+            if isinstance(k, yaml.ScalarNode) and k.value == name:
                 return k, v
-    elif isinstance(node, yaml.SequenceNode) and isinstance(part, int) and 0 <= part < len(node.value):
+            node._rampc_keys = None  # a pair replaced by another key: index again, once
+        return None
+    if isinstance(node, yaml.SequenceNode) and isinstance(part, int) and 0 <= part < len(node.value):
         return None, node.value[part]
     return None
 

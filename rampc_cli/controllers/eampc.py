@@ -70,7 +70,7 @@ from typing import ClassVar, Literal, Union
 import numpy as np
 from pydantic import Field, PositiveFloat, PositiveInt, model_validator
 
-from rampc_cli.config.base import BoxSpec, HorizonPeriod, Strict
+from rampc_cli.config.base import BoxSpec, HorizonPeriod, Strict, problem_size_problems
 from rampc_cli.config.capabilities import Capability as C
 from rampc_cli.controllers.compensation import DelayCompensation
 from rampc_cli.controllers.costs import QuadraticCostConfig
@@ -205,6 +205,9 @@ class EampcConfig(HorizonPeriod, DelayCompensation):
 
     def size_problems(self, n: int, m: int) -> list[str]:
         problems = super().size_problems(n, m)  # cost, terminal_set, explicit.x_box/sigma_box
+        # the mp-QP: N inputs, the state and input rows at every node
+        problems += problem_size_problems("horizon", self.N * m, 2 * self.N * (n + m) + n,
+                                          "shorten the horizon or lengthen the period T")
         for name, ref in (("x_ref", self.cost.x_ref), ("u_ref", self.cost.u_ref)):
             if ref is not None and any(v != 0 for v in ref):
                 problems.append(f"[cost.{name}] EAMPC regulates to the origin: leave it out")

@@ -90,7 +90,14 @@ from typing import Annotated, ClassVar, Literal, Union
 import numpy as np
 from pydantic import Field, NonNegativeFloat, PositiveFloat, PositiveInt
 
-from rampc_cli.config.base import BoxSpec, Strict, VectorOrMatrix, as_matrix, weight_shape_problem
+from rampc_cli.config.base import (
+    BoxSpec,
+    Strict,
+    VectorOrMatrix,
+    as_matrix,
+    problem_size_problems,
+    weight_shape_problem,
+)
 from rampc_cli.config.capabilities import Capability as C
 from rampc_cli.config.lazy import lazy
 from rampc_cli.controllers.compensation import DelayCompensation
@@ -181,6 +188,9 @@ class LampcConfig(DelayCompensation):
         if self.rho <= self.threshold_floor:
             problems.append(f"[threshold_floor] δ = {self.threshold_floor} should be small "
                             f"against ρ = {self.rho} (docs/algorithms.md §3)")
+        # the FHOCP: N LAM steps of state and input, their boxes and the terminal set
+        problems += problem_size_problems("N", self.N * (n + m) + n, self.N * (n + m) + n,
+                                          "use fewer LAM iterations N")
         return problems
 
     def build(self, plant: Plant) -> LampcController:

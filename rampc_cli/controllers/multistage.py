@@ -49,6 +49,12 @@ class MultistageConfig(MpcConfigBase):
     soft_penalty: PositiveFloat = Field(default=1e3, description="ρ per unit slack (constraints: soft)")
 
 
+    def problem_size(self, n: int, m: int) -> tuple[int, int]:
+        """One prediction per branch (``2ⁿ + 1`` at the vertices and the centre)."""
+        branches = len(self.branches) if isinstance(self.branches, list) else 2 ** n + 1
+        v, c = super().problem_size(n, m)
+        return branches * v, branches * c
+
     def size_problems(self, n: int, m: int) -> list[str]:
         held = super().size_problems(n, m)
         if held:

@@ -19,7 +19,7 @@ from typing import ClassVar, Literal, Union
 import numpy as np
 from pydantic import Field, PositiveFloat, PositiveInt, StrictBool, model_validator
 
-from rampc_cli.config.base import BoxSpec, HorizonPeriod
+from rampc_cli.config.base import BoxSpec, HorizonPeriod, problem_size_problems
 from rampc_cli.config.capabilities import Capability as C
 from rampc_cli.controllers.compensation import DelayCompensation
 from rampc_cli.controllers.costs import QuadraticCostConfig
@@ -51,6 +51,16 @@ class MpcConfigBase(HorizonPeriod, DelayCompensation):
     solver: Literal["auto", "qp", "nlp"] = Field(
         default="auto", description="auto: exact condensed QP for linear plants, NLP otherwise")
     substeps: PositiveInt = Field(default=4, description="RK4 steps per δ on the NLP path")
+
+    def problem_size(self, n: int, m: int) -> tuple[int, int]:
+        """(variables, constraints) of one solve, estimated: the condensed QP's N inputs, N
+        predicted states and parameters; the state and input boxes at every node."""
+        N = self.N
+        return N * (n + m) + 2 * n + m, N * (n + m) + n
+
+    def size_problems(self, n: int, m: int) -> list[str]:
+        return super().size_problems(n, m) + problem_size_problems(
+            "horizon", *self.problem_size(n, m), "shorten the horizon or lengthen the period")
 
     def ocp_spec(self, plant: Plant) -> OcpSpec:
         Q, R = self.cost.matrices(plant.n, plant.m)
