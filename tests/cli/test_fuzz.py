@@ -189,3 +189,182 @@ def test_random_sweep_grids_and_seeds_never_traceback(tmp_path_factory, seeds, g
     if name is not None:
         args += ["--name", name]
     invoke("sweep", args, out, work)
+
+
+# ------------------------------------------------------------------ issue 27: the new commands and the API
+
+
+@fuzz_settings(30)
+@given(which=st.integers(0, 1), target=st.sampled_from(["log.mcap", "log.mcap", "log.mcap", "manifest.json"]),
+       ops=damage, form=st.sampled_from(["csv", "parquet"]),
+       topics=st.one_of(st.none(), st.sampled_from(["/plant/y", "plant/u,/truth/x", "/nope", ",", "/plant/y,/plant/y"])))
+def test_export_of_damaged_run_files_never_traceback_and_is_never_silently_partial(
+        runs, tmp_path_factory, which, target, ops, form, topics):
+    from rampc_cli.record.salvage import read_log
+
+    work = tmp_path_factory.mktemp("xdmg")
+    d = work / "aircraft_nmpc" / "r"
+    shutil.copytree(runs[which], d)
+    (d / target).write_bytes(damaged((d / target).read_bytes(), ops))
+    out = d / "data"
+    code, text = invoke("export-data damaged run", ["export-data", d, "--format", form, "--out", out, "-q",
+                                                    *(["--topics", topics] if topics else [])], d, work)
+    note = read_log(d / "log.mcap").note
+    if code == 0 and note:
+        assert "recovered" in text, text  # a partial export says so
+
+
+def call_api(target: str, fn):
+    """Call an API function; the property: it returns, or raises a ValueError (one line:
+    bad or damaged input), FileNotFoundError or KeyError; never anything else."""
+    COUNTS[target]["tried"] += 1
+    try:
+        fn()
+    except (ValueError, FileNotFoundError, KeyError) as exc:
+        assert "\n" not in str(exc).strip(), str(exc)
+        COUNTS[target][f"clean error ({type(exc).__name__})"] += 1
+        return
+    except Exception:
+        COUNTS[target]["anything else"] += 1
+        raise
+    COUNTS[target]["clean return"] += 1
+
+
+@fuzz_settings(30)
+@given(which=st.integers(0, 1), target=st.sampled_from(["log.mcap", "log.mcap", "manifest.json", "metrics.json"]),
+       ops=damage)
+def test_open_run_of_damaged_run_files_raises_only_value_errors(runs, tmp_path_factory, which, target, ops):
+    import warnings
+
+    from rampc_cli.api import open_run
+
+    work = tmp_path_factory.mktemp("admg")
+    d = work / "aircraft_nmpc" / "r"
+    shutil.copytree(runs[which], d)
+    (d / target).write_bytes(damaged((d / target).read_bytes(), ops))
+
+    def use():
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            run = open_run(d)
+        run.topics, run.note, run.metrics  # noqa: B018
+        for topic in run.topics[:3]:
+            run.table(topic)
+        run.status  # noqa: B018 - last: a damaged manifest is a ValueError naming it
+    call_api("api open_run damaged run", use)
+
+
+@fuzz_settings(25)
+@given(target=st.sampled_from(["sweep.json", "sweep.json", "p0000/manifest.json", "p0000/log.mcap"]), ops=damage)
+def test_open_sweep_of_damaged_sweep_files_raises_only_value_errors(runs, tmp_path_factory, target, ops):
+    import warnings
+
+    from rampc_cli.api import open_sweep
+
+    work = tmp_path_factory.mktemp("asdmg")
+    d = work / "sw"
+    shutil.copytree(runs[2], d)
+    (d / target).write_bytes(damaged((d / target).read_bytes(), ops))
+
+    def use():
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            sw = open_sweep(d)
+        sw.records()
+    call_api("api open_sweep damaged sweep", use)
+
+
+@fuzz_settings(30)
+@given(name=st.one_of(st.sampled_from(["ok", "../x", "a/../../x", "/tmp/abs_rampc_fuzz", "a/b", "..", ".x", "x.yaml",
+                                       "a" * 300, "x\x00y", "-x"]), st.text(max_size=16)),
+       source=st.sampled_from(["poly2_nmpc", "/dev/zero", "/dev/null", "nope", "big", "link", "dir", "fifo"]),
+       planted=st.sampled_from([None, "link", "fifo", "dir"]), force=st.booleans())
+def test_init_with_hostile_names_and_sources_never_traceback_or_escapes(tmp_path_factory, name, source, planted,
+                                                                       force, monkeypatch):
+    work = tmp_path_factory.mktemp("init")
+    cwd = work / "here"
+    cwd.mkdir()
+    (work / "big.yaml").write_bytes(b"name: big\n" + b"#" * 1_100_000)
+    (work / "link.yaml").symlink_to(SCN)
+    (work / "dir").mkdir()
+    os.mkfifo(work / "fifo.yaml")
+    src = str(work / f"{source}.yaml") if source in ("big", "link", "fifo") else str(work / "dir") \
+        if source == "dir" else source
+    if planted and "\x00" not in name and "/" not in name and name not in (".", ".."):
+        target = cwd / (name if name.endswith(".yaml") else name + ".yaml")
+        try:
+            if planted == "link":
+                target.symlink_to(work / "victim.txt")
+            elif planted == "fifo":
+                os.mkfifo(target)
+            else:
+                target.mkdir()
+        except OSError:
+            pass
+    monkeypatch.chdir(cwd)
+    invoke("init", ["init", name, "--from", src, *(["--force"] if force else [])], cwd, work)
+    assert not (work / "victim.txt").exists()
+
+
+fault_specs = st.lists(st.tuples(
+    st.sampled_from(["drop", "crc", "late", "vanish", "overload", "x", ""]),
+    st.lists(st.tuples(st.sampled_from(["id", "p", "after", "count", "delay_ms", "back_after", "ids", "zz", ""]),
+                       st.one_of(st.sampled_from(["1", "0", "-1", "6", "2+3", "*", "nan", "inf", "-5", "1e9",
+                                                  "0.5", "", "a", "300", "1+"]), st.text(max_size=5))),
+             max_size=3)), min_size=1, max_size=3).map(
+    lambda items: ";".join(k + (":" + ",".join(f"{a}={b}" for a, b in kv) if kv else "") for k, kv in items))
+
+
+@fuzz_settings(60)
+@given(spec=st.one_of(fault_specs, st.text(max_size=30)))
+def test_fault_specs_are_parsed_or_refused_in_one_line(spec):
+    """A spec that parses starts an emulator that serves until Ctrl-C, so the CLI is run
+    only for those the parser refuses: one line, exit 2."""
+    from rampc_cli.dxl.faults import parse_faults
+
+    try:
+        parse_faults(spec, known_ids=range(1, 6))
+    except ValueError as exc:
+        assert "\n" not in str(exc)
+        code, out = invoke("emulate --faults", ["emulate", "pincherx", "--faults", spec, "-q"], Path("/nonexistent"),
+                           Path(os.environ.get("TMPDIR", "/tmp")) / "rampc-fuzz-none")
+        assert code == 2 and out.startswith("error: --faults:") and len(out.strip().splitlines()) == 1, out
+    else:
+        COUNTS["emulate --faults"]["tried"] += 1
+        COUNTS["emulate --faults"]["clean parse"] += 1
+
+
+@pytest.fixture(scope="module")
+def qp_entry(tmp_path_factory):
+    from rampc_cli.controllers.nmpc import NmpcConfig
+    from rampc_cli.plants.aircraft import AircraftConfig
+    from rampc_cli.solvers import qp as qpmod
+
+    root = tmp_path_factory.mktemp("qpc")
+    old = os.environ.get("RAMPC_CACHE_DIR")
+    os.environ["RAMPC_CACHE_DIR"] = str(root)
+    spec = NmpcConfig(horizon=1.0, period=0.1, cost=dict(Q=[1, 1], R=[0.01], P=[1, 1])).ocp_spec(
+        AircraftConfig(x0=[1.0, 1.0]).build())
+    good = qpmod._matrices(spec)
+    (entry,) = (root / "qp").glob("*.npz")
+    yield spec, good, entry, entry.read_bytes()
+    if old is None:
+        os.environ.pop("RAMPC_CACHE_DIR", None)
+    else:
+        os.environ["RAMPC_CACHE_DIR"] = old
+
+
+@fuzz_settings(30)
+@given(ops=damage)
+def test_damaged_qp_cache_entries_are_rebuilt_never_trusted(qp_entry, ops, capsys):
+    import numpy as np
+
+    from rampc_cli.solvers import qp as qpmod
+
+    spec, good, entry, sound = qp_entry
+    entry.write_bytes(damaged(sound, ops))
+    COUNTS["qp cache damaged entry"]["tried"] += 1
+    again = qpmod._matrices(spec)
+    assert all(np.array_equal(again[k], good[k]) for k in good)
+    COUNTS["qp cache damaged entry"]["clean (derived or verified)"] += 1
+    capsys.readouterr()
