@@ -50,10 +50,12 @@ class MultistageConfig(MpcConfigBase):
 
 
     def problem_size(self, n: int, m: int) -> tuple[int, int]:
-        """One prediction per branch (``2ⁿ + 1`` at the vertices and the centre)."""
+        """One prediction per branch (``2ⁿ + 1`` at the vertices and the centre): the
+        variables of every branch × the constraints of one (a branch's rows touch only its
+        own prediction, so the constraint matrix is that many blocks)."""
         branches = len(self.branches) if isinstance(self.branches, list) else 2 ** n + 1
         v, c = super().problem_size(n, m)
-        return branches * v, branches * c
+        return branches * v, c
 
     def size_problems(self, n: int, m: int) -> list[str]:
         held = super().size_problems(n, m)
