@@ -1,6 +1,9 @@
 """Conformance over the catalogue (Gymnasium ``check_env`` style): every entry of
-:mod:`rampc_cli.registry` and :data:`rampc_cli.record.sink.SINKS` is exercised through its
-contract (:mod:`rampc_cli.interfaces`), and every shipped scenario runs a short smoke run.
+:mod:`rampc_cli.registry` and :data:`rampc_cli.record.sink.SINKS` goes through
+:mod:`rampc_cli.conformance` (``check_plant``, ``check_controller``, ``check_backend``,
+``check_sink``), deliberately broken components fail with the one line naming the contract,
+the worked example of docs/adding-a-component.md is run from the markdown, and every
+shipped scenario runs a short smoke run.
 
 Everything is parametrised from the registry and from ``scenarios/``: a new plant,
 controller, backend or sink is tested the day it is added, with no test edited
@@ -11,22 +14,47 @@ which plant, comes from the pairs the shipped scenarios use, plus ``nmpc`` and `
 
 from __future__ import annotations
 
-import subprocess
+import importlib
+import json
+import re
+import sys
 from pathlib import Path
+from typing import ClassVar, Literal
 
 import numpy as np
 import pytest
 import yaml
+from click.testing import CliRunner
 from pydantic import TypeAdapter
 
-from conftest import SCENARIOS, rampc_cmd
-from rampc_cli import interfaces
-from rampc_cli.backends.disturbances import build_disturbance
+from conftest import ROOT, SCENARIOS
+from rampc_cli.backends.sim import SimBackend, SimConfig
+from rampc_cli.cli import cli
 from rampc_cli.config.base import Strict
-from rampc_cli.interfaces import Box, Command, TheoryConstants
+from rampc_cli.conformance import (
+    ConformanceError,
+    check_backend,
+    check_controller,
+    check_plant,
+    check_sink,
+)
+from rampc_cli.guarantees.check import Theory
+from rampc_cli.interfaces import Command
+from rampc_cli.plants.base import Plant
+from rampc_cli.plants.double_integrator import DoubleIntegratorConfig
 from rampc_cli.record.mcap_read import read_mcap
-from rampc_cli.record.sink import SINKS, RunMeta, SignalInfo, make_sink
-from rampc_cli.registry import BACKENDS, CONTROLLERS, FAMILIES, PLANTS, PlantConfig, type_name
+from rampc_cli.record.mcap_sink import McapSink
+from rampc_cli.record.sink import SINKS
+from rampc_cli.registry import (
+    BACKENDS,
+    CONTROLLERS,
+    FAMILIES,
+    PLANTS,
+    PlantConfig,
+    catalogue,
+    tagged_union,
+    type_name,
+)
 from rampc_cli.runner import build, execute
 from rampc_cli.scenario import Scenario, load_scenario
 
@@ -62,60 +90,11 @@ def cheapest(stems: list[str]) -> str:
 
 @pytest.mark.parametrize("cfg_cls", PLANTS, ids=PLANT_TYPES)
 def test_plant_conforms(cfg_cls):
-    cfg = cfg_cls.example()
-    n, m = cfg_cls.n_states, cfg_cls.n_inputs
-    plant = cfg.build()
-    assert isinstance(plant, interfaces.Plant)
-    assert plant.name == type_name(cfg_cls)
-    assert (plant.n, plant.m) == (n, m)
-    assert len(plant.state_units) == n and len(plant.input_units) == m
-    assert len(set(plant.state_names)) == n and len(set(plant.input_names)) == m
-    assert isinstance(plant.X, Box) and isinstance(plant.U, Box)
-    assert (plant.X.dim, plant.U.dim) == (n, m)
-    assert np.all(plant.X.lower < plant.X.upper) and np.all(plant.U.lower < plant.U.upper)
-    X, U = cfg.boxes()  # the cheap boxes the scenario checks use are the plant's own
-    for a, b in ((X, plant.X), (U, plant.U)):
-        np.testing.assert_array_equal(a.lower, b.lower)
-        np.testing.assert_array_equal(a.upper, b.upper)
-    assert plant.X.contains(cfg.x0)
-    assert isinstance(plant.constants, TheoryConstants)
-    assert plant.is_linear == cfg_cls.linear
-
-    rng = np.random.default_rng(0)
-    lo, hi = np.maximum(plant.X.lower, -1e3), np.minimum(plant.X.upper, 1e3)
-    xs = rng.uniform(lo, hi, size=(20, n))
-    us = rng.uniform(plant.U.lower, plant.U.upper, size=(20, m))
-    for x, u in zip(xs, us):
-        fx = plant.f_numpy(x, u)
-        assert fx.shape == (n,) and np.all(np.isfinite(fx))
-        if plant.is_linear:
-            np.testing.assert_allclose(fx, plant.A @ x + plant.B @ u, rtol=1e-12, atol=1e-12)
-        if getattr(plant, "drift", None) is not None:  # control affine: f = drift + B u
-            np.testing.assert_allclose(fx, plant.drift_numpy(x) + plant.input_matrix @ u,
-                                       rtol=1e-9, atol=1e-9)
-            np.testing.assert_allclose(plant.drift_numpy(x), np.asarray(plant.drift(x)).ravel(),
-                                       rtol=1e-9, atol=1e-9)
-
-
-@pytest.mark.parametrize("cfg_cls", PLANTS, ids=PLANT_TYPES)
-def test_plant_config_checks_its_own_sizes_and_x0(cfg_cls):
-    cfg = cfg_cls.example()
-    n, m = cfg_cls.n_states, cfg_cls.n_inputs
-    assert cfg.size_problems(n, m) == []
-    assert any(p.startswith("[x0]") for p in cfg.size_problems(n + 1, m))
-    X, _ = cfg.boxes()
-    outside = np.where(np.isfinite(X.upper), X.upper + 1.0, 1e300)
-    bad = cfg.model_copy(update={"x0": outside.tolist()})
-    assert any("must lie in X" in p for p in bad.size_problems(n, m))
-
-
-@pytest.mark.parametrize("cfg_cls", PLANTS, ids=PLANT_TYPES)
-def test_plant_has_a_manual_page(cfg_cls):
-    import importlib
-
-    doc = importlib.import_module(cfg_cls.__module__).__doc__ or ""
-    assert f"``{type_name(cfg_cls)}``" in doc and len(doc.splitlines()) >= 5
-    assert cfg_cls.__doc__, "the one-line description `rampc list` prints"
+    """rampc_cli.conformance.check_plant: the contract, size checks, manual page, a short loop."""
+    report = check_plant(cfg_cls)
+    assert report.component == type_name(cfg_cls)
+    assert {"interfaces.Plant", "Plant.f", "PlantConfig.size_problems", "plant manual page",
+            "closed loop (nmpc + sim)"} <= set(report.checked)
 
 
 @pytest.mark.parametrize("family", sorted(FAMILIES))
@@ -132,30 +111,16 @@ CONTROLLER_CASES = [(type_name(c), cheapest(scenario_pairs("controller").get(typ
                     for c in CONTROLLERS]
 
 
-def _step_checks(cmd, t, m):
-    assert isinstance(cmd, Command)
-    u = np.asarray(cmd.u, float)
-    assert u.shape == (m,) and np.all(np.isfinite(u))
-    assert cmd.t_next > t
-    assert all(isinstance(k, str) and k.startswith("/") and isinstance(v, dict) for k, v in cmd.info.items())
-    assert all(level in LEVELS and isinstance(msg, str) for level, msg in cmd.events)
-    return u
-
-
 @pytest.mark.parametrize("kind,stem", CONTROLLER_CASES, ids=[k for k, _ in CONTROLLER_CASES])
 def test_controller_conforms(kind, stem):
+    """check_controller with the configs of the cheapest shipped scenario using it."""
     assert stem is not None, f"no scenario in scenarios/ uses controller {kind!r}: add one"
     scn = load_scenario(str(SCENARIOS / f"{stem}.yaml"))
-    plant = scn.plant.build()
-    ctrl = scn.controller.build(plant)
-    x0 = np.asarray(scn.plant.x0, float)
-    ctrl.reset(scn.seed)
-    cmd = ctrl.step(0.0, x0)
-    first = _step_checks(cmd, 0.0, plant.m)
-    ctrl.step(cmd.t_next, x0 * 0.5)  # another past
-    ctrl.reset(scn.seed)  # forgets it: the same measurement gives the same input, to the
-    again = _step_checks(ctrl.step(0.0, x0), 0.0, plant.m)  # solver's tolerance (a warm
-    np.testing.assert_allclose(first, again, rtol=1e-9, atol=1e-9)  # start may survive)
+    assert type(scn.controller) is catalogue("controllers")[kind]
+    report = check_controller(scn.controller, scn.plant)
+    assert report.on == RAW[stem]["plant"]["type"]
+    assert {"Controller.step", "Controller.reset", "Backend.advance"} <= set(report.checked)
+    assert "Theory.check" in report.checked  # every shipped controller declares its theory
 
 
 def _nmpc_on(plant_type: str, duration_steps: int = 3) -> Scenario:
@@ -249,53 +214,25 @@ def _backend_for(kind: str, plant_type: str):
     return backend_cfg, plant_cfg
 
 
-def _check_info(info, n, m, advance):
-    keys = interfaces.STEP_INFO_ADVANCE_KEYS if advance else interfaces.STEP_INFO_RESET_KEYS
-    assert set(keys) <= set(info), f"missing {set(keys) - set(info)}"
-    # other keys are allowed (the runner ignores them: log through `topics` instead)
-    assert np.asarray(info["x"]).shape == (n,) and np.asarray(info["delta"]).shape == (n,)
-    if advance:
-        assert np.asarray(info["u_applied"]).shape == (m,)
-        ts, xs = info["segment"]
-        assert np.asarray(xs).shape == (len(ts), n) and np.all(np.diff(ts) > 0)
-    assert all(level in LEVELS for level, _ in info.get("events", []))
-
-
 @pytest.mark.parametrize("kind,plant_type", BACKEND_CASES)
 def test_backend_conforms(kind, plant_type, monkeypatch):
+    """check_backend (a serial-bus backend against the emulator, passed as an instance)."""
     assert plant_type is not None, f"no scenario in scenarios/ uses backend {kind!r}: add one"
     backend_cfg, plant_cfg = _backend_for(kind, plant_type)
-    plant = plant_cfg.build()
-    n, m = plant.n, plant.m
-    emulator = None
-    if _bus_backend(kind):
-        from rampc_cli.dxl.emulator import ServoBusEmulator
+    if not _bus_backend(kind):
+        report = check_backend(backend_cfg, plant_cfg)
+        assert "Backend.reset" in report.checked and report.notes == []
+        return
+    from rampc_cli.dxl.emulator import ServoBusEmulator
 
-        emulator = ServoBusEmulator(q0=[*plant_cfg.q0, 0.0], seed=0)
+    emulator = ServoBusEmulator(q0=[*plant_cfg.q0, 0.0], seed=0)
+    try:
         backend_cfg = backend_cfg.model_copy(update={"port": emulator.start(), "on_exit": "torque_off"})
         monkeypatch.setenv("RAMPC_ARMED", "1")
-    backend = backend_cfg.build(plant, build_disturbance(None, n), plant_cfg.x0)
-    try:
-        y, info = backend.reset(0)
-        assert np.asarray(y).shape == (n,)
-        _check_info(info, n, m, advance=False)
-        T = 0.25
-        u_big = plant.U.upper * 2.0  # outside U: saturated and reported
-        y1, info1 = backend.advance(u_big, until=T)
-        assert np.asarray(y1).shape == (n,)
-        _check_info(info1, n, m, advance=True)
-        np.testing.assert_allclose(info1["u_applied"], plant.U.upper)
-        assert any("saturated" in msg for _, msg in info1["events"])
-        ts, xs = info1["segment"]
-        assert ts[0] == pytest.approx(0.0) and ts[-1] == pytest.approx(T)
-        if emulator is None:  # reset restarts: the same input gives the same truth
-            backend.reset(0)
-            _, info2 = backend.advance(u_big, until=T)
-            np.testing.assert_array_equal(info2["x"], info1["x"])
+        report = check_backend(backend_cfg, plant_cfg)
+        assert report.notes == ["reset not compared: a wall-clock backend (set_idle)"]
     finally:
-        backend.close()
-        if emulator is not None:
-            emulator.close()
+        emulator.close()
 
 
 def test_noise_is_reseeded_by_reset():
@@ -322,26 +259,11 @@ def test_noise_is_reseeded_by_reset():
 
 
 @pytest.mark.parametrize("kind", sorted(SINKS))
-def test_sink_round_trip(kind, tmp_path):
+def test_sink_round_trip(kind):
+    """check_sink: example_spec, open/write/close (twice), read_series gives it all back."""
+    assert check_sink(kind).component == kind
     module, name = SINKS[kind]
-    cls = getattr(__import__(module, fromlist=[name]), name)
-    spec = cls.example_spec(tmp_path)
-    warnings = []
-    sink = make_sink(kind, spec, warn=warnings.append)
-    meta = RunMeta("conformance", "conformance", tmp_path, {"name": "conformance"},
-                   signals={"/plant/y": {"y": SignalInfo(["x1", "x2"], "m,m/s")}})
-    sink.open(meta)
-    ts = np.arange(5) * 0.1
-    ys = np.column_stack([np.sin(ts), np.cos(ts)])
-    for k, (t, y) in enumerate(zip(ts, ys)):
-        sink.write("/plant/y", float(t), k, {"y": y})
-        sink.write("/controller/event", float(t), k, {"level": "info", "message": f"k={k}"})
-    sink.close()
-    sink.close()  # idempotent: the runner closes in a finally
-    t_back, y_back = cls.read_series(spec, "/plant/y", "y")
-    np.testing.assert_allclose(t_back, ts, atol=1e-9)
-    np.testing.assert_array_equal(y_back, ys)
-    assert warnings == []
+    assert check_sink(getattr(__import__(module, fromlist=[name]), name)).component == kind
 
 
 # --------------------------------------------------------------------------- scenarios
@@ -396,22 +318,18 @@ def test_scenario_smoke_run(path, tmp_path, request, monkeypatch):
     assert all(f"max_violation.{name}" in out.metrics for name in plant.state_names + plant.input_names)
 
 
-@pytest.mark.slow
 def test_smoke_run_through_the_cli(tmp_path):
     """The command a user types: --duration, --rerun off, an out dir; the run directory last."""
-    res = subprocess.run(rampc_cmd("run", SCENARIOS / "poly2_nmpc.yaml", "--duration", "0.15",
-                                   "--rerun", "off", "--out", tmp_path, "-q"),
-                         capture_output=True, text=True, timeout=120)
-    assert res.returncode == 0, res.stderr
+    res = CliRunner().invoke(cli, ["run", str(SCENARIOS / "poly2_nmpc.yaml"), "--duration", "0.15",
+                                   "--rerun", "off", "--out", str(tmp_path), "-q"])
+    assert res.exit_code == 0, res.output
     run_dir = Path(res.stdout.strip().splitlines()[-1])
     assert (run_dir / "log.mcap").is_file() and (run_dir / "metrics.json").is_file()
 
 
-@pytest.mark.slow
 def test_validate_every_shipped_scenario():
-    res = subprocess.run(rampc_cmd("validate", *SCENARIO_FILES), capture_output=True, text=True,
-                         timeout=120)
-    assert res.returncode == 0, res.stdout + res.stderr
+    res = CliRunner().invoke(cli, ["validate", *map(str, SCENARIO_FILES)])
+    assert res.exit_code == 0, res.output
 
 
 def test_scenario_checks_x0_against_the_plants_own_box():
@@ -426,3 +344,276 @@ def test_scenario_checks_x0_against_the_plants_own_box():
         load_model(Scenario, text, "di.yaml", [])
     assert str(err.value).splitlines() == [
         "di.yaml:3:38: plant.x0: the initial state must lie in X = {|x_i| ≤ [0.2, 1.0]} (got [0.5, 0.0])"]
+
+
+# --------------------------------------------------------------------------- broken components
+
+
+def one_line(err) -> str:
+    """The ConformanceError's message, asserted to be one line."""
+    text = str(err.value)
+    assert isinstance(err.value, ValueError) and len(text.splitlines()) == 1, text
+    return text
+
+
+def _di_plant(f, A=None, B=None, names=("p", "v")):
+    import casadi as ca
+
+    x, u = ca.SX.sym("x", 2), ca.SX.sym("u", 1)
+    X, U = DoubleIntegratorConfig(x0=[0.0, 0.0]).boxes()
+    return Plant("double_integrator", list(names), ["a"], ["m", "m/s"], ["m/s^2"], X, U,
+                 ca.Function("f", [x, u], [f(ca, x, u)]), A, B)
+
+
+class WrongShapeF(DoubleIntegratorConfig):
+    """A plant whose f has one entry too many."""
+
+    linear: ClassVar[bool] = False
+
+    def build(self):
+        return _di_plant(lambda ca, x, u: ca.vertcat(x[1], u[0], 0.0))
+
+
+class X0OutsideX(DoubleIntegratorConfig):
+    """A plant whose example starts outside its own X."""
+
+    @classmethod
+    def example(cls):
+        return cls(x0=[5.0, 0.0])
+
+
+class WrongAB(DoubleIntegratorConfig):
+    """A plant that declares A, B other than its f."""
+
+    def build(self):
+        return _di_plant(lambda ca, x, u: ca.vertcat(x[1], u[0]), A=np.zeros((2, 2)), B=np.ones((2, 1)))
+
+
+class NoManualPage(DoubleIntegratorConfig):
+    """A correct plant declared in a module whose docstring is not its manual page."""
+
+
+@pytest.mark.parametrize("cls,contract,what", [
+    (WrongShapeF, "Plant.f", "f(x, u) has shape (3,), expected (2,)"),
+    (X0OutsideX, "PlantConfig.example", "x0 = [5.0, 0.0] lies outside X"),
+    (WrongAB, "Plant.A/B", "f(x, u) ≠ A x + B u"),
+    (NoManualPage, "plant manual page", f"the module {__name__} needs a docstring naming ``double_integrator``"),
+])
+def test_a_broken_plant_fails_with_one_line_naming_the_contract(cls, contract, what):
+    with pytest.raises(ConformanceError) as err:
+        check_plant(cls)
+    assert one_line(err).startswith(f"double_integrator: breaks {contract}: {what}")
+    assert err.value.contract == contract
+
+
+def test_a_plant_whose_size_problems_miss_x0_outside_X_fails():
+    class Lenient(DoubleIntegratorConfig):
+        """size_problems forgets super()."""
+
+        def size_problems(self, n, m):
+            return [] if len(self.x0) == n else ["[x0] wrong length"]
+
+    with pytest.raises(ConformanceError) as err:
+        check_plant(Lenient(x0=[0.0, 0.0]))
+    assert one_line(err).startswith("double_integrator: breaks PlantConfig.size_problems: x0 = [")
+    assert "outside X is not reported" in str(err.value)
+
+
+class Hold:
+    """A controller that holds a fixed u (whatever its length) every 0.1 s."""
+
+    def __init__(self, u):
+        self.u = np.asarray(u, float)
+
+    def reset(self, seed=None):
+        pass
+
+    def step(self, t, y):
+        return Command(self.u, t + 0.1)
+
+
+class HoldConfig(Strict):
+    """Holds u = 0 with one entry too many (a wrong length)."""
+
+    type: Literal["hold"] = "hold"
+    extra: int = 1
+
+    @classmethod
+    def example(cls, plant_config):
+        return cls()
+
+    def build(self, plant):
+        return Hold(np.zeros(plant.m + self.extra))
+
+
+class NotATheory(HoldConfig):
+    """Declares its theory as a string."""
+
+    theory: ClassVar = "see the dissertation"
+
+
+class CheckReturnsADict(HoldConfig):
+    """A theory whose check returns a dict."""
+
+    theory: ClassVar = Theory(check=lambda scn, plant: {"verdict": "guaranteed"})
+
+
+def test_a_controller_whose_step_returns_the_wrong_u_length_fails():
+    with pytest.raises(ConformanceError) as err:
+        check_controller(HoldConfig, DoubleIntegratorConfig(x0=[0.5, 0.0]))
+    assert one_line(err) == ("hold: breaks Controller.step: u has shape (2,), expected (1,): "
+                             "one entry per plant input")
+
+
+def test_the_same_controller_with_the_right_length_passes():
+    """The check is not merely strict: a hold of the right length meets the contract."""
+    report = check_controller(HoldConfig(extra=0), DoubleIntegratorConfig(x0=[0.5, 0.0]))
+    assert report.on == "double_integrator" and "Theory.check" not in report.checked
+
+
+@pytest.mark.parametrize("cls,contract", [(NotATheory, "ControllerConfig.theory"),
+                                          (CheckReturnsADict, "Theory.check")])
+def test_a_controller_with_a_bad_theory_fails(cls, contract):
+    with pytest.raises(ConformanceError) as err:
+        check_controller(cls(extra=0))
+    assert one_line(err).startswith(f"hold: breaks {contract}: ")
+
+
+def test_a_controller_without_an_example_is_told_what_to_add():
+    class Bare(Strict):
+        """No example, no shipped scenario."""
+
+        type: Literal["bare"] = "bare"
+
+        def build(self, plant):
+            return Hold(np.zeros(plant.m))
+
+    with pytest.raises(ConformanceError) as err:
+        check_controller(Bare)
+    assert one_line(err).startswith("bare: breaks ControllerConfig.example: give the class a classmethod "
+                                    "example(plant_config)")
+
+
+class QuietSaturation(SimConfig):
+    """A sim backend that saturates but drops the report."""
+
+    def build(self, plant, disturbance, x0):
+        backend = SimBackend(self, plant, disturbance, x0)
+        advance = backend.advance
+
+        def quiet(u, until):
+            y, info = advance(u, until)
+            return y, {**info, "events": []}
+
+        backend.advance = quiet
+        return backend
+
+
+class WrongStateShape(SimConfig):
+    """A sim backend whose reset reports x with a state missing."""
+
+    def build(self, plant, disturbance, x0):
+        backend = SimBackend(self, plant, disturbance, x0)
+        reset = backend.reset
+        backend.reset = lambda seed=None: (lambda y, info: (y, {**info, "x": info["x"][:-1]}))(*reset(seed))
+        return backend
+
+
+@pytest.mark.parametrize("cls,message", [
+    (QuietSaturation, "sim: breaks Backend.advance: a saturated input is not reported"),
+    (WrongStateShape, "sim: breaks Backend.reset: info['x'] has shape (1,), expected (2,)"),
+])
+def test_a_broken_backend_fails_with_one_line(cls, message):
+    with pytest.raises(ConformanceError) as err:
+        check_backend(cls, DoubleIntegratorConfig(x0=[0.0, 0.0]))
+    assert one_line(err).startswith(message)
+
+
+class Float32Sink(McapSink):
+    """An MCAP sink that stores arrays in single precision (the values come back changed)."""
+
+    def write(self, topic, t, step, data):
+        super().write(topic, t, step, {k: v.astype(np.float32) if isinstance(v, np.ndarray) else v
+                                       for k, v in data.items()})
+
+
+def test_a_sink_that_changes_the_values_fails():
+    with pytest.raises(ConformanceError) as err:
+        check_sink(Float32Sink)
+    assert one_line(err).startswith("Float32Sink: breaks Sink.read_series: values read back with "
+                                    "shape (5, 2) differ from the (5, 2) written")
+
+
+def test_an_unknown_sink_kind_is_named():
+    with pytest.raises(ConformanceError) as err:
+        check_sink("parquet")
+    assert one_line(err) == "parquet: breaks record.sink.SINKS: no sink kind 'parquet' (known: ['mcap', 'rerun'])"
+
+
+# --------------------------------------------------------------------------- the worked example
+
+
+def docs_module(tmp_path, monkeypatch, marker: str, name: str):
+    """The fenced python block of docs/adding-a-component.md containing ``marker``, written
+    as ``name.py`` in ``tmp_path`` and imported (the docs cannot drift from the code)."""
+    text = (ROOT / "docs" / "adding-a-component.md").read_text(encoding="utf-8")
+    blocks = [b for b in re.findall(r"^```python\n(.*?)^```", text, re.S | re.M) if marker in b]
+    assert len(blocks) == 1, f"one python block with {marker!r} in docs/adding-a-component.md"
+    (tmp_path / f"{name}.py").write_text(blocks[0], encoding="utf-8")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.delitem(sys.modules, name, raising=False)
+    return importlib.import_module(name)
+
+
+@pytest.fixture
+def sat_lqr(tmp_path, monkeypatch):
+    """The worked example's module, imported from the markdown."""
+    src = tmp_path / "src"
+    src.mkdir()
+    return docs_module(src, monkeypatch, "class SatLqrConfig", "sat_lqr")
+
+
+def test_the_worked_example_controller_conforms(sat_lqr):
+    report = check_controller(sat_lqr.SatLqrConfig)  # not registered: example(plant_config)
+    assert report.on == "double_integrator"  # the default plant that is linear
+    assert {"Theory.check", "Theory.monitors", "Controller.step", "Controller.reset"} <= set(report.checked)
+    aircraft = catalogue("plants")["aircraft"].example()
+    assert check_controller(sat_lqr.SatLqrConfig, aircraft).on == "aircraft"
+    with pytest.raises(ConformanceError) as err:  # its needs: a linear plant
+        check_controller(sat_lqr.SatLqrConfig, catalogue("plants")["poly2"].example())
+    assert one_line(err).startswith("sat_lqr: breaks ControllerConfig.needs: plant poly2 does not "
+                                    "provide a linear plant (A, B)")
+
+
+def test_the_worked_example_is_one_module_plus_one_registry_line(sat_lqr, tmp_path):
+    """The registry line (the union with the new entry), a validated scenario, a run through
+    the runner: the check is in the manifest and the monitor in the MCAP. Undisturbed, V
+    decreases at every step; a disturbance pushing the state away breaks the bound."""
+
+    class WithSatLqr(Scenario):  # what `CONTROLLERS = (..., SatLqrConfig)` makes of Scenario
+        controller: tagged_union((*CONTROLLERS, sat_lqr.SatLqrConfig))
+
+    base = {"name": "sat_lqr_di", "duration": 1.0, "plant": {"type": "double_integrator", "x0": [0.5, 0.0]},
+            "controller": {"type": "sat_lqr", "Q": [1.0, 1.0], "R": [1.0]}}
+    with pytest.raises(ValueError, match=r"\[controller.Q\] must have 2 entries"):
+        WithSatLqr.model_validate({**base, "controller": {"type": "sat_lqr", "Q": [1.0], "R": [1.0]}})
+    out = execute(WithSatLqr.model_validate(base), tmp_path / "calm", rerun="off", logger="inline")
+    assert out.status == "completed", out.error
+    manifest = json.loads((out.run_dir.path / "manifest.json").read_text())
+    assert [i["name"] for i in manifest["check"]["items"]] == ["ρ(A_d − B_d K) < 1",
+                                                               "robustness under saturation, Δ, ω"]
+    assert manifest["check"]["verdict"].startswith("heuristic: saturated LQR")
+    log = read_mcap(out.run_dir.mcap)
+    v = log.messages["/monitor/lyapunov"]
+    assert len(v) == out.metrics["updates"] == 10
+    assert all(m["value"] < m["bound"] for m in v)  # V(x(t+δ)) < V(x(t)): LQR's decrease
+    assert [m["bound"] for m in v[1:]] == [m["value"] for m in v[:-1]]  # the chain of V(x(t_k))
+    assert out.metrics["monitors.lyapunov.violations"] == 0
+    raw = log.messages["/sat_lqr/u"]
+    assert len(raw) == 10
+
+    pushed = {**base, "disturbance": {"type": "sinusoid", "amplitude": [0.0, 0.0], "frequency": 1.0,
+                                      "offset": [0.0, 0.8]}, "plant": {"type": "double_integrator", "x0": [0.0, 0.0]}}
+    out = execute(WithSatLqr.model_validate(pushed), tmp_path / "pushed", rerun="off", logger="inline")
+    assert out.status == "completed", out.error
+    assert out.metrics["monitors.lyapunov.violations"] >= 1
