@@ -67,7 +67,8 @@ def _run_dir(path: str | Path, root: str | Path = "runs") -> Path:
 
 @dataclass
 class Run:
-    """One run directory, read from its ``log.mcap`` and ``manifest.json``."""
+    """One run directory ``path``, read from its ``log.mcap`` (``log``, the parsed
+    :class:`~rampc_cli.record.mcap_read.RunLog`) and ``manifest.json``."""
 
     path: Path
     log: RunLog = field(repr=False)
@@ -132,7 +133,7 @@ class Run:
         return self.log.series(topic, field)
 
     def table(self, topic: str) -> Table:
-        """One topic as flat columns (numpy), without pandas."""
+        """Returns one ``topic`` as flat columns (a numpy :class:`Table`), without pandas."""
         return topic_table(self.log, topic)
 
     def frame(self, topic: str | None = None):
@@ -176,7 +177,7 @@ class Run:
         return wide
 
     def trajectory(self) -> tuple[np.ndarray, np.ndarray]:
-        """The dense true state trajectory ``(t (k,), x (k, n))``."""
+        """Returns the dense true state trajectory ``(t (k,), x (k, n))``; takes no arguments."""
         return self.log.trajectory()
 
 
@@ -196,8 +197,8 @@ def _column_names(tab: Table) -> list[str]:
 
 
 def open_run(path: str | Path, root: str | Path = "runs") -> Run:
-    """Open a run: its directory (or ``log.mcap``), ``"latest"`` or ``"@NAME"`` (looked up
-    under ``root``); returns a :class:`Run`; raises FileNotFoundError, or
+    """Open the run ``path``: its directory (or ``log.mcap``), ``"latest"`` or ``"@NAME"``
+    (looked up under ``root``); returns a :class:`Run`; raises FileNotFoundError, or
     :class:`rampc_cli.record.index.RunRefError` (a ValueError) for a name that names no run.
     The log is read as ``rampc show`` reads it: a damaged one that was partly recovered
     warns (:class:`DamagedLog`, ``Run.note``), an unreadable one raises :class:`DamagedFile`."""
@@ -223,8 +224,9 @@ def find_runs(where: list[str] | tuple = (), sort: str | None = None, root: str 
 
 @dataclass
 class Sweep:
-    """A sweep directory: its definition and one row per point (grid values, seed, status,
-    metrics recomputed from each point's MCAP, as ``rampc show`` does)."""
+    """A sweep directory ``path``: its ``definition`` (``sweep.json``), its ``status`` and
+    ``rows``, one per point (grid values, seed, status, metrics recomputed from each point's
+    MCAP, as ``rampc show`` does)."""
 
     path: Path
     definition: dict
@@ -241,7 +243,7 @@ class Sweep:
         return list(dict.fromkeys(k for r in self.rows for k in r["metrics"]))
 
     def run(self, point: str | int) -> Run:
-        """The run of one point, by name (``"p0007"``) or index."""
+        """Returns the :class:`Run` of one ``point``, by name (``"p0007"``) or index."""
         rec = self.rows[point] if isinstance(point, int) else next(
             (r for r in self.rows if r["point"] == point), None)
         if rec is None:
@@ -249,7 +251,8 @@ class Sweep:
         return open_run(rec["run_dir"])
 
     def records(self) -> list[dict]:
-        """Flat rows: point, seed, each grid parameter, status, then every metric."""
+        """Returns flat rows (dicts): point, seed, each grid parameter, status, then every
+        metric; takes no arguments."""
         out = []
         for r in self.rows:
             flat = {"point": r["point"], "seed": r["seed"], **r["grid"], "status": r["status"]}
@@ -263,14 +266,15 @@ class Sweep:
                 f"parameters {self.parameters}, status {self.status})")
 
     def frame(self):
-        """Points × metrics as a pandas DataFrame (index: point name)."""
+        """Returns points × metrics as a pandas DataFrame (index: point name); takes no
+        arguments."""
         pd = _pandas()
         return pd.DataFrame(self.records()).set_index("point")
 
 
 def open_sweep(path: str | Path) -> Sweep:
-    """Open a sweep directory (``sweep.json``); each completed point's metrics are
-    recomputed from its ``log.mcap``."""
+    """Open the sweep directory ``path`` (``sweep.json``); returns a :class:`Sweep`, each
+    completed point's metrics recomputed from its ``log.mcap``."""
     from rampc_cli.sweep.summary import load_sweep
 
     p = Path(path)
@@ -306,7 +310,8 @@ def run_sweep(scenario: str | Path, grid: Mapping[str, list] | None = None, seed
 
     ``scenario``: a file or a shipped scenario's name; ``grid``: ``{"controller.horizon":
     [0.5, 1.0], …}`` (the product of all lists); ``seeds``: a list of ints or ``"0..63"``;
-    ``overrides`` as in :func:`run_scenario` (for every point); ``executor``, ``workers``,
+    ``overrides`` as in :func:`run_scenario` (for every point); ``duration`` (s, None: the
+    scenario's); the sweep directory is made under ``out``; ``executor``, ``workers``,
     ``address``, ``name``, ``resume`` as the command's options. Raises
     :class:`rampc_cli.config.errors.ScenarioError` when a point is invalid."""
     from rampc_cli.config.shipped import find_scenario
@@ -371,7 +376,8 @@ def run_scenario(scenario: str | Path | Mapping, overrides: Mapping[str, Any] | 
     ``scenario``: a file, a shipped scenario's name (``"aircraft_nmpc"``) or a mapping with
     the scenario's fields. ``overrides``: ``{"controller.horizon": 0.5, …}``, the same as
     ``--set`` (a string value is parsed as YAML). The run directory is created under ``out``
-    as by ``rampc run``; ``rerun`` as ``--rerun`` (default ``off``); ``name``, ``tags``,
+    as by ``rampc run``; ``seed`` and ``duration`` (s) as ``--seed`` and ``--duration`` (None:
+    the scenario's); ``rerun`` as ``--rerun`` (default ``off``); ``name``, ``tags``,
     ``note`` as ``--name``, ``--tag``, ``--note`` (found again by :func:`find_runs`). Raises
     :class:`rampc_cli.config.ScenarioError` for an invalid scenario and RuntimeError when
     the run fails (the run directory and its ``error.txt`` stay)."""

@@ -145,7 +145,7 @@ def _shape(value) -> tuple:
 
 
 def check_plant(config_cls) -> Report:
-    """Check a plant config class (or instance; a class is built from its ``example()``):
+    """Check the plant ``config_cls`` (a class, built from its ``example()``, or an instance):
     its config facts (``type``, ``n_states``, ``n_inputs``, ``linear``, a manual page), the
     built plant against ``interfaces.Plant`` (names and units of ``n``/``m`` entries, boxes
     ``X``/``U`` equal to ``boxes()``, ``x0 ∈ X``, ``constants``, finite ``(n,)`` values of
@@ -347,7 +347,7 @@ def _step_info(c: _Checker, info, n: int, m: int, advance: bool) -> None:
 
 
 def check_controller(config_cls, plant_config=None) -> Report:
-    """Check a controller config class (or instance) on ``plant_config`` (default: the
+    """Check the controller ``config_cls`` (a class or an instance) on ``plant_config`` (the
     plant of the cheapest shipped scenario using it, else the smallest registry plant it
     runs on): its config facts, its ``theory`` (``None`` or a ``guarantees.check.Theory``
     whose ``check(scn, plant)`` returns a ``Check`` and whose ``monitors(scn, plant,
@@ -507,7 +507,7 @@ def _monitor_step(c: _Checker, monitors, t, cmd, before, after) -> None:
 
 
 def check_backend(config_cls, plant_config=None) -> Report:
-    """Check a backend config class (or instance) on ``plant_config`` (default: the plant
+    """Check the backend ``config_cls`` (a class or an instance) on ``plant_config`` (the plant
     of the first shipped scenario using it, else the smallest registry plant; a class is
     built from that scenario's backend block, else ``example(plant_config)``, else its
     defaults): ``build(plant, disturbance, x0)``, ``reset`` and ``advance`` against
@@ -586,9 +586,9 @@ def _backend_pair(c: _Checker, cls, cfg, plant_config):
 
 
 def check_sink(sink_cls_or_kind) -> Report:
-    """Check a sink class (or a kind of :data:`rampc_cli.record.sink.SINKS`): its static
-    ``example_spec(directory) -> dict`` and ``read_series(spec, topic, key) -> (t,
-    values)``, and a round trip through ``open(meta)``, ``write`` (a vector signal and
+    """Check ``sink_cls_or_kind``, a sink class or a kind of
+    :data:`rampc_cli.record.sink.SINKS`: its static ``example_spec(directory) -> dict`` and
+    ``read_series(spec, topic, key) -> (t, values)``, and a round trip through ``open(meta)``, ``write`` (a vector signal and
     events), ``close()`` twice (idempotent), read back equal, with no warning. Returns a
     :class:`Report`; raises :class:`ConformanceError` on the first broken contract."""
     from rampc_cli.record.sink import SINKS, RunMeta, SignalInfo

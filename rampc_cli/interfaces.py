@@ -32,7 +32,7 @@ NOISE_STREAM = 0  # spawn key of the measurement noise in the run's SeedSequence
 
 
 def noise_rng(seed: int | None) -> np.random.Generator:
-    """The generator of the measurement noise ω for the run seed ``seed``: stream
+    """Returns the generator of the measurement noise ω for the run seed ``seed``: stream
     ``NOISE_STREAM`` of ``SeedSequence(seed)`` (the first child of ``SeedSequence(seed).spawn``,
     so the draws are those of every earlier version). A new random source takes the next
     spawn key, so adding one never changes the noise."""
@@ -60,27 +60,31 @@ class Box:
         return self.lower.size
 
     def contains(self, z, tol: float = 0.0) -> bool:
+        """Returns whether ``z`` lies in the box, each bound widened by ``tol``."""
         z = np.asarray(z, dtype=float)
         return bool(np.all(z >= self.lower - tol) and np.all(z <= self.upper + tol))
 
     def violation(self, z) -> np.ndarray:
-        """Largest amount by which each sample of ``z`` (k, dim) leaves the box (0 inside)."""
+        """Returns the largest amount by which each sample of ``z`` (k, dim) leaves the box
+        (0 inside), shape (k,)."""
         return self.violation_per_coordinate(z).max(axis=1)
 
     def violation_per_coordinate(self, z) -> np.ndarray:
-        """``max(z − upper, lower − z, 0)`` elementwise, shape (k, dim)."""
+        """Returns ``max(z − upper, lower − z, 0)`` elementwise for ``z`` (k, dim), shape (k, dim)."""
         z = np.atleast_2d(np.asarray(z, dtype=float))
         return np.maximum(np.maximum(z - self.upper, self.lower - z), 0.0)
 
     def clip(self, z) -> np.ndarray:
+        """Returns ``z`` clipped to the box."""
         return np.clip(z, self.lower, self.upper)
 
     def max_norm(self) -> float:
-        """``max_{z ∈ box} ‖z‖₂`` (attained at a vertex)."""
+        """Returns ``max_{z ∈ box} ‖z‖₂`` (attained at a vertex); takes no arguments."""
         return float(np.linalg.norm(np.maximum(np.abs(self.lower), np.abs(self.upper))))
 
     def describe(self, symbol: str = "x") -> str:
-        """``|x_i| ≤ [..]`` for a box symmetric about 0, else ``[..] ≤ x ≤ [..]``."""
+        """Returns the box as text in ``symbol``: ``|x_i| ≤ [..]`` for a box symmetric about 0,
+        else ``[..] ≤ x ≤ [..]``."""
         if np.array_equal(self.lower, -self.upper):
             return f"|{symbol}_i| ≤ {self.upper.tolist()}"
         return f"{self.lower.tolist()} ≤ {symbol} ≤ {self.upper.tolist()}"
@@ -100,7 +104,8 @@ class TheoryConstants:
     derives in closed form (its manual page gives the derivation): ``rampc check`` calls them
     ``analytic`` and checks them against the certified lower bound.
 
-    ``get(name, default)``, ``name in c`` and ``c[name]`` read it like the dict it replaced.
+    ``get(name, default)`` (returns the value, ``default`` when unknown), ``name in c`` and
+    ``c[name]`` read it like the dict it replaced.
     """
 
     l_x: float | None = None
@@ -163,7 +168,9 @@ class Plant(Protocol):
     @property
     def is_linear(self) -> bool: ...
 
-    def f_numpy(self, x, u) -> np.ndarray: ...
+    def f_numpy(self, x, u) -> np.ndarray:
+        """Returns ``f(x, u)`` as a numpy array (n,)."""
+        ...
 
 
 # --------------------------------------------------------------------------- backend
@@ -261,7 +268,9 @@ class Controller(Protocol):
 
 @dataclass
 class SolveResult:
-    """One solve of an optimal control problem: the plan, its cost and how the solver fared."""
+    """One solve of an optimal control problem: the plan (``u_seq`` (N, m), ``x_pred``
+    (N+1, n)), its ``cost``, how the solver fared (``success``, ``status``, ``iterations``,
+    ``solve_time`` s of the solver call), the ``path`` that produced it and ``extra``."""
 
     u_seq: np.ndarray  # (N, m)
     x_pred: np.ndarray  # (N+1, n)

@@ -51,24 +51,25 @@ FAMILIES: dict[str, tuple[type[BaseModel], ...]] = {
 
 
 def type_name(cls: type[BaseModel]) -> str:
-    """The ``type:`` tag of a config class."""
+    """Returns the ``type:`` tag of the config class ``cls``."""
     return cls.model_fields["type"].default
 
 
 def tagged_union(classes):
-    """The discriminated union (on ``type``) of a family."""
+    """Returns the discriminated union (on ``type``) of the config ``classes`` of a family."""
     return Annotated[Union[tuple(classes)], Field(discriminator="type")]
 
 
 def family(name: str) -> tuple[type[BaseModel], ...]:
-    """The config classes of a family: the built-in ones, then the loaded plugins' (in load
-    order; :func:`load_plugins`)."""
+    """Returns the config classes of the family ``name``: the built-in ones, then the loaded
+    plugins' (in load order; :func:`load_plugin_file`)."""
     ensure_plugins()
     return FAMILIES[name] + tuple(_PLUGINS.get(name, ()))
 
 
 def catalogue(family_name: str) -> dict[str, type[BaseModel]]:
-    """``{type: Config}`` of a family (built-ins and loaded plugins), in declaration order."""
+    """Returns ``{type: Config}`` of the family ``family_name`` (built-ins and loaded
+    plugins), in declaration order."""
     return {type_name(c): c for c in family(family_name)}
 
 
@@ -79,12 +80,13 @@ NoiseConfig = tagged_union(NOISE)
 
 
 def plant_from_dict(data: dict):
-    """The plant config a resolved scenario names (built-in or a loaded plugin's)."""
+    """Returns the plant config that ``data`` (a resolved scenario's ``plant``) names
+    (built-in or a loaded plugin's)."""
     return catalogue("plants")[data["type"]].model_validate(data)
 
 
 def cost_from_dict(data: dict):
-    """The cost config a resolved scenario names (``controller.cost``)."""
+    """Returns the cost config that ``data`` (a resolved scenario's ``controller.cost``) names."""
     return catalogue("costs")[data.get("type", "quadratic")].model_validate(data)
 
 
@@ -92,14 +94,16 @@ def cost_from_dict(data: dict):
 
 
 def solver_options(cls) -> list[str | None]:
-    """The values of a controller's ``solver:`` field (``[None]`` when it has none)."""
+    """Returns the values of the ``solver:`` field of controller config class ``cls``
+    (``[None]`` when it has none)."""
     field = cls.model_fields.get("solver")
     return list(field.annotation.__args__) if field is not None else [None]
 
 
 def works(ctrl_cls, plant_cls, solver: str | None = None) -> str:
     """``"yes"``, ``"given <field>"`` (only with a config field that stands in for a missing
-    constant, e.g. ``lipschitz``) or ``"no"``: can ``ctrl_cls`` run on ``plant_cls``."""
+    constant, e.g. ``lipschitz``) or ``"no"``: returns whether ``ctrl_cls`` (with its
+    ``solver`` option, None: the default) runs on ``plant_cls``."""
     if not capabilities.missing(ctrl_cls, plant_cls.provides, solver):
         return "yes"
     waivers = getattr(ctrl_cls, "waivers", {})
@@ -111,8 +115,9 @@ def works(ctrl_cls, plant_cls, solver: str | None = None) -> str:
 
 
 def compatibility() -> list[tuple[str, str | None, dict[str, str]]]:
-    """The plant × controller matrix: ``[(controller, solver option, {plant: works(...)})]``,
-    one row per controller and per ``solver:`` value that changes what it needs."""
+    """Returns the plant × controller matrix ``[(controller, solver option, {plant:
+    works(...)})]``, one row per controller and per ``solver:`` value that changes what it
+    needs; takes no arguments."""
     rows, plants = [], family("plants")
     for c in family("controllers"):
         base = {type_name(p): works(c, p) for p in plants}
@@ -125,15 +130,17 @@ def compatibility() -> list[tuple[str, str | None, dict[str, str]]]:
 
 
 def compatible_plants(ctrl_cfg, solver: str | None = None) -> list[str]:
-    """The plants a controller config (with its waiver fields, and ``solver``) runs on."""
+    """Returns the plant types the controller config ``ctrl_cfg`` (with its waiver fields,
+    and ``solver``) runs on."""
     cls, given = type(ctrl_cfg), capabilities.given(ctrl_cfg)
     return [type_name(p) for p in family("plants")
             if not capabilities.missing(cls, p.provides, solver, given)]
 
 
 def capability_problems(ctrl_cfg, plant_cfg) -> list[str]:
-    """``"[type] …"`` / ``"[solver] …"`` (relative to the controller) when the controller
-    needs what the plant does not provide, naming the plants it does run on."""
+    """Returns ``"[type] …"`` / ``"[solver] …"`` problems (relative to the controller) when
+    the controller config ``ctrl_cfg`` needs what the plant config ``plant_cfg`` does not
+    provide, naming the plants it does run on."""
     cls, solver = type(ctrl_cfg), getattr(ctrl_cfg, "solver", None)
     gaps = capabilities.missing(cls, plant_cfg.provides, solver, capabilities.given(ctrl_cfg))
     problems = []
@@ -153,8 +160,8 @@ def capability_problems(ctrl_cfg, plant_cfg) -> list[str]:
 
 
 def compatibility_table() -> list[str]:
-    """The matrix as text lines (``rampc list``): ``yes``, ``given F`` (only with
-    ``controller.F`` set) or ``-`` (refused by ``rampc validate``)."""
+    """Returns the matrix as text lines (``rampc list``): ``yes``, ``given F`` (only with
+    ``controller.F`` set) or ``-`` (refused by ``rampc validate``); takes no arguments."""
     rows = compatibility()
     plants = list(rows[0][2])
     head = [f"{'controller':<20}"] + [f"{p:<{max(len(p), 16)}}" for p in plants]
@@ -190,17 +197,19 @@ class PluginError(ValueError):
 
 
 def plugin_key() -> tuple:
-    """What is loaded (the scenario model is cached per key)."""
+    """Returns what is loaded, as a key (the scenario model is cached per key); takes no
+    arguments."""
     return tuple(_SOURCES)
 
 
 def plugin_origins() -> dict[str, str]:
-    """``{type tag: origin}`` of the loaded plugin classes."""
+    """Returns ``{type tag: origin}`` of the loaded plugin classes; takes no arguments."""
     return dict(_LOADED)
 
 
 def ensure_plugins() -> None:
-    """Load the installed entry points (once) and the files in ``RAMPC_PLUGINS``."""
+    """Load the installed entry points (once) and the files in ``RAMPC_PLUGINS``; takes no
+    arguments."""
     import os
 
     if not _STATE["entry_points"]:
@@ -211,7 +220,8 @@ def ensure_plugins() -> None:
 
 
 def load_entry_points() -> None:
-    """Every installed ``rampc.<family>`` entry point (importlib.metadata)."""
+    """Load every installed ``rampc.<family>`` entry point (importlib.metadata); takes no
+    arguments."""
     from importlib.metadata import entry_points
 
     for fam in PLUGIN_FAMILIES:
@@ -229,7 +239,8 @@ def load_entry_points() -> None:
 
 
 def load_plugin_file(path) -> None:
-    """Import a local plugin file (chosen by the user) and register its ``rampc_plugins``."""
+    """Import the local plugin file ``path`` (chosen by the user) and register its
+    ``rampc_plugins``."""
     import importlib.util
     import os
     import sys
