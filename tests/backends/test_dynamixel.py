@@ -318,6 +318,7 @@ def test_run_without_armed_refuses_and_never_enables_torque(tmp_path):
     assert manifest["hardware"]["fault"] is None and manifest["hardware"]["servos"] == {}
 
 
+@pytest.mark.slow
 @needs_sdk
 def test_armed_run_through_the_cli_completes_and_leaves_torque_off(tmp_path):
     flag, env = _armed_cli()
@@ -431,6 +432,7 @@ def test_each_injected_fault_ends_with_an_honest_status_record_and_torque_off(
         assert m["hardware"]["servos"]["2"]["hw_error"] == 0x20
 
 
+@pytest.mark.slow
 @needs_sdk
 def test_sigkill_of_the_controller_leaves_the_servos_stopped_by_the_bus_watchdog(arm_at_q0, tmp_path):
     emu, port = arm_at_q0()

@@ -193,6 +193,7 @@ def test_estimator_refuses_an_irregular_sample():
 # --------------------------------------------------------------------------- min-max QP
 
 
+@pytest.mark.slow
 def test_tube_coefficients_bound_the_condensed_E_blocks_and_are_attained():
     spec = aircraft_spec()
     qp = CondensedQP(spec)
@@ -314,6 +315,7 @@ def delta_of(log):
     return build_disturbance(Scenario.model_validate(log.scenario).disturbance, 2)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", AMPC_RUNS)
 def test_lemma1_on_the_closed_loop(runs, name):
     """‖Δ(t, x(t)) − σ̂(t)‖ ≤ γ(T_s) on [iT_s, (i+1)T_s) for every sample i ≥ 1.

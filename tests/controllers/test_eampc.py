@@ -142,6 +142,7 @@ def test_estimator_reproduces_4_11_4_12_by_hand():
 # --------------------------------------------------------------------------- the mp-QP
 
 
+@pytest.mark.slow
 def test_condensed_problem3_matches_direct_prediction(poly2):
     _, plant, ctrl = poly2
     rng = np.random.default_rng(3)

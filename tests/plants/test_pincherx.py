@@ -101,6 +101,7 @@ def _mr_px100(q):
     return (T @ M)[:3, 3]
 
 
+@pytest.mark.slow
 def test_fk_matches_the_urdf_chain_and_the_mr_description():
     rng = np.random.default_rng(0)
     for q in rng.uniform(URDF_LIMITS[0], URDF_LIMITS[1], size=(200, 4)):
@@ -389,6 +390,7 @@ def test_max_violation_uses_the_asymmetric_box(tmp_path):
 # --------------------------------------------------------------------------- the headline run
 
 
+@pytest.mark.slow
 def test_pincherx_reach_runs_to_the_stop_rule_with_the_3d_recording(tmp_path):
     env = {**os.environ, "RAMPC_CACHE_DIR": str(tmp_path / "cache")}  # a fresh machine
     proc = subprocess.run(rampc_cmd("run", REACH, "--rerun", "save", "--out", tmp_path / "runs"),
@@ -430,6 +432,7 @@ def test_pincherx_reach_runs_to_the_stop_rule_with_the_3d_recording(tmp_path):
     assert _blueprint_has_3d(rrd)
 
 
+@pytest.mark.slow
 def test_pincherx_reach_is_deterministic_across_fresh_partition_builds(tmp_path):
     """The explicit partition is complete (no region or time limit decides it), so two
     machines (here: two empty caches) log the same signals and the same solve paths."""

@@ -178,6 +178,7 @@ def test_sigkill_of_the_runner_still_leaves_a_complete_log(tmp_path):
     assert "stale" in show.stdout
 
 
+@pytest.mark.slow
 def test_sigkill_of_runner_and_logger_leaves_recoverable_data(tmp_path):
     proc, run_dir = long_run(tmp_path, new_session=True)
     time.sleep(0.3)
@@ -206,6 +207,7 @@ def test_rerun_recording_reads_back_with_the_logged_scalars(tmp_path):
     assert st.shape == (100, 1)
 
 
+@pytest.mark.slow
 def test_compare_reads_runs_from_mcap_and_plots(tmp_path):
     _, a = run_cli(tmp_path, "--rerun", "off")
     _, b = run_cli(tmp_path, "--rerun", "off", "--set", "controller.cost.R=[1.0]")
@@ -223,6 +225,7 @@ def test_compare_reads_runs_from_mcap_and_plots(tmp_path):
     assert md.stdout.startswith("| metric |") and "total_cost" in md.stdout
 
 
+@pytest.mark.slow
 def test_shipped_scenarios_validate_and_catalogue_lists_components():
     files = sorted(SCENARIOS.glob("*.yaml"))
     proc = subprocess.run(rampc_cmd("validate", *files), capture_output=True, text=True, timeout=120)

@@ -29,6 +29,7 @@ def deterministic(metrics):
     return {k: v for k, v in metrics.items() if not k.startswith(TIMING)}
 
 
+@pytest.mark.slow
 def test_local_and_dask_give_identical_metrics(tmp_path):
     pytest.importorskip("dask.distributed")
     common = ["--seeds", "0..3", "--grid", "controller.horizon=0.5,1.5", "--duration", "1.0", *NOISE]
@@ -80,6 +81,7 @@ def test_a_bad_grid_value_is_a_scenario_error_before_anything_runs(tmp_path):
     assert proc.returncode == 2 and "range 3..1 is empty" in proc.stderr
 
 
+@pytest.mark.slow
 def test_killed_sweep_resumes_and_runs_only_the_missing_points(tmp_path):
     args = ["--seeds", "0..7", "--duration", "60", "--workers", "1", *NOISE]
     proc = subprocess.Popen(rampc_cmd("sweep", SCN, "--out", tmp_path, *args),
@@ -116,6 +118,7 @@ def test_killed_sweep_resumes_and_runs_only_the_missing_points(tmp_path):
     assert refused.returncode == 2 and "--resume" in refused.stderr
 
 
+@pytest.mark.slow
 def test_compare_aggregates_a_sweep_and_plots_it(tmp_path):
     proc = sweep(tmp_path, "--seeds", "0..2", "--grid", "controller.cost.R=[0.01],[1.0]",
                  "--duration", "2.0", *NOISE)
