@@ -166,43 +166,38 @@ def bash(script: str, cwd: Path, env: dict, timeout: int = 900) -> subprocess.Co
 
 EMULATOR_START = '''
 __emu_log=$(mktemp); {cmd} > "$__emu_log" 2>/dev/null & __emu_pids="$__emu_pids $!"
+echo "$!" >> "${{RAMPC_TEST_EMULATORS:-/dev/null}}"
 EMU_PTY=""
-for __i in $(seq 200); do
+for __i in $(seq 1200); do
   EMU_PTY=$(head -n 1 "$__emu_log" | grep -o '^/dev/pts/[0-9]*' || true)
-  [ -n "$EMU_PTY" ] && break; sleep 0.05
+  [ -n "$EMU_PTY" ] && break; kill -0 "$!" 2>/dev/null || break; sleep 0.05
 done
 [ -n "$EMU_PTY" ] || {{ echo "the emulator printed no pseudo-terminal" >&2; exit 97; }}
 '''
+EMULATOR_WAIT = 60.0  # s for a killed emulator to exit; returns as soon as it has (a margin for a loaded machine)
 
 
-def emulators() -> set[int]:
-    """PIDs of running ``rampc emulate`` processes (from /proc)."""
-    out = set()
-    for d in Path("/proc").iterdir():
-        if d.name.isdigit():
-            try:
-                argv = (d / "cmdline").read_bytes().split(b"\0")
-            except OSError:
-                continue
-            if any(a.endswith(b"rampc") for a in argv) and b"emulate" in argv:
-                out.add(int(d.name))
-    return out
+def is_emulator(pid: int) -> bool:
+    """Whether process ``pid`` is running (not a zombie) and is a ``rampc emulate``."""
+    try:
+        argv = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[-1].split()[0]
+    except OSError:
+        return False
+    return state != "Z" and any(a.endswith(b"rampc") for a in argv) and b"emulate" in argv
 
 
-def wait_gone(pids: set[int], timeout: float = 5.0) -> bool:
+def wait_gone(pids: set[int], timeout: float = EMULATOR_WAIT) -> bool:
+    """Whether every emulator in ``pids`` (the ones this test started) has exited within
+    ``timeout``; a PID reused by another process counts as gone."""
     import time
-
-    def alive(pid: int) -> bool:  # a zombie (state Z) has exited
-        try:
-            return "Z" not in Path(f"/proc/{pid}/stat").read_text().split(")")[-1][:3]
-        except OSError:
-            return False
 
     end = time.monotonic() + timeout
     while pids and time.monotonic() < end:
-        pids = {p for p in pids if alive(p)}
-        time.sleep(0.05)
-    return not pids
+        pids = {p for p in pids if is_emulator(p)}
+        if pids:
+            time.sleep(0.05)
+    return not {p for p in pids if is_emulator(p)}
 
 
 def block_script(item: Item) -> str:
@@ -266,9 +261,11 @@ def test_readme_command_runs(item, workdir):
     if item.kind == "block":
         if all(allowed(c) for c in item.commands):
             pytest.skip("; ".join(f"{c}: {allowed(c)}" for c in item.commands))
-        before = emulators()
-        proc = bash(block_script(item), cwd, env)
-        assert wait_gone(emulators() - before), f"{item.id}: an emulator outlived its block"
+        started = cwd / f"emulators-{item.line}.pids"  # the PIDs this block started, only those
+        started.write_text("")
+        proc = bash(block_script(item), cwd, {**env, "RAMPC_TEST_EMULATORS": str(started)})
+        pids = {int(p) for p in started.read_text().split()}
+        assert wait_gone(pids), f"{item.id}: an emulator it started ({sorted(pids)}) outlived its block"
         if proc.returncode != 0:
             marks = re.findall(r"^@@ (\d+)$", proc.stderr, re.M)
             failed = item.commands[int(marks[-1])] if marks else "?"
@@ -297,3 +294,26 @@ def test_a_failing_readme_command_fails_the_test(workdir):
     assert re.findall(r"^@@ (\d+)$", proc.stderr, re.M)[-1] == "1"  # the second line failed
     table = next(it for it in items if it.kind == "table")
     assert table.context == ["poly2_eampc"] and table.commands == ["rampc figure sigma RUN"]
+
+
+def test_only_the_emulators_a_block_started_are_counted(workdir):
+    """Another ``rampc emulate`` on the machine (another user's, running all along) is
+    neither counted against the block nor touched: the block's pid file names exactly the
+    emulator it started, gone when the block ends."""
+    cwd, env = workdir
+    foreign = subprocess.Popen([str(cwd / ".bin" / "rampc"), "emulate", "pincherx"], cwd=cwd, env=env,
+                               stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    try:
+        assert foreign.stdout.readline().startswith("/dev/pts/")
+        block = next(it for it in parse("```bash\nrampc emulate pincherx\nrampc list\n```\n"))
+        started = cwd / "harness.pids"
+        started.write_text("")
+        proc = bash(block_script(block), cwd, {**env, "RAMPC_TEST_EMULATORS": str(started)})
+        assert proc.returncode == 0, proc.stderr
+        pids = {int(p) for p in started.read_text().split()}
+        assert len(pids) == 1 and foreign.pid not in pids
+        assert wait_gone(pids)
+        assert is_emulator(foreign.pid) and not wait_gone({foreign.pid}, timeout=0.0)
+    finally:
+        foreign.terminate()
+        foreign.wait(timeout=60)

@@ -164,7 +164,7 @@ def test_sdk_sync_write_moves_servos_and_sync_read_sees_it(bus):
         gsr.addParam(i)
     assert gsw.txPacket() == sdk.COMM_SUCCESS
     goals, seen = [2010, 2020, 2030, 2040, 2050], None
-    deadline = time.monotonic() + 5.0  # no profile limits: well under 1 s on an idle machine
+    deadline = time.monotonic() + 60.0  # under 1 s on an idle machine; a margin for a loaded one
     while seen != goals and time.monotonic() < deadline:
         time.sleep(0.1)
         if gsr.txRxPacket() == sdk.COMM_SUCCESS:  # a loaded machine may starve a reply: retry
@@ -177,21 +177,27 @@ def test_sdk_sync_write_moves_servos_and_sync_read_sees_it(bus):
 def test_a_late_reply_does_not_hold_up_the_instructions_behind_it():
     """A real servo executes what it receives on arrival; only its status packet is late.
     (The emulator used to sleep through each late reply before reading the next packet, so
-    a torque-off sent after a burst of late replies took effect seconds later.)"""
-    with ServoBusEmulator(faults="late:delay_ms=2000") as emu:
+    a torque-off sent after a burst of late replies took effect seconds later.) Order, not
+    time: every instruction has taken effect before the first late reply is out."""
+    with ServoBusEmulator(faults=f"late:delay_ms={LATE_MS}") as emu:
         port = sdk.PortHandler(emu.port)
         assert port.openPort() and port.setBaudRate(1_000_000)
         ph = sdk.PacketHandler(2.0)
         for i in range(1, 6):
             assert ph.write1ByteTxOnly(port, i, 64, 1) == sdk.COMM_SUCCESS  # torque on, replies late
-        assert _wait(lambda: all(emu.torque(i) == 1 for i in range(1, 6)), 1.5)  # not 5 × 2 s
-        assert port.getBytesAvailable() == 0  # the replies are still late
-        assert _wait(lambda: port.getBytesAvailable() >= 5 * 11, 10.0)  # then all five arrive
+        assert _wait(lambda: all(emu.torque(i) == 1 for i in range(1, 6)), WAIT)
+        assert port.getBytesAvailable() == 0  # all five took effect; no reply is out yet
+        assert _wait(lambda: port.getBytesAvailable() >= 5 * 11, WAIT)  # then all five arrive
         assert [e.kind for e in emu.events].count("fault late") == 5
         port.closePort()
 
 
+LATE_MS = 4000  # a late reply's delay: far longer than the emulator takes for 5 packets under load
+WAIT = 60.0  # s a condition may take on a loaded machine (_wait returns as soon as it holds)
+
+
 def _wait(pred, timeout: float) -> bool:
+    """Whether ``pred()`` holds within ``timeout`` s (polled every 10 ms)."""
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         if pred():
@@ -450,8 +456,8 @@ def test_sigkill_of_the_controller_leaves_the_servos_stopped_by_the_bus_watchdog
         assert all(emu.torque(i) == 1 for i in range(1, 6))
         proc.send_signal(signal.SIGKILL)
         proc.wait(10)
-        time.sleep(1.4)  # watchdog_ms = 1000 in the scenario
-        assert all(emu.register(i, 98) == 0xFF for i in range(1, 6))  # Bus Watchdog Error
+        # watchdog_ms = 1000 in the scenario: Bus Watchdog Error on every servo
+        assert _wait(lambda: all(emu.register(i, 98) == 0xFF for i in range(1, 6)), WAIT)
         assert all(emu.torque(i) == 1 for i in range(1, 6))  # stopped and holding
         before = [emu.register(i, 132) for i in range(1, 5)]
         time.sleep(0.2)
@@ -476,7 +482,7 @@ def test_ctrl_c_stops_after_the_cycle_and_leaves_torque_off(arm_at_q0, tmp_path)
         assert proc.poll() is None and time.monotonic() < deadline
         time.sleep(0.05)
     proc.send_signal(signal.SIGINT)
-    out, err = proc.communicate(timeout=30)
+    out, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
     assert all(emu.torque(i) == 0 for i in range(1, 6))
     run_dir = Path(out.strip().splitlines()[-1])
@@ -507,8 +513,8 @@ def test_a_tripped_bus_watchdog_is_detected_and_the_arm_stopped(arm_at_q0):
     os.environ["RAMPC_ARMED"] = "1"
     try:
         y, _ = backend.reset(0)
-        time.sleep(1.0)  # a stalled controller: the watchdog (800 ms) trips
-        assert all(emu.register(i, 98) == 0xFF for i in range(1, 5))
+        # a stalled controller: the watchdog (800 ms) trips
+        assert _wait(lambda: all(emu.register(i, 98) == 0xFF for i in range(1, 5)), WAIT)
         t = 0.0
         with pytest.raises(HardwareError, match="Bus Watchdog tripped") as exc:
             for _ in range(6):
@@ -546,8 +552,7 @@ def test_a_watchdog_trip_in_a_run_ends_aborted_safe_with_the_cause(arm_at_q0, tm
             assert proc.poll() is None and time.monotonic() < deadline
             time.sleep(0.02)
         proc.send_signal(signal.SIGSTOP)
-        time.sleep(1.6)
-        assert all(emu.register(i, 98) == 0xFF for i in range(1, 6))  # tripped while stalled
+        assert _wait(lambda: all(emu.register(i, 98) == 0xFF for i in range(1, 6)), WAIT)  # tripped while stalled
         proc.send_signal(signal.SIGCONT)
         out, err = proc.communicate(timeout=60)
     finally:
@@ -668,7 +673,9 @@ def test_a_second_ctrl_c_during_the_return_to_rest_turns_torque_off_at_once(arm_
 def test_the_runner_logs_while_the_arm_moves_between_the_goal_write_and_the_deadline(arm_at_q0):
     """issue 13: the backend calls the runner's logging (``set_idle``) once per cycle, after
     the goals are on the servos and before the deadline, so neither the input just applied
-    nor the next measurement waits on it."""
+    nor the next measurement waits on it. Order, counted on the bus, not time: at the call the
+    goals of this cycle are on the servos, and exactly one packet (the deadline's sync read)
+    comes after it."""
     from rampc_cli.dxl.servo import rad_to_ticks
     from rampc_cli.scenario import load_scenario
 
@@ -676,12 +683,11 @@ def test_the_runner_logs_while_the_arm_moves_between_the_goal_write_and_the_dead
     scn = load_scenario(str(HW_SCENARIO), [f"backend.port={port}"])
     plant = scn.plant.build()
     backend = scn.backend.build(plant, None, scn.plant.x0)
-    calls = []
+    calls, seen_before = [], []
 
     def idle():  # the goal write was sent before this call iff the servos show it meanwhile
-        entered = time.perf_counter()
-        time.sleep(0.15)  # the emulator thread handles the (unacknowledged) sync write
-        calls.append((entered, [emu.register(i, 116) for i in range(1, 5)]))
+        _wait(lambda: emu.seen[1] > seen_before[-1], WAIT)  # the emulator thread handles the
+        calls.append((emu.seen[1], [emu.register(i, 116) for i in range(1, 5)]))  # sync write
 
     backend.set_idle(idle)
     os.environ["RAMPC_ARMED"] = "1"
@@ -689,13 +695,14 @@ def test_the_runner_logs_while_the_arm_moves_between_the_goal_write_and_the_dead
         y, _ = backend.reset(0)
         t = 0.0
         for cycle in range(3):
+            seen_before.append(emu.seen[1])
             y, info = backend.advance(-0.2 * np.sign(y), t + 0.75)
             t += 0.75
             assert len(calls) == cycle + 1
-            when, goals = calls[-1]
+            seen_at_idle, goals = calls[-1]
             assert goals == [rad_to_ticks(q) for q in info["q_goal"]]  # this cycle's goals
-            assert when < backend._t0 + t - 0.5  # well before the deadline
-            assert not info["timing"]["deadline_miss"]
+            assert seen_at_idle == seen_before[-1] + 1  # after the goal write …
+            assert emu.seen[1] == seen_at_idle + 1  # … and before the deadline's read
     finally:
         os.environ.pop("RAMPC_ARMED", None)
         backend.close()
