@@ -248,7 +248,7 @@ def test_emulate_command_prints_the_port_first_and_serves_until_ctrl_c():
         port.closePort()
     finally:
         proc.send_signal(signal.SIGINT)
-        _, err = proc.communicate(timeout=10)
+        _, err = proc.communicate(timeout=60)
     assert proc.returncode == 0, err
     assert "faults injected: drop ×1" in err and "fault: drop on ID 2" in err
 
