@@ -111,8 +111,16 @@ def test_fault_specs_parse_and_reject_typos():
 
 # --- the real SDK against the emulator ------------------------------------------------------
 
+SDK_LATENCY_MS = 250  # the SDK's LATENCY_TIMER (16 ms: a read times out after ~34 ms) in the
+# tests that call the SDK directly: the emulator's thread on a loaded machine may take longer
+# to answer than a servo; a reply that is due comes within this margin, a missing one is
+# still reported as a timeout (after ~0.5 s instead of ~34 ms)
+
+
 @pytest.fixture
-def bus():
+def bus(monkeypatch):
+    """``(emulator, port, packet handler)``: the real SDK on the emulator's pty."""
+    monkeypatch.setattr(sdk.port_handler, "LATENCY_TIMER", SDK_LATENCY_MS)
     emu = ServoBusEmulator()
     port_path = emu.start()
     port = sdk.PortHandler(port_path)
@@ -232,7 +240,8 @@ def _run(port: str, tmp_path: Path, *, armed: bool = True, duration: float = 1.5
 
 
 @needs_sdk
-def test_emulate_command_prints_the_port_first_and_serves_until_ctrl_c():
+def test_emulate_command_prints_the_port_first_and_serves_until_ctrl_c(monkeypatch):
+    monkeypatch.setattr(sdk.port_handler, "LATENCY_TIMER", SDK_LATENCY_MS)
     proc = subprocess.Popen([sys.executable, "-m", "rampc_cli.cli.emulate", "pincherx", "--seed", "3",
                              "--faults", "drop:id=2,after=1,count=1"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
