@@ -6,7 +6,6 @@ import json
 import os
 import shutil
 import subprocess
-import time
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +25,19 @@ def rampc(*args, cwd=None):
     assert res.exception is None or isinstance(res.exception, SystemExit), repr(res.exception)
     assert "Traceback" not in out, out
     return res.exit_code, out
+
+
+def peak_allocated(fn):
+    """``(fn(), peak MB allocated by Python while it ran)``: the work a refusal did, as a
+    count of bytes (tracemalloc), whatever the machine's load."""
+    import tracemalloc
+
+    tracemalloc.start()
+    try:
+        result = fn()
+        return result, tracemalloc.get_traced_memory()[1] / 1e6
+    finally:
+        tracemalloc.stop()
 
 
 def run_cmd(tmp_path, *args):
@@ -70,10 +82,9 @@ def test_billion_laughs_is_refused_before_expansion(tmp_path):
                                    + "\ndescription: *a8\nold_description:", 1)
     path = tmp_path / "bomb.yaml"
     path.write_text(text)
-    t0 = time.monotonic()
-    code, out = rampc("validate", path)
+    (code, out), peak = peak_allocated(lambda: rampc("validate", path))
     assert code == 2 and "expand to more than 100000 values" in out, out
-    assert time.monotonic() - t0 < 20  # 50 s and 3 GB before the fix
+    assert peak < 100, peak  # MB; 3 GB (and 50 s) before the fix
 
 
 def test_long_name_is_refused_at_validation(tmp_path):
@@ -143,10 +154,9 @@ def test_non_finite_grid_values_are_refused(tmp_path, value):
 @pytest.mark.parametrize("seeds", ["0..1000000000", "0..99999,100000..100001", str(2**64),
                                    f"0..{2**64}"])
 def test_seed_ranges_that_do_not_fit_are_refused(tmp_path, seeds):
-    t0 = time.monotonic()
-    code, out = rampc("sweep", SCN, "--out", tmp_path, "--seeds", seeds)
+    (code, out), peak = peak_allocated(lambda: rampc("sweep", SCN, "--out", tmp_path, "--seeds", seeds))
     assert code == 2 and ("at most 100000 points" in out or "not below 2^64" in out), out
-    assert time.monotonic() - t0 < 20
+    assert peak < 100, peak  # MB: refused before any list of points is made
 
 
 def test_grid_product_that_does_not_fit_is_refused(tmp_path):
@@ -343,12 +353,12 @@ def test_infinite_noise_is_refused_and_a_non_finite_measurement_fails_the_run(tm
         noisy.reset(0)
 
 
-def sim_backend(**cfg):
+def sim_backend(delta=None, **cfg):
     from rampc_cli.backends.sim import SimConfig
     from rampc_cli.plants.aircraft import AircraftConfig
 
     plant = AircraftConfig(x0=[1.0, 1.0]).build()
-    return SimConfig(**cfg).build(plant, lambda t, x: np.zeros(2), [1.0, 1.0])
+    return SimConfig(**cfg).build(plant, delta or (lambda t, x: np.zeros(2)), [1.0, 1.0])
 
 
 def test_nan_input_is_refused_by_the_simulator():
@@ -359,12 +369,20 @@ def test_nan_input_is_refused_by_the_simulator():
 
 
 def test_stop_request_is_honoured_inside_an_integration():
-    b = sim_backend(rtol=1e-13, atol=1e-13)
+    """Counted, not timed: the integration ends at the first poll of the stop request (every
+    256 right-hand sides; Δ is evaluated once per right-hand side)."""
+    evaluations = [0]
+
+    def delta(t, x):
+        evaluations[0] += 1
+        return np.zeros(2)
+
+    b = sim_backend(delta, rtol=1e-13, atol=1e-13)
     b.reset(0)
     b.set_stop(lambda: True)
-    t0 = time.monotonic()
+    evaluations[0] = 0
     x, info = b.advance(np.array([0.5]), 1000.0)  # would take minutes at this tolerance
-    assert time.monotonic() - t0 < 5 and b.t == 0.0 and np.allclose(x, [1, 1])
+    assert evaluations[0] <= 256 and b.t == 0.0 and np.allclose(x, [1, 1])
     assert any("stopped by a signal" in m for _, m in info["events"])
 
 

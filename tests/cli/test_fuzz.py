@@ -1,7 +1,8 @@
 """Fuzz campaign (issue 16 item 9): hostile bytes and arguments fed to the real CLI.
 
 Property, for every example: the exit code is 0, 1 or 2, no traceback is printed, the
-command ends within a bound, and nothing is written outside the chosen output folder.
+command ends within a bound of CPU work (this process's CPU time, not wall time: a busy
+machine is slower, not more work), and nothing is written outside the chosen output folder.
 Hypothesis runs derandomized (fixed seed), a few dozen examples per target by default;
 ``RAMPC_FUZZ_EXAMPLES=2000`` runs the long mode, and ``RAMPC_FUZZ_REPORT=FILE`` appends
 the counts (tried / clean error / anything else) of each target to FILE as JSON lines.
@@ -24,7 +25,7 @@ from rampc_cli.cli import cli
 
 EXAMPLES = int(os.environ.get("RAMPC_FUZZ_EXAMPLES", "0")) or None
 SCN = SCENARIOS / "aircraft_nmpc.yaml"
-BOUND_S = 60  # no single example may take longer (the short runs take < 2 s)
+BOUND_S = 60  # CPU seconds no single example may use (the short runs take < 2 s)
 
 
 def fuzz_settings(default: int):
@@ -52,9 +53,9 @@ def files_under(root: Path) -> set[Path]:
 def invoke(target: str, args, allowed: Path, watched: Path):
     """Run the CLI; check the property; count the outcome."""
     before = files_under(watched)
-    t0 = time.monotonic()
+    t0 = time.process_time()  # this process's CPU time: the work done, not the machine's load
     res = CliRunner().invoke(cli, [str(a) for a in args], catch_exceptions=True)
-    took = time.monotonic() - t0
+    took = time.process_time() - t0
     out = res.output
     COUNTS[target]["tried"] += 1
     ok = res.exit_code in (0, 1, 2) and "Traceback" not in out and (
