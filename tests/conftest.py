@@ -1,4 +1,6 @@
+import contextlib
 import os
+import subprocess
 import sys
 from pathlib import Path
 
@@ -37,8 +39,26 @@ def aircraft_nmpc() -> dict:
 
 
 def rampc_cmd(*args) -> list[str]:
-    """The CLI as a user runs it, in a subprocess (real signals, real exit codes)."""
+    """The CLI as a user runs it, in a subprocess (real signals, real exit codes of a
+    process): ``[python, -m, rampc_cli, *args]``."""
     return [sys.executable, "-m", "rampc_cli", *map(str, args)]
+
+
+def rampc_in_process(*args, cwd=None) -> subprocess.CompletedProcess:
+    """The CLI in this process (click's ``CliRunner``; no interpreter start-up), for tests
+    where neither a signal nor a real process is under test: ``args`` as on the command
+    line, run in ``cwd`` (default: here). Returns ``returncode``, ``stdout`` and ``stderr``
+    like ``subprocess.run``; an exception that escapes the CLI's boundary (which would be a
+    traceback for a user) is raised."""
+    from click.testing import CliRunner
+
+    from rampc_cli.cli import cli
+
+    with contextlib.chdir(cwd) if cwd is not None else contextlib.nullcontext():
+        res = CliRunner().invoke(cli, [str(a) for a in args], prog_name="rampc", catch_exceptions=True)
+    if res.exception is not None and not isinstance(res.exception, SystemExit):
+        raise res.exception
+    return subprocess.CompletedProcess(list(args), res.exit_code, res.stdout, res.stderr)
 
 
 def load(name: str) -> dict:

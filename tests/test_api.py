@@ -10,7 +10,7 @@ import pyarrow.parquet as pq
 import pytest
 from mcap.reader import make_reader
 
-from conftest import SCENARIOS, rampc_cmd
+from conftest import SCENARIOS, rampc_in_process
 from rampc_cli.api import PandasMissing, open_run, open_sweep, run_scenario
 from rampc_cli.config.errors import ScenarioError
 
@@ -46,7 +46,7 @@ def raw_messages(mcap_path: Path) -> dict[str, list[tuple[int, dict]]]:
 
 def show_metrics(run_dir: Path) -> dict[str, str]:
     """The metric lines `rampc show` prints, as text."""
-    proc = subprocess.run(rampc_cmd("show", run_dir), capture_output=True, text=True, timeout=120)
+    proc = rampc_in_process("show", run_dir)
     assert proc.returncode == 0, proc.stderr
     lines = proc.stdout.split("metrics:\n", 1)[1].split("channels:", 1)[0].splitlines()
     return dict(line.split(None, 1) for line in lines if line.strip())
@@ -148,10 +148,9 @@ def test_run_scenario_from_a_mapping_validates_like_a_file(tmp_path, aircraft_nm
 
 
 def test_open_sweep_is_points_by_metrics(tmp_path):
-    proc = subprocess.run(rampc_cmd("sweep", SCENARIOS / "aircraft_nmpc.yaml", "--seeds", "0..1",
-                                    "--grid", "controller.horizon=0.5,1.0", "--duration", "1",
-                                    "--out", tmp_path, "--name", "h", "-q", "--workers", "1"),
-                          capture_output=True, text=True, timeout=300)
+    proc = rampc_in_process("sweep", SCENARIOS / "aircraft_nmpc.yaml", "--seeds", "0..1",
+                            "--grid", "controller.horizon=0.5,1.0", "--duration", "1",
+                            "--out", tmp_path, "--name", "h", "-q", "--workers", "1")
     assert proc.returncode == 0, proc.stderr
     sw = open_sweep(tmp_path / "h")
     assert sw.parameters == ["controller.horizon"] and len(sw.rows) == 4
@@ -168,8 +167,7 @@ def test_open_sweep_is_points_by_metrics(tmp_path):
 def test_export_data_parquet_reads_back_to_the_mcap_values(tmp_path):
     run = run_scenario("crane_nmpc", duration=1.0, out=tmp_path)
     out = tmp_path / "data"
-    proc = subprocess.run(rampc_cmd("export-data", run.path, "--format", "parquet", "--out", out),
-                          capture_output=True, text=True, timeout=120)
+    proc = rampc_in_process("export-data", run.path, "--format", "parquet", "--out", out)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip().splitlines()[-1] == str(out)
     raw = raw_messages(run.path / "log.mcap")
@@ -197,9 +195,8 @@ def test_export_data_csv_is_exact_and_selects_topics(tmp_path):
 
     run = run_scenario("aircraft_nmpc", duration=1.0, out=tmp_path)
     out = tmp_path / "csv"
-    proc = subprocess.run(rampc_cmd("export-data", run.path, "--format", "csv", "--topics",
-                                    "/plant/y,controller/status", "--out", out),
-                          capture_output=True, text=True, timeout=120)
+    proc = rampc_in_process("export-data", run.path, "--format", "csv", "--topics",
+                            "/plant/y,controller/status", "--out", out)
     assert proc.returncode == 0, proc.stderr
     assert sorted(p.name for p in out.iterdir()) == ["columns.json", "controller.status.csv", "plant.y.csv"]
     with open(out / "plant.y.csv") as f:
@@ -208,8 +205,7 @@ def test_export_data_csv_is_exact_and_selects_topics(tmp_path):
     assert [float(r["y[1]"]) for r in rows] == [m["y"][1] for _, m in raw]
     cols = json.loads((out / "columns.json").read_text())
     assert cols["/plant/y"]["columns"]["y[1]"]["unit"] == "rad/s"
-    bad = subprocess.run(rampc_cmd("export-data", run.path, "--topics", "/nope", "--out", out),
-                         capture_output=True, text=True, timeout=120)
+    bad = rampc_in_process("export-data", run.path, "--topics", "/nope", "--out", out)
     assert bad.returncode == 1 and "no topic /nope" in bad.stderr and "Traceback" not in bad.stderr
 
 

@@ -2,12 +2,11 @@
 constraint bounds on the plots, sweeps accepted by show and compare."""
 
 import json
-import subprocess
 
 import numpy as np
 import pytest
 
-from conftest import SCENARIOS, rampc_cmd
+from conftest import SCENARIOS, rampc_in_process
 from rampc_cli.analysis.compare import _bounds, differences, labels, load_runs, plot
 from rampc_cli.scenario import load_scenario
 
@@ -17,9 +16,8 @@ def resolved(name, *sets):
 
 
 def run(tmp_path, name, *args):
-    proc = subprocess.run(rampc_cmd("run", SCENARIOS / f"{name}.yaml", "--out", tmp_path, "-q",
-                                    "--rerun", "off", "--duration", "1", *args),
-                          capture_output=True, text=True, timeout=300)
+    proc = rampc_in_process("run", SCENARIOS / f"{name}.yaml", "--out", tmp_path, "-q",
+                            "--rerun", "off", "--duration", "1", *args)
     assert proc.returncode == 0, proc.stderr
     return proc.stdout.strip().splitlines()[-1]
 
@@ -42,18 +40,16 @@ def test_compare_refuses_to_overlay_different_plants_and_labels_by_controller(tm
     air_ampc, air_nmpc = run(tmp_path, "aircraft_ampc"), run(tmp_path, "aircraft_nmpc")
     crane = run(tmp_path, "crane_nmpc")
     png = tmp_path / "mixed.png"
-    proc = subprocess.run(rampc_cmd("compare", air_nmpc, crane, "--plot", png),
-                          capture_output=True, text=True, timeout=120)
+    proc = rampc_in_process("compare", air_nmpc, crane, "--plot", png)
     assert proc.returncode == 2 and not png.exists()
     assert "cannot overlay runs of different plants" in proc.stderr
     assert "aircraft (n=2, m=1)" in proc.stderr and "crane (n=4, m=1)" in proc.stderr
     assert "Traceback" not in proc.stderr
     assert "total_cost" in proc.stdout and "rms.x1" not in proc.stdout  # shared metrics only
-    table = subprocess.run(rampc_cmd("compare", air_nmpc, crane), capture_output=True, text=True,
-                           timeout=120)
+    table = rampc_in_process("compare", air_nmpc, crane)
     assert table.returncode == 0 and "different plants" in table.stderr
-    ok = subprocess.run(rampc_cmd("compare", air_ampc, air_nmpc, "--format", "json", "--plot",
-                                  tmp_path / "ok.png"), capture_output=True, text=True, timeout=120)
+    ok = rampc_in_process("compare", air_ampc, air_nmpc, "--format", "json", "--plot",
+                          tmp_path / "ok.png")
     assert ok.returncode == 0, ok.stderr
     data = json.loads(ok.stdout)
     assert [r["label"] for r in data["runs"]] == ["ampc", "nmpc"]
@@ -78,13 +74,13 @@ def test_overlay_draws_each_constraint_bound(tmp_path, monkeypatch):
 
 
 def test_show_and_compare_accept_a_sweep_directory(tmp_path):
-    proc = subprocess.run(rampc_cmd("sweep", SCENARIOS / "aircraft_nmpc.yaml", "--seeds", "0..1",
-                                    "--duration", "1", "--set", "noise.type=uniform_ball",
-                                    "--set", "noise.radius=0.05", "--out", tmp_path, "--name", "mc",
-                                    "-q", "--workers", "1"), capture_output=True, text=True, timeout=300)
+    proc = rampc_in_process("sweep", SCENARIOS / "aircraft_nmpc.yaml", "--seeds", "0..1",
+                            "--duration", "1", "--set", "noise.type=uniform_ball",
+                            "--set", "noise.radius=0.05", "--out", tmp_path, "--name", "mc",
+                            "-q", "--workers", "1")
     assert proc.returncode == 0, proc.stderr
     for cmd in ("show", "compare"):
-        out = subprocess.run(rampc_cmd(cmd, tmp_path / "mc"), capture_output=True, text=True, timeout=120)
+        out = rampc_in_process(cmd, tmp_path / "mc")
         assert out.returncode == 0, out.stderr
         assert out.stdout.startswith(f"sweep {tmp_path / 'mc'} — completed, 2 points")
         assert "total_cost" in out.stdout
@@ -93,22 +89,19 @@ def test_show_and_compare_accept_a_sweep_directory(tmp_path):
 @pytest.mark.parametrize("bad", ["nope"])
 def test_compare_of_a_non_run_is_a_clear_error(tmp_path, bad):
     (tmp_path / bad).mkdir()
-    proc = subprocess.run(rampc_cmd("compare", tmp_path / bad), capture_output=True, text=True, timeout=60)
+    proc = rampc_in_process("compare", tmp_path / bad)
     assert proc.returncode == 2 and "not a run directory" in proc.stderr
 
 
 def test_figure_lampc_out_is_a_file_stem_or_a_directory(tmp_path):
     lampc = run(tmp_path, "crane_lampc")
-    stem = subprocess.run(rampc_cmd("figure", "lampc", lampc, "--out", tmp_path / "fig3.png"),
-                          capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    stem = rampc_in_process("figure", "lampc", lampc, "--out", tmp_path / "fig3.png", cwd=tmp_path)
     assert stem.returncode == 0, stem.stderr
     assert not (tmp_path / "fig3.png").exists()  # neither a file nor a directory of that name
     for part in ("states", "value", "intervals"):
         assert (tmp_path / f"fig3_{part}.png").stat().st_size > 10_000
-    d = subprocess.run(rampc_cmd("figure", "lampc", lampc, "--out", tmp_path / "figs"),
-                       capture_output=True, text=True, timeout=300)
+    d = rampc_in_process("figure", "lampc", lampc, "--out", tmp_path / "figs")
     assert d.returncode == 0 and sorted(p.name for p in (tmp_path / "figs").iterdir()) == [
         "fig3_3_states.png", "fig3_4_value.png", "fig3_5_intervals.png"]
-    sigma = subprocess.run(rampc_cmd("figure", "states", lampc), capture_output=True, text=True,
-                           timeout=300)
+    sigma = rampc_in_process("figure", "states", lampc)
     assert sigma.returncode == 0 and (tmp_path / lampc / "fig_states.png").exists()

@@ -5,13 +5,12 @@ validation at the controller's ``type:``/``solver:`` line, never a run-time Valu
 from __future__ import annotations
 
 import copy
-import subprocess
 
 import numpy as np
 import pytest
 import yaml
 
-from conftest import SCENARIOS, rampc_cmd
+from conftest import SCENARIOS, rampc_in_process
 from rampc_cli.config.errors import ScenarioError
 from rampc_cli.config.load import load_model
 from rampc_cli.registry import CONTROLLERS, PLANTS, compatibility, solver_options, type_name, works
@@ -144,7 +143,7 @@ def test_validate_and_run_refuse_an_incompatible_pair_at_the_type_line(tmp_path)
     line = next(i for i, t in enumerate(path.read_text().splitlines(), 1)
                 if t.strip() == "type: ampc")
     for cmd in (["validate", str(path)], ["run", str(path), "--out", str(tmp_path / "runs"), "--rerun", "off"]):
-        res = subprocess.run(rampc_cmd(*cmd), capture_output=True, text=True)
+        res = rampc_in_process(*cmd)
         assert res.returncode == 2, res.stderr
         first = res.stderr.strip().splitlines()[0]
         assert first.startswith(f"{path}:{line}:"), first
@@ -155,7 +154,7 @@ def test_validate_and_run_refuse_an_incompatible_pair_at_the_type_line(tmp_path)
 
 
 def test_list_prints_the_matrix():
-    res = subprocess.run(rampc_cmd("list"), capture_output=True, text=True)
+    res = rampc_in_process("list")
     assert res.returncode == 0
     lines = res.stdout.splitlines()
     head = next(i for i, t in enumerate(lines) if t.startswith("plant × controller"))
@@ -180,7 +179,7 @@ def test_independent_problems_come_in_one_pass(tmp_path):
     raw["noise"] = {"type": "uniform_ball", "radius": -1}
     path = tmp_path / "many.yaml"
     path.write_text(yaml.safe_dump(raw, sort_keys=False))
-    res = subprocess.run(rampc_cmd("validate", path), capture_output=True, text=True)
+    res = rampc_in_process("validate", path)
     assert res.returncode == 2
     fields = [line.split(": ", 2)[1] for line in res.stderr.strip().splitlines()]
     for f in ("plant.x0", "controller.T", "controller.type", "noise.radius"):

@@ -4,12 +4,11 @@ verdict, against independent numbers (the dissertation's printed constants, clos
 from __future__ import annotations
 
 import json
-import subprocess
 
 import numpy as np
 import pytest
 
-from conftest import SCENARIOS, rampc_cmd
+from conftest import SCENARIOS, rampc_in_process
 from rampc_cli.guarantees.check import check_scenario, table
 from rampc_cli.guarantees.eampc import eampc_sets
 from rampc_cli.runner import execute
@@ -116,10 +115,10 @@ def test_every_shipped_scenario_has_its_table(path):
 
 @pytest.mark.parametrize("stem", ["poly2_eampc", "crane_lampc", "aircraft_ampc"])
 def test_cli_check_prints_the_table(stem):
-    res = subprocess.run(rampc_cmd("check", SCENARIOS / f"{stem}.yaml"), capture_output=True, text=True)
+    res = rampc_in_process("check", SCENARIOS / f"{stem}.yaml")
     assert res.returncode == 0, res.stderr
     assert res.stdout.splitlines()[-1].startswith("  verdict: ")
-    js = subprocess.run(rampc_cmd("check", SCENARIOS / f"{stem}.yaml", "--json"), capture_output=True, text=True)
+    js = rampc_in_process("check", SCENARIOS / f"{stem}.yaml", "--json")
     assert json.loads(js.stdout)["verdict"] == res.stdout.splitlines()[-1].split("verdict: ", 1)[1]
 
 
@@ -128,7 +127,7 @@ def test_the_check_is_in_the_manifest_and_in_show(tmp_path):
     out = execute(scn, tmp_path, rerun="off", logger="inline")
     manifest = json.loads(out.run_dir.manifest_path.read_text())
     assert manifest["check"]["verdict"] == check_scenario(scn).verdict
-    res = subprocess.run(rampc_cmd("show", out.run_dir.path), capture_output=True, text=True)
+    res = rampc_in_process("show", out.run_dir.path)
     assert res.returncode == 0 and f"  verdict: {manifest['check']['verdict']}" in res.stdout
 
 

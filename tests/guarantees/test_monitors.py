@@ -5,12 +5,10 @@ break; inside Ω no bound may break over 10 000 estimator samples."""
 
 from __future__ import annotations
 
-import subprocess
-
 import numpy as np
 import pytest
 
-from conftest import SCENARIOS, rampc_cmd
+from conftest import SCENARIOS, rampc_in_process
 from rampc_cli.guarantees.monitors import MAX_EVENTS, guarantee_note
 from rampc_cli.record.mcap_read import read_mcap
 from rampc_cli.runner import execute
@@ -73,8 +71,8 @@ def test_eampc_lemmas_hold_on_poly2_and_break_with_a_too_small_l_x(tmp_path):
 
 
 def test_the_run_says_a_bound_broke(tmp_path):
-    res = subprocess.run(rampc_cmd("run", AMPC, "--out", tmp_path, "--rerun", "off", "--duration", "1",
-                                   "--set", "disturbance.amplitude=[3, 3]"), capture_output=True, text=True)
+    res = rampc_in_process("run", AMPC, "--out", tmp_path, "--rerun", "off", "--duration", "1",
+                           "--set", "disturbance.amplitude=[3, 3]")
     assert res.returncode == 0, res.stderr
     line = next(t for t in res.stdout.splitlines() if t.startswith("monitors:"))
     assert "no guarantee claimed" in line and "estimation_error" in line
