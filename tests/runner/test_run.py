@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from conftest import SCENARIOS, rampc_cmd
+from conftest import SCENARIOS, rampc_cmd, rampc_in_process
 from rampc_cli.record.mcap_read import read_mcap
 from rampc_cli.record.rerun_read import read_scalar_series
 from rampc_cli.runner import execute
@@ -23,8 +23,7 @@ REQUIRED = ["/plant/y", "/plant/u", "/truth/x", "/truth/delta", "/controller/cos
 
 
 def run_cli(tmp_path, *args, check=True):
-    proc = subprocess.run(rampc_cmd("run", SCENARIOS / "aircraft_nmpc.yaml", "--out", tmp_path,
-                                    *args), capture_output=True, text=True, timeout=300)
+    proc = rampc_in_process("run", SCENARIOS / "aircraft_nmpc.yaml", "--out", tmp_path, *args)
     if check:
         assert proc.returncode == 0, proc.stderr
     return proc, Path(proc.stdout.strip().splitlines()[-1])
@@ -173,7 +172,7 @@ def test_sigkill_of_the_runner_still_leaves_a_complete_log(tmp_path):
     log = read_mcap(run_dir / "log.mcap")
     assert not log.recovered and len(log.messages["/plant/u"]) > 10
     assert json.loads((run_dir / "manifest.json").read_text())["status"] == "running"
-    show = subprocess.run(rampc_cmd("show", run_dir), capture_output=True, text=True, timeout=60)
+    show = rampc_in_process("show", run_dir)
     assert show.returncode == 0, show.stderr
     assert "stale" in show.stdout
 
@@ -191,7 +190,7 @@ def test_sigkill_of_runner_and_logger_leaves_recoverable_data(tmp_path):
     t, _ = log.series("/plant/u", "u")
     assert len(t) > 10
     assert np.allclose(np.diff(t), 0.1)  # what was recovered is contiguous
-    show = subprocess.run(rampc_cmd("show", run_dir), capture_output=True, text=True, timeout=60)
+    show = rampc_in_process("show", run_dir)
     assert show.returncode == 0, show.stderr
     assert "stale" in show.stdout and "recovered" in show.stdout
 
@@ -212,29 +211,26 @@ def test_compare_reads_runs_from_mcap_and_plots(tmp_path):
     _, a = run_cli(tmp_path, "--rerun", "off")
     _, b = run_cli(tmp_path, "--rerun", "off", "--set", "controller.cost.R=[1.0]")
     (a / "metrics.json").unlink()  # compare must not need it
-    proc = subprocess.run(rampc_cmd("compare", a, b, "--format", "json", "--plot", tmp_path / "c.png"),
-                          capture_output=True, text=True, timeout=120)
+    proc = rampc_in_process("compare", a, b, "--format", "json", "--plot", tmp_path / "c.png")
     assert proc.returncode == 0, proc.stderr
     data = json.loads(proc.stdout)
     ma, mb = (r["metrics"] for r in data["runs"])
     assert ma["updates"] == mb["updates"] == 100
     assert mb["rms.u"] < ma["rms.u"]  # a heavier input weight gives smaller inputs
     assert (tmp_path / "c.png").stat().st_size > 10_000
-    md = subprocess.run(rampc_cmd("compare", a, b, "--format", "markdown"),
-                        capture_output=True, text=True, timeout=120)
+    md = rampc_in_process("compare", a, b, "--format", "markdown")
     assert md.stdout.startswith("| metric |") and "total_cost" in md.stdout
 
 
 @pytest.mark.slow
 def test_shipped_scenarios_validate_and_catalogue_lists_components():
     files = sorted(SCENARIOS.glob("*.yaml"))
-    proc = subprocess.run(rampc_cmd("validate", *files), capture_output=True, text=True, timeout=120)
+    proc = rampc_in_process("validate", *files)
     assert proc.returncode == 0, proc.stderr
-    listing = subprocess.run(rampc_cmd("list"), capture_output=True, text=True, timeout=60).stdout
+    listing = rampc_in_process("list").stdout
     for name in ("aircraft", "nmpc", "sinusoid", "affine_state", "uniform_ball", "gaussian", "sim"):
         assert f"  {name} " in listing
-    schema = json.loads(subprocess.run(rampc_cmd("schema"), capture_output=True, text=True,
-                                       timeout=60).stdout)
+    schema = json.loads(rampc_in_process("schema").stdout)
     assert "controller" in schema["properties"]
 
 
@@ -283,27 +279,26 @@ def test_shipped_scenarios_travel_outside_the_repo(tmp_path):
 
 
 def test_list_prints_one_components_fields_defaults_and_units():
-    proc = subprocess.run(rampc_cmd("list", "crane"), capture_output=True, text=True, timeout=60)
+    proc = rampc_in_process("list", "crane")
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.startswith("plant crane:")
     assert "x_max  [2.0, 1.0, 0.6, 2.0]" in proc.stdout and "[m, m/s, rad, rad/s]" in proc.stdout
-    same = subprocess.run(rampc_cmd("list", "plants", "crane"), capture_output=True, text=True,
-                          timeout=60)
+    same = rampc_in_process("list", "plants", "crane")
     assert same.stdout == proc.stdout
-    bad = subprocess.run(rampc_cmd("list", "plants", "cran"), capture_output=True, text=True, timeout=60)
+    bad = rampc_in_process("list", "plants", "cran")
     assert bad.returncode == 2 and "known: aircraft" in bad.stderr
 
 
 def test_run_output_planned_and_simulated_time_quiet_and_verbose(tmp_path):
-    reach = subprocess.run(rampc_cmd("run", SCENARIOS / "pincherx_reach.yaml", "--out", tmp_path,
-                                     "--rerun", "off"), capture_output=True, text=True, timeout=300)
+    reach = rampc_in_process("run", SCENARIOS / "pincherx_reach.yaml", "--out", tmp_path,
+                             "--rerun", "off")
     assert reach.returncode == 0, reach.stderr
     lines = reach.stdout.splitlines()
     assert "37.5 s simulated (planned)" in lines[0]
     assert "at t = 8.25 s simulated of 37.5 s planned" in lines[1]  # the stop rule ended it
-    eampc = [rampc_cmd("run", SCENARIOS / "poly2_eampc.yaml", "--out", tmp_path, "--rerun", "off",
-                       "--duration", "0.5", *flag) for flag in ([], ["-v"], ["-q"])]
-    plain, verbose, quiet = (subprocess.run(c, capture_output=True, text=True, timeout=300) for c in eampc)
+    plain, verbose, quiet = (rampc_in_process("run", SCENARIOS / "poly2_eampc.yaml", "--out", tmp_path,
+                                              "--rerun", "off", "--duration", "0.5", *flag)
+                             for flag in ([], ["-v"], ["-q"]))
     assert "(0.5 s simulated)" in plain.stdout
     assert "info: explicit law: 2 blocks, 24 regions (11 + 13), " in plain.stdout and "complete" in plain.stdout
     assert "Λ=" not in plain.stdout and "Λ=" in verbose.stdout  # theory constants: -v only
@@ -313,9 +308,8 @@ def test_run_output_planned_and_simulated_time_quiet_and_verbose(tmp_path):
 
 
 def test_quiet_never_hides_an_error(tmp_path):
-    proc = subprocess.run(rampc_cmd("run", SCENARIOS / "pincherx_reach_hw.yaml", "--out", tmp_path,
-                                    "--rerun", "off", "-q", "--set", f"backend.port={tmp_path}/no-such-port"),
-                          capture_output=True, text=True, timeout=120)
+    proc = rampc_in_process("run", SCENARIOS / "pincherx_reach_hw.yaml", "--out", tmp_path,
+                            "--rerun", "off", "-q", "--set", f"backend.port={tmp_path}/no-such-port")
     assert proc.returncode == 1
     assert len(proc.stdout.splitlines()) == 1  # still only the run directory on stdout
     assert "error:" in proc.stderr and "no-such-port" in proc.stderr
@@ -332,8 +326,7 @@ def test_rerun_address_from_the_flag_or_the_environment(tmp_path):
                                     "--rerun-addr", "127.0.0.1:7"), capture_output=True, text=True,
                           timeout=120, env=env)
     assert "127.0.0.1:7/proxy" in flag.stderr  # the flag wins over the environment
-    bad = subprocess.run(rampc_cmd("run", SCENARIOS / "aircraft_nmpc.yaml", "--rerun-addr", "nohost"),
-                         capture_output=True, text=True, timeout=60)
+    bad = rampc_in_process("run", SCENARIOS / "aircraft_nmpc.yaml", "--rerun-addr", "nohost")
     assert bad.returncode == 2 and "expected HOST:PORT" in bad.stderr
 
 
