@@ -347,9 +347,9 @@ def _step_info(c: _Checker, info, n: int, m: int, advance: bool) -> None:
 
 
 def check_controller(config_cls, plant_config=None) -> Report:
-    """Check the controller ``config_cls`` (a class or an instance) on ``plant_config`` (the
-    plant of the cheapest shipped scenario using it, else the smallest registry plant it
-    runs on): its config facts, its ``theory`` (``None`` or a ``guarantees.check.Theory``
+    """Check the controller ``config_cls`` (a class, built by its ``example(plant_config)``,
+    or an instance) on ``plant_config`` (default: the smallest of the double integrator,
+    poly2 and crane that provides what it needs): its config facts, its ``theory`` (``None`` or a ``guarantees.check.Theory``
     whose ``check(scn, plant)`` returns a ``Check`` and whose ``monitors(scn, plant,
     controller)`` return objects with ``update``), the scenario checks (``size_problems``,
     ``plant_problems``, capabilities) on the pair, then ``build(plant)``, ``step`` against
@@ -507,10 +507,8 @@ def _monitor_step(c: _Checker, monitors, t, cmd, before, after) -> None:
 
 
 def check_backend(config_cls, plant_config=None) -> Report:
-    """Check the backend ``config_cls`` (a class or an instance) on ``plant_config`` (the plant
-    of the first shipped scenario using it, else the smallest registry plant; a class is
-    built from that scenario's backend block, else ``example(plant_config)``, else its
-    defaults): ``build(plant, disturbance, x0)``, ``reset`` and ``advance`` against
+    """Check the backend ``config_cls`` (a class, built by ``example(plant_config)`` or with
+    its defaults, or an instance) on ``plant_config`` (default: the double integrator): ``build(plant, disturbance, x0)``, ``reset`` and ``advance`` against
     ``interfaces.Backend`` (``y`` (n,), the ``StepInfo`` keys and shapes, a dense
     ``segment`` from now to ``until``), an input beyond ``U`` saturated and reported in
     ``events``, and ``reset`` restarting (the same input gives the same truth; not asked of
@@ -588,8 +586,8 @@ def _backend_pair(c: _Checker, cls, cfg, plant_config):
 def check_sink(sink_cls_or_kind) -> Report:
     """Check ``sink_cls_or_kind``, a sink class or a kind of
     :data:`rampc_cli.record.sink.SINKS`: its static ``example_spec(directory) -> dict`` and
-    ``read_series(spec, topic, key) -> (t, values)``, and a round trip through ``open(meta)``, ``write`` (a vector signal and
-    events), ``close()`` twice (idempotent), read back equal, with no warning. Returns a
+    ``read_series(spec, topic, key) -> (t, values)``, and a round trip through
+    ``open(meta)``, ``write`` (a vector signal and events), ``close()`` twice (idempotent), read back equal, with no warning. Returns a
     :class:`Report`; raises :class:`ConformanceError` on the first broken contract."""
     from rampc_cli.record.sink import SINKS, RunMeta, SignalInfo
 

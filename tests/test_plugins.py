@@ -117,9 +117,9 @@ BROKEN = {
     "nothing": ("X = 1\n", "declares no rampc_plugins"),
     "x0-outside-X": (MODULE.read_text().replace('return cls(x0=[0.0] * cls.n_states)', '')
                      + "\nVanderpolConfig.example = classmethod(lambda cls: cls(x0=[9.0, 0.0]))\n",
-                     "VanderpolConfig fails the plant contract: Plant contract: example().x0 = [9.0, 0.0] is not in X"),
+                     "VanderpolConfig fails the plant contract: vanderpol: breaks PlantConfig.example: x0 = [9.0, 0.0] lies outside X"),
     "wrong-name": (MODULE.read_text().replace('control_affine_plant("vanderpol"', 'control_affine_plant("vdp"'),
-                   "fails the plant contract: Plant contract: the built plant's name must be its type 'vanderpol'"),
+                   "fails the plant contract: vanderpol: breaks Plant.name: name 'vdp': use the type tag 'vanderpol'"),
     "taken-tag": (MODULE.read_text().replace('Literal["vanderpol"] = "vanderpol"', 'Literal["poly2"] = "poly2"'),
                   "type 'poly2' is already taken (a built-in)"),
 }
