@@ -90,7 +90,7 @@ def test_show_and_compare_accept_a_sweep_directory(tmp_path):
 def test_compare_of_a_non_run_is_a_clear_error(tmp_path, bad):
     (tmp_path / bad).mkdir()
     proc = rampc_in_process("compare", tmp_path / bad)
-    assert proc.returncode == 2 and "neither a run directory nor a folder of runs" in proc.stderr
+    assert proc.returncode == 2 and "not a run directory" in proc.stderr
 
 
 def test_figure_lampc_out_is_a_file_stem_or_a_directory(tmp_path):
