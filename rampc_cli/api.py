@@ -225,8 +225,8 @@ def find_runs(where: list[str] | tuple = (), sort: str | None = None, root: str 
 @dataclass
 class Sweep:
     """A sweep directory ``path``: its ``definition`` (``sweep.json``), its ``status`` and
-    ``rows``, one per point (grid values, seed, status, metrics recomputed from each point's
-    MCAP, as ``rampc show`` does)."""
+    ``rows``, one per point (grid values, seed, status, metrics: from the sweep's Parquet
+    table, else recomputed from each point's MCAP, as ``rampc show`` does)."""
 
     path: Path
     definition: dict
@@ -274,21 +274,27 @@ class Sweep:
 
 def open_sweep(path: str | Path) -> Sweep:
     """Open the sweep directory ``path`` (``sweep.json``); returns a :class:`Sweep`, each
-    completed point's metrics recomputed from its ``log.mcap``."""
+    completed point's metrics from the sweep's Parquet table (``points/``, written as the
+    points finished), recomputed from its ``log.mcap`` only where the table has no row."""
     from rampc_cli.sweep.summary import load_sweep
+    from rampc_cli.sweep.table import read_points
 
     p = Path(path)
     if not (p / "sweep.json").exists():
         raise FileNotFoundError(f"{path}: not a sweep directory (no sweep.json in it)")
     state = load_sweep(p)  # DamagedFile (a ValueError) naming sweep.json when it is not a sweep's
+    table = read_points(p) or {}
     rows = []
     typed = _grid_types(p, state)
     for rec in state["points"]:
         run_dir = Path(str(rec.get("run_dir") or rec["name"]))
         if not run_dir.is_absolute() and not run_dir.exists():
             run_dir = p / rec["name"]
+        row = table.get(rec["name"])
         metrics, error = {}, rec.get("error")
-        if (run_dir / "log.mcap").exists() and rec["status"] == "completed":
+        if rec["status"] == "completed" and row is not None and row.get("status") == "completed":
+            metrics = row["metrics"]
+        elif (run_dir / "log.mcap").exists() and rec["status"] == "completed":
             log = read_log(run_dir / "log.mcap")
             if log.note:  # said per point, as `rampc show` does for the sweep
                 error = f"{run_dir / 'log.mcap'}: {log.note}"

@@ -451,8 +451,13 @@ def compare_command(runs, form, plot, metric) -> None:
 @click.option("--out", default="runs", show_default=True, type=click.Path(file_okay=False))
 @click.option("--set", "sets", multiple=True, metavar="PATH=VALUE", help="Override for every point.")
 @click.option("--duration", type=float, help="Override the simulated duration [s].")
+@click.option("--log", "log", type=click.Choice(["full", "summary"]), default="full", show_default=True,
+              help="full: every point's MCAP; summary: its manifest and metrics only (large studies).")
+@click.option("--point-timeout", type=click.FloatRange(min=0, min_open=True), metavar="SECONDS",
+              help="A point running longer is recorded failed and its worker replaced (default: no limit).")
 @click.option("--quiet", "-q", is_flag=True, help="Print only the sweep directory.")
-def sweep(scenario, seeds, grid, executor, workers, address, name, resume, out, sets, duration, quiet):
+def sweep(scenario, seeds, grid, executor, workers, address, name, resume, out, sets, duration, log,
+          point_timeout, quiet):
     """Run SCENARIO over seeds × a parameter grid; prints the aggregate, then the sweep dir.
 
     \b
@@ -495,7 +500,7 @@ def sweep(scenario, seeds, grid, executor, workers, address, name, resume, out, 
     try:
         result = run_sweep(scenario, sets=sets, duration=duration, grid=grid_list, seeds=seed_list,
                            executor=executor, workers=workers, address=address, name=name, out=out,
-                           resume=resume, progress=progress)
+                           resume=resume, log=log, point_timeout=point_timeout, progress=progress)
     except ScenarioError as err:
         invalid(err)
     except RuntimeError as exc:

@@ -237,9 +237,14 @@ class QueuedWrites:
             self.sink.write(*message)
 
 
-def make_sinks(scn: Scenario, rd: RunDir, rerun: str, logger: str, warn) -> list:
+def make_sinks(scn: Scenario, rd: RunDir, rerun: str, logger: str, warn, log: str = "full") -> list:
     """``logger="process"``: the sinks live in a logger process (the loop never waits on
-    them); ``"inline"``: in this process (cheaper start, for sweeps of short runs)."""
+    them); ``"inline"``: in this process (cheaper start, for sweeps of short runs).
+    ``log="summary"``: no MCAP; the record is kept in memory for the metrics only."""
+    if log == "summary":
+        from rampc_cli.record.memory_sink import MemorySink
+
+        return [MemorySink()]
     specs = [("mcap", {"path": str(rd.mcap), "flush_interval": scn.logging.flush_interval,
                        "compression": scn.logging.compression})]
     if rerun != "off":
@@ -251,12 +256,15 @@ def make_sinks(scn: Scenario, rd: RunDir, rerun: str, logger: str, warn) -> list
 
 def execute(scn: Scenario, out: Path, *, rerun: str = "auto", show_progress: bool = False,
             source: str | None = None, argv: list[str] | None = None, warn=None,
-            run_dir: Path | None = None, logger: str = "process", labels: dict | None = None) -> RunOutcome:
+            run_dir: Path | None = None, logger: str = "process", labels: dict | None = None,
+            log: str = "full") -> RunOutcome:
     """Create the run directory (or use ``run_dir``), run the loop with MCAP (+ Rerun)
     logging, finalise it. How the run ended is :func:`run_ending`. ``labels`` (``name``,
-    ``tags``, ``note``) go into the manifest, for the run index. SIGINT/SIGTERM are
-    handled from before the run directory is made: from then on the run ends ``interrupted``
-    whatever phase is running (:class:`StopFlag`)."""
+    ``tags``, ``note``) go into the manifest, for the run index. ``log="summary"``
+    (sweeps): no MCAP, the metrics computed from the record kept in memory (the same
+    numbers, :mod:`rampc_cli.record.memory_sink`); manifest and metrics are written.
+    SIGINT/SIGTERM are handled from before the run directory is made: from then on the run
+    ends ``interrupted`` whatever phase is running (:class:`StopFlag`)."""
     stop = StopFlag()  # raises from when the run directory exists (``starting``)
     restore = {}
     if threading.current_thread() is threading.main_thread():
@@ -264,14 +272,15 @@ def execute(scn: Scenario, out: Path, *, rerun: str = "auto", show_progress: boo
             restore[sig] = signal.signal(sig, stop)
     try:  # the handlers stay until the manifest is final (a 2nd Ctrl-C cannot cut it short)
         return _execute(scn, out, stop, rerun=rerun, show_progress=show_progress, source=source,
-                        argv=argv, warn=warn, run_dir=run_dir, logger=logger, labels=labels)
+                        argv=argv, warn=warn, run_dir=run_dir, logger=logger, labels=labels,
+                        log=log)
     finally:
         for sig, handler in restore.items():
             signal.signal(sig, handler)
 
 
 def _execute(scn: Scenario, out: Path, stop: StopFlag, *, rerun, show_progress, source, argv,
-             warn, run_dir, logger, labels) -> RunOutcome:
+             warn, run_dir, logger, labels, log) -> RunOutcome:
     warn = warn or (lambda msg: print(f"warning: {msg}", file=sys.stderr))
     # the manifest's package versions and git commit (cached per process) are looked up
     # while the run directory is made and the logger process starts
@@ -285,7 +294,7 @@ def _execute(scn: Scenario, out: Path, stop: StopFlag, *, rerun, show_progress, 
     try:
         if stop.signal:  # it came while the directory was made
             raise StartupInterrupted(stop.signal)
-        early += make_sinks(scn, rd, rerun, logger, warn) if logger == "process" else []
+        early += make_sinks(scn, rd, rerun, logger, warn) if logger == "process" and log == "full" else []
         for sink in early:
             try:
                 sink.start()
@@ -312,7 +321,7 @@ def _execute(scn: Scenario, out: Path, stop: StopFlag, *, rerun, show_progress, 
     sinks, reached, hw = [], [0.0], None
     try:
         try:
-            sinks += early or make_sinks(scn, rd, rerun, logger, warn)
+            sinks += early or make_sinks(scn, rd, rerun, logger, warn, log)
             plant = scn.plant.build()
             fan = Fanout(sinks)
             fan.open(RunMeta(rd.run_id, scn.name, rd.path, resolved, manifest["versions"],
@@ -377,7 +386,15 @@ def _execute(scn: Scenario, out: Path, stop: StopFlag, *, rerun, show_progress, 
             for w in report.get("warnings", []):
                 warn(w)
         metrics = {}
-        if rd.mcap.exists():
+        memory = [s.log() for s in sinks if hasattr(s, "log")]
+        if memory:
+            from rampc_cli.analysis.metrics import compute_metrics
+
+            manifest["log"] = "summary"  # no log.mcap: the metrics are the record
+            if memory[0].messages:
+                metrics = compute_metrics(memory[0])
+            rd.write_json(rd.metrics_path, metrics)
+        elif rd.mcap.exists():
             from rampc_cli.analysis.metrics import compute_metrics  # after the loop: start-up
             from rampc_cli.record.mcap_read import read_mcap
 

@@ -1,7 +1,8 @@
 """``rampc sweep``: Monte Carlo over seeds × a parameter grid, locally or on Dask (see
 :mod:`rampc_cli.sweep.run`). ``points`` parses and validates the points, ``executors`` runs
 them, ``lock`` keeps one live process per sweep folder, ``summary`` reads the records and
-aggregates them, ``plot`` draws a metric against the grid."""
+aggregates them, ``table`` writes the points' Parquet table, ``plot`` draws a metric
+against the grid; ``warm`` keeps the worker processes."""
 
 from rampc_cli.sweep.executors import Executor, run_point
 from rampc_cli.sweep.plot import plot_sweep

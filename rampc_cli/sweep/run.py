@@ -5,8 +5,12 @@ A sweep is the product of the grid (``--grid PATH=V1,V2,…``, repeatable) and t
 ``runs/<sweep name>/p0007/`` whose scenario is the base scenario with the point's
 overrides; the point's seed is the listed seed, so ``rampc run SCENARIO --seed S --set …``
 reproduces any point exactly. ``sweep.json`` records the definition, the executor and the
-status of every point (rewritten atomically after each point); ``summary.json`` holds the
+status of every point (rewritten atomically as points finish, at most once a second, and at
+the end); ``points/part-*.parquet`` the finished points' rows as they come
+(:mod:`~rampc_cli.sweep.table`, what ``api.open_sweep`` reads); ``summary.json`` the
 aggregate (mean, std, min, max of every metric over the seeds, per grid point).
+``--log summary`` keeps each point's manifest and metrics but no MCAP (for very large
+studies; the metrics are the same numbers, :mod:`rampc_cli.record.memory_sink`).
 
 Every point is validated before anything is submitted. A failing point is recorded with
 its error and the others go on. ``--resume`` skips the points whose run directory says
@@ -16,13 +20,15 @@ sweep was killed still counts).
 One live process per sweep folder: ``sweep.lock`` (an ``flock`` plus the owner's pid) is
 held while a sweep runs, so a second ``rampc sweep``/``--resume`` on the folder is refused
 while the owner lives and a lock left by a killed process is simply free. A ``running``
-sweep whose lock is free is shown as ``interrupted``. Local pool workers die with the
-sweep (Linux ``PR_SET_PDEATHSIG``), even when it is SIGKILLed. Aggregates count only
-points whose own manifest says ``completed`` and whose metrics are complete.
+sweep whose lock is free is shown as ``interrupted``. Aggregates count only points whose
+own manifest says ``completed`` and whose metrics are complete.
 
-Executors run the same function (:func:`run_point`) on the same inputs: ``local`` is a
-process pool sized to the machine; ``dask`` submits to a ``dask.distributed`` scheduler
-(``--address``) or to a LocalCluster on loopback when none is given.
+Executors run the same function (:func:`~rampc_cli.sweep.executors.run_point`) on the same
+inputs, in warm workers (:mod:`~rampc_cli.sweep.warm`): ``local`` keeps one per core;
+``dask`` submits to a ``dask.distributed`` scheduler (``--address``) or to a LocalCluster on
+loopback, each Dask worker keeping one. A point that crashes its worker or runs past
+``--point-timeout`` is recorded failed and its worker replaced; workers die with the sweep
+(Linux ``PR_SET_PDEATHSIG``), even when it is SIGKILLed.
 """
 
 
@@ -36,10 +42,13 @@ from pathlib import Path
 from rampc_cli.config.errors import Problem, ScenarioError
 from rampc_cli.record.rundir import RunDir, utc_now
 from rampc_cli.record.salvage import DamagedFile, load_json_object
-from rampc_cli.sweep.executors import Executor, run_point
+from rampc_cli.sweep.executors import LOG_MODES, Executor
 from rampc_cli.sweep.lock import SweepLock
 from rampc_cli.sweep.points import check_name, make_points, validate_points
 from rampc_cli.sweep.summary import SUMMARY_FILE, SWEEP_FILE, aggregate, point_done, verified
+from rampc_cli.sweep.table import PointTable
+
+STATE_INTERVAL_S = 1.0
 
 
 @dataclass
@@ -55,13 +64,15 @@ def write_json(path: Path, data: dict) -> None:
 
 
 def run_sweep(scenario_path: str, *, sets=(), duration=None, grid=(), seeds=None, executor="local",
-              workers=None, address=None, name=None, out="runs", resume=False,
-              progress: Callable | None = None, should_stop: Callable[[], bool] = lambda: False
-              ) -> SweepResult:
+              workers=None, address=None, name=None, out="runs", resume=False, log="full",
+              point_timeout: float | None = None, progress: Callable | None = None,
+              should_stop: Callable[[], bool] = lambda: False) -> SweepResult:
     from rampc_cli.scenario import load_scenario
 
     if name is not None:
         check_name(name)
+    if log not in LOG_MODES:
+        raise ValueError(f"log must be one of {', '.join(LOG_MODES)}, not {log!r}")
     base = load_scenario(scenario_path, sets, None, duration)
     seeds = seeds if seeds is not None else [base.seed]
     points = make_points(grid, seeds)
@@ -75,13 +86,32 @@ def run_sweep(scenario_path: str, *, sets=(), duration=None, grid=(), seeds=None
     lock.acquire()
     try:
         return _run_locked(sweep_dir, sweep_file, definition, points, scenario_path, sets, duration,
-                           executor, workers, address, resume, progress, should_stop)
+                           executor, workers, address, resume, log, point_timeout, progress,
+                           should_stop)
     finally:
         lock.release()
 
 
+class StateWriter:
+    """``sweep.json`` rewritten as points finish, at most every :data:`STATE_INTERVAL_S` (or
+    ten times as long as the last write took: the file grows with the points), and always
+    at the end; the points' own files stay the truth in between."""
+
+    def __init__(self, path: Path, state: dict):
+        self.path, self.state = path, state
+        self.last, self.cost = float("-inf"), 0.0
+
+    def write(self, force: bool = False) -> None:
+        now = time.monotonic()
+        if not force and now - self.last < max(STATE_INTERVAL_S, 10 * self.cost):
+            return
+        write_json(self.path, self.state)
+        self.last = time.monotonic()
+        self.cost = self.last - now
+
+
 def _run_locked(sweep_dir, sweep_file, definition, points, scenario_path, sets, duration, executor,
-                workers, address, resume, progress, should_stop) -> SweepResult:
+                workers, address, resume, log, point_timeout, progress, should_stop) -> SweepResult:
     if sweep_file.exists():
         try:
             old = load_json_object(sweep_file)
@@ -98,8 +128,8 @@ def _run_locked(sweep_dir, sweep_file, definition, points, scenario_path, sets, 
                 "run_dir": str(sweep_dir / p.name), "status": "pending", "error": None,
                 "metrics": {}} for p in points]
     state = {"definition": definition, "executor": executor, "workers": workers,
-             "address": address, "status": "running", "created": utc_now(), "ended": None,
-             "points": records}
+             "address": address, "log": log, "point_timeout_s": point_timeout,
+             "status": "running", "created": utc_now(), "ended": None, "points": records}
     todo = []
     for p, rec in zip(points, records):
         done = point_done(sweep_dir / p.name) if resume else None
@@ -107,50 +137,44 @@ def _run_locked(sweep_dir, sweep_file, definition, points, scenario_path, sets, 
             rec.update(done, resumed=True)
         else:
             todo.append(p)
-    write_json(sweep_file, state)
+    writer = StateWriter(sweep_file, state)
+    writer.write(force=True)
+    table = PointTable(sweep_dir)
     t0 = time.perf_counter()
     counts = {"done": len(points) - len(todo), "failed": 0, "total": len(points)}
     if progress:
         progress(counts)
     status = "completed"
     if todo:
-        ex = Executor(executor, workers, address)
-        futures = {}
+        ex = Executor(executor, workers, address, point_timeout)
+        tasks = ((p.index, (str(scenario_path), [*sets, *p.overrides()], duration,
+                            str(sweep_dir / p.name), log)) for p in todo)
+        for p in todo:
+            records[p.index]["status"] = "submitted"
         try:
-            for p in todo:
-                f = ex.submit(run_point, str(scenario_path), [*sets, *p.overrides()], duration,
-                              str(sweep_dir / p.name))
-                futures[f] = p
-                records[p.index]["status"] = "submitted"
-            for f in ex.as_completed(list(futures)):
-                p = futures[f]
-                try:
-                    res = f.result()
-                except Exception as exc:  # noqa: BLE001 - a worker died: record the point
-                    res = {"status": "failed", "error": f"{type(exc).__name__}: {exc}", "metrics": {}}
-                records[p.index].update(res)
+            for index, res in ex.run(tasks):
+                records[index].update(res)
+                table.add(records[index])
                 counts["done"] += 1
                 counts["failed"] += res["status"] != "completed"
-                write_json(sweep_file, state)
+                writer.write()
                 if progress:
                     progress(counts)
-                if should_stop():
+                if should_stop() and status != "interrupted":
                     status = "interrupted"
-                    ex.cancel(list(futures))
-                    break
+                    ex.interrupt()
         except KeyboardInterrupt:
             status = "interrupted"
-            ex.cancel(list(futures))
+            ex.interrupt()
         finally:
             ex.close()
+            table.close()
     for rec in records:
         if rec["status"] in ("submitted", "pending"):
             rec["status"] = "not run" if status == "interrupted" else rec["status"]
     if status == "completed" and any(r["status"] != "completed" for r in records):
         status = "completed_with_failures"
     state.update(status=status, ended=utc_now(), wall_time_s=round(time.perf_counter() - t0, 3))
-    write_json(sweep_file, state)
+    writer.write(force=True)
     write_json(sweep_dir / SUMMARY_FILE, {"groups": aggregate(verified(records))})
     return SweepResult(sweep_dir, status, records, time.perf_counter() - t0)
-
-

@@ -54,9 +54,6 @@ def verified(records: list[dict]) -> list[dict]:
     return out
 
 
-_PARENT: int | None = None  # the sweep process, in a local pool worker
-
-
 def aggregate(records: list[dict]) -> list[dict]:
     """Per grid point: count, failures and mean/std/min/max of every metric over seeds."""
     groups: dict[str, list[dict]] = {}

@@ -1,0 +1,107 @@
+"""The sweep's table of points, written incrementally as Parquet: ``points/part-NNNNN.parquet``
+under the sweep folder, one file per batch of finished points, each written whole under a
+temporary name and renamed (a killed sweep leaves only complete parts). A point that ran
+again (``--resume``) has its latest row in a later part; :func:`read_points` keeps that one.
+
+Columns: ``index``, ``name``, ``seed``, ``status``, ``error``, ``wall_time_s``,
+``grid.<path>`` (the value text), ``metric.<name>`` (numbers, null where absent).
+``api.open_sweep`` reads it instead of recomputing every point's metrics from its MCAP."""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+TABLE_DIR = "points"
+BATCH_POINTS = 256  # rows per part at most
+BATCH_SECONDS = 5.0  # a part at least this often while points finish
+
+
+def _pyarrow():
+    try:
+        import pyarrow
+        import pyarrow.parquet
+    except ImportError:
+        return None
+    return pyarrow
+
+
+class PointTable:
+    """Rows of finished points, flushed as a new part every :data:`BATCH_POINTS` rows or
+    :data:`BATCH_SECONDS`, and at :meth:`close`. Without pyarrow it writes nothing (the
+    readers then fall back on the points' own files)."""
+
+    def __init__(self, sweep_dir: Path):
+        self.dir = Path(sweep_dir) / TABLE_DIR
+        self.rows: list[dict] = []
+        self.last = time.monotonic()
+        self.pa = _pyarrow()
+        existing = sorted(self.dir.glob("part-*.parquet")) if self.dir.exists() else []
+        self.next = int(existing[-1].stem.split("-")[1]) + 1 if existing else 0
+
+    def add(self, rec: dict) -> None:
+        row = {"index": rec["index"], "name": rec["name"], "seed": rec["seed"],
+               "status": rec["status"], "error": rec.get("error"),
+               "wall_time_s": rec.get("wall_time_s")}
+        row.update({f"grid.{k}": v for k, v in rec["grid"].items()})
+        row.update({f"metric.{k}": v for k, v in (rec.get("metrics") or {}).items()})
+        self.rows.append(row)
+        if len(self.rows) >= BATCH_POINTS or time.monotonic() - self.last >= BATCH_SECONDS:
+            self.flush()
+
+    def flush(self) -> None:
+        self.last = time.monotonic()
+        if not self.rows or self.pa is None:
+            self.rows = []
+            return
+        pa, pq = self.pa, self.pa.parquet
+        names = list(dict.fromkeys(k for r in self.rows for k in r))
+        columns = {}
+        for k in names:
+            vals = [r.get(k) for r in self.rows]
+            if k == "seed":  # seeds go up to 2⁶⁴ − 1
+                columns[k] = pa.array(vals, pa.uint64())
+            elif k.startswith("metric.") and any(isinstance(v, float) for v in vals):
+                columns[k] = pa.array([None if v is None else float(v) for v in vals], pa.float64())
+            else:
+                columns[k] = pa.array(vals)
+        self.dir.mkdir(exist_ok=True)
+        path = self.dir / f"part-{self.next:05d}.parquet"
+        tmp = path.with_name(f".{path.name}.tmp")
+        pq.write_table(pa.table(columns), tmp)
+        os.replace(tmp, path)
+        self.next += 1
+        self.rows = []
+
+    close = flush
+
+
+def read_points(sweep_dir: Path) -> dict[str, dict] | None:
+    """``{point name: {index, name, seed, status, error, wall_time_s, grid, metrics}}`` from
+    the parts (the latest row of each point), or None when there is no table (or no pyarrow)."""
+    pa = _pyarrow()
+    folder = Path(sweep_dir) / TABLE_DIR
+    parts = sorted(folder.glob("part-*.parquet")) if folder.exists() else []
+    if pa is None or not parts:
+        return None
+    out: dict[str, dict] = {}
+    for part in parts:
+        try:
+            rows = pa.parquet.read_table(part).to_pylist()
+        except Exception:  # noqa: BLE001 - a damaged part: its points fall back on their files
+            continue
+        for row in rows:
+            rec = {"grid": {}, "metrics": {}}
+            for k, v in row.items():
+                if k.startswith("grid."):
+                    if v is not None:
+                        rec["grid"][k[5:]] = v
+                elif k.startswith("metric."):
+                    if v is not None:
+                        rec["metrics"][k[7:]] = v
+                else:
+                    rec[k] = v
+            if isinstance(rec.get("name"), str) and isinstance(rec.get("metrics"), dict):
+                out[rec["name"]] = rec
+    return out
