@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rampc_cli.config.lazy import lazy
+from rampc_cli.solvers import memo
 from rampc_cli.solvers.nlp import ipopt_options
 
 ca = lazy("casadi")
@@ -88,7 +89,7 @@ class LamNlp:
         J_ex += model.terminal_exact(Xv[:, N])
         z = ca.vertcat(ca.vec(Xv), ca.vec(Uv))
         g = ca.vertcat(*g)
-        self.ipopt = ca.nlpsol("lampc", "ipopt", {"x": z, "p": xbar, "f": J, "g": g},
+        self.ipopt = memo.nlpsol("lampc", "ipopt", {"x": z, "p": xbar, "f": J, "g": g},
                                ipopt_options(tol, max_iter))
         self.g_fun = ca.Function("g", [z, xbar], [g])
         self.J_fun = ca.Function("J", [z, xbar], [J])
@@ -151,7 +152,7 @@ class LamNlp:
                 "hessian_approximation": "limited-memory", "lbfgs_memory": max(10, N * m),
                 "max_iter": max_iter,
                 "tol_pr": tol, "tol_du": tol}
-        self.sqp = ca.nlpsol("lampc_sqp", "sqpmethod",
+        self.sqp = memo.nlpsol("lampc_sqp", "sqpmethod",
                              {"x": ca.vec(Uv), "p": xbar, "f": J, "g": g}, opts)
 
     # -- packing ------------------------------------------------------------------------

@@ -14,6 +14,7 @@ import time
 import numpy as np
 
 from rampc_cli.config.lazy import lazy
+from rampc_cli.solvers import memo
 from rampc_cli.solvers.ocp import OcpSpec, SolveResult
 
 ca = lazy("casadi")
@@ -74,7 +75,7 @@ class MultipleShootingNLP:
             J += ca.bilin(ca.DM(spec.P), Xv[:, N] - xr, Xv[:, N] - xr)
         z = ca.vertcat(ca.vec(Xv), ca.vec(Uv))
         p = ca.vertcat(x0, ca.vec(W), xr, ur)
-        self.solver = ca.nlpsol("ocp", "ipopt", {"x": z, "p": p, "f": J, "g": ca.vertcat(*g)},
+        self.solver = memo.nlpsol("ocp", "ipopt", {"x": z, "p": p, "f": J, "g": ca.vertcat(*g)},
                                 {**IPOPT_OPTIONS, **(options or {})})
         self.nx = n * (N + 1)
         self.ng = n * (N + 1)

@@ -31,6 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rampc_cli.config.lazy import lazy
+from rampc_cli.solvers import memo
 from rampc_cli.solvers.nlp import ipopt_options, rk4_interval
 from rampc_cli.solvers.ocp import OcpSpec
 
@@ -111,7 +112,7 @@ class ScenarioNLP:
         self._nlp = {"x": z, "p": p, "f": f + (self.soft or 0.0) * ca.sum1(ca.vec(sig)),
                      "g": ca.vertcat(*[ca.vec(e) for e in g])}
         self._options = {**ipopt_options(), "expand": expand, **(options or {})}
-        self.solver = ca.nlpsol("scenario_nlp", "ipopt", self._nlp, {**self._options, **WARM_OPTIONS})
+        self.solver = memo.nlpsol("scenario_nlp", "ipopt", self._nlp, {**self._options, **WARM_OPTIONS})
         self._cold = None  # the cold-start twin, built at the first failed warm solve
         self.costs = ca.Function("costs", [z, p], [Jsc])
         # layout of z
@@ -199,7 +200,7 @@ class ScenarioNLP:
         iters = int(stats.get("iter_count", 0))
         if not stats["success"]:  # the warm options (small μ, 60 iterations) or stale multipliers
             if self._cold is None:
-                self._cold = ca.nlpsol("scenario_nlp_cold", "ipopt", self._nlp, self._options)
+                self._cold = memo.nlpsol("scenario_nlp_cold", "ipopt", self._nlp, self._options)
             sol = self._cold(x0=guess, p=p, lbx=self.lbx, ubx=self.ubx, lbg=lbg, ubg=ubg)
             stats = self._cold.stats()
             iters += int(stats.get("iter_count", 0))

@@ -42,10 +42,10 @@ def failed(error: str) -> dict:
 def _serve(conn, parent_pid: int) -> None:
     """A worker's life: take a point, run it in this process, send its result; until told
     to stop (``None``) or the sweep is gone."""
-    from rampc_cli.sweep import executors
+    from rampc_cli.sweep import worker
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C: the run in progress and the sweep
-    executors._die_with_parent(parent_pid)
+    worker.die_with_parent(parent_pid)
     while True:
         try:
             msg = conn.recv()
@@ -55,7 +55,7 @@ def _serve(conn, parent_pid: int) -> None:
             os._exit(0)
         key, args = msg
         _test_fault(args)
-        res = executors.run_point(*args)
+        res = worker.run_point(*args)
         res["worker_pid"] = os.getpid()
         try:
             conn.send((key, res))
@@ -160,7 +160,7 @@ class WarmPool:
         self.stopping = False
 
     def run(self, tasks):
-        """``tasks``: ``(key, args)`` pairs (``args`` for :func:`executors.run_point`)."""
+        """``tasks``: ``(key, args)`` pairs (``args`` for :func:`~rampc_cli.sweep.worker.run_point`)."""
         queue = deque(tasks)
         idle = list(self.workers)
         busy: list[WarmWorker] = []
