@@ -1,17 +1,26 @@
-"""Benchmark of sweeps (issue 7) on this machine.
+"""Benchmark of sweeps (issues 7 and 26) on this machine, in one run.
 
-- speed-up: 8 points of aircraft_nmpc (each ~1 s of loop) run one after another in this
-  process, against ``rampc sweep`` on the ``local`` pool and on a Dask LocalCluster, both
-  with 2 workers (target ≥ 1.7× on 2 cores);
-- per-point overhead of each executor: 16 one-step points, (sweep wall time − the same
-  points run serially) / points.
+- **overhead ratio**: the wall of ``run_sweep`` (warm local workers) over 64 points of 10 s
+  aircraft_nmpc (+ noise), against the sum of the points' own closed-loop times (build +
+  loop into a NullSink, nothing recorded, in this process) divided by the workers (target
+  ≤ 1.5×; 2.7× before the warm workers), for ``--log full`` and ``--log summary``; the own
+  times are measured before and after the sweeps and their mean is the yardstick;
+- **Monte Carlo**: the wall of a ``--mc``-point sweep (1 000 by default) of the same
+  scenario with ``--log summary`` (target ≤ 60 s on 2 cores, the floor being the points'
+  own time / 2 ≈ 40 s); ``--mc 0`` skips it;
+- ``--dask``: the same 64 points on a Dask LocalCluster (warm worker per Dask worker).
 
-    python benchmarks/bench_sweep.py [--duration 250]
+Per-point medians are printed too. Timings on a shared machine are noisy: compare the
+ratios of one run, and note the load (``uptime``) printed at the start and end.
+
+    python benchmarks/bench_sweep.py [--points 64] [--duration 10] [--workers 2] [--mc 1000] [--dask]
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import statistics
 import sys
 import tempfile
 import time
@@ -20,58 +29,76 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from rampc_cli.sweep import make_points, run_point, run_sweep  # noqa: E402
+from rampc_cli.record.sink import NullSink  # noqa: E402
+from rampc_cli.runner import StopFlag, build, closed_loop  # noqa: E402
+from rampc_cli.scenario import load_scenario  # noqa: E402
+from rampc_cli.sweep import run_sweep  # noqa: E402
 
 SCN = str(ROOT / "scenarios" / "aircraft_nmpc.yaml")
 SETS = ["noise.type=uniform_ball", "noise.radius=0.05"]
 
 
-def serial(points, duration, tmp):
-    t0 = time.perf_counter()
-    for p in points:
-        run_point(SCN, [*SETS, *p.overrides()], duration, str(Path(tmp) / p.name))
-    return time.perf_counter() - t0
+def own_times(seeds, duration) -> list[float]:
+    """Each point's build + closed loop in this process, nothing recorded."""
+    out = []
+    for s in seeds:
+        scn = load_scenario(SCN, [*SETS, f"seed={s}"], None, duration)
+        t0 = time.perf_counter()
+        closed_loop(scn, build(scn), NullSink(), StopFlag())
+        out.append(time.perf_counter() - t0)
+    return out
 
 
-def swept(executor, seeds, duration, tmp, name):
+def swept(seeds, duration, tmp, name, workers, log, executor="local"):
     t0 = time.perf_counter()
-    res = run_sweep(SCN, sets=SETS, duration=duration, seeds=seeds, executor=executor, workers=2,
-                    name=name, out=tmp)
+    res = run_sweep(SCN, sets=SETS, duration=duration, seeds=seeds, executor=executor,
+                    workers=workers, name=name, out=tmp, log=log)
     wall = time.perf_counter() - t0
-    assert all(p["status"] == "completed" for p in res.points), res.points
-    return wall
+    bad = [p for p in res.points if p["status"] != "completed"]
+    assert not bad, bad[:3]
+    return wall, statistics.median(p["wall_time_s"] for p in res.points)
+
+
+def load() -> str:
+    return " ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--duration", type=float, default=250.0, help="simulated s per point")
-    ap.add_argument("--points", type=int, default=8)
+    ap.add_argument("--points", type=int, default=64)
+    ap.add_argument("--duration", type=float, default=10.0, help="simulated s per point")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--mc", type=int, default=1000, help="points of the Monte Carlo (0: skip)")
+    ap.add_argument("--dask", action="store_true", help="also the 64 points on a Dask LocalCluster")
     args = ap.parse_args()
     seeds = list(range(args.points))
+    w = args.workers
+    print(f"load average at start: {load()}  ({os.cpu_count()} cores)")
     with tempfile.TemporaryDirectory() as tmp:
-        run_point(SCN, SETS, 1.0, str(Path(tmp) / "warmup"))  # imports, first CasADi build
-        s = serial(make_points([], seeds), args.duration, Path(tmp) / "serial")
-        loc = swept("local", seeds, args.duration, tmp, "local")
-        try:
-            dsk = swept("dask", seeds, args.duration, tmp, "dask")
-        except RuntimeError as exc:
-            dsk = None
-            print(f"dask: {exc}")
-        small = list(range(16))
-        s_small = serial(make_points([], small), 0.1, Path(tmp) / "serial-small")
-        loc_small = swept("local", small, 0.1, tmp, "local-small")
-        dsk_small = swept("dask", small, 0.1, tmp, "dask-small") if dsk is not None else None
-    print(f"{args.points} points × {args.duration:g} s simulated (aircraft_nmpc + noise), 2 workers")
-    print(f"serial in one process   {s:7.2f} s")
-    print(f"local process pool      {loc:7.2f} s   speed-up ×{s / loc:.2f}   (target ≥ 1.7)")
-    if dsk is not None:
-        print(f"dask LocalCluster       {dsk:7.2f} s   speed-up ×{s / dsk:.2f}")
-    print(f"per-point overhead (16 one-step points; serial {s_small / 16 * 1e3:.1f} ms/point):")
-    print(f"  local  {(loc_small - s_small) / 16 * 1e3:7.1f} ms/point (incl. pool start-up "
-          f"{loc_small:.2f} s total)")
-    if dsk_small is not None:
-        print(f"  dask   {(dsk_small - s_small) / 16 * 1e3:7.1f} ms/point (incl. cluster start-up "
-              f"{dsk_small:.2f} s total)")
+        own_times(seeds[:4], 1.0)  # imports, first builds
+        before = own_times(seeds, args.duration)
+        walls = {}
+        for log in ("full", "summary"):
+            walls[log] = swept(seeds, args.duration, tmp, f"s-{log}", w, log)
+        if args.dask:
+            walls["dask summary"] = swept(seeds, args.duration, tmp, "s-dask", w, "summary", "dask")
+        after = own_times(seeds, args.duration)
+        own = (sum(before) + sum(after)) / 2
+        print(f"{args.points} points × {args.duration:g} s aircraft_nmpc (+ noise), {w} workers")
+        print(f"own closed loops (build + loop, nothing recorded): sum {own:.2f} s "
+              f"(before {sum(before):.2f}, after {sum(after):.2f}), median "
+              f"{statistics.median(before + after) * 1e3:.1f} ms/point; / {w} workers = {own / w:.2f} s")
+        for log, (wall, med) in walls.items():
+            print(f"sweep --log {log:12s} wall {wall:7.2f} s   ratio ×{wall / (own / w):.2f} "
+                  f"(target ≤ 1.5)   median point {med * 1e3:.1f} ms in its worker")
+        if args.mc:
+            mc_seeds = list(range(args.mc))
+            wall, med = swept(mc_seeds, args.duration, tmp, "mc", w, "summary")
+            per = statistics.median(before + after)
+            print(f"Monte Carlo {args.mc} points --log summary, {w} workers: wall {wall:.1f} s "
+                  f"(target ≤ 60 s; floor ≈ {args.mc * per / w:.1f} s from the own median), "
+                  f"median point {med * 1e3:.1f} ms")
+    print(f"load average at end: {load()}")
 
 
 if __name__ == "__main__":

@@ -175,9 +175,36 @@ def _check_expansion(root, where: str) -> None:
             stack += [(k, False) for k in kids if id(k) not in sizes]
 
 
+_PARSED: dict[tuple[str, str], tuple] = {}  # (text, where) -> parse_yaml's result
+_PARSED_MAX = 64
+
+
 def parse_yaml(text: str, where: str) -> tuple[Any, Any, list[Problem]]:
     """(data, root node or None, duplicate-key problems); YAML errors raise ScenarioError.
-    Nesting depth and alias expansion are bounded before construction."""
+    Nesting depth and alias expansion are bounded before construction.
+
+    The documents parsed last are remembered in this process, so a sweep's worker parses
+    the scenario file and each override's text once, not once per point. Each caller gets
+    its own data (a deep copy: validators may change it) and its own root node (``--set``
+    changes the root in place and copies every node below before it changes it,
+    :func:`~rampc_cli.config.overrides.set_override`)."""
+    import copy
+
+    key = (text, where)
+    hit = _PARSED.get(key)
+    if hit is None:
+        hit = _parse_yaml(text, where)
+        if len(_PARSED) >= _PARSED_MAX:
+            _PARSED.pop(next(iter(_PARSED)))
+        _PARSED[key] = hit
+    data, root, dupes = hit
+    if isinstance(root, yaml.CollectionNode):
+        root = copy.copy(root)
+        root.value = list(root.value)
+    return copy.deepcopy(data), root, list(dupes)
+
+
+def _parse_yaml(text: str, where: str) -> tuple[Any, Any, list[Problem]]:
     loader = None
     try:
         _check_key_count(text, where)

@@ -59,6 +59,9 @@ def git_commit() -> str | None:
         return None
 
 
+SYNC = True  # write_json fsyncs (sweep workers turn it off)
+
+
 class RunDir:
     """One run directory: scenario.yaml, manifest.json, log.mcap, metrics.json, recording.rrd."""
 
@@ -98,12 +101,17 @@ class RunDir:
                            allow_unicode=True)
 
     def write_json(self, path: Path, data: dict) -> None:
+        """Atomically (a whole file or the old one, whoever reads it); on disk before it is
+        renamed (``fsync``) unless :data:`SYNC` is off (sweep workers: the file still
+        survives any process's death; a power cut costs the points since the kernel last
+        wrote back, which ``--resume`` runs again because their files do not load)."""
         tmp = path.with_suffix(path.suffix + ".tmp")
         with open(tmp, "w") as f:
             json.dump(data, f, indent=2)
             f.write("\n")
-            f.flush()
-            os.fsync(f.fileno())
+            if SYNC:
+                f.flush()
+                os.fsync(f.fileno())
         os.replace(tmp, path)
 
     def read_manifest(self) -> dict:

@@ -42,8 +42,10 @@ def failed(error: str) -> dict:
 def _serve(conn, parent_pid: int) -> None:
     """A worker's life: take a point, run it in this process, send its result; until told
     to stop (``None``) or the sweep is gone."""
+    from rampc_cli.record import rundir
     from rampc_cli.sweep import worker
 
+    rundir.SYNC = False  # a point's files are renamed into place whole; see RunDir.write_json
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C: the run in progress and the sweep
     worker.die_with_parent(parent_pid)
     while True:
