@@ -4,7 +4,9 @@
   aircraft_nmpc (+ noise), against the sum of the points' own closed-loop times (build +
   loop into a NullSink, nothing recorded, in this process) divided by the workers (target
   ≤ 1.5×; 2.7× before the warm workers), for ``--log full`` and ``--log summary``; the own
-  times are measured before and after the sweeps and their mean is the yardstick;
+  times are measured ``--workers`` at a time (as the sweep runs them, so both meet the same
+  contention on a shared machine) before and after the sweeps, and their mean is the
+  yardstick;
 - **Monte Carlo**: the wall of a ``--mc``-point sweep (1 000 by default) of the same
   scenario with ``--log summary`` (target ≤ 60 s on 2 cores, the floor being the points'
   own time / 2 ≈ 40 s); ``--mc 0`` skips it;
@@ -49,6 +51,20 @@ def own_times(seeds, duration) -> list[float]:
     return out
 
 
+def _own_one(args):
+    seed, duration = args
+    return own_times([seed], duration)[0]
+
+
+def own_parallel(seeds, duration, workers) -> list[float]:
+    """The same, ``workers`` points at a time in as many processes (forked from this one,
+    warm): on a shared machine the yardstick then meets the contention the sweep meets."""
+    import multiprocessing
+
+    with multiprocessing.get_context("fork").Pool(workers) as pool:
+        return pool.map(_own_one, [(s, duration) for s in seeds], chunksize=1)
+
+
 def swept(seeds, duration, tmp, name, workers, log, executor="local"):
     t0 = time.perf_counter()
     res = run_sweep(SCN, sets=SETS, duration=duration, seeds=seeds, executor=executor,
@@ -76,18 +92,20 @@ def main():
     print(f"load average at start: {load()}  ({os.cpu_count()} cores)")
     with tempfile.TemporaryDirectory() as tmp:
         own_times(seeds[:4], 1.0)  # imports, first builds
-        before = own_times(seeds, args.duration)
+        before = own_parallel(seeds, args.duration, w)
         walls = {}
         for log in ("full", "summary"):
             walls[log] = swept(seeds, args.duration, tmp, f"s-{log}", w, log)
         if args.dask:
             walls["dask summary"] = swept(seeds, args.duration, tmp, "s-dask", w, "summary", "dask")
-        after = own_times(seeds, args.duration)
+        after = own_parallel(seeds, args.duration, w)
+        serial = own_times(seeds[:16], args.duration)
         own = (sum(before) + sum(after)) / 2
         print(f"{args.points} points × {args.duration:g} s aircraft_nmpc (+ noise), {w} workers")
         print(f"own closed loops (build + loop, nothing recorded): sum {own:.2f} s "
               f"(before {sum(before):.2f}, after {sum(after):.2f}), median "
-              f"{statistics.median(before + after) * 1e3:.1f} ms/point; / {w} workers = {own / w:.2f} s")
+              f"{statistics.median(before + after) * 1e3:.1f} ms/point ({w} at a time; one at a "
+              f"time {statistics.median(serial) * 1e3:.1f} ms); / {w} workers = {own / w:.2f} s")
         for log, (wall, med) in walls.items():
             print(f"sweep --log {log:12s} wall {wall:7.2f} s   ratio ×{wall / (own / w):.2f} "
                   f"(target ≤ 1.5)   median point {med * 1e3:.1f} ms in its worker")

@@ -147,3 +147,24 @@ def test_a_sweep_on_a_real_dask_cluster_runs_in_warm_workers(tmp_path):
         assert deterministic(a["metrics"]) == deterministic(b["metrics"])
     assert all(gone(p.pid) for p in started)
     assert all(gone(pid) for pid in pids), "a warm worker outlived its Dask worker"
+
+
+def test_points_sharing_a_memoised_solver_give_the_metrics_of_single_runs(tmp_path):
+    """crane_lampc (IPOPT and an L-BFGS SQP, built once in the one worker and reused by the
+    next points) against fresh `rampc run`s, which build their own."""
+    scn = SCENARIOS / "crane_lampc.yaml"
+    args = ["--duration", "0.5", "--set", "noise.type=uniform_ball", "--set", "noise.radius=0.01"]
+    proc = subprocess.run(rampc_cmd("sweep", scn, "--out", tmp_path, "--seeds", "0..2", "--workers",
+                                    "1", "--log", "summary", *args),
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    points = state(tmp_path / "crane_lampc-sweep")["points"]
+    assert len({p["worker_pid"] for p in points}) == 1
+    for p in points[1:]:
+        run = subprocess.run(rampc_cmd("run", scn, "--out", tmp_path / "single", "--rerun", "off",
+                                       "-q", *args, "--seed", p["seed"]),
+                             capture_output=True, text=True, timeout=300,
+                             env={**os.environ, "RAMPC_NO_SOLVER_MEMO": "1"})
+        assert run.returncode == 0, run.stderr
+        single = json.loads(open(f"{run.stdout.strip().splitlines()[-1]}/metrics.json").read())
+        assert deterministic(p["metrics"]) == deterministic(single)
