@@ -81,7 +81,7 @@ def load() -> str:
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--points", type=int, default=64)
+    ap.add_argument("--points", type=int, default=64, help="points of the overhead ratio (0: skip)")
     ap.add_argument("--duration", type=float, default=10.0, help="simulated s per point")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--mc", type=int, default=1000, help="points of the Monte Carlo (0: skip)")
@@ -91,32 +91,38 @@ def main():
     w = args.workers
     print(f"load average at start: {load()}  ({os.cpu_count()} cores)")
     with tempfile.TemporaryDirectory() as tmp:
-        own_times(seeds[:4], 1.0)  # imports, first builds
-        before = own_parallel(seeds, args.duration, w)
-        walls = {}
-        for log in ("full", "summary"):
-            walls[log] = swept(seeds, args.duration, tmp, f"s-{log}", w, log)
-        if args.dask:
-            walls["dask summary"] = swept(seeds, args.duration, tmp, "s-dask", w, "summary", "dask")
-        after = own_parallel(seeds, args.duration, w)
-        serial = own_times(seeds[:16], args.duration)
-        own = (sum(before) + sum(after)) / 2
-        print(f"{args.points} points × {args.duration:g} s aircraft_nmpc (+ noise), {w} workers")
-        print(f"own closed loops (build + loop, nothing recorded): sum {own:.2f} s "
-              f"(before {sum(before):.2f}, after {sum(after):.2f}), median "
-              f"{statistics.median(before + after) * 1e3:.1f} ms/point ({w} at a time; one at a "
-              f"time {statistics.median(serial) * 1e3:.1f} ms); / {w} workers = {own / w:.2f} s")
-        for log, (wall, med) in walls.items():
-            print(f"sweep --log {log:12s} wall {wall:7.2f} s   ratio ×{wall / (own / w):.2f} "
-                  f"(target ≤ 1.5)   median point {med * 1e3:.1f} ms in its worker")
+        own_times([0], 1.0)  # imports, first builds
+        if args.points:
+            overhead(args, seeds, w, tmp)
         if args.mc:
+            per = statistics.median(own_parallel(list(range(2 * w)), args.duration, w))
             mc_seeds = list(range(args.mc))
             wall, med = swept(mc_seeds, args.duration, tmp, "mc", w, "summary")
-            per = statistics.median(before + after)
-            print(f"Monte Carlo {args.mc} points --log summary, {w} workers: wall {wall:.1f} s "
-                  f"(target ≤ 60 s; floor ≈ {args.mc * per / w:.1f} s from the own median), "
-                  f"median point {med * 1e3:.1f} ms")
+            print(f"Monte Carlo {args.mc} points × {args.duration:g} s --log summary, {w} workers: "
+                  f"wall {wall:.1f} s (target ≤ 60 s; floor ≈ {args.mc * per / w:.1f} s from the own "
+                  f"median now, {per * 1e3:.1f} ms), median point {med * 1e3:.1f} ms in its worker")
     print(f"load average at end: {load()}")
+
+
+def overhead(args, seeds, w, tmp):
+    """Sweep wall / (own closed-loop time / workers), --log full and summary."""
+    before = own_parallel(seeds, args.duration, w)
+    walls = {}
+    for log in ("full", "summary"):
+        walls[log] = swept(seeds, args.duration, tmp, f"s-{log}", w, log)
+    if args.dask:
+        walls["dask summary"] = swept(seeds, args.duration, tmp, "s-dask", w, "summary", "dask")
+    after = own_parallel(seeds, args.duration, w)
+    serial = own_times(seeds[:16], args.duration)
+    own = (sum(before) + sum(after)) / 2
+    print(f"{args.points} points × {args.duration:g} s aircraft_nmpc (+ noise), {w} workers")
+    print(f"own closed loops (build + loop, nothing recorded): sum {own:.2f} s "
+          f"(before {sum(before):.2f}, after {sum(after):.2f}), median "
+          f"{statistics.median(before + after) * 1e3:.1f} ms/point ({w} at a time; one at a "
+          f"time {statistics.median(serial) * 1e3:.1f} ms); / {w} workers = {own / w:.2f} s")
+    for log, (wall, med) in walls.items():
+        print(f"sweep --log {log:12s} wall {wall:7.2f} s   ratio ×{wall / (own / w):.2f} "
+              f"(target ≤ 1.5)   median point {med * 1e3:.1f} ms in its worker")
 
 
 if __name__ == "__main__":

@@ -14,15 +14,17 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import orjson
 
 from rampc_cli.record.mcap_read import RunLog
-from rampc_cli.record.sink import RunMeta, dumps
+from rampc_cli.record.sink import RunMeta, to_json_default
+
+OPTIONS = orjson.OPT_SERIALIZE_NUMPY  # the options of record.sink.dumps
 
 
 class MemorySink:
     def __init__(self):
-        self._payloads: dict[str, list[bytes]] = {}
-        self._times: dict[str, list[int]] = {}
+        self._topics: dict[str, tuple[list[bytes], list[float]]] = {}  # payloads, times
         self._metadata: dict[str, dict] = {}
 
     def open(self, meta: RunMeta) -> None:
@@ -36,18 +38,19 @@ class MemorySink:
 
     def write(self, topic: str, t: float, step: int, data: dict[str, Any]) -> None:
         msg = {"t": t, "step": step, **data} if "t" not in data else {"step": step, **data}
-        payload = dumps(msg)
-        if topic not in self._payloads:
-            self._payloads[topic], self._times[topic] = [], []
-        self._payloads[topic].append(payload)
-        self._times[topic].append(int(round(t * 1e9)))
+        lists = self._topics.get(topic)
+        if lists is None:
+            lists = self._topics[topic] = ([], [])
+        lists[0].append(orjson.dumps(msg, option=OPTIONS, default=to_json_default))  # = dumps
+        lists[1].append(t)
 
     def close(self) -> None:
         pass
 
     def log(self) -> RunLog:
         log = RunLog(Path("<memory>"), metadata=dict(self._metadata))
-        for topic, datas in self._payloads.items():
-            log.messages.add_raw(topic, datas)
-            log.times[topic] = (np.asarray(self._times[topic], np.int64) / 1e9).tolist()
+        for topic, (payloads, times) in self._topics.items():
+            log.messages.add_raw(topic, payloads)
+            # the MCAP's integer nanoseconds: round half to even, as int(round(t * 1e9))
+            log.times[topic] = (np.rint(np.asarray(times, float) * 1e9).astype(np.int64) / 1e9).tolist()
         return log

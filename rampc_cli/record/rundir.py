@@ -97,8 +97,10 @@ class RunDir:
         """``scenario.yaml``: the resolved scenario as UTF-8 YAML (Δ stays Δ, not \\u0394)."""
         self.resolved = resolved
         with open(self.path / "scenario.yaml", "w", encoding="utf-8") as f:
-            yaml.safe_dump(resolved, f, sort_keys=False, default_flow_style=None, width=100,
-                           allow_unicode=True)
+            # libyaml's emitter when PyYAML has it: the same text (checked on every shipped
+            # scenario), 4× faster, which a sweep of short points notices
+            yaml.dump(resolved, f, Dumper=getattr(yaml, "CSafeDumper", yaml.SafeDumper),
+                      sort_keys=False, default_flow_style=None, width=100, allow_unicode=True)
 
     def write_json(self, path: Path, data: dict) -> None:
         """Atomically (a whole file or the old one, whoever reads it); on disk before it is
