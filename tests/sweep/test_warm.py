@@ -91,7 +91,7 @@ def test_the_parquet_table_is_what_open_sweep_reads(tmp_path):
         assert row["metrics"] == p["metrics"]
     sw = open_sweep(sweep_dir)  # no MCAP to recompute from: the table is the source
     assert [r["metrics"] for r in sw.rows] == [p["metrics"] for p in s["points"]]
-    assert sw.records()[5]["controller.horizon"] == "1.5"
+    assert sw.records()[5]["controller.horizon"] == 1.5  # typed as the schema types it
 
 
 def free_port():
