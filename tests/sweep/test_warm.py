@@ -44,6 +44,7 @@ def gone(pid):
         return True
 
 
+@pytest.mark.slow
 def test_a_crashing_or_hanging_point_fails_alone_and_its_worker_is_replaced(tmp_path):
     env = {**os.environ, "RAMPC_SWEEP_TEST_FAULT": json.dumps(FAULTS)}
     proc = subprocess.run(rampc_cmd("sweep", SCN, "--out", tmp_path, "--seeds", "0..9", "--duration",
@@ -71,6 +72,7 @@ def test_a_crashing_or_hanging_point_fails_alone_and_its_worker_is_replaced(tmp_
     assert json.loads((point_dir / "manifest.json").read_text())["log"] == "summary"
 
 
+@pytest.mark.slow
 def test_the_parquet_table_is_what_open_sweep_reads(tmp_path):
     pytest.importorskip("pyarrow")
     from rampc_cli.api import open_sweep
@@ -149,6 +151,7 @@ def test_a_sweep_on_a_real_dask_cluster_runs_in_warm_workers(tmp_path):
     assert all(gone(pid) for pid in pids), "a warm worker outlived its Dask worker"
 
 
+@pytest.mark.slow
 def test_points_sharing_a_memoised_solver_give_the_metrics_of_single_runs(tmp_path):
     """crane_lampc (IPOPT and an L-BFGS SQP, built once in the one worker and reused by the
     next points) against fresh `rampc run`s, which build their own."""
