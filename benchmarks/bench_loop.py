@@ -36,7 +36,8 @@ from rampc_cli.record.logger import LoggerClient  # noqa: E402
 from rampc_cli.record.mcap_sink import McapSink  # noqa: E402
 from rampc_cli.record.rerun_sink import RerunSink  # noqa: E402
 from rampc_cli.record.sink import Fanout, NullSink, RunMeta  # noqa: E402
-from rampc_cli.runner import StopFlag, build, closed_loop, signal_info  # noqa: E402
+from rampc_cli.runner import StopFlag, build, closed_loop  # noqa: E402
+from rampc_cli.runner.run import signal_info  # noqa: E402
 from rampc_cli.scenario import Scenario  # noqa: E402
 
 SCENARIO = ROOT / "scenarios" / "aircraft_nmpc.yaml"
@@ -87,7 +88,7 @@ def step_vs_bare(scn, passes: int) -> dict:
     qp = ctrl.solver
     BIG = 1e30
     m = qp.m
-    Er, hi_r, lo_r = qp.E[qp.rows], qp.x_hi[qp.rows], qp.x_lo[qp.rows]
+    Er, hi_r, lo_r = qp.E[qp.constrained_rows], qp.x_hi[qp.constrained_rows], qp.x_lo[qp.constrained_rows]
     tail = np.concatenate([np.zeros(qp.N * qp.n), ctrl.x_ref, ctrl.u_ref])
 
     def data(y):  # the minimal script's per-state work: the QP's data from the measurement

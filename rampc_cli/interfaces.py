@@ -9,7 +9,8 @@ The closed loop (:mod:`rampc_cli.runner`)::
 
 A :class:`Plant` is the model both sides share (boxes, names, units, ``f``, theory
 constants); a :class:`Controller` sees only ``y``; the truth in :class:`StepInfo` goes to
-the sinks (:class:`rampc_cli.record.sink.Sink`). Solvers return a :class:`SolveResult`.
+the sinks (:class:`rampc_cli.record.sink.Sink`). A :class:`Solver` returns a
+:class:`SolveResult` whose ``path`` (:class:`SolvePath`) says what produced the plan.
 ``Command.t_next`` lets one loop serve every clock: a periodic MPC asks for ``t + δ``,
 AMPC for ``t + T_s`` (re-planning every δ), LAMPC for its self-triggered ``t + Δt_0*``.
 
@@ -22,6 +23,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
+from enum import StrEnum
 from typing import Any, Protocol, TypedDict, runtime_checkable
 
 import numpy as np
@@ -266,18 +268,81 @@ class Controller(Protocol):
 # --------------------------------------------------------------------------- solvers
 
 
-@dataclass
-class SolveResult:
-    """One solve of an optimal control problem: the plan (``u_seq`` (N, m), ``x_pred``
-    (N+1, n)), its ``cost``, how the solver fared (``success``, ``status``, ``iterations``,
-    ``solve_time`` s of the solver call), the ``path`` that produced it and ``extra``."""
+class SolvePath(StrEnum):
+    """What produced the input a controller applied: the ``path`` of ``/controller/status``.
+
+    A ``str`` (``StrEnum``): it compares, hashes and is logged as its value (``"qp"``), the
+    strings of every earlier version."""
+
+    QP = "qp"  # a QP (condensed, tube, scenario tree, min-max), solved (DAQP)
+    NLP = "nlp"  # an NLP, solved (IPOPT)
+    SQP = "sqp"  # lampc: the single-shooting SQP (sqpmethod + DAQP), converged
+    IPOPT_RESCUE = "ipopt_rescue"  # lampc: the SQP did not converge, IPOPT did
+    EXPLICIT = "explicit"  # eampc: the explicit law of a known critical region (4.4)
+    ONLINE = "online"  # eampc: the same mp-QP solved online (DAQP)
+    SOFT = "soft"  # the optimum of the ℓ1-softened problem (relaxed: the hard one failed, or a slack > 0)
+    SHIFTED_FALLBACK = "shifted_fallback"  # the solve failed: the last good plan, shifted
+    UNSOLVED_CLIPPED = "unsolved_clipped"  # no plan at all: the iterate (or a law) clipped to U
+    TERMINAL_LAW = "terminal_law"  # eampc: no plan: the terminal law h clipped to U
+
+    @property
+    def solved(self) -> bool:
+        """The input is the optimum of the problem as stated (not relaxed, not a fallback)."""
+        return self in _SOLVED_PATHS
+
+
+_SOLVED_PATHS = frozenset({SolvePath.QP, SolvePath.NLP, SolvePath.SQP, SolvePath.IPOPT_RESCUE,
+                           SolvePath.EXPLICIT, SolvePath.ONLINE})
+
+
+@dataclass(slots=True, kw_only=True, eq=False)
+class SolveStats:
+    """How one call of a solver fared; the root of the result family (a QP or NLP core's
+    own result adds its decision vector ``z``, an optimal control problem's adds the plan:
+    :class:`SolveResult`)."""
+
+    success: bool
+    status: str  # the solver's own word: "optimal", "Solve_Succeeded", "infeasible", …
+    iterations: int
+    solve_time: float  # seconds, wall clock, solver call only
+
+
+@dataclass(slots=True, kw_only=True, eq=False)
+class SolveResult(SolveStats):
+    """One solve of an optimal control problem (every :class:`Solver` returns one): the plan
+    ``u_seq`` (N, m), the predicted states ``x_pred`` (N+1, n) from ``x_pred[0] = x̄``, its
+    ``cost``, how the solver fared, and ``path``, what the plan is (a solver's own
+    ``path`` when it succeeded; ``soft`` for a relaxed optimum). ``extra``: the solver's
+    own numbers (e.g. ``slack``). A subclass may compute ``cost``/``x_pred`` when first read
+    (:class:`rampc_cli.solvers.qp.QpSolveResult`)."""
 
     u_seq: np.ndarray  # (N, m)
     x_pred: np.ndarray  # (N+1, n)
     cost: float
-    success: bool
-    status: str
-    iterations: int
-    solve_time: float  # seconds, wall clock, solver call only
-    path: str  # "qp" | "nlp"
-    extra: dict = field(default_factory=dict)
+    path: SolvePath
+    extra: Mapping[str, Any] = field(default_factory=dict)
+
+
+@runtime_checkable
+class Solver(Protocol):
+    """An optimal control problem (:class:`rampc_cli.solvers.ocp.OcpSpec` or a robust variant)
+    transcribed once and solved many times; ``path`` is what a successful solve produced.
+
+    ``solve(x0, *, x_ref, u_ref, w, x_bounds, warm)`` from the measured state ``x0`` (n,):
+    ``x_ref`` (n,), ``u_ref`` (m,) the references (None: 0); ``w`` (N, n) the offsets held
+    on the intervals (None: 0); ``x_bounds = (lo, hi)``, (N, n) each, the node bounds
+    ``X_1..X_N`` (None: the problem's own); ``warm = (x_pred, u_seq)`` an initial guess (a
+    solver that keeps its own warm start ignores it). A solver whose problem has no place
+    for ``w`` or ``x_bounds`` refuses them (``ValueError``); a solver may take more keywords
+    (the min-max solvers' uncertainty ``sets``). Returns a :class:`SolveResult`, also when the
+    solve failed (``success`` False: the solver's iterate). ``reset()`` forgets what the
+    solver carries from one solve to the next as part of its algorithm (a carried worst
+    case, a scenario NLP's start); a warm start that only saves time may stay.
+    """
+
+    path: SolvePath
+
+    def solve(self, x0, *, x_ref=None, u_ref=None, w=None, x_bounds=None,
+              warm=None) -> SolveResult: ...
+
+    def reset(self) -> None: ...

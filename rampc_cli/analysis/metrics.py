@@ -30,11 +30,12 @@ from __future__ import annotations
 import numpy as np
 from scipy.integrate import simpson
 
+from rampc_cli.interfaces import SolvePath
 from rampc_cli.record.mcap_read import RunLog
 from rampc_cli.registry import catalogue, cost_from_dict
 
-OK_PATHS = {"qp", "nlp", "sqp", "ipopt_rescue", "explicit", "online"}
-RELAXED_PATHS = {"soft"}  # an optimum of the ℓ1-softened problem: counted as relaxed, not a fallback
+OK_PATHS = frozenset(p for p in SolvePath if p.solved)  # logged as strings: they compare equal
+RELAXED_PATHS = frozenset({SolvePath.SOFT})  # the ℓ1-softened optimum: relaxed, not a fallback
 
 
 def _plant(scn: dict):

@@ -76,7 +76,7 @@ from rampc_cli.controllers.compensation import DelayCompensation
 from rampc_cli.controllers.costs import QuadraticCostConfig
 from rampc_cli.guarantees.check import Theory
 from rampc_cli.guarantees.eampc import EAMPC, Tightening, max_norm_over_box
-from rampc_cli.interfaces import Command
+from rampc_cli.interfaces import Command, SolvePath
 from rampc_cli.plants.base import Box, Plant
 from rampc_cli.solvers.explicit.blocks import BlockPartition, build_explicit
 from rampc_cli.solvers.explicit.build import BuildSettings, grow
@@ -449,7 +449,7 @@ class EampcController:
                     iters, dt = iters + res.iterations, dt + res.solve_time
                     grown |= new is not sub
                     part.replace_part(j, new)
-                    Ub = res.U
+                    Ub = res.z
                 U[blk.u] = Ub
             info = part.info
             info["n_regions"] = part.n_regions
@@ -457,11 +457,12 @@ class EampcController:
                 b["n_regions"] = sub.n_regions
             from rampc_cli.solvers.explicit.mpqp import OnlineResult
 
-            return U, OnlineResult(U, True, "optimal", iters, dt, np.zeros(0)), grown
+            return U, OnlineResult(z=U, success=True, status="optimal", iterations=iters, solve_time=dt,
+                                   lam=np.zeros(0)), grown
         new, res = grow(part, self.qp, theta, self.online)
         grown = new is not part
         self.partition = new
-        return (res.U if res is not None else None), res, grown
+        return (res.z if res is not None else None), res, grown
 
     def reset(self, seed: int | None = None) -> None:
         self.estimator.reset()
@@ -476,9 +477,9 @@ class EampcController:
             shift = self._k - k0
             if shift < self.N:
                 U = np.vstack([Up[shift:], np.repeat(Up[-1:], shift, 0)])
-                return U, "shifted_fallback"
+                return U, SolvePath.SHIFTED_FALLBACK
         h = -self.B_pinv @ (y / self.T + self._drift(y))
-        return np.tile(h, (self.N, 1)), "terminal_law"
+        return np.tile(h, (self.N, 1)), SolvePath.TERMINAL_LAW
 
     def step(self, t: float, y: np.ndarray) -> Command:
         y = np.asarray(y, float)
@@ -491,7 +492,7 @@ class EampcController:
         if self.partition is not None and self.cfg.solver in ("explicit", "auto"):
             region, U = self.partition.evaluate(theta)
             if region >= 0:
-                path, source = "explicit", "known"
+                path, source = SolvePath.EXPLICIT, "known"
         solve_time = time.perf_counter() - t0
         if path is None and self.partition is not None and self.cfg.explicit.grow:
             t1 = time.perf_counter()
@@ -501,13 +502,13 @@ class EampcController:
             success = res is not None
             if res is not None:
                 iters = res.iterations
-                U, path, source = Ug, "online", ("grown" if grown else "none")
+                U, path, source = Ug, SolvePath.ONLINE, ("grown" if grown else "none")
         elif path is None and self.cfg.solver in ("online", "auto"):
             res = self.online.solve(theta)
             solve_time += res.solve_time
             status, success, iters = res.status, res.success, res.iterations
             if res.success:
-                U, path = res.U, "online"
+                U, path = res.z, SolvePath.ONLINE
         elif path is None:
             status, success = "outside_partition", False
         if path is None:
@@ -516,10 +517,10 @@ class EampcController:
             events.append(("warning", f"t={t:.3f}s: no solution at θ ({status}); applying {path}"))
         else:
             self._plan = (self._k, U.reshape(self.N, self.m).copy())
-        if path != self._last_path and self._k > 0 and path in ("explicit", "online"):
+        if path != self._last_path and self._k > 0 and path in (SolvePath.EXPLICIT, SolvePath.ONLINE):
             self._switches += 1
             if self._switches <= MAX_SWITCH_EVENTS:
-                why = " (θ outside the explored regions)" if path == "online" else ""
+                why = " (θ outside the explored regions)" if path is SolvePath.ONLINE else ""
                 more = ("; further path changes are not logged as events"
                         if self._switches == MAX_SWITCH_EVENTS else "")
                 events.append(("info", f"t={t:.3f}s: solve path {self._last_path} → {path}{why}{more}"))

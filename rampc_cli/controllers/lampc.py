@@ -104,7 +104,7 @@ from rampc_cli.controllers.compensation import DelayCompensation
 from rampc_cli.controllers.costs import FlowNormCostConfig, QuadraticCostConfig
 from rampc_cli.guarantees.check import Theory
 from rampc_cli.guarantees.lampc import LAMPC, theory_constants, tightening_radii
-from rampc_cli.interfaces import Command
+from rampc_cli.interfaces import Command, SolvePath
 from rampc_cli.plants.base import Box, Plant
 from rampc_cli.solvers.lam import LamModel, LamNlp, LamSolve
 
@@ -389,20 +389,22 @@ class LampcController:
             X[i + 1] = np.asarray(self.model.step(X[i], U[i]), float).reshape(-1)
         return X, U
 
-    def solve(self, t: float, xbar, zw) -> tuple[LamSolve, str, list]:
+    def solve(self, t: float, xbar, zw) -> tuple[LamSolve, SolvePath, list]:
         """Solve (3.5) from the initial point ``zw``: ``(result, path, events)``. ``solver:
         sqp`` tries SQP first and, when it does not converge, IPOPT (path ``ipopt_rescue``,
         an event); ``solver: ipopt`` runs IPOPT only (path ``nlp``)."""
         if self.cfg.solver == "ipopt":
-            return self.nlp.solve_ipopt(xbar, zw), "nlp", []
+            res = self.nlp.solve_ipopt(xbar, zw)
+            return res, res.path, []
         fast = self.nlp.solve_sqp(xbar, zw[self.nlp.nz_x:])
         if fast.success:
-            return fast, "sqp", []
+            return fast, fast.path, []
         res = self.nlp.solve_ipopt(xbar, zw)
         res.solve_time += fast.solve_time
+        res.path = SolvePath.IPOPT_RESCUE
         msg = (f"t={t:.3f}s: SQP {fast.status} after {fast.iterations} iterations; "
                f"IPOPT from the same start: {res.status}")
-        return res, "ipopt_rescue", [("info", msg)]
+        return res, res.path, [("info", msg)]
 
     # -- the controller interface ---------------------------------------------------------
     def reset(self, seed: int | None = None) -> None:
@@ -426,13 +428,13 @@ class LampcController:
         z, cost, success, status, post = res.z, res.cost, res.success, res.status, res.post
         if not success:
             if self._U_prev is not None:
-                z, path = zw, "shifted_fallback"
+                z, path = zw, SolvePath.SHIFTED_FALLBACK
                 events.append(("warning", f"t={t:.3f}s: solver {status}; applying the shifted "
                                           "previous plan with h appended (3.11)"))
             else:
                 X, U = self.unpack(z)
                 U = np.clip(U, self.U.lower, self.U.upper)
-                z, path = self.pack(self.rollout(xbar, U), U), "unsolved_clipped"
+                z, path = self.pack(self.rollout(xbar, U), U), SolvePath.UNSOLVED_CLIPPED
                 events.append(("error", f"t={t:.3f}s: solver {status} and no previous plan; "
                                         "applying its iterate clipped to U"))
             cost, post = float(self.J_fun(z, xbar)), None

@@ -30,7 +30,7 @@ from rampc_cli.controllers.nmpc import MpcConfigBase, NmpcController
 from rampc_cli.controllers.uncertainty import Bounds
 from rampc_cli.guarantees.check import Theory
 from rampc_cli.guarantees.multistage import MULTISTAGE
-from rampc_cli.interfaces import Command
+from rampc_cli.interfaces import Command, SolvePath
 from rampc_cli.plants.base import Plant
 
 
@@ -98,22 +98,21 @@ class MultistageController(NmpcController):
 
     def reset(self, seed: int | None = None) -> None:
         super().reset(seed)
-        if hasattr(self.solver, "reset"):  # the NLP's warm start
-            self.solver.reset()
+        self.solver.reset()  # the NLP's warm start (a Solver: interfaces.Solver)
 
     def step(self, t: float, y: np.ndarray) -> Command:
         res, path, events = self.plan(t, y)
         u_seq, x_pred = res.u_seq, res.x_pred
         slack = float(res.extra.get("slack", 0.0)) if res.success else 0.0
-        if path in ("qp", "nlp") and slack > 1e-7:
-            path = "soft"
+        if path in (SolvePath.QP, SolvePath.NLP) and slack > 1e-7:
+            path = SolvePath.SOFT
         u = u_seq[0] if self.U is None else self.U.clip(u_seq[0])
         info = {
             "/controller/cost": {"cost": float(res.cost)},
             "/controller/solve_time": {"solve_time": float(res.solve_time)},
             "/controller/status": {"status": res.status, "success": bool(res.success),
                                    "iterations": int(res.iterations), "path": path,
-                                   "relaxed": path == "soft", "slack": slack},
+                                   "relaxed": path is SolvePath.SOFT, "slack": slack},
             "/controller/prediction": {"t": (t + self._t_grid).tolist(),
                                        "x": np.asarray(x_pred).tolist(),
                                        "u": np.asarray(u_seq).tolist()},

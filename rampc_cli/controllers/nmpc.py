@@ -25,7 +25,7 @@ from rampc_cli.controllers.compensation import DelayCompensation
 from rampc_cli.controllers.costs import QuadraticCostConfig
 from rampc_cli.guarantees.check import Theory
 from rampc_cli.guarantees.nmpc import NMPC
-from rampc_cli.interfaces import Command, SolveResult
+from rampc_cli.interfaces import Command, SolvePath, SolveResult
 from rampc_cli.plants.base import Box, Plant
 from rampc_cli.solvers.ocp import OcpSpec, riccati_terminal_weight, shifted_plan
 
@@ -33,6 +33,8 @@ try:  # the ufunc np.clip ends in
     from numpy._core.umath import clip as _clip
 except ImportError:  # numpy < 2
     from numpy.core.umath import clip as _clip
+
+_QP = SolvePath.QP  # a module global: one lookup on the per-update path
 
 
 class MpcConfigBase(HorizonPeriod, DelayCompensation):
@@ -141,7 +143,7 @@ class NmpcController:
         self.U = self.spec.U
         self._t_grid = np.arange(self.N + 1) * self.dt
         self._u_lo, self._u_hi = (None, None) if self.U is None else (self.U.lower, self.U.upper)
-        self._warm = self.solver.path == "nlp"  # the NLP starts from the shifted plan
+        self._warm = self.solver.path is SolvePath.NLP  # the NLP starts from the shifted plan
         self._m = plant.m
         # the condensed QP's per-update path (CondensedQP.solve_state), with these references
         self._solve_state = getattr(self.solver, "solve_state", None)
@@ -168,7 +170,7 @@ class NmpcController:
         if res.success:
             self._plan = (t, res)
             path = res.path
-            if path != "soft":
+            if path is not SolvePath.SOFT:
                 return res, path, []
             return res, path, [(
                 "warning", f"t={t:.3f}s: the hard problem is infeasible ({res.extra['hard_status']}); "
@@ -179,11 +181,12 @@ class NmpcController:
                 x_pred, u_seq = self.shifted(t)
                 msg = (f"t={t:.3f}s: solver {res.status}; applying the plan of "
                        f"t={self._plan[0]:.3f}s shifted by {k} step(s)")
-                plan = SolveResult(u_seq, x_pred, res.cost, res.success, res.status,
-                                   res.iterations, res.solve_time, res.path, res.extra)
-                return plan, "shifted_fallback", [("warning", msg)]
+                plan = SolveResult(u_seq=u_seq, x_pred=x_pred, cost=res.cost, success=res.success,
+                                   status=res.status, iterations=res.iterations,
+                                   solve_time=res.solve_time, path=res.path, extra=res.extra)
+                return plan, SolvePath.SHIFTED_FALLBACK, [("warning", msg)]
         msg = f"t={t:.3f}s: solver {res.status} and no previous plan left; applying its iterate clipped to U"
-        return res, "unsolved_clipped", [("error", msg)]
+        return res, SolvePath.UNSOLVED_CLIPPED, [("error", msg)]
 
     def shifted(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """``(x_pred, u_seq)`` of the last good plan shifted to ``t``, the last node and input
@@ -197,11 +200,11 @@ class NmpcController:
     def step(self, t: float, y: np.ndarray) -> Command:
         if self._solve_state is not None:  # the condensed QP: y → u in the fewest operations
             res = self._solve_state(y)
-            if res.success and res.path == "qp":
+            if res.success and res.path is _QP:
                 self._plan = (t, res)
                 u0 = res.U[:self._m]
                 u = u0 if self._u_lo is None else _clip(u0, self._u_lo, self._u_hi)
-                return Command(u, t + self.dt, NmpcInfo(t, self._t_grid, res, "qp"), [])
+                return Command(u, t + self.dt, NmpcInfo(t, self._t_grid, res, _QP), [])
             plan, path, events = self.settle(t, res)
         else:
             plan, path, events = self.plan(t, y)
@@ -218,7 +221,7 @@ class NmpcInfo(Mapping):
 
     __slots__ = ("t", "grid", "plan", "path", "_status", "_all")
 
-    def __init__(self, t: float, grid: np.ndarray, plan, path: str):
+    def __init__(self, t: float, grid: np.ndarray, plan, path: SolvePath):
         self.t, self.grid, self.plan, self.path = t, grid, plan, path
         self._status = self._all = None
 
@@ -227,7 +230,7 @@ class NmpcInfo(Mapping):
             plan, path = self.plan, self.path
             self._status = {"status": plan.status, "success": plan.success,
                             "iterations": plan.iterations, "path": path}
-            if path == "soft":
+            if path is SolvePath.SOFT:
                 self._status["relaxed"], self._status["slack"] = True, plan.extra["slack"]
         return self._status
 

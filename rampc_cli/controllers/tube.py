@@ -41,7 +41,7 @@ from rampc_cli.controllers.nmpc import QpOnlyConfig
 from rampc_cli.controllers.uncertainty import Bounds
 from rampc_cli.guarantees.check import Theory
 from rampc_cli.guarantees.tube import TUBE
-from rampc_cli.interfaces import Command
+from rampc_cli.interfaces import Command, SolvePath
 from rampc_cli.plants.base import Plant
 from rampc_cli.solvers.invariant_sets import (
     MrpiApproximation,
@@ -195,17 +195,18 @@ class TubeController:
         res = self.solver.solve(y, x_ref=self.x_ref, u_ref=self.u_ref)
         slack = float(res.extra.get("slack", 0.0))
         if res.success:
-            v_seq, z_pred, path = res.u_seq, res.x_pred, ("soft" if slack > 1e-7 else "qp")
+            v_seq, z_pred, path = res.u_seq, res.x_pred, (SolvePath.SOFT if slack > 1e-7 else SolvePath.QP)
             self._plan = (t, v_seq, z_pred)
         elif self._plan is not None and int(round((t - self._plan[0]) / self.dt)) < self.N:
             k = int(round((t - self._plan[0]) / self.dt))
             v_seq = shifted_plan(self._plan[1], k)
             z_pred = np.vstack([self._plan[2][k:], np.repeat(self._plan[2][-1:], k, 0)])
-            path = "shifted_fallback"
+            path = SolvePath.SHIFTED_FALLBACK
             events.append(("warning", f"t={t:.3f}s: tube QP {res.status}; applying the nominal "
                                       f"plan of t={self._plan[0]:.3f}s shifted by {k} step(s) with its feedback"))
         else:
-            v_seq, z_pred, path = np.zeros((self.N, self.plant.m)), np.repeat(y[None], self.N + 1, 0), "unsolved_clipped"
+            v_seq, z_pred, path = (np.zeros((self.N, self.plant.m)), np.repeat(y[None], self.N + 1, 0),
+                                   SolvePath.UNSOLVED_CLIPPED)
             events.append(("error", f"t={t:.3f}s: tube QP {res.status} and no plan left; applying K x clipped to U"))
         u = self.U.clip(v_seq[0] + self.K @ (y - z_pred[0]))
         info.update({
@@ -213,7 +214,7 @@ class TubeController:
             "/controller/solve_time": {"solve_time": float(res.solve_time)},
             "/controller/status": {"status": res.status, "success": bool(res.success),
                                    "iterations": int(res.iterations), "path": path,
-                                   "relaxed": path == "soft", "slack": slack},
+                                   "relaxed": path is SolvePath.SOFT, "slack": slack},
             "/controller/prediction": {"t": (t + self._t_grid).tolist(),
                                        "x": np.asarray(z_pred).tolist(),
                                        "u": np.asarray(v_seq).tolist()},

@@ -11,7 +11,9 @@ backends themselves: :mod:`rampc_cli.backends.sim`, :mod:`rampc_cli.backends.noi
 
 from __future__ import annotations
 
-FALLBACK_PATHS = frozenset({"shifted_fallback", "unsolved_clipped"})
+from rampc_cli.interfaces import SolvePath
+
+FALLBACK_PATHS = frozenset({SolvePath.SHIFTED_FALLBACK, SolvePath.UNSOLVED_CLIPPED})
 FALLBACKS_IN_A_ROW = 50
 
 

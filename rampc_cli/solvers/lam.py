@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rampc_cli.config.lazy import lazy
+from rampc_cli.interfaces import SolvePath, SolveResult
 from rampc_cli.solvers import memo
 from rampc_cli.solvers.nlp import ipopt_options
 
@@ -54,18 +55,15 @@ class LamModel:
     flow: ca.Function  # (x, u) -> f(x, u)
 
 
-@dataclass
-class LamSolve:
-    """One solve: the plan as the multiple-shooting vector ``z`` and how the solver fared."""
+@dataclass(slots=True, kw_only=True, eq=False)
+class LamSolve(SolveResult):
+    """One solve of (3.5): a :class:`~rampc_cli.interfaces.SolveResult` (``u_seq``, ``x_pred``
+    the LAM plan, unpacked from ``z``; ``path`` ``nlp`` for IPOPT, ``sqp`` for the SQP) with
+    the multiple-shooting vector ``z`` itself and ``post``, :meth:`LamNlp.post` of ``z`` when
+    the solver computed it already."""
 
     z: np.ndarray
-    cost: float
-    success: bool
-    status: str
-    iterations: int
-    solve_time: float  # s, wall clock, solver call only
-    solver: str  # "ipopt" | "sqp"
-    post: tuple | None = None  # LamNlp.post of z, when the solver computed it already
+    post: tuple | None = None
 
 
 class LamNlp:
@@ -181,8 +179,8 @@ class LamNlp:
         sol = self.ipopt(x0=guess_z, p=xbar, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg)
         dt = time.perf_counter() - t0
         st = self.ipopt.stats()
-        return LamSolve(np.asarray(sol["x"], float).reshape(-1), float(sol["f"]), bool(st["success"]),
-                        str(st["return_status"]), int(st.get("iter_count", 0)), dt, "ipopt")
+        return self._result(np.asarray(sol["x"], float).reshape(-1), float(sol["f"]), st, dt,
+                            SolvePath.NLP)
 
     def solve_sqp(self, xbar, guess_U) -> LamSolve:
         """SQP (DAQP, L-BFGS) on the single-shooting form from the inputs ``guess_U`` (N, m);
@@ -195,8 +193,14 @@ class LamNlp:
         dt = time.perf_counter() - t0
         st = self.sqp.stats()
         z, *post = self.post_u(xbar, sol["x"].reshape((self.m, self.N)))
-        return LamSolve(np.asarray(z, float).reshape(-1), float(sol["f"]), bool(st["success"]),
-                        str(st["return_status"]), int(st.get("iter_count", 0)), dt, "sqp", tuple(post))
+        return self._result(np.asarray(z, float).reshape(-1), float(sol["f"]), st, dt,
+                            SolvePath.SQP, tuple(post))
+
+    def _result(self, z, cost, stats, dt, path, post=None) -> LamSolve:
+        X, U = self.unpack(z)
+        return LamSolve(u_seq=U, x_pred=X, cost=cost, success=bool(stats["success"]),
+                        status=str(stats["return_status"]), iterations=int(stats.get("iter_count", 0)),
+                        solve_time=dt, path=path, z=z, post=post)
 
     def violation(self, z, xbar) -> float:
         """Largest violation of the problem at ``x̄`` by ``z``: ``g(z)`` against

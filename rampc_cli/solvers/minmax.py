@@ -73,8 +73,9 @@ import time
 import numpy as np
 import scipy.linalg as sla
 
+from rampc_cli.interfaces import SolvePath, SolveResult
 from rampc_cli.solvers.daqp_workspace import BIG, DaqpWorkspace, daqp_status
-from rampc_cli.solvers.ocp import OcpSpec, SolveResult
+from rampc_cli.solvers.ocp import OcpSpec
 from rampc_cli.solvers.qp import CondensedQP
 
 
@@ -127,7 +128,7 @@ def tube_coefficients(A: np.ndarray, dt: float, N: int, order: int = 16) -> np.n
 class MinmaxQP:
     """Epigraph scenario QP with robust (support-function) or scenario-wise constraints."""
 
-    path = "qp"
+    path = SolvePath.QP
 
     def __init__(self, spec: OcpSpec, *, constraints: str = "set", cuts: int = 2,
                  soft: float | None = 1e3, eps_s: float = 1e-6, eps_slack: float = 1e-3,
@@ -140,9 +141,9 @@ class MinmaxQP:
         self.n, self.m, self.N, self.nu = n, m, N, N * m
         self.iw = slice(n, n + N * n)
         self.Fw = base.F[:, self.iw]  # (nu, N n)
-        self.Yw = base.Y[self.iw, :]  # (N n, np)
+        self.Yw = base.Y[self.iw, :]  # (N n, n_params)
         self.Yww = base.Y[self.iw, self.iw]
-        self.Ewr = base.E[base.rows][:, self.iw]  # constrained node rows × offsets
+        self.Ewr = base.E[base.constrained_rows][:, self.iw]  # constrained node rows × offsets
         self.dirs = unit_directions(n)
         self.D = len(self.dirs)
         self.cuts, self.cut_tol = int(cuts), float(cut_tol)
@@ -156,7 +157,7 @@ class MinmaxQP:
             for i in range(k):
                 Tm[(k - 1) * n:k * n, i] = self.beta[k - 1 - i]
         self.Tm = Tm
-        self.rows = base.rows
+        self.rows = base.constrained_rows
         L = self.L = len(self.rows)
         self.blocks = self.S if constraints == "scenarios" else 1
         ns = L if self.soft is not None else 0  # one slack per constrained node row
@@ -336,5 +337,6 @@ class MinmaxQP:
         nan = float("nan")
         self.last = {"scenarios": 0, "solves": 0, "cost_nominal": nan, "cost_scenario_max": nan,
                      "cost_worst_found": nan, "violation": nan}
-        return SolveResult(np.zeros((N, self.m)), x_pred, nan, False, status, 0, 0.0, self.path,
-                           dict(self.last))
+        return SolveResult(u_seq=np.zeros((N, self.m)), x_pred=x_pred, cost=nan, success=False,
+                           status=status, iterations=0, solve_time=0.0, path=self.path,
+                           extra=dict(self.last))

@@ -49,13 +49,14 @@ from __future__ import annotations
 import numpy as np
 
 from rampc_cli.config.lazy import lazy
+from rampc_cli.interfaces import SolvePath, SolveResult
 from rampc_cli.solvers.minmax import (
     ball_sets,
     shifted_directions,
     unit_directions,
     worst_directions,
 )
-from rampc_cli.solvers.ocp import OcpSpec, SolveResult
+from rampc_cli.solvers.ocp import OcpSpec
 from rampc_cli.solvers.scenario_nlp import ScenarioNLP
 
 ca = lazy("casadi")
@@ -64,7 +65,7 @@ ca = lazy("casadi")
 class MinmaxNLP:
     """Scenario-epigraph NLP of Problem 2 for a nonlinear plant (module docstring)."""
 
-    path = "nlp"
+    path = SolvePath.NLP
 
     def __init__(self, spec: OcpSpec, *, constraints: str = "scenarios", cuts: int = 2,
                  soft: float | None = 1e3, substeps: int = 4, mm_iterations: int = 30,

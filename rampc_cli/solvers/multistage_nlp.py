@@ -14,12 +14,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from rampc_cli.solvers.ocp import OcpSpec, SolveResult
+from rampc_cli.interfaces import SolvePath, SolveResult
+from rampc_cli.solvers.ocp import OcpSpec, refuse_unsupported
 from rampc_cli.solvers.scenario_nlp import ScenarioNLP
 
 
 class MultistageNLP:
-    path = "nlp"
+    path = SolvePath.NLP
 
     def __init__(self, spec: OcpSpec, branches: np.ndarray, soft: float | None = None,
                  substeps: int = 4):
@@ -35,7 +36,12 @@ class MultistageNLP:
     def reset(self) -> None:
         self.nlp.reset()
 
-    def solve(self, x, *, x_ref=None, u_ref=None, x_bounds=None, **_ignored) -> SolveResult:
+    def solve(self, x, *, x_ref=None, u_ref=None, w=None, x_bounds=None, warm=None) -> SolveResult:
+        """The tree NLP from the measured ``x`` (node bounds ``x_bounds``, else X): ``u_seq``,
+        ``x_pred`` of the centre branch, the expected cost (``last``: every branch). The
+        branches are its offsets: ``w`` is refused; ``warm`` is ignored (each branch starts
+        from its own last solution)."""
+        refuse_unsupported("the multi-stage NLP", w=w)
         n, m = self.n, self.m
         x = np.asarray(x, float).reshape(n)
         xr = np.zeros(n) if x_ref is None else np.asarray(x_ref, float)

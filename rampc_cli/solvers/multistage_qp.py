@@ -21,13 +21,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from rampc_cli.solvers.ocp import OcpSpec, SolveResult
+from rampc_cli.interfaces import SolvePath, SolveResult
+from rampc_cli.solvers.ocp import OcpSpec, refuse_unsupported
 from rampc_cli.solvers.qp import CondensedQP
 from rampc_cli.solvers.soft_qp import SoftRowsQP
 
 
 class MultistageQP:
-    path = "qp"
+    path = SolvePath.QP
 
     def __init__(self, spec: OcpSpec, branches: np.ndarray, soft: float | None = None):
         base = CondensedQP(spec)
@@ -47,8 +48,8 @@ class MultistageQP:
             S[m:, c0:c0 + (N - 1) * m] = np.eye((N - 1) * m)
             self.S.append(S)
         H = sum(w * S.T @ base.H @ S for w, S in zip(self.w, self.S))
-        Gr = base.G[base.rows]
-        A = np.vstack([Gr @ S for S in self.S]) if len(base.rows) else np.zeros((0, self.nv))
+        Gr = base.G[base.constrained_rows]
+        A = np.vstack([Gr @ S for S in self.S]) if len(base.constrained_rows) else np.zeros((0, self.nv))
         self.soft = None if soft is None else float(soft)
         self.qp = SoftRowsQP(H, A, self.soft)
         if spec.U is None:
@@ -61,15 +62,23 @@ class MultistageQP:
     def params(self, x, x_ref, u_ref):
         return [self.base.params(x, x_ref, u_ref, np.tile(d, self.N)) for d in self.branches]
 
-    def solve(self, x, *, x_ref=None, u_ref=None, **_ignored) -> SolveResult:
+    def reset(self) -> None:
+        """Nothing to forget (each solve is a strictly convex QP)."""
+
+    def solve(self, x, *, x_ref=None, u_ref=None, w=None, x_bounds=None, warm=None) -> SolveResult:
+        """The tree QP from the measured ``x``: ``u_seq``, ``x_pred`` of the centre branch, the
+        expected cost (``last``: every branch). The branches are its offsets and X its node
+        bounds: ``w`` and ``x_bounds`` are refused; ``warm`` is not needed."""
+        refuse_unsupported("the multi-stage QP", w=w, x_bounds=x_bounds)
         b = self.base
         ps = self.params(x, x_ref, u_ref)
         f = sum(w * S.T @ (b.F @ p) for w, S, p in zip(self.w, self.S, ps))
-        Ep = [b.E[b.rows] @ p for p in ps]
-        r_lo = np.concatenate([b.x_lo[b.rows] - e for e in Ep])
-        r_hi = np.concatenate([b.x_hi[b.rows] - e for e in Ep])
+        rows = b.constrained_rows
+        Ep = [b.E[rows] @ p for p in ps]
+        r_lo = np.concatenate([b.x_lo[rows] - e for e in Ep])
+        r_hi = np.concatenate([b.x_hi[rows] - e for e in Ep])
         s = self.qp.solve(f, self.v_lo, self.v_hi, r_lo, r_hi)
-        Us = [S @ s.v for S in self.S]
+        Us = [S @ s.z for S in self.S]
         costs = [float(0.5 * U @ b.H @ U + p @ b.F.T @ U + 0.5 * p @ b.Y @ p) for U, p in zip(Us, ps)]
         preds = [np.vstack([p[:self.n], (b.G @ U + b.E @ p).reshape(self.N, self.n)])
                  for U, p in zip(Us, ps)]

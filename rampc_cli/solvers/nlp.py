@@ -14,8 +14,9 @@ import time
 import numpy as np
 
 from rampc_cli.config.lazy import lazy
+from rampc_cli.interfaces import SolvePath, SolveResult
 from rampc_cli.solvers import memo
-from rampc_cli.solvers.ocp import OcpSpec, SolveResult
+from rampc_cli.solvers.ocp import OcpSpec
 
 ca = lazy("casadi")
 
@@ -50,7 +51,9 @@ def rk4_interval(f: ca.Function, n: int, m: int, dt: float, substeps: int, stage
 
 
 class MultipleShootingNLP:
-    path = "nlp"
+    """Build once, solve many times (IPOPT): a :class:`~rampc_cli.interfaces.Solver`."""
+
+    path = SolvePath.NLP
 
     def __init__(self, spec: OcpSpec, substeps: int = 4, options: dict | None = None):
         plant = spec.plant
@@ -85,6 +88,10 @@ class MultipleShootingNLP:
         uhi = spec.U.upper if spec.U is not None else np.full(m, np.inf)
         self.u_lo, self.u_hi = np.tile(ulo, N), np.tile(uhi, N)
         self._guess = None
+
+    def reset(self) -> None:
+        """Nothing to forget: the last solution is only IPOPT's start (the same measurement
+        then gives the same plan to IPOPT's tolerance)."""
 
     def solve(self, x0, *, x_ref=None, u_ref=None, w=None, x_bounds=None,
               warm=None) -> SolveResult:

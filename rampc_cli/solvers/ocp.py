@@ -126,6 +126,14 @@ def riccati_terminal_weight(plant: Plant, Q, R, dt) -> np.ndarray:
     return sla.solve_discrete_are(d.Ad, d.Bd, Qd, Rd, s=Nd)
 
 
+def refuse_unsupported(solver: str, **given) -> None:
+    """``ValueError`` naming each solve argument in ``given`` that is not None: the
+    :class:`~rampc_cli.interfaces.Solver` arguments ``solver``'s problem has no place for."""
+    bad = [name for name, value in given.items() if value is not None]
+    if bad:
+        raise ValueError(f"{solver} takes no {' or '.join(bad)}: its problem has no place for them")
+
+
 def shifted_plan(u_seq: np.ndarray, shift: int) -> np.ndarray:
     """The previous plan advanced by ``shift`` intervals, the last input repeated."""
     if shift <= 0:

@@ -31,6 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rampc_cli.config.lazy import lazy
+from rampc_cli.interfaces import SolveStats
 from rampc_cli.solvers import memo
 from rampc_cli.solvers.nlp import ipopt_options, rk4_interval
 from rampc_cli.solvers.ocp import OcpSpec
@@ -47,13 +48,12 @@ EXPAND_NODES = 100_000
 WARM_OPTIONS = {"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-4, "ipopt.max_iter": 60}
 
 
-@dataclass
-class ScenarioSolve:
+@dataclass(slots=True, kw_only=True, eq=False)
+class ScenarioSolve(SolveStats):
+    """One solve of :class:`ScenarioNLP`: its decision vector ``z`` (layout: :meth:`ScenarioNLP.inputs`,
+    :meth:`~ScenarioNLP.states`)."""
+
     z: np.ndarray
-    success: bool
-    status: str
-    iterations: int
-    solve_time: float
 
 
 class ScenarioNLP:
@@ -210,4 +210,5 @@ class ScenarioNLP:
         if ok:
             self._z, self._age = z, 0
             self._lam = (np.asarray(sol["lam_x"]).reshape(-1), np.asarray(sol["lam_g"]).reshape(-1))
-        return ScenarioSolve(z, ok, str(stats["return_status"]), iters, dt)
+        return ScenarioSolve(z=z, success=ok, status=str(stats["return_status"]), iterations=iters,
+                             solve_time=dt)

@@ -22,17 +22,17 @@ import daqp
 import numpy as np
 import scipy.linalg as sla
 
+from rampc_cli.interfaces import SolveStats
 from rampc_cli.solvers.daqp_workspace import BIG, DAQP_STATUS
 
 
-@dataclass
-class SoftSolve:
-    v: np.ndarray
-    slack: np.ndarray  # σ per row (zeros when hard)
-    success: bool
-    status: str
-    iterations: int
-    solve_time: float
+@dataclass(slots=True, kw_only=True, eq=False)
+class SoftSolve(SolveStats):
+    """One solve of :class:`SoftRowsQP`: ``z`` the decision ``v`` of the module docstring and
+    ``slack`` its ``σ``, one per row (zeros when hard)."""
+
+    z: np.ndarray
+    slack: np.ndarray
 
 
 class SoftRowsQP:
@@ -74,8 +74,9 @@ class SoftRowsQP:
             flag, _ = model.setup(self.H, f, self.A, bu, bl)
             if flag < 0:  # e.g. crossing bounds: nothing to solve, try a fresh setup next time
                 v = np.zeros(self.nv)
-                return SoftSolve(v, np.zeros(self.L), False, DAQP_STATUS.get(int(flag), f"daqp_{flag}"),
-                                 0, time.perf_counter() - t0)
+                return SoftSolve(z=v, slack=np.zeros(self.L), success=False,
+                                 status=DAQP_STATUS.get(int(flag), f"daqp_{flag}"), iterations=0,
+                                 solve_time=time.perf_counter() - t0)
             self._model = model
         else:
             self._model.update(f=f, bupper=bu, blower=bl)
@@ -83,6 +84,6 @@ class SoftRowsQP:
         dt = time.perf_counter() - t0
         x = np.asarray(x, float)
         slack = x[self.nv:] if self.soft is not None else np.zeros(self.L)
-        return SoftSolve(x[:self.nv], np.maximum(slack, 0.0), int(flag) > 0,
-                         DAQP_STATUS.get(int(flag), f"daqp_{int(flag)}"),
-                         int(info.get("iterations", 0)), dt)
+        return SoftSolve(z=x[:self.nv], slack=np.maximum(slack, 0.0), success=int(flag) > 0,
+                         status=DAQP_STATUS.get(int(flag), f"daqp_{int(flag)}"),
+                         iterations=int(info.get("iterations", 0)), solve_time=dt)

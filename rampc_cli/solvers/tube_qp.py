@@ -30,8 +30,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from rampc_cli.interfaces import SolvePath, SolveResult
 from rampc_cli.solvers.invariant_sets import Zonotope
-from rampc_cli.solvers.ocp import OcpSpec, SolveResult
+from rampc_cli.solvers.ocp import OcpSpec, refuse_unsupported
 from rampc_cli.solvers.qp import CondensedQP
 from rampc_cli.solvers.soft_qp import SoftRowsQP
 
@@ -79,7 +80,7 @@ class TubeQP:
     """The tube QP; ``x − z_0 ∈ Z`` by facets (``n = 2``, decision ``z_0``) or generators
     (decision ``ξ``, ``z_0 = x − Gz ξ``). Both are ``z_0 = T e + c·x`` in the extra decision ``e``."""
 
-    path = "qp"
+    path = SolvePath.QP
 
     def __init__(self, spec: OcpSpec, K: np.ndarray, Z: Zonotope, soft: float | None = None,
                  eps_e: float = 1e-6, representation: str = "auto"):
@@ -129,7 +130,14 @@ class TubeQP:
         self.qp = SoftRowsQP(H, A_soft, self.soft, A_hard=A_hard)
         self.last: dict = {}
 
-    def solve(self, x, *, x_ref=None, u_ref=None, **_ignored) -> SolveResult:
+    def reset(self) -> None:
+        """Nothing to forget (each solve is a strictly convex QP)."""
+
+    def solve(self, x, *, x_ref=None, u_ref=None, w=None, x_bounds=None, warm=None) -> SolveResult:
+        """The tube QP from the measured ``x``: ``u_seq`` is the nominal ``v``, ``x_pred`` the
+        nominal ``z_0..z_N`` (``extra``: ``z0``, ``slack``). Its sets are the tightened ones
+        and ``Δ`` lives in ``Z``: ``w`` and ``x_bounds`` are refused; ``warm`` is not needed."""
+        refuse_unsupported("the tube QP", w=w, x_bounds=x_bounds)
         b = self.base
         n = self.n
         x = np.asarray(x, float).reshape(n)
@@ -147,7 +155,7 @@ class TubeQP:
             s = self.qp.solve(f, self.v_lo, self.v_hi, r_lo, r_hi, cx - self.h, cx + self.h)
         else:
             s = self.qp.solve(f, self.v_lo, self.v_hi, r_lo, r_hi)
-        U, e = s.v[:self.nu], s.v[self.nu:]
+        U, e = s.z[:self.nu], s.z[self.nu:]
         z0 = self.T @ e + t
         pz = b.params(z0, x_ref, u_ref)
         cost = float(0.5 * U @ b.H @ U + pz @ b.F.T @ U + 0.5 * pz @ b.Y @ pz)

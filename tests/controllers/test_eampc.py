@@ -65,8 +65,8 @@ def _explicit_equals_online(part, online, qp, n=20000, seed=12345):
         assert r == rb
         if res.success:
             n_feasible += 1
-            assert np.max(np.abs(U - res.U)) < 1e-9
-            assert np.max(np.abs(u0b - res.U[:qp.n_out])) < 1e-9
+            assert np.max(np.abs(U - res.z)) < 1e-9
+            assert np.max(np.abs(u0b - res.z[:qp.n_out])) < 1e-9
             assert qp.violation(th, U) < 1e-7
     return n_feasible
 
@@ -257,7 +257,7 @@ def test_partial_partition_is_exact_where_it_has_regions(poly2, tmp_path):
         r, U = part.evaluate(th, hint=-1)
         if r >= 0:
             hits += 1
-            assert np.max(np.abs(U - ctrl.online.solve(th).U)) < 1e-6
+            assert np.max(np.abs(U - ctrl.online.solve(th).z)) < 1e-6
     assert hits > 0
 
 

@@ -47,7 +47,7 @@ def _check_against_online(f, ctrl, n=10000, seed=4):
         res = online.solve(th)
         assert (rc == 0) == res.success, f"feasibility disagrees at θ={th.tolist()}"
         if rc == 0:
-            worst = max(worst, float(np.max(np.abs(u - res.U[:ctrl.m]))))
+            worst = max(worst, float(np.max(np.abs(u - res.z[:ctrl.m]))))
             agree += 1
     assert worst < 1e-9, worst
     return agree

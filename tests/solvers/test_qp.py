@@ -36,9 +36,9 @@ def states(k=60, seed=0):
 
 def plain(qp, p):
     """DAQP's data (f, bupper, blower) by the plain formulas."""
-    Ep = qp.E[qp.rows] @ p
-    return (qp.F @ p, np.concatenate([qp.u_hi, np.minimum(qp.x_hi[qp.rows] - Ep, BIG)]),
-            np.concatenate([qp.u_lo, np.maximum(qp.x_lo[qp.rows] - Ep, -BIG)]))
+    Ep = qp.E[qp.constrained_rows] @ p
+    return (qp.F @ p, np.concatenate([qp.u_hi, np.minimum(qp.x_hi[qp.constrained_rows] - Ep, BIG)]),
+            np.concatenate([qp.u_lo, np.maximum(qp.x_lo[qp.constrained_rows] - Ep, -BIG)]))
 
 
 def test_fast_path_hands_daqp_the_plain_formulas(cache):
@@ -49,7 +49,7 @@ def test_fast_path_hands_daqp_the_plain_formulas(cache):
         res = qp.solve(y, x_ref=ctrl.x_ref, u_ref=ctrl.u_ref)
         p = qp.params(y, ctrl.x_ref, ctrl.u_ref)
         f, bh, bl = plain(qp, p)
-        for got, want in ((qp._f, f), (qp._bh, bh), (qp._bl, bl)):
+        for got, want in ((qp._data.f, f), (qp._data.b_upper, bh), (qp._data.b_lower, bl)):
             np.testing.assert_allclose(got, want, rtol=1e-14, atol=1e-14)
         if res.path != "soft":  # the same QP solved cold by DAQP from the plain data
             ref = daqp.Model()
@@ -78,7 +78,7 @@ def test_references_and_disturbance_reach_p(cache):
                {"x_ref": [0.1, 0.0]}):
         res = qp.solve(y, **kw)
         p = qp.params(y, kw.get("x_ref"), None, kw.get("w"))
-        np.testing.assert_allclose(qp._f, qp.F @ p, rtol=1e-14, atol=1e-14)
+        np.testing.assert_allclose(qp._data.f, qp.F @ p, rtol=1e-14, atol=1e-14)
         U = res.u_seq.reshape(-1)
         assert res.cost == pytest.approx(float(U @ (0.5 * qp.H) @ U + (qp.F @ p) @ U
                                                + p @ (0.5 * qp.Y) @ p), rel=1e-12)

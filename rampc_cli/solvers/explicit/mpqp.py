@@ -70,6 +70,7 @@ from dataclasses import dataclass
 import daqp
 import numpy as np
 
+from rampc_cli.interfaces import SolveStats
 from rampc_cli.solvers.explicit.kernel import c_kernel
 
 ALGORITHM_VERSION = "geometric-facet-step/mc-gap-fill v2"
@@ -159,13 +160,12 @@ class ParametricQP:
         return float(max(r.max(initial=0.0), 0.0))
 
 
-@dataclass
-class OnlineResult:
-    U: np.ndarray
-    success: bool
-    status: str
-    iterations: int
-    solve_time: float
+@dataclass(slots=True, kw_only=True, eq=False)
+class OnlineResult(SolveStats):
+    """One solve of :class:`OnlineQP` at one θ: the decision ``z`` (= ``U``) and DAQP's
+    multipliers ``lam`` (simple bounds first)."""
+
+    z: np.ndarray
     lam: np.ndarray
 
 
@@ -204,8 +204,10 @@ class OnlineQP:
             self._model.update(f=f, bupper=bu, blower=bl)
         U, _fval, flag, info = self._model.solve()
         dt = time.perf_counter() - t0
-        return OnlineResult(np.asarray(U, float), flag > 0, DAQP_STATUS.get(int(flag), f"daqp_{int(flag)}"),
-                            int(info.get("iterations", 0)), dt, np.asarray(info["lam"], float))
+        return OnlineResult(z=np.asarray(U, float), success=flag > 0,
+                            status=DAQP_STATUS.get(int(flag), f"daqp_{int(flag)}"),
+                            iterations=int(info.get("iterations", 0)), solve_time=dt,
+                            lam=np.asarray(info["lam"], float))
 
     def active_rows(self, res: OnlineResult, tol: float = 1e-9) -> tuple[int, ...]:
         lam = res.lam
