@@ -8,7 +8,7 @@ Reports medians over repeats (machines here are small and noisy):
 - the ``dynamixel`` backend's per-cycle loop latency (sync read → goals written) in a
   3-cycle armed run of scenarios/pincherx_reach_hw.yaml, median / p95 / max, and as a
   ratio against the sync read;
-- the safe stop: torque off on five servos confirmed one by one (``_make_safe``).
+- the safe stop: torque off on five servos confirmed one by one (``SafeStop.make_safe``).
 
     python benchmarks/bench_dynamixel.py [--repeats 5]
 """
@@ -77,9 +77,9 @@ def run_figures(repeats: int) -> dict:
                 backend = scn.backend.build(scn.plant.build(), None, scn.plant.x0)
                 backend.reset(0)
                 t = time.perf_counter()
-                backend._make_safe("torque_off")
+                backend.stop.make_safe("torque_off")
                 stop.append(time.perf_counter() - t)
-                backend._safe_done = True
+                backend.stop.done = True
                 backend.close()
     finally:
         os.environ.pop("RAMPC_ARMED", None)

@@ -1,8 +1,9 @@
 """Backend ``dynamixel``: the real PincherX-100 over DYNAMIXEL servos (Protocol 2.0, U2D2).
 
-``config`` (the scenario block), ``arming`` (errors, --armed / --no-watchdog), ``bus`` (SDK I/O with retries),
-``safety`` (goal limiter, servo/pose/tracking checks), ``safe_stop`` (every exit, the
-per-servo torque check), ``backend`` (reset, the cycle, close). See
+``config`` (the scenario block), ``arming`` (errors, --armed / --no-watchdog), ``bus`` (the
+``Bus``: SDK I/O with retries), ``safety`` (goal limiter, servo/pose/tracking checks),
+``safe_stop`` (the ``SafeStop``: every exit, the per-servo torque check), ``backend``
+(reset, the cycle, close; it owns a ``Bus`` and a ``SafeStop``). See
 :mod:`rampc_cli.backends.dynamixel.backend` for the behaviour.
 """
 

@@ -1,5 +1,7 @@
 """Backend ``dynamixel``: the real PincherX-100 over DYNAMIXEL servos (Protocol 2.0, U2D2):
-reset, the cycle, close (the bus I/O, safety checks and safe stop are its mixins).
+reset, the cycle, close. It owns its :class:`~rampc_cli.backends.dynamixel.bus.Bus` (the
+SDK I/O) and its :class:`~rampc_cli.backends.dynamixel.safe_stop.SafeStop` (every exit), and
+checks with :mod:`~rampc_cli.backends.dynamixel.safety`.
 
 Gymnasium's shape, like ``sim``: ``reset(seed) -> (y, info)``, ``advance(u, until) ->
 (y, info)``, ``close()``. The controller works in task space (``x`` = gripper − target in mm,
@@ -95,7 +97,6 @@ from __future__ import annotations
 
 import atexit
 import math
-import signal
 import statistics
 import sys
 import threading
@@ -111,14 +112,25 @@ from rampc_cli.backends.dynamixel.arming import (
     load_sdk,
     no_watchdog,
 )
-from rampc_cli.backends.dynamixel.bus import BusIO
+from rampc_cli.backends.dynamixel.bus import Bus, ids_text
 from rampc_cli.backends.dynamixel.safe_stop import SafeStop
-from rampc_cli.backends.dynamixel.safety import SafetyChecks, joint_limits, safe_goal
+from rampc_cli.backends.dynamixel.safety import (
+    TrackingCheck,
+    check_pose,
+    check_servos,
+    joint_limits,
+    safe_goal,
+)
 from rampc_cli.dxl import xl430 as xl
 
 
-class DynamixelBackend(BusIO, SafetyChecks, SafeStop):
-    """The real arm (see the module docstring); ``close()`` returns the exit report."""
+class DynamixelBackend:
+    """The real arm (see the module docstring); ``close()`` returns the exit report.
+
+    It owns ``bus`` (a :class:`Bus`, once ``reset`` opened the port) and ``stop`` (its
+    :class:`SafeStop`); everything else is the state of the run: the joint limits
+    (``lower``, ``upper``, the servos' ``tick_limits``), the last measurement (``ticks``,
+    ``q``, ``p``, ``y`` at ``t``, cycle ``k``) and the cycle timing."""
 
     def __init__(self, cfg, plant, disturbance, x0):  # cfg: config.DynamixelConfig
         from rampc_cli.backends.disturbances import Zero
@@ -140,19 +152,15 @@ class DynamixelBackend(BusIO, SafetyChecks, SafeStop):
         self.max_step = min(cfg.max_step, plant.max_step or cfg.max_step)
         self.lower, self.upper = joint_limits(plant, cfg)
         self.arm = None  # the plant's arm with the hardware limits, made in reset
-        self.sdk = None
-        self.port = self.ph = None
-        self._sync_read = self._sync_write = None
+        self.bus: Bus | None = None  # opened in reset
+        self.stop = SafeStop(cfg, cfg.ids, last_ticks=lambda: self.ticks)
+        self.tracking = TrackingCheck(cfg)
         self.tick_limits: dict[int, tuple[int, int]] = {}
-        self._touched = False  # we wrote something that moves/holds the arm
-        self._safe_done = False
         self._closed = False
         self._close_lock = threading.Lock()
         self._pending_events: list[tuple[str, str]] = []
         self._idle = None  # called once per cycle between the goal write and the deadline
-        self._restore_signals: dict = {}
         self._ik_state = None
-        self._follow: list = []
         self.t = 0.0
         self.k = 0
         self.q = None  # measured arm joints, rad
@@ -161,13 +169,24 @@ class DynamixelBackend(BusIO, SafetyChecks, SafeStop):
         self.p = self.y = None
         self.latencies: list[float] = []
         self.misses = 0
-        self.retry_count = 0
-        self._last_read = (0.0, 0.0)
-        self.fault: str | None = None  # the hardware fault that stopped the run (or its exit)
-        self._aborting = False  # the run failed: close makes safe as on_fault says, never moves
-        self._exiting = False  # close has begun its safe stop
-        self.report: dict = {"fault": None, "exit": None, "safe": None, "servos": {},
-                             "watchdog_ms": cfg.watchdog_ms, "no_watchdog": False}
+
+    @property
+    def report(self) -> dict:
+        """The exit report (:mod:`~rampc_cli.backends.dynamixel.safe_stop`)."""
+        return self.stop.report
+
+    @property
+    def fault(self) -> str | None:
+        """The hardware fault that stopped the run (or its exit), or None."""
+        return self.stop.fault
+
+    def _fail(self, reason: str):
+        """A hardware fault: the safe stop as ``on_fault`` says (once), then HardwareError."""
+        self.stop.fail(reason)
+
+    def _warn(self, message: str) -> None:
+        """A recovered fault of the bus, as a warning of the next cycle."""
+        self._pending_events.append(("warning", f"t={self.t:.3f}s: {message}"))
 
     def set_idle(self, work) -> None:
         """``work()`` is called once per ``advance`` after the goals are written, while the
@@ -178,7 +197,7 @@ class DynamixelBackend(BusIO, SafetyChecks, SafeStop):
     def reset(self, seed: int | None = None):
         import dataclasses
 
-        self.sdk = sdk = load_sdk()
+        sdk = load_sdk()
         cfg = self.cfg
         if armed() and cfg.watchdog_ms is None:
             if not no_watchdog():
@@ -188,26 +207,22 @@ class DynamixelBackend(BusIO, SafetyChecks, SafeStop):
                     "(e.g. 1000, more than the control period), or accept the risk with "
                     "`rampc run --armed --no-watchdog` (recorded in the manifest)")
             self.report["no_watchdog"] = True
-        self.port = sdk.PortHandler(cfg.port)
-        try:
-            opened = self.port.openPort()
-        except Exception as exc:  # noqa: BLE001 - pyserial raises SerialException / OSError
-            hint = " (add your user to the 'dialout' group)" if "ermission" in str(exc) else ""
-            self.port = None
-            raise HardwareError(f"cannot open {cfg.port}: {exc}{hint}") from None
-        if not opened or not self.port.setBaudRate(cfg.baud_rate):
-            raise HardwareError(f"cannot open {cfg.port} at {cfg.baud_rate} bit/s")
-        self.ph = sdk.PacketHandler(2.0)
-        self._check_servos()  # also tightens self.lower/upper to the servos' own limits
+        self.bus = bus = Bus.open(sdk, cfg.port, cfg.baud_rate, self.all_ids, cfg.retries,
+                                  on_fault=self._fail, warn=self._warn)
+        self.stop.attach(bus)
+        self.tick_limits, events = check_servos(bus, cfg)
+        self._pending_events += events
+        for k, i in enumerate(self.arm_ids):  # the servos' own limits tighten the joint limits
+            lo, hi = self.tick_limits[i]
+            self.lower[k] = max(self.lower[k], xl.ticks_to_rad(lo))
+            self.upper[k] = min(self.upper[k], xl.ticks_to_rad(hi))
         self.arm = dataclasses.replace(self.plant.arm, q_lower=self.lower.copy(), q_upper=self.upper.copy())
-        self._sync_read = self._make_group_read()
-        self._sync_write = sdk.GroupSyncWrite(self.port, self.ph, xl.GOAL_POS.addr, 4)
         ticks = self._read_positions()
         self._update_measurement(ticks)
         self._check_pose(self.q, "starts")
         if not armed():
             raise NotArmedError(
-                f"refusing to move the arm without --armed: servos {self._ids_text(self.all_ids)} "
+                f"refusing to move the arm without --armed: servos {ids_text(self.all_ids)} "
                 f"found on {cfg.port} (XL430-W250, position mode), gripper at "
                 f"{np.round(self.p, 1).tolist()} mm, joints {np.round(self.q, 3).tolist()} rad; "
                 f"torque was not enabled. Clear the workspace and run again with `rampc run --armed` "
@@ -223,7 +238,7 @@ class DynamixelBackend(BusIO, SafetyChecks, SafeStop):
                                 f"from FK(plant.q0) (the controller uses the measurement)"))
         self._t0 = time.perf_counter()
         self.t, self.k = 0.0, 0
-        self._t_read_start, self._t_read_end = self._last_read  # the read y comes from
+        self._t_read_start, self._t_read_end = bus.last_read  # the read y comes from
         info = {"x": self.y.copy(), "delta": np.zeros(self.n), "topics": self._topics(first=True)}
         return self.y.copy(), info
 
@@ -232,6 +247,12 @@ class DynamixelBackend(BusIO, SafetyChecks, SafeStop):
         self.q = np.array([xl.ticks_to_rad(ticks[i]) for i in self.arm_ids])
         self.p = self.plant.arm.fk(self.q)
         self.y = self.p - self.target
+
+    def _check_pose(self, q, what: str) -> None:
+        check_pose(q, what, self.lower, self.upper, self.plant.arm.fk, self.workspace)
+
+    def _read_positions(self) -> dict[int, int]:
+        return self.bus.read_positions(recheck_torque=self.stop.touched)
 
     def _topics(self, first: bool = False) -> dict:
         q = self.q.copy()
@@ -247,26 +268,27 @@ class DynamixelBackend(BusIO, SafetyChecks, SafeStop):
 
     def _start_motion(self, ticks) -> None:
         cfg = self.cfg
-        self._touched = True  # from the first write on, every exit path makes the arm safe
+        bus = self.bus
+        self.stop.touched = True  # from the first write on, every exit path makes the arm safe
         atexit.register(self.close)
-        self._route_signals()
+        self.stop.route_signals()
         try:
             for i in self.all_ids:
                 if cfg.watchdog_ms:
-                    self._write(i, xl.WATCHDOG.addr, 1, 0)  # clear a previous Bus Watchdog Error
-                self._write(i, xl.PROFILE_ACC.addr, 4, cfg.profile_acceleration)
-                self._write(i, xl.PROFILE_VEL.addr, 4, cfg.profile_velocity)
-                self._write(i, xl.GOAL_POS.addr, 4, ticks[i])  # no jump when torque comes on
+                    bus.write(i, xl.WATCHDOG.addr, 1, 0)  # clear a previous Bus Watchdog Error
+                bus.write(i, xl.PROFILE_ACC.addr, 4, cfg.profile_acceleration)
+                bus.write(i, xl.PROFILE_VEL.addr, 4, cfg.profile_velocity)
+                bus.write(i, xl.GOAL_POS.addr, 4, ticks[i])  # no jump when torque comes on
             for i in self.all_ids:
-                self._write(i, xl.TORQUE.addr, 1, 1)
+                bus.write(i, xl.TORQUE.addr, 1, 1)
             if cfg.watchdog_ms:
                 for i in self.all_ids:
-                    self._write(i, xl.WATCHDOG.addr, 1, cfg.watchdog_ms // xl.WATCHDOG_UNIT_MS)
+                    bus.write(i, xl.WATCHDOG.addr, 1, cfg.watchdog_ms // xl.WATCHDOG_UNIT_MS)
         except HardwareError as exc:
             self._fail(f"start-up failed: {exc}")
         self.q_hold = {i: ticks[i] for i in self.all_ids[4:]}
         self._pending_events.append(
-            ("info", f"torque on: IDs {self._ids_text(self.all_ids)} on {cfg.port}; profile velocity "
+            ("info", f"torque on: IDs {ids_text(self.all_ids)} on {cfg.port}; profile velocity "
                      f"{cfg.profile_velocity}, acceleration {cfg.profile_acceleration}; joint limits "
                      f"{np.round(self.lower, 3).tolist()}..{np.round(self.upper, 3).tolist()} rad; "
                      f"largest step {self.max_step:g} rad; bus watchdog {cfg.watchdog_ms or 'off'} ms"))
@@ -307,7 +329,7 @@ class DynamixelBackend(BusIO, SafetyChecks, SafeStop):
             if abort is not None and abort():
                 raise HardwareError(f"moving to {what}: aborted")
             q_goal = q_from + (j / n) * (q_to - q_from)
-            self._write_goals(self._goal_ticks(q_goal))
+            self.bus.write_goals(self._goal_ticks(q_goal))
             self._sleep_until(t_begin + j * dt)
             self._update_measurement(self._read_positions())
             lag = float(np.max(np.abs(q_goal - self.q)))
@@ -355,7 +377,7 @@ class DynamixelBackend(BusIO, SafetyChecks, SafeStop):
         goals = self._goal_ticks(q_safe)
         q_written = np.array([xl.ticks_to_rad(goals[i]) for i in self.arm_ids])
         t_w0 = time.perf_counter()
-        self._write_goals(goals)
+        self.bus.write_goals(goals)
         t_w1 = time.perf_counter()
         latency = t_w1 - self._t_read_start
         compute = t_enter - self._t_read_end
@@ -372,7 +394,10 @@ class DynamixelBackend(BusIO, SafetyChecks, SafeStop):
         wake = t_r0 - deadline
         y_prev = self.y.copy()
         self._update_measurement(ticks)
-        self._check_tracking(q_before, q_written, T)
+        bad = self.tracking.problems(q_before, q_written, self.q, T)
+        if bad:
+            self._fail(f"t={self.t:.3f}s: the arm does not follow its goals ({'; '.join(bad)}): "
+                       + self.bus.diagnose(self.arm_ids, cfg.watchdog_ms))
         miss = []
         if latency > cfg.latency_budget:
             miss.append(f"latency {1e3 * latency:.1f} ms > budget {1e3 * cfg.latency_budget:.0f} ms")
@@ -432,7 +457,19 @@ class DynamixelBackend(BusIO, SafetyChecks, SafeStop):
         p95 = lat[min(len(lat) - 1, int(math.ceil(0.95 * len(lat))) - 1)]
         return {"cycles": len(lat), "latency_median_ms": 1e3 * statistics.median(lat),
                 "latency_p95_ms": 1e3 * p95, "latency_max_ms": 1e3 * lat[-1],
-                "deadline_misses": self.misses, "retries": self.retry_count}
+                "deadline_misses": self.misses, "retries": self.bus.retry_count if self.bus else 0}
+
+    def _move_to_rest(self, abort) -> float:
+        """The checked, streamed move to the sleep pose (``on_exit: rest``); its seconds."""
+        from rampc_cli.plants.pincherx.kinematics import SLEEP_POSE
+
+        return self._stream_to(SLEEP_POSE, "the sleep pose", abort=abort)[2]
+
+    def abort(self) -> dict:
+        """The run failed (any reason): make the arm safe as ``on_fault`` says — it is never
+        moved after a failure — and close. Returns :attr:`report`."""
+        self.stop.aborting = True
+        return self.close()
 
     def close(self) -> dict:
         """Leave the arm safe (``on_exit``; ``on_fault`` after a failure) and release the
@@ -444,27 +481,18 @@ class DynamixelBackend(BusIO, SafetyChecks, SafeStop):
             if self._closed:
                 return self.report
             self._closed = True
-            self._exit_safe()
+            self.stop.at_exit(self._move_to_rest)
             self.report["fault"] = self.fault
-            if self._touched:  # once, whatever ended the run (quiet or not: it is about the arm)
+            if self.stop.touched:  # once, whatever ended the run (quiet or not: it is about the arm)
                 print(f"rampc: arm: {self.report['exit']}", file=sys.stderr)
             self.report.update(self.timing_report())
-            if self.port is not None:
-                try:
-                    self.port.is_using = False
-                    self.port.closePort()
-                except Exception:  # noqa: BLE001 - closing a dead port must not mask the cause
-                    pass
+            if self.bus is not None:
+                self.bus.close()
             try:
                 atexit.unregister(self.close)
             except Exception:  # noqa: BLE001
                 pass
-            for sig, handler in self._restore_signals.items():
-                try:
-                    signal.signal(sig, handler)
-                except (ValueError, TypeError):
-                    pass
-            self._restore_signals = {}
+            self.stop.restore_signals()
         finally:
             self._close_lock.release()
         return self.report

@@ -1,19 +1,72 @@
-"""Bus I/O of the ``dynamixel`` backend through the DYNAMIXEL SDK: checked unicast reads
-and writes with retries, ONE sync read / ONE sync write per cycle, broadcasts, and the
-registers read to explain a fault (torque, hardware error, Bus Watchdog)."""
+"""The servo bus of the ``dynamixel`` backend through the DYNAMIXEL SDK (:class:`Bus`): checked
+unicast reads and writes with retries, ONE sync read / ONE sync write per cycle, broadcasts,
+and the registers read to explain a fault (torque, hardware error, Bus Watchdog)."""
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
+from typing import NoReturn
 
 from rampc_cli.backends.dynamixel.arming import HardwareError
 from rampc_cli.dxl import xl430 as xl
 from rampc_cli.dxl.protocol import describe_hw_error, status_fits
 
 
-class BusIO:
-    """Mixin of :class:`~rampc_cli.backends.dynamixel.backend.DynamixelBackend` (uses its
-    ``sdk``, ``port``, ``ph``, ``cfg``, ``all_ids`` and ``_fail``)."""
+def ids_text(ids) -> str:
+    """``1,2,3`` (``none`` for no ID)."""
+    return ",".join(str(i) for i in ids) or "none"
+
+
+class Bus:
+    """One open bus of servos ``ids`` (Protocol 2.0): the SDK's ``sdk`` module, its
+    ``port`` (PortHandler) and ``ph`` (PacketHandler), ``retries`` per failed transfer.
+
+    What the bus cannot recover from (retries spent, a hardware alert, a servo back with
+    torque off) goes to ``on_fault(reason)``, which must raise (the backend's safe stop,
+    then :class:`HardwareError`); a recovered one (a sync read that succeeded on a retry)
+    to ``warn(message)``. ``retry_count`` counts the sync transfers retried, ``last_read``
+    is ``(start, end)`` (``perf_counter``) of the last sync read that succeeded.
+    """
+
+    def __init__(self, sdk, port, ph, ids, retries: int, on_fault: Callable[[str], NoReturn],
+                 warn: Callable[[str], None]):
+        self.sdk, self.port, self.ph = sdk, port, ph
+        self.ids, self.retries = list(ids), retries
+        self.on_fault, self.warn = on_fault, warn
+        self.retry_count = 0
+        self.last_read = (0.0, 0.0)
+        self._sync_read = self._make_group_read()  # no I/O: the packets are built here
+        self._sync_write = sdk.GroupSyncWrite(port, ph, xl.GOAL_POS.addr, 4)
+
+    @classmethod
+    def open(cls, sdk, port_name: str, baud_rate: int, ids, retries: int, on_fault, warn) -> Bus:
+        """Open ``port_name`` at ``baud_rate``; :class:`HardwareError` (one line) when it cannot."""
+        port = sdk.PortHandler(port_name)
+        try:
+            opened = port.openPort()
+        except Exception as exc:  # noqa: BLE001 - pyserial raises SerialException / OSError
+            hint = " (add your user to the 'dialout' group)" if "ermission" in str(exc) else ""
+            raise HardwareError(f"cannot open {port_name}: {exc}{hint}") from None
+        if not opened or not port.setBaudRate(baud_rate):
+            try:
+                port.closePort()
+            except Exception:  # noqa: BLE001 - a port that never opened: nothing to release
+                pass
+            raise HardwareError(f"cannot open {port_name} at {baud_rate} bit/s")
+        return cls(sdk, port, sdk.PacketHandler(2.0), ids, retries, on_fault, warn)
+
+    def close(self) -> None:
+        """Release the port (a dead port is ignored: closing must not mask the cause)."""
+        try:
+            self.port.is_using = False
+            self.port.closePort()
+        except Exception:  # noqa: BLE001
+            pass
+
+    def unlock(self) -> None:
+        """Clear the SDK's busy flag (a transfer cut short leaves it set)."""
+        self.port.is_using = False
 
     def _sdk_err(self, comm, err=0) -> str:
         parts = []
@@ -23,19 +76,28 @@ class BusIO:
             parts.append(self.ph.getRxPacketError(err))
         return " ".join(parts)
 
-    def _read_once(self, dxl_id, addr, size, patience: float | None = None):
+    # --- unicast -----------------------------------------------------------------------
+    def ping(self, dxl_id):
+        """``(model number, comm, err)`` of one PING."""
+        return self.ph.ping(self.port, dxl_id)
+
+    def broadcast_ping(self):
+        """``({ID: [model, firmware]}, comm)`` of a broadcast PING (~0.8 s)."""
+        return self.ph.broadcastPing(self.port)
+
+    def read_once(self, dxl_id, addr, size, patience: float | None = None):
         """One unicast READ whose status packet is checked to carry ``size`` bytes.
 
         The SDK returns the first status packet with the right ID: after a timeout, a late
         status of an earlier sync read (4 bytes of position) can arrive in its place, and
         ``read1ByteTxRx`` would return its first byte as the value. The length check
-        rejects it. Returns ``(value or None, comm, err)``; see :meth:`_read_raw_once`."""
-        data, comm, err = self._read_raw_once(dxl_id, addr, size, patience)
+        rejects it. Returns ``(value or None, comm, err)``; see :meth:`read_raw_once`."""
+        data, comm, err = self.read_raw_once(dxl_id, addr, size, patience)
         if data is None:
             return None, comm, err
         return int.from_bytes(data, "little", signed=(size == 4)), comm, err
 
-    def _read_raw_once(self, dxl_id, addr, size, patience: float | None = None):
+    def read_raw_once(self, dxl_id, addr, size, patience: float | None = None):
         """One READ; ``(bytes or None, comm, err)``. With ``patience`` (s) the input is
         flushed first and the reply awaited that long, skipping status packets of other IDs
         or lengths (a servo that answers late is still heard)."""
@@ -68,21 +130,22 @@ class BusIO:
             return None, comm, err
         return bytes(rx[9:9 + size]), comm, rx[8]
 
-    def _read(self, dxl_id, addr, size):
+    def read(self, dxl_id, addr, size):
         """Unicast read with retries; returns ``(value, err)`` (4-byte values signed) or raises."""
         last = ""
-        for _ in range(self.cfg.retries + 1):
-            value, comm, err = self._read_once(dxl_id, addr, size)
+        for _ in range(self.retries + 1):
+            value, comm, err = self.read_once(dxl_id, addr, size)
             if comm == self.sdk.COMM_SUCCESS and not (err & 0x7F):
                 return value, err
             last = self._sdk_err(comm, err)
         raise HardwareError(f"servo {dxl_id}: reading address {addr} failed after "
-                            f"{self.cfg.retries + 1} tries: {last}")
+                            f"{self.retries + 1} tries: {last}")
 
-    def _write(self, dxl_id, addr, size, value):
+    def write(self, dxl_id, addr, size, value):
+        """Unicast write, confirmed by its status packet, retried on a transfer failure; raises."""
         fn = {1: self.ph.write1ByteTxRx, 2: self.ph.write2ByteTxRx, 4: self.ph.write4ByteTxRx}[size]
         last = ""
-        for _ in range(self.cfg.retries + 1):
+        for _ in range(self.retries + 1):
             comm, err = fn(self.port, dxl_id, addr, int(value) & ((1 << (8 * size)) - 1))
             if comm == self.sdk.COMM_SUCCESS and not (err & 0x7F):
                 return err
@@ -91,6 +154,12 @@ class BusIO:
                 break
         raise HardwareError(f"servo {dxl_id}: writing {value} to address {addr} failed: {last}")
 
+    def torque_off(self, dxl_id) -> None:
+        """One unchecked unicast Torque Enable = 0 (the safe stop's second try)."""
+        self.port.is_using = False
+        self.ph.write1ByteTxRx(self.port, dxl_id, xl.TORQUE.addr, 0)
+
+    # --- one cycle: ONE sync read, ONE sync write ----------------------------------------
     def _make_group_read(self):
         sdk = self.sdk
 
@@ -114,15 +183,16 @@ class BusIO:
                 return result
 
         group = SyncReadWithErrors(self.port, self.ph, xl.PRESENT_POS.addr, 4)
-        for i in self.all_ids:
+        for i in self.ids:
             group.addParam(i)
         return group
 
-    def _read_positions(self) -> dict[int, int]:
-        """ONE sync read of Present Position (retried); {ID: ticks}."""
+    def read_positions(self, recheck_torque: bool) -> dict[int, int]:
+        """ONE sync read of Present Position (retried); {ID: ticks}. ``recheck_torque``: a
+        servo that missed replies is asked whether it came back with torque off."""
         sdk, g = self.sdk, self._sync_read
         last, failed_ids = "", set()
-        for attempt in range(self.cfg.retries + 1):
+        for attempt in range(self.retries + 1):
             if attempt:
                 self.retry_count += 1
                 time.sleep(0.002)  # let a late or partial status packet arrive, then drop it
@@ -131,34 +201,33 @@ class BusIO:
             t_start = time.perf_counter()
             comm = g.txRxPacket()
             if comm == sdk.COMM_SUCCESS:
-                self._last_read = (t_start, time.perf_counter())
+                self.last_read = (t_start, time.perf_counter())
                 alerts = [i for i, e in g.errors.items() if e & 0x80]
                 if alerts:
                     self._hardware_alert(alerts)
                 out = {}
-                for i in self.all_ids:
+                for i in self.ids:
                     v = g.getData(i, xl.PRESENT_POS.addr, 4)
                     out[i] = v - (1 << 32) if v >= 1 << 31 else v
                 if attempt:
-                    self._pending_events.append(
-                        ("warning", f"t={self.t:.3f}s: sync read succeeded on retry {attempt} (after: {last})"))
-                    if self._touched and failed_ids:
-                        self._check_torque(sorted(failed_ids))
+                    self.warn(f"sync read succeeded on retry {attempt} (after: {last})")
+                    if recheck_torque and failed_ids:
+                        self.check_torque(sorted(failed_ids))
                 return out
             if getattr(g, "failed_id", None) is not None:
                 failed_ids.add(g.failed_id)
             who = f" (servo {g.failed_id})" if getattr(g, "failed_id", None) is not None else ""
             last = f"{self.ph.getTxRxResult(comm)}{who}"
-        self._fail(f"sync read of present positions failed {self.cfg.retries + 1} times: {last}")
+        self.on_fault(f"sync read of present positions failed {self.retries + 1} times: {last}")
 
-    def _write_goals(self, goals: dict[int, int]) -> None:
+    def write_goals(self, goals: dict[int, int]) -> None:
         """ONE sync write of Goal Position (no reply; retried only on a transmit failure)."""
         sdk, g = self.sdk, self._sync_write
         g.clearParam()
         for i, ticks in goals.items():
             g.addParam(i, list(int(ticks).to_bytes(4, "little", signed=True)))
         last = ""
-        for attempt in range(self.cfg.retries + 1):
+        for attempt in range(self.retries + 1):
             if attempt:
                 self.retry_count += 1
                 self.port.is_using = False
@@ -166,61 +235,65 @@ class BusIO:
             if comm == sdk.COMM_SUCCESS:
                 return
             last = self.ph.getTxRxResult(comm)
-        self._fail(f"sync write of goal positions failed {self.cfg.retries + 1} times: {last}")
+        self.on_fault(f"sync write of goal positions failed {self.retries + 1} times: {last}")
 
-    def _hardware_alert(self, ids) -> None:
-        details = []
-        for i in ids:
-            try:
-                bits, _ = self._read(i, xl.HW_ERROR.addr, 1)
-                details.append(f"servo {i}: {describe_hw_error(bits)} (Hardware Error Status 0x{bits:02X})")
-            except HardwareError:
-                details.append(f"servo {i}: alert bit set, Hardware Error Status unreadable")
-        self._fail("hardware error: " + "; ".join(details)
-                   + " — the servo has shut its torque off; power-cycle or REBOOT it after fixing the cause")
+    def send_goals(self, goals: dict[int, int]) -> None:
+        """One sync write of Goal Position, unchecked and not retried (the safe stop's hold)."""
+        g = self.sdk.GroupSyncWrite(self.port, self.ph, xl.GOAL_POS.addr, 4)
+        for i, t in goals.items():
+            g.addParam(i, list(int(t).to_bytes(4, "little", signed=True)))
+        self.port.is_using = False
+        g.txPacket()
 
-    def _broadcast(self, addr, size, value, ids=None) -> None:
+    def broadcast(self, addr, size, value, ids=None) -> None:
         """A sync write of one value to several servos (no reply: reaches every live one)."""
         g = self.sdk.GroupSyncWrite(self.port, self.ph, addr, size)
-        for i in ids or self.all_ids:
+        for i in ids or self.ids:
             g.addParam(i, list((int(value) & ((1 << (8 * size)) - 1)).to_bytes(size, "little")))
         self.port.is_using = False
         g.txPacket()
 
-    @staticmethod
-    def _ids_text(ids) -> str:
-        return ",".join(str(i) for i in ids) or "none"
+    # --- explaining a fault ------------------------------------------------------------
+    def _hardware_alert(self, ids) -> None:
+        details = []
+        for i in ids:
+            try:
+                bits, _ = self.read(i, xl.HW_ERROR.addr, 1)
+                details.append(f"servo {i}: {describe_hw_error(bits)} (Hardware Error Status 0x{bits:02X})")
+            except HardwareError:
+                details.append(f"servo {i}: alert bit set, Hardware Error Status unreadable")
+        self.on_fault("hardware error: " + "; ".join(details)
+                      + " — the servo has shut its torque off; power-cycle or REBOOT it after fixing the cause")
 
-    # --- Gymnasium-shaped API ----------------------------------------------------------
-    def _diagnose(self) -> str:
-        """Why servos might not follow: torque, hardware error and watchdog registers."""
+    def diagnose(self, ids, watchdog_ms) -> str:
+        """Why servos ``ids`` might not follow: torque, hardware error and watchdog registers."""
         found = []
-        for i in self.arm_ids:
+        for i in ids:
             regs = {}
             for name, addr in (("torque", xl.TORQUE.addr), ("hw", xl.HW_ERROR.addr), ("wd", xl.WATCHDOG.addr)):
-                value, comm, _ = self._read_once(i, addr, 1)
+                value, comm, _ = self.read_once(i, addr, 1)
                 regs[name] = value if comm == self.sdk.COMM_SUCCESS else None
             if regs["torque"] is None:
                 found.append(f"ID {i} does not answer")
             elif regs["wd"] == xl.WATCHDOG_ERROR:
                 found.append(f"ID {i}: Bus Watchdog tripped (the host was silent longer than "
-                             f"watchdog_ms = {self.cfg.watchdog_ms}; it holds and refuses goals)")
+                             f"watchdog_ms = {watchdog_ms}; it holds and refuses goals)")
             elif regs["hw"]:
-                        found.append(f"ID {i}: hardware error {describe_hw_error(regs['hw'])}")
+                found.append(f"ID {i}: hardware error {describe_hw_error(regs['hw'])}")
             elif regs["torque"] == 0:
                 found.append(f"ID {i}: torque is off (rebooted or power-cycled?)")
         return "; ".join(found) if found else "the servos report no fault: blocked or stalled?"
 
-    def _check_torque(self, ids) -> None:
-        """After a servo missed replies: did it come back rebooted (torque off)?"""
+    def check_torque(self, ids) -> None:
+        """After servos ``ids`` missed replies: did one come back rebooted (torque off)?"""
         off = []
         for i in ids:
-            for _ in range(self.cfg.retries + 1):
-                value, comm, _ = self._read_once(i, xl.TORQUE.addr, 1)
+            for _ in range(self.retries + 1):
+                value, comm, _ = self.read_once(i, xl.TORQUE.addr, 1)
                 if comm == self.sdk.COMM_SUCCESS:
                     break
             if comm == self.sdk.COMM_SUCCESS and value == 0:
                 off.append(i)
         if off:
-            self._fail(f"servo(s) {self._ids_text(off)} answer again but with torque off: they "
-                       "lost power or rebooted")
+            self.on_fault(f"servo(s) {ids_text(off)} answer again but with torque off: they "
+                          "lost power or rebooted")

@@ -1,5 +1,6 @@
 """Safety of the ``dynamixel`` backend: the pure goal limiter (unit-tested without
-hardware) and the checks on the servos, the pose and the tracking of every cycle."""
+hardware) and the checks on the servos (:func:`check_servos`, on a :class:`~.bus.Bus`), the
+pose (:func:`check_pose`) and the tracking of every cycle (:class:`TrackingCheck`)."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ import math
 import numpy as np
 
 from rampc_cli.backends.dynamixel.arming import HardwareError
+from rampc_cli.backends.dynamixel.bus import ids_text
 from rampc_cli.dxl import pincherx as px
 from rampc_cli.dxl import xl430 as xl
 from rampc_cli.dxl.protocol import describe_hw_error
@@ -74,92 +76,98 @@ def joint_limits(plant, cfg) -> tuple[np.ndarray, np.ndarray]:
     return lower, upper
 
 
-class SafetyChecks:
-    """Mixin of :class:`~rampc_cli.backends.dynamixel.backend.DynamixelBackend`: the
-    servos' configuration at start, the pose against limits and workspace, the tracking."""
+def check_servos(bus, cfg) -> tuple[dict[int, tuple[int, int]], list[tuple[str, str]]]:
+    """Every servo of ``bus`` answers, is an XL430-W250 in position mode with the expected
+    drive direction and no hardware error (:class:`HardwareError` naming each that is not).
+    Returns ``({ID: (Min, Max Position Limit)} in ticks, events)`` (a Homing Offset warns)."""
+    missing, wrong = [], []
+    for i in bus.ids:
+        for _ in range(cfg.retries + 1):
+            model, comm, err = bus.ping(i)
+            if comm == bus.sdk.COMM_SUCCESS:
+                break
+        if comm != bus.sdk.COMM_SUCCESS:
+            missing.append(i)
+        elif model != xl.MODEL_NUMBER:
+            wrong.append(f"ID {i} is model {model}")
+    if missing:
+        found, _ = bus.broadcast_ping()  # ~0.8 s, only on this error path
+        seen = ", ".join(f"{i} (model {m[0]})" for i, m in sorted(found.items())) or "none"
+        raise HardwareError(
+            f"no answer from servo(s) {ids_text(missing)} on {cfg.port} at {cfg.baud_rate} "
+            f"bit/s (IDs found by a broadcast ping: {seen}); check power (12 V), the cable, "
+            "the baud rate and the IDs")
+    if wrong:
+        raise HardwareError(f"expected XL430-W250 servos (model {xl.MODEL_NUMBER}): "
+                            + "; ".join(wrong))
+    problems, events = [], []
+    tick_limits = {}
+    for k, i in enumerate(bus.ids):
+        mode, _ = bus.read(i, xl.OPERATING_MODE.addr, 1)
+        if mode != xl.POSITION_MODE:
+            problems.append(f"ID {i} is in operating mode {mode}, not 3 (position control)")
+        drive, _ = bus.read(i, xl.DRIVE_MODE.addr, 1)
+        if bool(drive & 1) != cfg.reverse[k]:
+            problems.append(f"ID {i} has Drive Mode {drive} (direction {'reverse' if drive & 1 else 'normal'}), "
+                            f"the configuration expects {'reverse' if cfg.reverse[k] else 'normal'}")
+        hw, _ = bus.read(i, xl.HW_ERROR.addr, 1)
+        if hw:
+            problems.append(f"ID {i} reports a hardware error: {describe_hw_error(hw)} (0x{hw:02X}); "
+                            "power-cycle it after fixing the cause")
+        offset, _ = bus.read(i, xl.HOMING_OFFSET.addr, 4)
+        if offset:
+            events.append(("warning", f"servo {i} has Homing Offset {offset} ticks: "
+                           "joint angles include it"))
+        hi, _ = bus.read(i, xl.MAX_POS.addr, 4)
+        lo, _ = bus.read(i, xl.MIN_POS.addr, 4)
+        tick_limits[i] = (lo, hi)
+    if problems:
+        raise HardwareError("servo configuration: " + "; ".join(problems))
+    return tick_limits, events
 
-    def _check_servos(self) -> None:
-        cfg, sdk = self.cfg, self.sdk
-        missing, wrong = [], []
-        for i in self.all_ids:
-            for _ in range(cfg.retries + 1):
-                model, comm, err = self.ph.ping(self.port, i)
-                if comm == sdk.COMM_SUCCESS:
-                    break
-            if comm != sdk.COMM_SUCCESS:
-                missing.append(i)
-            elif model != xl.MODEL_NUMBER:
-                wrong.append(f"ID {i} is model {model}")
-        if missing:
-            found, _ = self.ph.broadcastPing(self.port)  # ~0.8 s, only on this error path
-            seen = ", ".join(f"{i} (model {m[0]})" for i, m in sorted(found.items())) or "none"
-            raise HardwareError(
-                f"no answer from servo(s) {self._ids_text(missing)} on {cfg.port} at {cfg.baud_rate} "
-                f"bit/s (IDs found by a broadcast ping: {seen}); check power (12 V), the cable, "
-                "the baud rate and the IDs")
-        if wrong:
-            raise HardwareError(f"expected XL430-W250 servos (model {xl.MODEL_NUMBER}): "
-                                + "; ".join(wrong))
-        problems = []
-        self.tick_limits = {}
-        for k, i in enumerate(self.all_ids):
-            mode, _ = self._read(i, xl.OPERATING_MODE.addr, 1)
-            if mode != xl.POSITION_MODE:
-                problems.append(f"ID {i} is in operating mode {mode}, not 3 (position control)")
-            drive, _ = self._read(i, xl.DRIVE_MODE.addr, 1)
-            if bool(drive & 1) != cfg.reverse[k]:
-                problems.append(f"ID {i} has Drive Mode {drive} (direction {'reverse' if drive & 1 else 'normal'}), "
-                                f"the configuration expects {'reverse' if cfg.reverse[k] else 'normal'}")
-            hw, _ = self._read(i, xl.HW_ERROR.addr, 1)
-            if hw:
-                problems.append(f"ID {i} reports a hardware error: {describe_hw_error(hw)} (0x{hw:02X}); "
-                                "power-cycle it after fixing the cause")
-            offset, _ = self._read(i, xl.HOMING_OFFSET.addr, 4)
-            if offset:
-                self._pending_events.append(("warning", f"servo {i} has Homing Offset {offset} ticks: "
-                                             "joint angles include it"))
-            hi, _ = self._read(i, xl.MAX_POS.addr, 4)
-            lo, _ = self._read(i, xl.MIN_POS.addr, 4)
-            self.tick_limits[i] = (lo, hi)
-        if problems:
-            raise HardwareError("servo configuration: " + "; ".join(problems))
-        for k, i in enumerate(self.arm_ids):
-            lo, hi = self.tick_limits[i]
-            self.lower[k] = max(self.lower[k], xl.ticks_to_rad(lo))
-            self.upper[k] = min(self.upper[k], xl.ticks_to_rad(hi))
 
-    def _check_pose(self, q, what: str) -> None:
-        tol = 1e-6
-        bad = [f"{px.ARM_JOINTS[k]} {q[k]:.3f} rad outside [{self.lower[k]:.3f}, {self.upper[k]:.3f}]"
-               for k in range(4) if not (self.lower[k] - tol <= q[k] <= self.upper[k] + tol)]
-        if bad:
-            raise HardwareError(f"the arm {what} outside its joint limits: " + "; ".join(bad)
-                                + ("; move it by hand (torque off) into range" if what == "starts" else ""))
-        p = self.plant.arm.fk(q)
-        v = box_violation(p, self.workspace.lower, self.workspace.upper)
-        if v > 0:
-            raise HardwareError(f"the gripper {what} at {np.round(p, 1).tolist()} mm, {v:.1f} mm outside "
-                                f"the workspace box [{self.workspace.lower.tolist()}, {self.workspace.upper.tolist()}]")
+def check_pose(q, what: str, lower, upper, fk, workspace) -> None:
+    """The arm joints ``q`` inside ``[lower, upper]`` and the gripper ``fk(q)`` inside the
+    ``workspace`` box, else :class:`HardwareError` saying where the arm ``what`` (starts,
+    would end, would pass)."""
+    tol = 1e-6
+    bad = [f"{px.ARM_JOINTS[k]} {q[k]:.3f} rad outside [{lower[k]:.3f}, {upper[k]:.3f}]"
+           for k in range(4) if not (lower[k] - tol <= q[k] <= upper[k] + tol)]
+    if bad:
+        raise HardwareError(f"the arm {what} outside its joint limits: " + "; ".join(bad)
+                            + ("; move it by hand (torque off) into range" if what == "starts" else ""))
+    p = fk(q)
+    v = box_violation(p, workspace.lower, workspace.upper)
+    if v > 0:
+        raise HardwareError(f"the gripper {what} at {np.round(p, 1).tolist()} mm, {v:.1f} mm outside "
+                            f"the workspace box [{workspace.lower.tolist()}, {workspace.upper.tolist()}]")
 
-    def _check_tracking(self, q_before, q_written, T) -> None:
-        """Each joint must follow its goals: a gross miss in one cycle, or misses summing to
-        more than half the commanded motion over ``follow_window`` cycles (the IK starts
-        every step from the measured angles, so a joint that stopped following shows up as
-        misses equal to its steps, never as a growing error)."""
+
+class TrackingCheck:
+    """Each joint must follow its goals: a gross miss in one cycle, or misses summing to
+    more than half the commanded motion over ``follow_window`` cycles (the IK starts every
+    step from the measured angles, so a joint that stopped following shows up as misses
+    equal to its steps, never as a growing error)."""
+
+    def __init__(self, cfg):
+        self.cfg = cfg
+        self.window: list[tuple[np.ndarray, np.ndarray]] = []  # (miss, step) of the last cycles
+
+    def problems(self, q_before, q_written, q_measured, T) -> list[str]:
+        """What did not follow in the cycle of ``T`` s that wrote ``q_written`` from
+        ``q_before`` and ended at ``q_measured`` (empty: every joint followed)."""
         cfg = self.cfg
         v = cfg.profile_velocity * xl.VEL_UNIT if cfg.profile_velocity else xl.V_NO_LIMIT
         step = np.abs(q_written - q_before)
-        miss = np.abs(self.q - q_written)
-        self._follow.append((miss, step))
-        self._follow = self._follow[-cfg.follow_window:]
+        miss = np.abs(q_measured - q_written)
+        self.window.append((miss, step))
+        self.window = self.window[-cfg.follow_window:]
         gross = miss > cfg.max_tracking_error + np.maximum(0.0, step - v * T)
         bad = [f"{px.ARM_JOINTS[k]} {miss[k]:.3f} rad from its goal" for k in np.flatnonzero(gross)]
-        if len(self._follow) == cfg.follow_window:
-            sum_miss = np.sum([m for m, _ in self._follow], axis=0)
-            sum_step = np.sum([d for _, d in self._follow], axis=0)
+        if len(self.window) == cfg.follow_window:
+            sum_miss = np.sum([m for m, _ in self.window], axis=0)
+            sum_step = np.sum([d for _, d in self.window], axis=0)
             lazy = (sum_miss > 0.5 * sum_step) & (sum_miss > cfg.follow_tolerance) & ~gross
             bad += [f"{px.ARM_JOINTS[k]} missed {sum_miss[k]:.3f} of {sum_step[k]:.3f} rad commanded over "
                     f"{cfg.follow_window} cycles" for k in np.flatnonzero(lazy)]
-        if bad:
-            self._fail(f"t={self.t:.3f}s: the arm does not follow its goals ({'; '.join(bad)}): "
-                       + self._diagnose())
+        return bad
