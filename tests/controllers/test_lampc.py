@@ -10,6 +10,7 @@ from pydantic import TypeAdapter
 
 from conftest import SCENARIOS
 from rampc_cli.controllers.lampc import LampcConfig, tightening_radii
+from rampc_cli.interfaces import SolvePath
 from rampc_cli.plants.crane import CraneConfig, crane_lipschitz
 from rampc_cli.record.mcap_read import read_mcap
 from rampc_cli.registry import PlantConfig
@@ -181,8 +182,11 @@ def test_failed_solve_falls_back_to_the_shifted_plan(monkeypatch):
     U0 = np.asarray(first.info["/controller/prediction"]["u"])
     y1 = x0 + 0.01
     Xw, Uw = ctrl.warm_start(y1, U0)
-    failed = LamSolve(np.zeros(ctrl.nlp.lbx.size), np.nan, False, "Forced_Failure", 1, 0.0, "sqp")
-    monkeypatch.setattr(ctrl, "solve", lambda t, xbar, guess: (failed, "sqp", []))
+    z = np.zeros(ctrl.nlp.lbx.size)
+    X, U = ctrl.nlp.unpack(z)
+    failed = LamSolve(u_seq=U, x_pred=X, cost=np.nan, success=False, status="Forced_Failure",
+                      iterations=1, solve_time=0.0, path=SolvePath.SQP, z=z)
+    monkeypatch.setattr(ctrl, "solve", lambda t, xbar, guess: (failed, failed.path, []))
     second = ctrl.step(first.t_next, y1)
     st = second.info["/controller/status"]
     assert st["path"] == "shifted_fallback" and not st["success"]

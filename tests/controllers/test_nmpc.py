@@ -84,7 +84,7 @@ def test_infeasible_solve_falls_back_to_shifted_plan():
 def test_warm_start_keeps_the_horizon_shapes_however_old_the_plan():
     """issue 16: a plan more than N+1 steps old made the NLP warm start longer than the
     horizon (CasADi: "Input 0 (x0) has mismatching shape")."""
-    from rampc_cli.interfaces import SolveResult
+    from rampc_cli.interfaces import SolvePath, SolveResult
     from rampc_cli.scenario import load_scenario
 
     scn = load_scenario(str(SCENARIOS / "crane_nmpc.yaml"))
@@ -93,12 +93,14 @@ def test_warm_start_keeps_the_horizon_shapes_however_old_the_plan():
     x_prev = np.arange((N + 1) * n, dtype=float).reshape(N + 1, n)
     u_prev = np.arange(N * m, dtype=float).reshape(N, m)
     for age in (0, 1, N - 1, N, N + 1, N + 2, 5 * N):
-        ctrl._plan = (0.0, SolveResult(u_prev, x_prev, 0.0, True, "optimal", 1, 0.0, "nlp"))
+        ctrl._plan = (0.0, SolveResult(u_seq=u_prev, x_pred=x_prev, cost=0.0, success=True, status="optimal",
+                                       iterations=1, solve_time=0.0, path=SolvePath.NLP))
         x, u = ctrl.shifted(age * ctrl.dt)
         assert x.shape == (N + 1, n) and u.shape == (N, m), age
         k = min(age, N)
         assert np.array_equal(x[: N + 1 - k], x_prev[k:]) and np.all(x[N + 1 - k:] == x_prev[-1])
-    ctrl._plan = (0.0, SolveResult(u_prev, x_prev, 0.0, True, "optimal", 1, 0.0, "nlp"))
+    ctrl._plan = (0.0, SolveResult(u_seq=u_prev, x_pred=x_prev, cost=0.0, success=True, status="optimal",
+                                   iterations=1, solve_time=0.0, path=SolvePath.NLP))
     ctrl.plan(5 * N * ctrl.dt, np.asarray(scn.plant.x0, float))  # solves from the aged warm start
 
 
