@@ -278,7 +278,7 @@ class QpSolveResult(SolveResult):
 
     def __init__(self, qp: CondensedQP, U, x0, rest, flag, iterations, solve_time, status=None):
         self.U, self.flag, self.success, self.iterations = U, flag, flag > 0, iterations
-        self.solve_time, self.path, self.extra, self._status = solve_time, qp.path, _NO_EXTRA, status
+        self.solve_time, self.path, self.extra, self._status = solve_time, _QP, _NO_EXTRA, status
         self._qp, self._x0, self._rest = qp, x0, rest
         self._cost = self._x_pred = self._p = None
 
@@ -310,6 +310,7 @@ class QpSolveResult(SolveResult):
 
 
 _NO_EXTRA = MappingProxyType({})  # a result's ``extra`` when it has none (read-only, shared)
+_QP = SolvePath.QP
 
 
 def _derive(spec: OcpSpec) -> dict[str, np.ndarray]:
