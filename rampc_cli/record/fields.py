@@ -20,7 +20,8 @@ FIELDS: dict[str, dict[str, tuple[str, str]]] = {
     "/controller/status": {
         "status": ("the solver's own status text", ""), "success": ("the solve succeeded", ""),
         "iterations": ("solver iterations of the update", ONE),
-        "path": ("what produced u: qp, nlp, explicit, online, soft, shifted_fallback, unsolved_clipped", ""),
+        "path": ("what produced u (interfaces.SolvePath): qp, nlp, sqp, ipopt_rescue, explicit, online, soft, "
+                 "shifted_fallback, unsolved_clipped, terminal_law", ""),
         "region": ("EAMPC: the explicit law's region holding θ was known, grown or none", ""),
         "relaxed": ("the constraints were relaxed (softened) in this update", ""),
         "slack": ("the largest slack of the softened constraints", X)},
