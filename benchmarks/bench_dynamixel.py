@@ -77,9 +77,9 @@ def run_figures(repeats: int) -> dict:
                 backend = scn.backend.build(scn.plant.build(), None, scn.plant.x0)
                 backend.reset(0)
                 t = time.perf_counter()
-                backend.stop.make_safe("torque_off")
+                backend.safe_stop.make_safe("torque_off")
                 stop.append(time.perf_counter() - t)
-                backend.stop.done = True
+                backend.safe_stop.done = True
                 backend.close()
     finally:
         os.environ.pop("RAMPC_ARMED", None)

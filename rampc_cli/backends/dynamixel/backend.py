@@ -127,7 +127,7 @@ from rampc_cli.dxl import xl430 as xl
 class DynamixelBackend:
     """The real arm (see the module docstring); ``close()`` returns the exit report.
 
-    It owns ``bus`` (a :class:`Bus`, once ``reset`` opened the port) and ``stop`` (its
+    It owns ``bus`` (a :class:`Bus`, once ``reset`` opened the port) and ``safe_stop`` (its
     :class:`SafeStop`); everything else is the state of the run: the joint limits
     (``lower``, ``upper``, the servos' ``tick_limits``), the last measurement (``ticks``,
     ``q``, ``p``, ``y`` at ``t``, cycle ``k``) and the cycle timing."""
@@ -153,7 +153,7 @@ class DynamixelBackend:
         self.lower, self.upper = joint_limits(plant, cfg)
         self.arm = None  # the plant's arm with the hardware limits, made in reset
         self.bus: Bus | None = None  # opened in reset
-        self.stop = SafeStop(cfg, cfg.ids, last_ticks=lambda: self.ticks)
+        self.safe_stop = SafeStop(cfg, cfg.ids, last_ticks=lambda: self.ticks)
         self.tracking = TrackingCheck(cfg)
         self.tick_limits: dict[int, tuple[int, int]] = {}
         self._closed = False
@@ -173,16 +173,16 @@ class DynamixelBackend:
     @property
     def report(self) -> dict:
         """The exit report (:mod:`~rampc_cli.backends.dynamixel.safe_stop`)."""
-        return self.stop.report
+        return self.safe_stop.report
 
     @property
     def fault(self) -> str | None:
         """The hardware fault that stopped the run (or its exit), or None."""
-        return self.stop.fault
+        return self.safe_stop.fault
 
     def _fail(self, reason: str):
         """A hardware fault: the safe stop as ``on_fault`` says (once), then HardwareError."""
-        self.stop.fail(reason)
+        self.safe_stop.fail(reason)
 
     def _warn(self, message: str) -> None:
         """A recovered fault of the bus, as a warning of the next cycle."""
@@ -209,7 +209,7 @@ class DynamixelBackend:
             self.report["no_watchdog"] = True
         self.bus = bus = Bus.open(sdk, cfg.port, cfg.baud_rate, self.all_ids, cfg.retries,
                                   on_fault=self._fail, warn=self._warn)
-        self.stop.attach(bus)
+        self.safe_stop.attach(bus)
         self.tick_limits, events = check_servos(bus, cfg)
         self._pending_events += events
         for k, i in enumerate(self.arm_ids):  # the servos' own limits tighten the joint limits
@@ -252,7 +252,7 @@ class DynamixelBackend:
         check_pose(q, what, self.lower, self.upper, self.plant.arm.fk, self.workspace)
 
     def _read_positions(self) -> dict[int, int]:
-        return self.bus.read_positions(recheck_torque=self.stop.touched)
+        return self.bus.read_positions(recheck_torque=self.safe_stop.touched)
 
     def _topics(self, first: bool = False) -> dict:
         q = self.q.copy()
@@ -269,9 +269,9 @@ class DynamixelBackend:
     def _start_motion(self, ticks) -> None:
         cfg = self.cfg
         bus = self.bus
-        self.stop.touched = True  # from the first write on, every exit path makes the arm safe
+        self.safe_stop.touched = True  # from the first write on, every exit path makes the arm safe
         atexit.register(self.close)
-        self.stop.route_signals()
+        self.safe_stop.route_signals()
         try:
             for i in self.all_ids:
                 if cfg.watchdog_ms:
@@ -468,7 +468,7 @@ class DynamixelBackend:
     def abort(self) -> dict:
         """The run failed (any reason): make the arm safe as ``on_fault`` says — it is never
         moved after a failure — and close. Returns :attr:`report`."""
-        self.stop.aborting = True
+        self.safe_stop.aborting = True
         return self.close()
 
     def close(self) -> dict:
@@ -481,9 +481,9 @@ class DynamixelBackend:
             if self._closed:
                 return self.report
             self._closed = True
-            self.stop.at_exit(self._move_to_rest)
+            self.safe_stop.at_exit(self._move_to_rest)
             self.report["fault"] = self.fault
-            if self.stop.touched:  # once, whatever ended the run (quiet or not: it is about the arm)
+            if self.safe_stop.touched:  # once, whatever ended the run (quiet or not: it is about the arm)
                 print(f"rampc: arm: {self.report['exit']}", file=sys.stderr)
             self.report.update(self.timing_report())
             if self.bus is not None:
@@ -492,7 +492,7 @@ class DynamixelBackend:
                 atexit.unregister(self.close)
             except Exception:  # noqa: BLE001
                 pass
-            self.stop.restore_signals()
+            self.safe_stop.restore_signals()
         finally:
             self._close_lock.release()
         return self.report
