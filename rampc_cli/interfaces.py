@@ -297,7 +297,8 @@ _SOLVED_PATHS = frozenset({SolvePath.QP, SolvePath.NLP, SolvePath.SQP, SolvePath
 
 @dataclass(slots=True, kw_only=True, eq=False)
 class SolveStats:
-    """How one call of a solver fared; the root of the result family (a QP or NLP core's
+    """How one call of a solver fared: ``success``, the solver's ``status``, its
+    ``iterations`` and ``solve_time`` (s); the root of the result family (a QP or NLP core's
     own result adds its decision vector ``z``, an optimal control problem's adds the plan:
     :class:`SolveResult`)."""
 
@@ -311,7 +312,8 @@ class SolveStats:
 class SolveResult(SolveStats):
     """One solve of an optimal control problem (every :class:`Solver` returns one): the plan
     ``u_seq`` (N, m), the predicted states ``x_pred`` (N+1, n) from ``x_pred[0] = x̄``, its
-    ``cost``, how the solver fared, and ``path``, what the plan is (a solver's own
+    ``cost``, how the solver fared (``success``, ``status``, ``iterations``, ``solve_time``,
+    as :class:`SolveStats`), and ``path``, what the plan is (a solver's own
     ``path`` when it succeeded; ``soft`` for a relaxed optimum). ``extra``: the solver's
     own numbers (e.g. ``slack``). A subclass may compute ``cost``/``x_pred`` when first read
     (:class:`rampc_cli.solvers.qp.QpSolveResult`)."""
