@@ -20,7 +20,7 @@ checks every entry against them.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, fields
 from typing import Any, Protocol, TypedDict, runtime_checkable
 
@@ -218,10 +218,11 @@ class Backend(Protocol):
     reported in ``events``) from the current time to ``until`` > now. ``close()`` releases
     what the backend holds (ports, torque), always called once, also after a failure.
 
-    Optional: ``set_stop(check)`` (``check()`` True: a stop was asked; honoured inside a
-    long ``advance``) and ``set_idle(work)`` (a backend that waits on a wall clock calls
-    ``work()`` once per ``advance`` after applying ``u``, before the deadline: the runner
-    logs the update just applied there).
+    Optional behaviour is declared by implementing one of the small protocols below
+    (:class:`StoppableBackend`, :class:`WallClockBackend`, :class:`UpdateAwareBackend`,
+    :class:`SafeStopBackend`); the
+    runner checks them once per run, never per step. A wrapper (the noise) declares what its
+    inner backend declares.
     """
 
     def reset(self, seed: int | None = None) -> tuple[np.ndarray, StepInfo]: ...
@@ -229,6 +230,64 @@ class Backend(Protocol):
     def advance(self, u: np.ndarray, until: float) -> tuple[np.ndarray, StepInfo]: ...
 
     def close(self) -> None: ...
+
+
+@runtime_checkable
+class StoppableBackend(Protocol):
+    """A backend that honours a stop request inside a long ``advance`` (``sim``'s
+    integration): ``check()`` True means a stop was asked (SIGINT/SIGTERM)."""
+
+    def set_stop(self, check: Callable[[], bool]) -> None: ...
+
+
+@runtime_checkable
+class WallClockBackend(Protocol):
+    """A backend that waits on a wall clock (``dynamixel``): it calls ``work()`` once per
+    ``advance`` after applying ``u``, before the deadline. The runner then queues its sink
+    writes and does all its logging there, so neither an input nor a measurement waits on it."""
+
+    def set_idle(self, work: Callable[[], None]) -> None: ...
+
+
+@runtime_checkable
+class UpdateAwareBackend(Protocol):
+    """A backend told each update before its ``advance``: ``note_update(cmd)`` with the
+    :class:`Command` (a computation delay, ``backends/delay.py``, reads the update's solve
+    time and plan from it)."""
+
+    def note_update(self, cmd: Command) -> None: ...
+
+
+@runtime_checkable
+class SafeStopBackend(Protocol):
+    """A backend that, after a failure, is stopped by ``abort()`` instead of ``close()``
+    (hardware: made safe without moving); it returns the exit report ``close()`` would."""
+
+    def abort(self) -> dict: ...
+
+
+# --------------------------------------------------------------------------- sinks (optional behaviour)
+# A sink is ``open(meta)``, ``write(topic, t, step, data)``, ``close()``
+# (:class:`rampc_cli.record.sink.Sink`); these are what some sinks declare besides.
+
+
+@runtime_checkable
+class ProcessSink(Protocol):
+    """A sink that lives in a process of its own (the logger process): ``start()`` early,
+    so its start-up overlaps the run's preparation (an ``OSError`` there surfaces when it is
+    opened), and ``wait_ready()`` after ``open`` (the loop then starts at full speed)."""
+
+    def start(self) -> None: ...
+
+    def wait_ready(self) -> None: ...
+
+
+@runtime_checkable
+class ReportingSink(Protocol):
+    """A sink that reports after ``close()``: ``report`` holds ``rerun`` (where the Rerun
+    recording went) and ``warnings`` (shown to the user), each optional."""
+
+    report: dict
 
 
 # --------------------------------------------------------------------------- controller
@@ -281,3 +340,4 @@ class SolveResult:
     solve_time: float  # seconds, wall clock, solver call only
     path: str  # "qp" | "nlp"
     extra: dict = field(default_factory=dict)
+

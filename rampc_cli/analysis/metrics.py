@@ -27,6 +27,10 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Any
+
 import numpy as np
 from scipy.integrate import simpson
 
@@ -58,91 +62,194 @@ def _integrals(values: list[np.ndarray], times: list[np.ndarray]) -> np.ndarray:
 
 
 def compute_metrics(log: RunLog) -> dict:
-    scn = log.scenario
-    sig = log.signals
-    x_names = sig.get("/truth/x", {}).get("x", {}).get("names") or []
-    u_names = sig.get("/plant/u", {}).get("u", {}).get("names") or []
-    cost_data = scn["controller"].get("cost")
-    cost_cfg = cost_from_dict(cost_data) if cost_data is not None else None
-    plant_cfg, plant = _plant(scn)
-    segs = log.messages.get("/truth/segment", [])
-    tu, u = log.series("/plant/u", "u")
-    # the simulated time run (to 1 ns: a full run of 10 s ends at 9.99999999999998 in floats)
-    out: dict = {"duration": round(float(segs[-1]["t"][-1]), 9) if segs else 0.0}
-
-    common = {k: catalogue("costs")[k]() for k in getattr(plant_cfg, "comparison_costs", ())}
-    common_total = dict.fromkeys(common, 0.0)
-    total, t_all, x_all, u_all = 0.0, [], [], []
-    delays = log.messages.get("/plant/delay")  # a computation delay: u is piecewise constant
-    if delays:
-        segs, u, tu = _delay_pieces(segs, delays)
-    for seg, uk in zip(segs, u):
-        ts, xs = np.asarray(seg["t"], float), np.asarray(seg["x"], float)
-        if len(ts) < 2:
-            continue
-        t_all.append(ts)
-        x_all.append(xs)
-        u_all.append(np.repeat(uk[None, :], len(ts), 0))
-    if t_all:  # every segment's stage cost in one call, integrated per segment
-        X, U = np.concatenate(x_all), np.concatenate(u_all)
-        cuts = np.cumsum([len(ts) for ts in t_all])[:-1]
-        if cost_cfg is not None:
-            for v in _integrals(np.split(cost_cfg.stage_numpy(X, U, plant), cuts), t_all):
-                total += float(v)
-        for k, c in common.items():
-            for v in _integrals(np.split(c.stage_numpy(X, U, plant), cuts), t_all):
-                common_total[k] += float(v)
-    if cost_cfg is not None:
-        out["total_cost"] = total
-    for k, v in common_total.items():
-        out[f"total_cost.{k}"] = v
-    if x_all:
-        t_cat, x_cat = np.concatenate(t_all), np.concatenate(x_all)
-        span = t_cat[-1] - t_cat[0]
-        names = x_names or [f"x{i + 1}" for i in range(x_cat.shape[1])]
-        for i, name in enumerate(names):
-            ms = sum(float(v) for v in _integrals([xs[:, i] ** 2 for xs in x_all], t_all))
-            out[f"rms.{name}"] = float(np.sqrt(ms / span)) if span > 0 else 0.0
-        x_ref = getattr(cost_cfg, "x_ref", None)  # a quadratic cost's reference
-        if x_ref is not None and span > 0:
-            Q = np.atleast_2d(np.asarray(cost_cfg.Q, float))
-            q = np.diag(Q) if Q.shape[0] == Q.shape[1] == len(names) else Q.reshape(-1)
-            for i, name in enumerate(names):
-                if q[i] != 0:
-                    ms = sum(float(v) for v in _integrals([(xs[:, i] - x_ref[i]) ** 2 for xs in x_all],
-                                                          t_all))
-                    out[f"rms_tracking.{name}"] = float(np.sqrt(ms / span))
-        out["final_state_norm"] = float(np.linalg.norm(x_cat[-1]))
-        viol = plant.X.violation_per_coordinate(x_cat).max(axis=0)
-        for name, v in zip(names, viol):
-            out[f"max_violation.{name}"] = float(v)
-    if u.size:
-        names = u_names or [f"u{i + 1}" for i in range(u.shape[1])]
-        t_end = float(segs[-1]["t"][-1]) if segs else float(scn.get("duration", tu[-1]))
-        dt = np.diff(np.append(tu, t_end))  # each input held until the next (or the run's end)
-        span = dt.sum()
-        for i, name in enumerate(names):
-            out[f"rms.{name}"] = float(np.sqrt(np.sum(u[:, i] ** 2 * dt) / span)) if span > 0 else 0.0
-        viol = plant.U.violation_per_coordinate(u).max(axis=0)
-        for name, v in zip(names, viol):
-            out[f"max_violation.{name}"] = float(v)
-    _, st = log.series("/controller/solve_time", "solve_time")
-    if st.size:
-        out["solve_time_ms.median"] = float(np.median(st) * 1e3)
-        out["solve_time_ms.p95"] = float(np.percentile(st, 95) * 1e3)
-        out["solve_time_ms.max"] = float(st.max() * 1e3)
-        out["solve_time_s.total"] = float(st.sum())
-    if delays:
-        out.update(delay_metrics(delays))
-    paths = log.field("/controller/status", "path")
-    out["updates"] = len(paths)
-    out["fallbacks"] = sum(1 for p in paths if p not in OK_PATHS | RELAXED_PATHS)
-    out["relaxed"] = sum(1 for p in paths if p in RELAXED_PATHS)
-    if "explicit" in paths or "/controller/region" in log.messages:  # an explicit law (EAMPC)
-        out["explicit_share"] = paths.count("explicit") / len(paths) if paths else 0.0
-        out["grown_regions"] = sum(1 for m in log.messages.get("/controller/status", []) if m.get("region") == "grown")
-    out.update(monitor_metrics(log))
+    """Every metric of the run (the module docstring), family by family (:data:`METRICS`)."""
+    record = Record.of(log)
+    out: dict = {}
+    for metric in METRICS:
+        out.update(metric(record))
     return out
+
+
+@dataclass
+class Record:
+    """What the metrics read, taken from the log once: the plant and the controller's cost,
+    every ``/truth/segment`` (``segs``) and ``/plant/delay`` message; the intervals of
+    constant input (``held``: the segments, or with a computation delay their pieces) with
+    their inputs (``tu``, ``u``); of those with ≥ 2 samples the dense truth (``t``, ``x``,
+    and ``u_held`` the input repeated per sample)."""
+
+    log: RunLog
+    scn: dict
+    plant_cfg: Any
+    plant: Any
+    cost: Any  # the controller's cost config, None when it has none
+    segs: list
+    delays: list | None
+    held: list
+    tu: np.ndarray  # (K,) the start of each held interval
+    u: np.ndarray  # (K, m) its input
+    t: list[np.ndarray] = field(default_factory=list)
+    x: list[np.ndarray] = field(default_factory=list)
+    u_held: list[np.ndarray] = field(default_factory=list)
+
+    @classmethod
+    def of(cls, log: RunLog) -> Record:
+        scn = log.scenario
+        cost_data = scn["controller"].get("cost")
+        plant_cfg, plant = _plant(scn)
+        segs, delays = log.messages.get("/truth/segment", []), log.messages.get("/plant/delay")
+        tu, u = log.series("/plant/u", "u")
+        held = segs
+        if delays:  # a computation delay: u is piecewise constant
+            held, u, tu = _delay_pieces(segs, delays)
+        rec = cls(log, scn, plant_cfg, plant, cost_from_dict(cost_data) if cost_data is not None else None,
+                  segs, delays, held, tu, u)
+        for seg, uk in zip(held, u):
+            ts, xs = np.asarray(seg["t"], float), np.asarray(seg["x"], float)
+            if len(ts) >= 2:
+                rec.t.append(ts)
+                rec.x.append(xs)
+                rec.u_held.append(np.repeat(uk[None, :], len(ts), 0))
+        return rec
+
+    @cached_property
+    def X(self) -> np.ndarray:
+        return np.concatenate(self.x)
+
+    @cached_property
+    def span(self) -> float:
+        t_cat = np.concatenate(self.t)
+        return t_cat[-1] - t_cat[0]
+
+    def integral(self, values) -> float:
+        """``Σ ∫ v dt`` over the held intervals (Simpson on each), ``values`` one array per interval."""
+        return sum(float(v) for v in _integrals(values, self.t))
+
+    @cached_property
+    def state_names(self) -> list[str]:
+        return self._names("/truth/x", "x", self.X.shape[1])
+
+    @cached_property
+    def input_names(self) -> list[str]:
+        return self._names("/plant/u", "u", self.u.shape[1])
+
+    def _names(self, topic: str, key: str, count: int) -> list[str]:
+        """The names the record's metadata gives the signal, else ``x1, x2, …`` / ``u1, …``."""
+        return self.log.signals.get(topic, {}).get(key, {}).get("names") or [
+            f"{key}{i + 1}" for i in range(count)]
+
+
+def duration(r: Record) -> dict:
+    # the simulated time run (to 1 ns: a full run of 10 s ends at 9.99999999999998 in floats)
+    return {"duration": round(float(r.segs[-1]["t"][-1]), 9) if r.segs else 0.0}
+
+
+def total_costs(r: Record) -> dict:
+    """``total_cost`` (the controller's stage cost) and ``total_cost.<type>`` (the plant's yardsticks)."""
+    common = {k: catalogue("costs")[k]() for k in getattr(r.plant_cfg, "comparison_costs", ())}
+    costs = ({"total_cost": r.cost} if r.cost is not None else {}) | {
+        f"total_cost.{k}": c for k, c in common.items()}
+    if not r.t:
+        return dict.fromkeys(costs, 0.0)
+    U, cuts = np.concatenate(r.u_held), np.cumsum([len(ts) for ts in r.t])[:-1]
+    out = {}
+    for key, cost in costs.items():  # every segment's stage cost in one call, integrated per segment
+        total = 0.0
+        for v in _integrals(np.split(cost.stage_numpy(r.X, U, r.plant), cuts), r.t):
+            total += float(v)
+        out[key] = total
+    return out
+
+
+def state_rms(r: Record) -> dict:
+    """``rms.<state>``: the time-RMS of each true state over the dense truth."""
+    if not r.x:
+        return {}
+    return {f"rms.{name}": float(np.sqrt(r.integral([xs[:, i] ** 2 for xs in r.x]) / r.span))
+            if r.span > 0 else 0.0 for i, name in enumerate(r.state_names)}
+
+
+def tracking_rms(r: Record) -> dict:
+    """``rms_tracking.<state>``: the time-RMS of ``x_i − x_ref,i`` for each state the cost weights."""
+    x_ref = getattr(r.cost, "x_ref", None)  # a quadratic cost's reference
+    if not r.x or x_ref is None or not r.span > 0:
+        return {}
+    names = r.state_names
+    Q = np.atleast_2d(np.asarray(r.cost.Q, float))
+    q = np.diag(Q) if Q.shape[0] == Q.shape[1] == len(names) else Q.reshape(-1)
+    return {f"rms_tracking.{name}": float(np.sqrt(r.integral([(xs[:, i] - x_ref[i]) ** 2 for xs in r.x])
+                                                  / r.span)) for i, name in enumerate(names) if q[i] != 0}
+
+
+def final_state_norm(r: Record) -> dict:
+    return {"final_state_norm": float(np.linalg.norm(r.X[-1]))} if r.x else {}
+
+
+def state_violations(r: Record) -> dict:
+    """``max_violation.<state>``: how far the dense truth left the plant's box ``X``."""
+    if not r.x:
+        return {}
+    return {f"max_violation.{name}": float(v)
+            for name, v in zip(r.state_names, r.plant.X.violation_per_coordinate(r.X).max(axis=0))}
+
+
+def input_rms(r: Record) -> dict:
+    """``rms.<input>``: each input held until the next (or the run's end)."""
+    if not r.u.size:
+        return {}
+    t_end = float(r.held[-1]["t"][-1]) if r.held else float(r.scn.get("duration", r.tu[-1]))
+    dt = np.diff(np.append(r.tu, t_end))
+    span = dt.sum()
+    return {f"rms.{name}": float(np.sqrt(np.sum(r.u[:, i] ** 2 * dt) / span)) if span > 0 else 0.0
+            for i, name in enumerate(r.input_names)}
+
+
+def input_violations(r: Record) -> dict:
+    """``max_violation.<input>``: how far the applied inputs left the plant's box ``U``."""
+    if not r.u.size:
+        return {}
+    return {f"max_violation.{name}": float(v)
+            for name, v in zip(r.input_names, r.plant.U.violation_per_coordinate(r.u).max(axis=0))}
+
+
+def solve_times(r: Record) -> dict:
+    """``solve_time_ms.median`` / ``.p95`` / ``.max`` and ``solve_time_s.total``."""
+    _, st = r.log.series("/controller/solve_time", "solve_time")
+    if not st.size:
+        return {}
+    return {"solve_time_ms.median": float(np.median(st) * 1e3),
+            "solve_time_ms.p95": float(np.percentile(st, 95) * 1e3),
+            "solve_time_ms.max": float(st.max() * 1e3), "solve_time_s.total": float(st.sum())}
+
+
+def compute_delays(r: Record) -> dict:
+    return delay_metrics(r.delays) if r.delays else {}
+
+
+def paths(r: Record) -> dict:
+    """``updates``, ``fallbacks`` (``u`` not from a successful solve) and ``relaxed``."""
+    used = r.log.field("/controller/status", "path")
+    return {"updates": len(used), "fallbacks": sum(1 for p in used if p not in OK_PATHS | RELAXED_PATHS),
+            "relaxed": sum(1 for p in used if p in RELAXED_PATHS)}
+
+
+def explicit_share(r: Record) -> dict:
+    """For an explicit law (EAMPC): ``explicit_share`` of the updates and ``grown_regions``."""
+    used = r.log.field("/controller/status", "path")
+    if "explicit" not in used and "/controller/region" not in r.log.messages:
+        return {}
+    return {"explicit_share": used.count("explicit") / len(used) if used else 0.0,
+            "grown_regions": sum(1 for m in r.log.messages.get("/controller/status", [])
+                                 if m.get("region") == "grown")}
+
+
+def monitors(r: Record) -> dict:
+    return monitor_metrics(r.log)
+
+
+METRICS = (duration, total_costs, state_rms, tracking_rms, final_state_norm, state_violations,
+           input_rms, input_violations, solve_times, compute_delays, paths, explicit_share, monitors)
+"""The metric families, in the order their keys appear in ``metrics.json``."""
 
 
 def _delay_pieces(segs: list[dict], delays: list[dict]):

@@ -66,6 +66,7 @@ import numpy as np
 from pydantic import Field, NonNegativeFloat, PositiveFloat, model_validator
 
 from rampc_cli.config.base import Strict
+from rampc_cli.interfaces import StoppableBackend
 
 DELAY_STREAM = 1  # spawn key of the computation delay in the run's SeedSequence (noise is 0)
 TINY = 1e-12  # s: a delay shorter than this is no delay (a piece must have positive length)
@@ -202,7 +203,7 @@ class DelayedBackend:
         self.warned_no_solve_time = False
 
     def set_stop(self, stop) -> None:
-        if hasattr(self.inner, "set_stop"):
+        if isinstance(self.inner, StoppableBackend):
             self.inner.set_stop(stop)
 
     def reset(self, seed: int | None = None):

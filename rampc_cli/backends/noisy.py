@@ -12,7 +12,16 @@ from collections.abc import Callable
 
 import numpy as np
 
-from rampc_cli.interfaces import noise_rng
+from rampc_cli.interfaces import (
+    SafeStopBackend,
+    StoppableBackend,
+    UpdateAwareBackend,
+    WallClockBackend,
+    noise_rng,
+)
+
+OPTIONAL = ((StoppableBackend, "set_stop"), (WallClockBackend, "set_idle"),
+            (UpdateAwareBackend, "note_update"), (SafeStopBackend, "abort"))
 
 
 class NoisyBackend:
@@ -22,6 +31,10 @@ class NoisyBackend:
     def __init__(self, inner, make_draw: Callable[[np.random.Generator], Callable[[], np.ndarray]]):
         self.inner, self.make_draw = inner, make_draw
         self.draw = None
+        # the optional behaviour the inner backend declares (rampc_cli.interfaces), and no other
+        for protocol, name in OPTIONAL:
+            if isinstance(inner, protocol):
+                setattr(self, name, getattr(inner, name))
 
     def _noisy(self, y, info):
         omega = self.draw()
@@ -33,11 +46,6 @@ class NoisyBackend:
                                f"ω = {np.asarray(omega).tolist()}); check the scenario's noise and plant")
         return y, info
 
-    def set_stop(self, stop) -> None:
-        """Forwarded to the inner backend when it can stop inside a step."""
-        if hasattr(self.inner, "set_stop"):
-            self.inner.set_stop(stop)
-
     def reset(self, seed=None):
         self.draw = self.make_draw(noise_rng(seed))
         return self._noisy(*self.inner.reset(seed))
@@ -48,7 +56,7 @@ class NoisyBackend:
     def close(self):
         return self.inner.close()  # a hardware backend's exit report
 
-    def __getattr__(self, name):  # e.g. abort(), report: the wrapped backend's own
+    def __getattr__(self, name):  # e.g. report: the wrapped backend's own
         if name == "inner":
             raise AttributeError(name)
         return getattr(self.inner, name)

@@ -1,25 +1,22 @@
-"""The closed loop (docs/conventions.md "Contracts"): measure → controller.step → backend.advance, logged.
+"""One run, in phases: prepare → open the sinks (and build the parts) → loop → close → finalise.
 
-::
+- **prepare**: the run directory, the resolved scenario, the manifest (with
+  :func:`~rampc_cli.guarantees.check.check_record`: what the controller can promise); a
+  logger process starts meanwhile;
+- **open**: the sinks opened with the signals' metadata, plant, controller and backend
+  built while the logger process starts up (:func:`~rampc_cli.runner.components.build`);
+- **loop**: :func:`~rampc_cli.runner.loop.closed_loop`; whatever ends it, the backend is
+  closed (``abort()`` after a failure) and a hardware backend's exit report logged;
+- **close**: the manifest marked first, then the record closed (a kill meanwhile leaves
+  the right status);
+- **finalise**: ``metrics.json`` from the MCAP alone, the final manifest.
 
-    y, info = backend.reset(seed)
-    while t < duration:
-        cmd = controller.step(t, y)               # u, t_next, internals
-        y, info = backend.advance(cmd.u, until=min(cmd.t_next, duration))
-        log(cmd.info)                             # after u is applied (during the wait, on hardware)
-
-The controller sees only ``y``; the truth in ``info`` (:class:`rampc_cli.interfaces.StepInfo`)
-goes to the sinks. A backend may add
-signals of its own: ``info["topics"]`` ({topic: message}, the state at the sample time) is
-written with ``/truth/x`` (and once more for the state the loop ends in),
-``info["interval_topics"]`` (about the held interval) with ``/plant/u``. A backend that sets
-``info["done"]`` (e.g. a stop rule; ``info["done_reason"]`` says why) ends the run early:
-an event records it and the run is ``completed`` with ``ending: stop_rule``. SIGINT/SIGTERM
-end the loop after the current step; the run is marked ``interrupted`` (a second signal
-during shutdown is recorded, not obeyed). Any exception marks it ``failed`` with the error in
-the manifest; a hardware fault ``aborted_safe`` (safe stop confirmed on every servo) or
-``failed``. The manifest is marked before the record is closed; the MCAP is finalised either
-way and ``metrics.json`` computed from it.
+SIGINT/SIGTERM end the loop after the current step; the run is marked ``interrupted`` (a
+second signal during shutdown is recorded, not obeyed). A backend that reports ``done``
+(a stop rule) ends it early: ``completed`` with ``ending: stop_rule``. Any exception marks it
+``failed`` with the error in the manifest and the traceback in ``error.txt``; a hardware
+fault ``aborted_safe`` (safe stop confirmed on every servo) or ``failed``
+(:func:`~rampc_cli.runner.ending.run_ending`).
 """
 
 from __future__ import annotations
@@ -30,16 +27,17 @@ import sys
 import threading
 import time
 import traceback
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
 from rampc_cli.guarantees.check import check_record
-from rampc_cli.guarantees.monitors import Monitors
-from rampc_cli.interfaces import Backend, Controller, Plant
-from rampc_cli.record.logger import LoggerClient
 from rampc_cli.record.rundir import RunDir, git_commit, utc_now, versions
-from rampc_cli.record.sink import Fanout, RunMeta, SignalInfo, make_sink
-from rampc_cli.runner.guard import FallbackGuard
+from rampc_cli.record.sink import Fanout, RunMeta
+from rampc_cli.runner.components import build
+from rampc_cli.runner.ending import close_backend, record_hardware_exit, run_ending
+from rampc_cli.runner.loop import StartupInterrupted, StopFlag, closed_loop
+from rampc_cli.runner.sinks import make_sinks, processes, reports, signal_info, start
 from rampc_cli.scenario import Scenario
 
 
@@ -53,67 +51,230 @@ class RunOutcome:
     rerun_destination: str | None = None
 
 
-class StartupInterrupted(BaseException):
-    """SIGINT/SIGTERM before the loop took over (:class:`StopFlag` ``starting``): start-up
-    stops at once and the run ends ``interrupted``."""
+def execute(scn: Scenario, out: Path, *, rerun: str = "auto", show_progress: bool = False,
+            source: str | None = None, argv: list[str] | None = None, warn=None,
+            run_dir: Path | None = None, logger: str = "process", labels: dict | None = None) -> RunOutcome:
+    """Create the run directory (or use ``run_dir``), run the loop with MCAP (+ Rerun)
+    logging, finalise it. How the run ended is :func:`~rampc_cli.runner.ending.run_ending`.
+    ``labels`` (``name``, ``tags``, ``note``) go into the manifest, for the run index.
+    SIGINT/SIGTERM are handled from before the run directory is made: from then on the run
+    ends ``interrupted`` whatever phase is running (:class:`~rampc_cli.runner.loop.StopFlag`)."""
+    warn = warn or (lambda msg: print(f"warning: {msg}", file=sys.stderr))
+    stop = StopFlag()  # raises from when the run directory exists (``starting``)
+    with signals_to(stop):  # until the manifest is final (a 2nd Ctrl-C cannot cut it short)
+        try:
+            run = Run.prepare(scn, out, run_dir, rerun, logger, warn, source, argv, labels, stop)
+            if isinstance(run, RunOutcome):  # interrupted while preparing
+                return run
+            run.start(show_progress)
+            run.close()
+            run.finalise()
+        finally:
+            stop.starting = False
+    return RunOutcome(run.rd, run.status, run.metrics, run.error, run.wall, run.rerun_dest)
 
 
-class StopFlag:
-    """Set by SIGINT/SIGTERM; the loop checks it once per step. It stays installed until the
-    manifest is final, so a second signal during shutdown is recorded (``later``), never
-    raised: the run's record is always finished. While ``starting`` (from before the run
-    directory exists until the components are built) the first signal also raises
-    :class:`StartupInterrupted`, so a long start-up phase does not run on."""
+class Run:
+    """One run's state through its phases (the module docstring); :func:`execute` calls them."""
 
-    def __init__(self, starting: bool = False):
-        self.signal: str | None = None
-        self.later: list[str] = []  # signals after the first (during shutdown)
-        self.starting = starting
+    def __init__(self, scn: Scenario, rd: RunDir, manifest: dict, resolved: dict, early: list,
+                 rerun: str, logger: str, warn, stop: StopFlag):
+        self.scn, self.rd, self.manifest, self.resolved = scn, rd, manifest, resolved
+        self.rerun, self.logger, self.warn = rerun, logger, warn
+        self.early, self.sinks = early, []  # early: made (and started) while preparing
+        self.t_wall = time.perf_counter()
+        self.stop = stop
+        self.progress = Progress()
+        self.status, self.ending, self.error, self.steps = "failed", None, None, 0
+        self.fan = self.comp = self.hw = self.rerun_dest = None
+        self.metrics, self.wall = {}, 0.0
 
-    def __call__(self, signum, frame):
-        name = signal.Signals(signum).name
-        if self.signal is None:
-            self.signal = name
-            if self.starting:
-                self.starting = False
-                raise StartupInterrupted(name)
-        else:
-            self.later.append(name)
+    @classmethod
+    def prepare(cls, scn: Scenario, out: Path, run_dir: Path | None, rerun: str, logger: str, warn,
+                source: str | None, argv: list[str] | None, labels: dict | None,
+                stop: StopFlag) -> Run | RunOutcome:
+        """The run directory, the resolved scenario, the manifest; a logger process (made
+        first) starts up meanwhile, and is closed again if preparing fails. A signal while
+        preparing ends the run ``interrupted`` at once (the outcome is returned)."""
+        # the manifest's package versions and git commit (cached per process) are looked up
+        # while the run directory is made and the logger process starts
+        facts = threading.Thread(target=lambda: (versions(), git_commit()), daemon=True)
+        facts.start()
+        rd = RunDir.at(run_dir) if run_dir is not None else RunDir.create(out, scn.name)
+        stop.starting = True
+        # the logger process starts up while the run is prepared and built (start-up to the
+        # first update); a failure to start surfaces when it is opened, inside the run
+        early = []
+        try:
+            if stop.signal:  # it came while the directory was made
+                raise StartupInterrupted(stop.signal)
+            early += make_sinks(scn, rd, rerun, logger, warn) if logger == "process" else []
+            start(processes(early))
+            resolved = scn.resolved()
+            rd.write_scenario(resolved)
+            facts.join()
+            manifest = rd.start_manifest(scn.name, source, argv, labels)
+            manifest["check"] = check_record(scn)  # rampc_cli.guarantees: what the controller can promise
+        except BaseException as exc:
+            stop.starting = False
+            for sink in early:  # never opened: the child just exits
+                sink.close()
+            if not isinstance(exc, StartupInterrupted):
+                raise
+            return interrupted_at_start(scn, rd, stop, source, argv, labels)
+        return cls(scn, rd, manifest, resolved, early, rerun, logger, warn, stop)
+
+    def start(self, show_progress: bool) -> None:
+        """Open, then loop; a failure before the loop (or in recording its end) is the
+        run's error, a signal while the components are built ends it ``interrupted``."""
+        try:
+            self.open(show_progress)
+            self.loop()
+        except StartupInterrupted:  # while the components were built: no loop ran
+            self.status, self.ending = run_ending(self.scn, self.error, self.stop, self.progress.reached, self.hw)
+        except Exception as exc:  # noqa: BLE001 - building failed: no loop ran
+            self.stop.starting = False
+            self.failed(exc)
+
+    def open(self, show_progress: bool) -> None:
+        """Open the sinks; build plant, controller and backend while a logger process starts
+        up, then wait until it is ready (the loop starts at full speed)."""
+        scn, rd = self.scn, self.rd
+        self.sinks += self.early or make_sinks(scn, rd, self.rerun, self.logger, self.warn)
+        plant = scn.plant.build()
+        self.fan = Fanout(self.sinks)
+        self.fan.open(RunMeta(rd.run_id, scn.name, rd.path, self.resolved, self.manifest["versions"],
+                              signal_info(plant)))
+        self.comp = build(scn, plant)  # while a logger process starts up
+        for sink in processes(self.sinks):
+            sink.wait_ready()
+        self.stop.starting = False  # the loop takes over: a signal now ends it after the step
+        if show_progress:
+            self.progress.show(scn)
+
+    def loop(self) -> None:
+        """The closed loop; whatever ends it, the backend is closed (aborted after a
+        failure) and a hardware backend's exit report is logged."""
+        fan, stop, progress = self.fan, self.stop, self.progress
+        try:
+            self.steps = closed_loop(self.scn, self.comp, fan, stop, progress, self.first_update)
+            if stop.signal:
+                fan.write("/controller/event", progress.reached, self.steps,
+                          {"level": "warning", "message": f"run interrupted by {stop.signal}"})
+        except Exception as exc:  # noqa: BLE001 - a failed run is an expected, logged event
+            self.error = describe(exc)
+            fan.write("/controller/event", progress.reached, self.steps, {"level": "error", "message": self.error})
+            self.write_traceback()
+        finally:
+            self.hw = close_backend(self.comp.backend, failed=self.error is not None)
+        self.status, self.ending = run_ending(self.scn, self.error, stop, progress.reached, self.hw)
+        if self.hw is not None:
+            self.error = record_hardware_exit(fan, self.hw, progress.reached, self.steps, self.error)
+
+    def first_update(self) -> None:
+        self.manifest["startup_s"] = round(process_age(), 4)
+
+    def failed(self, exc: Exception) -> None:
+        """Preparing the loop (or recording its end) failed: the first error is the run's."""
+        self.error = self.error or describe(exc)
+        self.write_traceback()
+        self.status, self.ending = run_ending(self.scn, self.error, self.stop, self.progress.reached, self.hw)
+
+    def write_traceback(self) -> None:
+        (self.rd.path / "error.txt").write_text(traceback.format_exc())
+
+    def close(self) -> None:
+        """Mark the manifest first, then close the record: a kill while the record is closed
+        leaves the right status. A record that fails to close fails the run."""
+        self.manifest.update(status=self.status, ending=self.ending, error=self.error,
+                             interrupted_by=self.stop.signal, steps=self.steps,
+                             t_end=round(self.progress.reached, 9), duration_planned=self.scn.duration)
+        if self.hw is not None:
+            self.manifest["hardware"] = self.hw
+        self.rd.write_json(self.rd.manifest_path, self.manifest)
+        self.progress.close()
+        try:
+            Fanout(self.sinks).close()
+        except Exception as exc:  # noqa: BLE001 - the record failed: say so, keep the rest
+            self.error = self.error or f"logging failed: {exc}"
+            self.status = self.ending = "failed"
+        self.rerun_dest = reports(self.sinks, self.warn)
+
+    def finalise(self) -> None:
+        """``metrics.json`` from the record alone; the final manifest."""
+        self.metrics = record_metrics(self.rd)
+        self.wall = time.perf_counter() - self.t_wall
+        self.manifest.update(status=self.status, ending=self.ending, ended=utc_now(),
+                             wall_time_s=round(self.wall, 4), error=self.error, rerun=self.rerun_dest)
+        if self.stop.later:
+            self.manifest["signals_during_shutdown"] = self.stop.later
+        self.rd.write_json(self.rd.manifest_path, self.manifest)
 
 
-@dataclass
-class Components:
-    plant: Plant
-    controller: Controller
-    backend: Backend
+def interrupted_at_start(scn: Scenario, rd: RunDir, stop: StopFlag, source, argv, labels) -> RunOutcome:
+    """A signal while the run was prepared: the manifest says ``interrupted``, no step ran."""
+    manifest = rd.read_manifest() if rd.manifest_path.exists() else rd.start_manifest(scn.name, source, argv, labels)
+    manifest.update(status="interrupted", ending="interrupted", error=None, interrupted_by=stop.signal,
+                    steps=0, t_end=0.0, duration_planned=scn.duration, ended=utc_now())
+    rd.write_json(rd.manifest_path, manifest)
+    return RunOutcome(rd, "interrupted", {})
 
 
-def build(scn: Scenario, plant=None) -> Components:
-    """The plant, controller and backend of a scenario; nothing random is drawn yet (every
-    random source is seeded by ``reset(seed)``, see :func:`closed_loop`)."""
-    from rampc_cli.backends.disturbances import build_disturbance
-    from rampc_cli.backends.noisy import NoisyBackend
-
-    plant = plant or scn.plant.build()
-    noise, n = scn.noise, plant.n  # reseeded by backend.reset(seed) (NoisyBackend)
-    backend = NoisyBackend(scn.backend.build(plant, build_disturbance(scn.disturbance, plant.n),
-                                             scn.plant.x0), lambda rng: noise.build(n, rng))
-    controller = scn.controller.build(plant)
-    return Components(plant, controller, backend)
+def describe(exc: BaseException) -> str:
+    return f"{type(exc).__name__}: {exc}"
 
 
-def signal_info(plant) -> dict[str, dict[str, SignalInfo]]:
-    xs = SignalInfo(plant.state_names, ",".join(plant.state_units))
-    return {
-        "/plant/y": {"y": SignalInfo([f"{n} measured" for n in plant.state_names], xs.unit,
-                                     "measurement y = x + ω")},
-        "/plant/u": {"u": SignalInfo(plant.input_names, ",".join(plant.input_units), "applied input")},
-        "/truth/x": {"x": SignalInfo(plant.state_names, xs.unit, "true state")},
-        "/truth/delta": {"delta": SignalInfo([f"Δ{i + 1}" for i in range(plant.n)], "", "true Δ(t, x)")},
-        "/truth/noise": {"omega": SignalInfo([f"ω{i + 1}" for i in range(plant.n)], xs.unit, "noise ω")},
-        "/controller/cost": {"cost": SignalInfo(["J*"], "", "optimal cost of the update")},
-        "/controller/solve_time": {"solve_time": SignalInfo(["solve"], "s", "solver wall time")},
-    }
+def record_metrics(rd: RunDir) -> dict:
+    """The run's metrics from its MCAP alone (written to ``metrics.json``; ``{}`` for an
+    empty record, none without one)."""
+    metrics = {}
+    if rd.mcap.exists():
+        from rampc_cli.analysis.metrics import compute_metrics  # after the loop: start-up
+        from rampc_cli.record.mcap_read import read_mcap
+
+        log = read_mcap(rd.mcap)
+        if log.messages:
+            metrics = compute_metrics(log)
+        rd.write_json(rd.metrics_path, metrics)
+    return metrics
+
+
+@contextmanager
+def signals_to(stop: StopFlag):
+    """SIGINT/SIGTERM set ``stop`` inside the block (in the main thread; elsewhere no
+    handler can be installed); the previous handlers come back after it."""
+    restore = {}
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            restore[sig] = signal.signal(sig, stop)
+    try:
+        yield
+    finally:
+        for sig, handler in restore.items():
+            signal.signal(sig, handler)
+
+
+class Progress:
+    """The simulated time actually run (``reached``), and a progress bar when shown."""
+
+    def __init__(self):
+        self.reached, self.bar = 0.0, None
+
+    def show(self, scn: Scenario) -> None:
+        from tqdm import tqdm
+
+        self.bar = tqdm(total=scn.duration, unit="s", desc=scn.name, delay=0.5, leave=False,
+                        bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.2f}/{total:.2f} s sim [{elapsed}<{remaining}]")
+
+    def __call__(self, t: float) -> None:
+        self.reached = t
+        if self.bar is not None:
+            self.bar.n = t
+            self.bar.refresh() if self.bar.n >= self.bar.total else self.bar.update(0)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
 
 
 def process_age() -> float:
@@ -135,315 +296,3 @@ def process_age() -> float:
         return time.time() - psutil.Process().create_time()
     except Exception:  # noqa: BLE001 - a nicety for the manifest, never fatal
         return float("nan")
-
-
-def closed_loop(scn: Scenario, comp: Components, sink, stop: StopFlag, progress=None,
-                on_first_update=None) -> int:
-    """Run the loop to ``scn.duration`` (or a stop signal); return the number of steps.
-
-    Messages carry numpy arrays as they are: the sinks encode them (orjson, no copies)."""
-    ctrl, backend = comp.controller, comp.backend
-    flush = None
-    if hasattr(backend, "set_idle"):  # a wall-clock backend: log while it waits (log_update)
-        sink = QueuedWrites(sink)
-        flush = sink.flush
-    log_prediction = scn.logging.prediction
-    duration = scn.duration
-    ctrl.reset(scn.seed)
-    y, info = backend.reset(scn.seed)
-    monitor = Monitors(scn, getattr(comp, "plant", None), ctrl)  # rampc_cli.guarantees.monitors: bounds vs truth
-    t, k = 0.0, 0
-    if hasattr(backend, "set_stop"):  # honoured inside long integrations, not only between steps
-        backend.set_stop(lambda: stop.signal is not None)
-    pending = []  # the update applied last whose signals are not logged yet: (info, t, k)
-
-    def log_update():
-        """Log the pending update's signals (once), and on a wall-clock backend everything
-        queued since its last wait: it calls this while it waits for the deadline
-        (``set_idle``), so no input and no measurement waits on the logging; otherwise the
-        loop calls it right after ``advance``."""
-        while pending:
-            info_k, t_k, k_k = pending.pop()
-            for topic, data in info_k.items():
-                if topic != "/controller/prediction" or log_prediction:
-                    sink.write(topic, t_k, k_k, data)
-        if flush is not None:
-            flush()
-
-    if hasattr(backend, "set_idle"):
-        backend.set_idle(log_update)
-    guard = FallbackGuard()
-    note_update = getattr(backend, "note_update", None)  # optional: a backend that models delay
-    try:  # whatever ends the loop, the applied update and everything queued are logged
-        while t < duration - 1e-9 and stop.signal is None:
-            sink.write("/plant/y", t, k, {"y": y})
-            sink.write("/truth/x", t, k, {"x": info["x"]})
-            sink.write("/truth/delta", t, k, {"delta": info["delta"]})
-            sink.write("/truth/noise", t, k, {"omega": info["omega"]})
-            for topic, data in info.get("topics", {}).items():
-                sink.write(topic, t, k, data)
-            cmd = ctrl.step(t, y)
-            if k == 0 and on_first_update is not None:
-                on_first_update()
-            before = info
-            pending.append((cmd.info, t, k))  # logged after u is applied (log_update)
-            guard.check(t, cmd.info)
-            t_next = min(cmd.t_next, duration)
-            if not t_next > t:
-                raise RuntimeError(f"controller asked for t_next={cmd.t_next} ≤ t={t}")
-            if note_update is not None:  # e.g. backends.delay: the update's solve time, its plan
-                note_update(cmd)
-            y, info = backend.advance(cmd.u, until=t_next)
-            log_update()
-            for level, message in cmd.events + info.get("events", []):
-                sink.write("/controller/event", t, k, {"level": level, "message": message})
-            sink.write("/plant/u", t, k, {"u": info["u_applied"]})
-            ts, xs = info["segment"]
-            sink.write("/truth/segment", t, k, {"t": ts, "x": xs})
-            for topic, data in info.get("interval_topics", {}).items():
-                sink.write(topic, t, k, data)
-            for topic, data in monitor.update(t, t_next, cmd, before, info):
-                sink.write(topic, t, k, data)
-            if progress is not None:
-                progress(t_next)
-            t, k = t_next, k + 1
-            if info.get("done"):
-                reason = info.get("done_reason") or "the backend reported done"
-                sink.write("/controller/event", t, k,
-                           {"level": "info", "message": f"{reason} at t={t:.3f} s: the run ends early"})
-                break
-        for topic, data in info.get("topics", {}).items():  # the state the loop ended in
-            sink.write(topic, t, k, data)
-    finally:
-        log_update()
-    return k
-
-
-class QueuedWrites:
-    """A sink's writes queued until :meth:`flush` (the messages are the loop's own, never
-    changed after they are written): on a wall-clock backend the loop's logging is done
-    while the backend waits for its deadline. Whatever is queued when the loop raises is
-    flushed by :func:`closed_loop`'s ``finally``."""
-
-    def __init__(self, sink):
-        self.sink, self.queue = sink, []
-
-    def write(self, topic, t, step, data) -> None:
-        self.queue.append((topic, t, step, data))
-
-    def flush(self) -> None:
-        queue, self.queue = self.queue, []
-        for message in queue:
-            self.sink.write(*message)
-
-
-def make_sinks(scn: Scenario, rd: RunDir, rerun: str, logger: str, warn) -> list:
-    """``logger="process"``: the sinks live in a logger process (the loop never waits on
-    them); ``"inline"``: in this process (cheaper start, for sweeps of short runs)."""
-    specs = [("mcap", {"path": str(rd.mcap), "flush_interval": scn.logging.flush_interval,
-                       "compression": scn.logging.compression})]
-    if rerun != "off":
-        specs.append(("rerun", {"mode": rerun, "rrd_path": str(rd.rrd)}))
-    if logger == "inline":
-        return [make_sink(kind, spec, warn=warn) for kind, spec in specs]
-    return [LoggerClient(specs, flush_interval=min(0.05, scn.logging.flush_interval))]
-
-
-def execute(scn: Scenario, out: Path, *, rerun: str = "auto", show_progress: bool = False,
-            source: str | None = None, argv: list[str] | None = None, warn=None,
-            run_dir: Path | None = None, logger: str = "process", labels: dict | None = None) -> RunOutcome:
-    """Create the run directory (or use ``run_dir``), run the loop with MCAP (+ Rerun)
-    logging, finalise it. How the run ended is :func:`run_ending`. ``labels`` (``name``,
-    ``tags``, ``note``) go into the manifest, for the run index. SIGINT/SIGTERM are
-    handled from before the run directory is made: from then on the run ends ``interrupted``
-    whatever phase is running (:class:`StopFlag`)."""
-    stop = StopFlag()  # raises from when the run directory exists (``starting``)
-    restore = {}
-    if threading.current_thread() is threading.main_thread():
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            restore[sig] = signal.signal(sig, stop)
-    try:  # the handlers stay until the manifest is final (a 2nd Ctrl-C cannot cut it short)
-        return _execute(scn, out, stop, rerun=rerun, show_progress=show_progress, source=source,
-                        argv=argv, warn=warn, run_dir=run_dir, logger=logger, labels=labels)
-    finally:
-        for sig, handler in restore.items():
-            signal.signal(sig, handler)
-
-
-def _execute(scn: Scenario, out: Path, stop: StopFlag, *, rerun, show_progress, source, argv,
-             warn, run_dir, logger, labels) -> RunOutcome:
-    warn = warn or (lambda msg: print(f"warning: {msg}", file=sys.stderr))
-    # the manifest's package versions and git commit (cached per process) are looked up
-    # while the run directory is made and the logger process starts
-    facts = threading.Thread(target=lambda: (versions(), git_commit()), daemon=True)
-    facts.start()
-    rd = RunDir.at(run_dir) if run_dir is not None else RunDir.create(out, scn.name)
-    stop.starting = True
-    # the logger process starts up while the run is prepared and built (start-up to the
-    # first update); a failure to start surfaces when it is opened, inside the run
-    early = []
-    try:
-        if stop.signal:  # it came while the directory was made
-            raise StartupInterrupted(stop.signal)
-        early += make_sinks(scn, rd, rerun, logger, warn) if logger == "process" else []
-        for sink in early:
-            try:
-                sink.start()
-            except OSError:
-                pass
-        resolved = scn.resolved()
-        rd.write_scenario(resolved)
-        facts.join()
-        manifest = rd.start_manifest(scn.name, source, argv, labels)
-        manifest["check"] = check_record(scn)  # rampc_cli.guarantees: what the controller can promise
-    except BaseException as exc:
-        stop.starting = False
-        for sink in early:  # never opened: the child just exits
-            sink.close()
-        if not isinstance(exc, StartupInterrupted):
-            raise
-        manifest = rd.read_manifest() if rd.manifest_path.exists() else rd.start_manifest(scn.name, source, argv, labels)
-        manifest.update(status="interrupted", ending="interrupted", error=None, interrupted_by=stop.signal,
-                        steps=0, t_end=0.0, duration_planned=scn.duration, ended=utc_now())
-        rd.write_json(rd.manifest_path, manifest)
-        return RunOutcome(rd, "interrupted", {})
-    t_wall = time.perf_counter()
-    status, error, steps, bar, rerun_dest = "failed", None, 0, None, None
-    sinks, reached, hw = [], [0.0], None
-    try:
-        try:
-            sinks += early or make_sinks(scn, rd, rerun, logger, warn)
-            plant = scn.plant.build()
-            fan = Fanout(sinks)
-            fan.open(RunMeta(rd.run_id, scn.name, rd.path, resolved, manifest["versions"],
-                             signal_info(plant)))
-            comp = build(scn, plant)  # while a logger process starts up
-            for sink in sinks:
-                if hasattr(sink, "wait_ready"):
-                    sink.wait_ready()
-            stop.starting = False  # the loop takes over: a signal now ends it after the step
-            if show_progress:
-                from tqdm import tqdm
-
-                bar = tqdm(total=scn.duration, unit="s", desc=scn.name, delay=0.5, leave=False,
-                           bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.2f}/{total:.2f} s sim [{elapsed}<{remaining}]")
-
-            def progress(t):
-                reached[0] = t  # the simulated time actually run
-                if bar is not None:
-                    bar.n = t
-                    bar.refresh() if bar.n >= bar.total else bar.update(0)
-
-            try:
-                def first_update():
-                    manifest["startup_s"] = round(process_age(), 4)
-
-                steps = closed_loop(scn, comp, fan, stop, progress, first_update)
-                if stop.signal:
-                    fan.write("/controller/event", reached[0], steps,
-                              {"level": "warning", "message": f"run interrupted by {stop.signal}"})
-            except Exception as exc:  # noqa: BLE001 - a failed run is an expected, logged event
-                error = f"{type(exc).__name__}: {exc}"
-                fan.write("/controller/event", reached[0], steps, {"level": "error", "message": error})
-                (rd.path / "error.txt").write_text(traceback.format_exc())
-            finally:
-                hw = close_backend(comp.backend, failed=error is not None)
-            status, ending = run_ending(scn, error, stop, reached[0], hw)
-            if hw is not None:
-                error = record_hardware_exit(fan, hw, reached[0], steps, error)
-        except StartupInterrupted:  # while the components were built: no loop ran
-            status, ending = run_ending(scn, error, stop, reached[0], hw)
-        except Exception as exc:  # noqa: BLE001 - building failed: no loop ran
-            stop.starting = False
-            error = error or f"{type(exc).__name__}: {exc}"
-            (rd.path / "error.txt").write_text(traceback.format_exc())
-            status, ending = run_ending(scn, error, stop, reached[0], hw)
-        # mark first, then close: a kill while the record is closed leaves the right status
-        manifest.update(status=status, ending=ending, error=error, interrupted_by=stop.signal,
-                        steps=steps, t_end=round(reached[0], 9), duration_planned=scn.duration)
-        if hw is not None:
-            manifest["hardware"] = hw
-        rd.write_json(rd.manifest_path, manifest)
-        if bar is not None:
-            bar.close()
-        try:
-            Fanout(sinks).close()
-        except Exception as exc:  # noqa: BLE001 - the record failed: say so, keep the rest
-            error = error or f"logging failed: {exc}"
-            status = ending = "failed"
-        for sink in sinks:
-            report = getattr(sink, "report", {})
-            rerun_dest = report.get("rerun") or rerun_dest
-            for w in report.get("warnings", []):
-                warn(w)
-        metrics = {}
-        if rd.mcap.exists():
-            from rampc_cli.analysis.metrics import compute_metrics  # after the loop: start-up
-            from rampc_cli.record.mcap_read import read_mcap
-
-            log = read_mcap(rd.mcap)
-            if log.messages:
-                metrics = compute_metrics(log)
-            rd.write_json(rd.metrics_path, metrics)
-        wall = time.perf_counter() - t_wall
-        manifest.update(status=status, ending=ending, ended=utc_now(), wall_time_s=round(wall, 4),
-                        error=error, rerun=rerun_dest)
-        if stop.later:
-            manifest["signals_during_shutdown"] = stop.later
-        rd.write_json(rd.manifest_path, manifest)
-    finally:
-        stop.starting = False
-    return RunOutcome(rd, status, metrics, error, wall, rerun_dest)
-
-
-# --- how a run ended ---------------------------------------------------------------------
-
-ENDINGS = ("completed", "stop_rule", "interrupted", "failed", "aborted_safe")
-
-
-def run_ending(scn: Scenario, error, stop: StopFlag, t_reached: float, hw: dict | None):
-    """``(status, ending)``. ``ending`` is one of :data:`ENDINGS`; ``status`` is the same
-    except that a run ended by the plant's stop rule has status ``completed`` (it finished
-    its experiment). A hardware fault (``hw["fault"]``, from the backend's exit report)
-    ends ``aborted_safe`` when every servo confirmed the safe stop, else ``failed``."""
-    fault = (hw or {}).get("fault")
-    if fault:
-        status = "aborted_safe" if hw.get("safe") else "failed"
-    elif error:
-        status = "failed"
-    elif stop.signal:
-        status = "interrupted"
-    else:
-        status = "completed"
-    ending = "stop_rule" if status == "completed" and t_reached < scn.duration - 1e-9 else status
-    return status, ending
-
-
-def close_backend(backend, failed: bool) -> dict | None:
-    """Close the backend (``abort()`` after a failure, when it has one: a hardware backend
-    then makes the arm safe without moving it). Returns its exit report, if it gives one."""
-    closer = getattr(backend, "abort", None) if failed else None
-    report = (closer or backend.close)()
-    return report if isinstance(report, dict) else None
-
-
-def record_hardware_exit(sink, hw: dict, t: float, k: int, error: str | None) -> str | None:
-    """Log a hardware backend's exit report: ``/hardware/safe_stop`` (per servo: torque,
-    hardware error, result), ``/hardware/fault`` and a ``/controller/event``; return the
-    run's error (the fault, when it happened at the exit)."""
-    servos = hw.get("servos") or {}
-    ids = sorted(servos)
-    sink.write("/hardware/safe_stop", t, k, {
-        "ids": ids, "torque": [-1 if servos[i]["torque"] is None else servos[i]["torque"] for i in ids],
-        "hw_error": [-1 if servos[i]["hw_error"] is None else servos[i]["hw_error"] for i in ids],
-        "result": [servos[i]["result"] for i in ids], "safe": bool(hw.get("safe")),
-        "message": hw.get("exit") or ""})
-    fault = hw.get("fault")
-    if fault:
-        sink.write("/hardware/fault", t, k, {"message": fault})
-        if error is None:
-            error = f"HardwareError: {fault}; safe stop: {hw.get('exit')}"
-            sink.write("/controller/event", t, k, {"level": "error", "message": error})
-    level = "info" if hw.get("safe") else "error"
-    sink.write("/controller/event", t, k, {"level": level, "message": f"arm: {hw.get('exit')}"})
-    return error

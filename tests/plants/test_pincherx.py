@@ -310,7 +310,7 @@ class _FakeController:
 def _loop(done_at):
     scn = SimpleNamespace(logging=SimpleNamespace(prediction=True), duration=10.0, seed=0)
     sink = _ListSink()
-    comp = SimpleNamespace(controller=_FakeController(), backend=_FakeBackend(done_at))
+    comp = SimpleNamespace(plant=None, controller=_FakeController(), backend=_FakeBackend(done_at))
     steps = closed_loop(scn, comp, sink, StopFlag())
     return steps, sink.messages
 
