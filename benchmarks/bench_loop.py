@@ -36,7 +36,8 @@ from rampc_cli.record.logger import LoggerClient  # noqa: E402
 from rampc_cli.record.mcap_sink import McapSink  # noqa: E402
 from rampc_cli.record.rerun_sink import RerunSink  # noqa: E402
 from rampc_cli.record.sink import Fanout, NullSink, RunMeta  # noqa: E402
-from rampc_cli.runner import StopFlag, build, closed_loop, signal_info  # noqa: E402
+from rampc_cli.runner import StopFlag, build, closed_loop  # noqa: E402
+from rampc_cli.runner.sinks import signal_info  # noqa: E402
 from rampc_cli.scenario import Scenario  # noqa: E402
 
 SCENARIO = ROOT / "scenarios" / "aircraft_nmpc.yaml"

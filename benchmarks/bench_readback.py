@@ -29,9 +29,9 @@ import yaml
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from rampc_cli import runner  # noqa: E402
 from rampc_cli.analysis.metrics import compute_metrics  # noqa: E402
 from rampc_cli.record.mcap_read import read_mcap, read_mcap_reference  # noqa: E402
+from rampc_cli.runner import run as runner  # noqa: E402 - the module whose execute() calls closed_loop
 from rampc_cli.scenario import Scenario  # noqa: E402
 
 SCENARIO = ROOT / "scenarios" / "aircraft_nmpc.yaml"

@@ -42,7 +42,7 @@ ROOT = Path(__file__).resolve().parents[1]
 # run the CLI; at the first update (the runner's process_age() call) record the wall clock
 FIRST_UPDATE_PROBE = """
 import os, sys, time
-import rampc_cli.runner as runner
+import rampc_cli.runner.run as runner  # the module whose execute() calls process_age
 age = runner.process_age
 def probe():
     with open(os.environ["RAMPC_BENCH_FIRST_UPDATE"], "w") as fh:

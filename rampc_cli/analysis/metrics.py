@@ -152,13 +152,8 @@ def total_costs(r: Record) -> dict:
     if not r.t:
         return dict.fromkeys(costs, 0.0)
     U, cuts = np.concatenate(r.u_held), np.cumsum([len(ts) for ts in r.t])[:-1]
-    out = {}
-    for key, cost in costs.items():  # every segment's stage cost in one call, integrated per segment
-        total = 0.0
-        for v in _integrals(np.split(cost.stage_numpy(r.X, U, r.plant), cuts), r.t):
-            total += float(v)
-        out[key] = total
-    return out
+    # every segment's stage cost in one call, integrated per segment
+    return {key: r.integral(np.split(cost.stage_numpy(r.X, U, r.plant), cuts)) for key, cost in costs.items()}
 
 
 def state_rms(r: Record) -> dict:
