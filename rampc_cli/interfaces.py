@@ -235,16 +235,18 @@ class Backend(Protocol):
 @runtime_checkable
 class StoppableBackend(Protocol):
     """A backend that honours a stop request inside a long ``advance`` (``sim``'s
-    integration): ``check()`` True means a stop was asked (SIGINT/SIGTERM)."""
+    integration): ``set_stop(check)`` hands it the check; ``check()`` True means a stop was
+    asked (SIGINT/SIGTERM)."""
 
     def set_stop(self, check: Callable[[], bool]) -> None: ...
 
 
 @runtime_checkable
 class WallClockBackend(Protocol):
-    """A backend that waits on a wall clock (``dynamixel``): it calls ``work()`` once per
-    ``advance`` after applying ``u``, before the deadline. The runner then queues its sink
-    writes and does all its logging there, so neither an input nor a measurement waits on it."""
+    """A backend that waits on a wall clock (``dynamixel``): ``set_idle(work)`` hands it the
+    runner's logging, and it calls ``work()`` once per ``advance`` after applying ``u``,
+    before the deadline. The runner then queues its sink writes and does all its logging
+    there, so neither an input nor a measurement waits on it."""
 
     def set_idle(self, work: Callable[[], None]) -> None: ...
 
