@@ -21,12 +21,22 @@ checks every entry against them.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, fields
-from enum import StrEnum
+from enum import Enum
 from typing import Any, Protocol, TypedDict, runtime_checkable
 
 import numpy as np
+
+try:
+    from enum import StrEnum
+except ImportError:  # Python 3.10: the same behaviour from str and Enum
+
+    class StrEnum(str, Enum):  # noqa: UP042 - StrEnum itself is Python ≥ 3.11
+        def __str__(self) -> str:
+            return str.__str__(self)
+
+        __format__ = str.__format__
 
 # --------------------------------------------------------------------------- seeding
 
@@ -220,10 +230,11 @@ class Backend(Protocol):
     reported in ``events``) from the current time to ``until`` > now. ``close()`` releases
     what the backend holds (ports, torque), always called once, also after a failure.
 
-    Optional: ``set_stop(check)`` (``check()`` True: a stop was asked; honoured inside a
-    long ``advance``) and ``set_idle(work)`` (a backend that waits on a wall clock calls
-    ``work()`` once per ``advance`` after applying ``u``, before the deadline: the runner
-    logs the update just applied there).
+    Optional behaviour is declared by implementing one of the small protocols below
+    (:class:`StoppableBackend`, :class:`WallClockBackend`, :class:`UpdateAwareBackend`,
+    :class:`SafeStopBackend`); the
+    runner checks them once per run, never per step. A wrapper (the noise) declares what its
+    inner backend declares.
     """
 
     def reset(self, seed: int | None = None) -> tuple[np.ndarray, StepInfo]: ...
@@ -231,6 +242,75 @@ class Backend(Protocol):
     def advance(self, u: np.ndarray, until: float) -> tuple[np.ndarray, StepInfo]: ...
 
     def close(self) -> None: ...
+
+
+@runtime_checkable
+class StoppableBackend(Protocol):
+    """A backend that honours a stop request inside a long ``advance`` (``sim``'s
+    integration): ``set_stop(check)`` hands it the check; ``check()`` True means a stop was
+    asked (SIGINT/SIGTERM)."""
+
+    def set_stop(self, check: Callable[[], bool]) -> None: ...
+
+
+@runtime_checkable
+class WallClockBackend(Protocol):
+    """A backend that waits on a wall clock (``dynamixel``): ``set_idle(work)`` hands it the
+    runner's logging, and it calls ``work()`` once per ``advance`` after applying ``u``,
+    before the deadline. The runner then queues its sink writes and does all its logging
+    there, so neither an input nor a measurement waits on it."""
+
+    def set_idle(self, work: Callable[[], None]) -> None: ...
+
+
+@runtime_checkable
+class UpdateAwareBackend(Protocol):
+    """A backend told each update before its ``advance``: ``note_update(cmd)`` with the
+    :class:`Command` (a computation delay, ``backends/delay.py``, reads the update's solve
+    time and plan from it)."""
+
+    def note_update(self, cmd: Command) -> None: ...
+
+
+@runtime_checkable
+class SafeStopBackend(Protocol):
+    """A backend that, after a failure, is stopped by ``abort()`` instead of ``close()``
+    (hardware: made safe without moving); it returns the exit report ``close()`` would."""
+
+    def abort(self) -> dict: ...
+
+
+# --------------------------------------------------------------------------- sinks (optional behaviour)
+# A sink is ``open(meta)``, ``write(topic, t, step, data)``, ``close()``
+# (:class:`rampc_cli.record.sink.Sink`); these are what some sinks declare besides.
+
+
+@runtime_checkable
+class ProcessSink(Protocol):
+    """A sink that lives in a process of its own (the logger process): ``start()`` early,
+    so its start-up overlaps the run's preparation (an ``OSError`` there surfaces when it is
+    opened), and ``wait_ready()`` after ``open`` (the loop then starts at full speed)."""
+
+    def start(self) -> None: ...
+
+    def wait_ready(self) -> None: ...
+
+
+@runtime_checkable
+class ReportingSink(Protocol):
+    """A sink that reports after ``close()``: ``report`` holds ``rerun`` (where the Rerun
+    recording went) and ``warnings`` (shown to the user), each optional."""
+
+    report: dict
+
+
+@runtime_checkable
+class RecordSink(Protocol):
+    """A sink that keeps the run's record in memory (``--log summary``): ``log()`` returns
+    it, read as a ``log.mcap`` would be (the runner computes the metrics from it)."""
+
+    def log(self) -> Any:
+        """The record (a :class:`rampc_cli.record.mcap_read.RunLog`); takes no argument."""
 
 
 # --------------------------------------------------------------------------- controller
