@@ -310,7 +310,7 @@ class RecordSink(Protocol):
     it, read as a ``log.mcap`` would be (the runner computes the metrics from it)."""
 
     def log(self) -> Any:
-        """The record (a :class:`rampc_cli.record.mcap_read.RunLog`); takes no argument."""
+        """Takes no argument; returns the record (a :class:`rampc_cli.record.mcap_read.RunLog`)."""
 
 
 # --------------------------------------------------------------------------- controller
