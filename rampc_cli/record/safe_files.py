@@ -103,17 +103,25 @@ def write_new(path: Path | str, fill: Callable, *, mode: int = 0o644, what: str 
     A link, FIFO or directory at ``path`` is refused (:func:`refuse_link`)."""
     path = Path(path)
     refuse_link(path, what)
+    replace_atomically(path, fill, mode, lambda: refuse_link(path, what))  # planted meanwhile: refused
+    return path
+
+
+def replace_atomically(path: Path, fill: Callable, mode: int, before_replace: Callable | None = None) -> None:
+    """``fill(f)`` into a new temporary file beside ``path`` (``O_EXCL | O_NOFOLLOW``, ``mode``;
+    a stale one of this process is removed first — unlinking a link never follows it), then
+    ``before_replace()`` and the rename over ``path``; the temporary file never outlives a failure."""
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
-        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | _NOFOLLOW, mode)
-    except FileExistsError:  # a stale one of ours (this pid), or planted: never written through
-        refuse_link(tmp, "temporary file")
         os.unlink(tmp)
-        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | _NOFOLLOW, mode)
+    except FileNotFoundError:
+        pass
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | _NOFOLLOW, mode)
     try:
         with os.fdopen(fd, "wb") as f:
             fill(f)
-        refuse_link(path, what)  # planted while we wrote: still never replaced through
+        if before_replace is not None:
+            before_replace()
         os.replace(tmp, path)
     except BaseException:
         try:
@@ -121,7 +129,6 @@ def write_new(path: Path | str, fill: Callable, *, mode: int = 0o644, what: str 
         except OSError:
             pass
         raise
-    return path
 
 
 def write_text(path: Path | str, text: str, *, mode: int = 0o644, what: str = "file") -> Path:

@@ -22,6 +22,8 @@ import stat
 import sys
 from pathlib import Path
 
+from rampc_cli.record.safe_files import replace_atomically
+
 _NOFOLLOW = getattr(os, "O_NOFOLLOW", 0)
 _NONBLOCK = getattr(os, "O_NONBLOCK", 0)
 
@@ -94,23 +96,7 @@ def write_entry(path: Path, fill) -> None:
     """Write a cache entry through a new private temporary file (``O_EXCL | O_NOFOLLOW``,
     mode 600) that then replaces the name (also a bad entry, a FIFO or a link: the name is
     replaced, never written through). ``fill(f)`` writes to the binary file object."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        os.unlink(tmp)  # a stale one of this pid's
-    except FileNotFoundError:
-        pass
-    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | _NOFOLLOW, 0o600)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fill(fh)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
+    replace_atomically(Path(path), fill, 0o600)
 
 
 def warn(message: str) -> None:
