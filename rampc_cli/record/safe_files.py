@@ -57,11 +57,7 @@ def open_regular(path: Path | str, *, follow: bool = True, what: str = "file") -
         if not follow and Path(path).is_symlink():
             raise UnsafeFile(f"{path}: {what} is a symbolic link; rampc does not follow it") from None
         raise UnsafeFile(f"{path}: cannot read {what}: {exc.strerror or exc}") from None
-    st = os.fstat(fd)
-    if not stat.S_ISREG(st.st_mode):
-        os.close(fd)
-        raise UnsafeFile(f"{path}: {what} is not a regular file ({kind_of(st.st_mode)})")
-    return fd
+    return _regular(fd, lambda kind: f"{path}: {what} is not a regular file ({kind})")
 
 
 def read_regular(path: Path | str, limit: int, *, follow: bool = True, what: str = "file") -> bytes:
@@ -147,10 +143,16 @@ def open_lock(path: Path | str, mode: int = 0o644) -> int:
             raise UnsafeFile(f"{path}: the lock file is a symbolic link; rampc does not follow "
                              "it (remove it)") from None
         raise UnsafeFile(f"{path}: cannot open the lock file: {exc.strerror or exc}") from None
+    return _regular(fd, lambda kind: f"{path}: the lock file is {kind}, not a regular file (remove it)")
+
+
+def _regular(fd: int, refusal) -> int:
+    """``fd`` when it is a regular file; else it is closed and :class:`UnsafeFile` raised
+    with ``refusal(kind)`` (what it is instead)."""
     st = os.fstat(fd)
     if not stat.S_ISREG(st.st_mode):
         os.close(fd)
-        raise UnsafeFile(f"{path}: the lock file is {kind_of(st.st_mode)}, not a regular file (remove it)")
+        raise UnsafeFile(refusal(kind_of(st.st_mode)))
     return fd
 
 
