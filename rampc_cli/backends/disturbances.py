@@ -9,16 +9,79 @@ Catalogue (``type:``):
 
 A scenario may give a list of disturbances; they are summed. The controller never sees
 ``Δ``: only the simulator evaluates it, and the runner logs it as truth.
+
+Every type states its constants of Assumption 1 (2.4)–(2.5) in closed form over a box ``X``
+(``delta_bounds(lower, upper, norm) -> DeltaBounds``, never sampled): a sinusoid from its
+amplitude and frequency, ``M x`` from the matrix norm and the box vertices, sums by the
+triangle inequality. :func:`delta_bounds` takes any ``disturbance:`` value (one, a list, none).
 """
 
 from __future__ import annotations
 
+import itertools
+from dataclasses import dataclass
 from typing import Annotated, Literal, Union
 
 import numpy as np
 from pydantic import Field
 
 from rampc_cli.config.base import Matrix, Strict, Vector, check_len
+
+
+@dataclass(frozen=True)
+class DeltaBounds:
+    """Analytic upper bounds of ``Δ`` over ``X × [0, ∞)`` in one norm (Assumption 1):
+
+    - ``sup`` ≥ ``max ‖Δ(t, x)‖`` (what θ = l_Δ X̄ + b_Δ (2.6) must cover);
+    - ``at_zero`` ≥ ``max_t ‖Δ(t, 0)‖`` (b_Δ, (2.5));
+    - ``lip_x``, ``lip_t``: ``‖Δ(t,x) − Δ(τ,y)‖ ≤ lip_x‖x − y‖ + lip_t|t − τ|`` (l_Δ, l_t, (2.4));
+    - ``dt = (l_Δt, b_Δt)``: ``‖∂Δ/∂t‖ ≤ l_Δt‖x‖ + b_Δt``; ``dx = (l_Δx, b_Δx)``:
+      ``‖∂Δ/∂x‖ ≤ l_Δx‖x‖ + b_Δx`` (2.5; the induced matrix norm);
+    - ``exact``: every field is the supremum itself (not only a bound)."""
+
+    sup: float
+    at_zero: float
+    lip_x: float
+    lip_t: float
+    dt: tuple[float, float]
+    dx: tuple[float, float]
+    exact: bool = True
+
+    def __add__(self, other: DeltaBounds) -> DeltaBounds:
+        """The bounds of a sum (the triangle inequality, field by field)."""
+        return DeltaBounds(self.sup + other.sup, self.at_zero + other.at_zero, self.lip_x + other.lip_x,
+                           self.lip_t + other.lip_t, (self.dt[0] + other.dt[0], self.dt[1] + other.dt[1]),
+                           (self.dx[0] + other.dx[0], self.dx[1] + other.dx[1]),
+                           exact=False)
+
+
+ZERO_BOUNDS = DeltaBounds(0.0, 0.0, 0.0, 0.0, (0.0, 0.0), (0.0, 0.0))
+
+
+def vector_norm(v, norm: str = "2") -> float:
+    """``‖v‖₂`` or ``‖v‖∞`` (``norm`` ``"2"`` | ``"inf"``)."""
+    return float(np.linalg.norm(np.asarray(v, float), np.inf if norm == "inf" else 2))
+
+
+def matrix_norm(M, norm: str = "2") -> float:
+    """The induced norm: spectral (``"2"``) or the largest absolute row sum (``"inf"``)."""
+    return float(np.linalg.norm(np.asarray(M, float), np.inf if norm == "inf" else 2))
+
+
+def delta_bounds(spec, lower, upper, norm: str = "2") -> DeltaBounds:
+    """The :class:`DeltaBounds` of a ``disturbance:`` value (one config, a list summed, or
+    ``None``) over the box ``[lower, upper]``."""
+    if spec is None:
+        return ZERO_BOUNDS
+    if isinstance(spec, list):
+        parts = [delta_bounds(s, lower, upper, norm) for s in spec if not isinstance(s, NoDisturbanceConfig)]
+        if not parts:
+            return ZERO_BOUNDS
+        total = parts[0]
+        for p in parts[1:]:
+            total = total + p
+        return total
+    return spec.delta_bounds(lower, upper, norm)
 
 
 class NoDisturbanceConfig(Strict):
@@ -28,6 +91,9 @@ class NoDisturbanceConfig(Strict):
 
     def build(self, n: int):
         return Zero(n)
+
+    def delta_bounds(self, lower, upper, norm: str = "2") -> DeltaBounds:
+        return ZERO_BOUNDS
 
 
 class SinusoidConfig(Strict):
@@ -41,6 +107,15 @@ class SinusoidConfig(Strict):
 
     def build(self, n: int):
         return Sinusoid(self.amplitude, self.frequency, self.phase, self.offset or [0.0] * n)
+
+    def delta_bounds(self, lower, upper, norm: str = "2") -> DeltaBounds:
+        """Exact: ``a·s + c`` is convex in ``s = sin(·) ∈ [−1, 1]``, so its largest norm is at
+        ``s = ±1`` (reached, the frequency being positive); ``‖∂Δ/∂t‖ = 2πf‖a‖ |cos|``."""
+        a = np.asarray(self.amplitude, float)
+        c = np.asarray(self.offset if self.offset is not None else np.zeros_like(a), float)
+        top = max(vector_norm(a + c, norm), vector_norm(c - a, norm))
+        rate = 2.0 * np.pi * float(self.frequency) * vector_norm(a, norm)
+        return DeltaBounds(top, top, 0.0, rate, (0.0, rate), (0.0, 0.0))
 
     def size_problems(self, n: int, m: int) -> list[str]:
         problems: list[str] = []
@@ -58,6 +133,20 @@ class AffineStateConfig(Strict):
 
     def build(self, n: int):
         return Affine(np.asarray(self.matrix, float), build_disturbance(self.plus, n))
+
+    def delta_bounds(self, lower, upper, norm: str = "2") -> DeltaBounds:
+        """``M x`` adds ``max_X ‖M x‖`` to ``sup`` (exact: a convex function on a box peaks at a
+        vertex; ``‖M‖ max_X ‖x‖`` beyond 14 states), ``‖M‖`` to ``lip_x`` and to ``b_Δx``."""
+        M = np.asarray(self.matrix, float)
+        lo, hi = np.asarray(lower, float), np.asarray(upper, float)
+        Mn = matrix_norm(M, norm)
+        if lo.size <= 14:
+            top = max(vector_norm(M @ np.array(v), norm) for v in itertools.product(*zip(lo, hi)))
+        else:
+            top = Mn * vector_norm(np.maximum(np.abs(lo), np.abs(hi)), norm)
+        plus = delta_bounds(self.plus, lower, upper, norm)
+        return DeltaBounds(top + plus.sup, plus.at_zero, Mn + plus.lip_x, plus.lip_t, plus.dt,
+                           (plus.dx[0], Mn + plus.dx[1]), exact=plus is ZERO_BOUNDS and lo.size <= 14)
 
     def size_problems(self, n: int, m: int) -> list[str]:
         shape = (len(self.matrix), *{len(r) for r in self.matrix})

@@ -12,6 +12,7 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
 SECTIONS = ("constants", "sets", "assumptions", "run time")
+PROVENANCE = ("analytic", "certified", "given", "sampled", "not checked")  # how an item was obtained
 
 
 @dataclass
@@ -27,6 +28,7 @@ class Item:
     verdict: str
     heuristic: bool = False
     short: str = ""  # what departs, for the verdict line
+    how: str = ""  # one of PROVENANCE ("": not yet stated)
 
 
 @dataclass
@@ -35,8 +37,10 @@ class Check:
     theorem: str
     items: list[Item] = field(default_factory=list)
 
-    def add(self, section, name, value, source, verdict, heuristic=False, short="") -> None:
-        self.items.append(Item(section, name, value, source, verdict, heuristic, short))
+    def add(self, section, name, value, source, verdict, heuristic=False, short="", how="") -> None:
+        if how and how not in PROVENANCE:
+            raise ValueError(f"how={how!r}: one of {', '.join(PROVENANCE)}")
+        self.items.append(Item(section, name, value, source, verdict, heuristic, short, how))
 
     @property
     def departures(self) -> list[str]:
