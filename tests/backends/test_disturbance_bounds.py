@@ -7,8 +7,12 @@ import itertools
 import numpy as np
 import pytest
 
-from rampc_cli.backends.disturbances import (AffineStateConfig, SinusoidConfig, build_disturbance,
-                                             delta_bounds)
+from rampc_cli.backends.disturbances import (
+    AffineStateConfig,
+    SinusoidConfig,
+    build_disturbance,
+    delta_bounds,
+)
 
 LO, HI = np.array([-2.0, -1.0]), np.array([2.0, 3.0])
 SIN = SinusoidConfig(amplitude=[1.0, -0.5], frequency=0.2, phase=0.3, offset=[0.1, 0.4])
