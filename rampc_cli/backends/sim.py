@@ -54,16 +54,33 @@ class SimBackend:
     def __init__(self, cfg: SimConfig, plant: Plant, disturbance, x0):
         self.cfg, self.plant, self.delta = cfg, plant, disturbance
         self.x0 = np.asarray(x0, float)
-        if plant.is_linear:
-            A, B = plant.A, plant.B
-            self._f = lambda x, u: A @ x + B @ u
-        elif getattr(plant, "drift_fast", None) is not None:  # ẋ = f(x) + Bu with a numpy f
-            drift, B = plant.drift_fast, plant.input_matrix
-            self._f = lambda x, u: drift(x) + B @ u
-        else:  # a CasADi call per right-hand side evaluation (~20 µs)
-            self._f = plant.f_numpy
+        self._f = self._held(plant)
         self.t, self.x = 0.0, self.x0.copy()
         self._stop = lambda: False
+
+    @staticmethod
+    def _held(plant):
+        """``held(u) -> (x -> f(x, u))``: ``f`` under one held input, with ``B u`` made once
+        per interval where ``f`` is linear or input-affine (half the cost of a right-hand
+        side on a small plant; the same floating-point operations as ``A x + B u``)."""
+        if plant.is_linear:
+            A, B = plant.A, plant.B
+
+            def held(u):
+                Bu = B @ u
+                return lambda x: A @ x + Bu
+        elif getattr(plant, "drift_fast", None) is not None:  # ẋ = f(x) + Bu with a numpy f
+            drift, B = plant.drift_fast, plant.input_matrix
+
+            def held(u):
+                Bu = B @ u
+                return lambda x: drift(x) + Bu
+        else:  # a CasADi call per right-hand side evaluation (~20 µs)
+            f = plant.f_numpy
+
+            def held(u):
+                return lambda x: f(x, u)
+        return held
 
     def set_stop(self, stop) -> None:
         """``stop() -> bool``: polled inside the integration (every 256 right-hand sides)."""
@@ -81,7 +98,7 @@ class SimBackend:
             raise RuntimeError(f"the controller gave a non-finite input u = {np.asarray(u).tolist()} "
                                f"at t = {self.t:.4g} s")
         u, events = saturate(self.plant.U, u, self.t)
-        f, delta = self._f, self.delta
+        f, delta = self._f(u), self.delta
         k = max(2, self.cfg.dense_points)
         t_eval = np.linspace(self.t, until, k)
         budget, stop, evals = self.cfg.max_rhs_evaluations, self._stop, [0]
@@ -90,7 +107,7 @@ class SimBackend:
             evals[0] += 1
             if not evals[0] & 255 and (stop() or evals[0] > budget):
                 raise _Abort
-            return f(x, u) + delta(t, x)
+            return f(x) + delta(t, x)
 
         try:
             sol = solve_ivp(rhs, (self.t, until), self.x, method=self.cfg.method, rtol=self.cfg.rtol,
