@@ -29,6 +29,7 @@ class LoadedRun:
     log: RunLog
     metrics: dict
     status: str
+    name: str | None = None  # ``rampc run --name``
 
 
 def resolve_run(arg: str | Path) -> Path:
@@ -41,7 +42,9 @@ def resolve_run(arg: str | Path) -> Path:
     return p
 
 
-def load_runs(args) -> list[LoadedRun]:
+def load_runs(args, given: list[str] | tuple[str, ...] = ()) -> list[LoadedRun]:
+    """The runs ``args`` read from their logs, labelled by :func:`labels` or by ``given``
+    (``compare --label``, one per run)."""
     runs = []
     for a in args:
         d = resolve_run(a)
@@ -56,8 +59,9 @@ def load_runs(args) -> list[LoadedRun]:
             metrics = {}
         if log.note:
             status += f" ({log.note})"
-        runs.append(LoadedRun(d, str(log.scenario.get("name", d.parent.name)), log, metrics, status))
-    for r, label in zip(runs, labels([r.log.scenario for r in runs])):
+        runs.append(LoadedRun(d, str(log.scenario.get("name", d.parent.name)), log, metrics, status,
+                              manifest.get("name") if isinstance(manifest.get("name"), str) else None))
+    for r, label in zip(runs, list(given) or labels([r.log.scenario for r in runs])):
         r.label = label
     return runs
 
@@ -90,30 +94,86 @@ def differences(scenarios: list[dict]) -> list[str]:
 
 
 def _value_text(v) -> str:
-    text = json.dumps(v, ensure_ascii=False) if not isinstance(v, str) else v
-    return text if len(text) <= 24 else text[:23] + "…"
+    return json.dumps(v, ensure_ascii=False) if not isinstance(v, str) else v
+
+
+BARE_TYPES = ("type", "controller.type", "plant.type")  # named by the type alone: ``ampc``
+MAX_LABEL = 32  # characters of a label that shows every differing key for every run
+
+
+def short_keys(keys: list[str], flat: list[dict]) -> dict[str, str]:
+    """Each key by its shortest dotted suffix that no other field of the scenarios ends
+    with (``controller.horizon`` → ``horizon``, ``noise.type`` stays)."""
+    every = {k for f in flat for k in f}
+    out = {}
+    for k in keys:
+        parts = k.split(".")
+        for n in range(1, len(parts) + 1):
+            suffix = ".".join(parts[-n:])
+            if not any(o != k and (o == suffix or o.endswith("." + suffix)) for o in every):
+                break
+        out[k] = suffix
+    return out
+
+
+def _texts(flat: list[dict], k: str) -> list[str]:
+    """The values of ``k`` as label text; a long list or mapping by its number in order of
+    appearance (``Q=#2``: the legend table has it in full), a string (a type) never."""
+    texts = [_value_text(f.get(k, "—")) for f in flat]
+    if any(len(t) > 16 and not isinstance(f.get(k), str) for t, f in zip(texts, flat)):
+        order = list(dict.fromkeys(texts))
+        texts = [f"#{order.index(t) + 1}" for t in texts]
+    return texts
 
 
 def labels(scenarios: list[dict], most: int = 3) -> list[str]:
-    """A short label per run from what differs between the scenarios (module docstring);
-    runs of the same scenario are numbered (``aircraft_nmpc #2``)."""
+    """A short unique label per run from what differs between the scenarios, never cut:
+    every differing key of every run when that fits (``seed=3, horizon=0.5``), else, per
+    run, only the keys where it departs from the most common value (``noise.type=gaussian``;
+    the run with none is named by its scenario); identical scenarios are numbered
+    (``aircraft_nmpc #2``). Keys by their shortest unambiguous suffix; a component's type
+    alone for the controller (``ampc`` vs ``nmpc``)."""
     names = [s.get("name", "run") for s in scenarios]
     diff = differences(scenarios)
     if not diff:
         return names if len(set(names)) == len(names) else [f"{n} #{i + 1}" for i, n in enumerate(names)]
     if len(diff) > most and len(set(names)) == len(names):
         return names  # many differences: the scenario names say it better
-    out = []
-    for s in scenarios:
-        f = flatten(s)
-        parts = []
-        for k in diff[:most]:
-            v = f.get(k, "—")
-            parts.append(_value_text(v) if k == "type" or k.endswith(".type") else f"{k}={_value_text(v)}")
-        out.append(", ".join(parts) + (" …" if len(diff) > most else ""))
+    flat = [flatten(s) for s in scenarios]
+    short = short_keys(diff, flat)
+    texts = {k: _texts(flat, k) for k in diff}
+    part = lambda k, i: texts[k][i] if k in BARE_TYPES else f"{short[k]}={texts[k][i]}"  # noqa: E731
+    out = [", ".join(part(k, i) for k in diff) for i in range(len(flat))]
+    if max(map(len, out)) > MAX_LABEL and len(flat) > 2:
+        from collections import Counter
+
+        mode = {k: Counter(texts[k]).most_common(1)[0][0] for k in diff}
+        out = [", ".join(part(k, i) for k in diff if texts[k][i] != mode[k]) or names[i]
+               for i in range(len(flat))]
     if len(set(out)) < len(out):
         out = [f"{lab} #{i + 1}" for i, lab in enumerate(out)]
     return out
+
+
+def legend_rows(runs: list[LoadedRun]) -> tuple[list[str], list[list[str]]]:
+    """The legend table: label, run (directory and ``@name``), scenario and every differing
+    key with its full value (the label may show only some of them)."""
+    diff = differences([r.log.scenario for r in runs])
+    rows = []
+    for r in runs:
+        f = flatten(r.log.scenario)
+        name = r.path.name + (f" (@{r.name})" if r.name else "")
+        rows.append([r.label, name, str(r.log.scenario.get("name", "?")),
+                     ", ".join(f"{k}={_value_text(f.get(k, '—'))}" for k in diff) or "—"])
+    return ["label", "run", "scenario", "differs"], rows
+
+
+def text_table(header: list[str], rows: list[list[str]], rule: bool = True) -> list[str]:
+    """Columns padded to their widest cell, a rule under the header (the plain-text and the
+    legend table)."""
+    widths = [max(len(str(c)) for c in col) for col in zip(header, *rows)]
+    line = lambda cells: "  ".join(str(c).ljust(w) for c, w in zip(cells, widths)).rstrip()  # noqa: E731
+    return [line(header)] + ([line(["-" * w for w in widths])] if rule else []) + [line(r) for r in rows]
 
 
 def _dims(r: LoadedRun) -> tuple[str, int, int]:
@@ -183,20 +243,26 @@ def table_rows(runs: list[LoadedRun]) -> tuple[list[str], list[list[str]]]:
 
 
 def render(runs: list[LoadedRun], form: str) -> str:
+    """The metrics table (``table``, ``markdown``; then the legend table naming each label's
+    run) or one JSON document."""
     if form == "json":
         diff = differences([r.log.scenario for r in runs])
         return json.dumps({"differences": diff, "runs": [
-            {"label": r.label, "path": str(r.path), "status": r.status,
+            {"label": r.label, "path": str(r.path), "name": r.name,
+             "scenario": r.log.scenario.get("name"), "status": r.status,
              "differs": {k: flatten(r.log.scenario).get(k) for k in diff},
              "metrics": r.metrics} for r in runs]}, indent=2)
     header, rows = table_rows(runs)
+    lh, lrows = legend_rows(runs)
+    lrows = [[*row[:1], str(r.path), *row[2:]] for row, r in zip(lrows, runs)]
     if form == "markdown":
         lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
         lines += ["| " + " | ".join(r) + " |" for r in rows]
+        lines += ["", "| " + " | ".join(lh) + " |", "|" + "---|" * len(lh)]
+        lines += ["| " + " | ".join(r) + " |" for r in lrows]
         return "\n".join(lines)
-    widths = [max(len(str(c)) for c in col) for col in zip(header, *rows)]
-    line = lambda cells: "  ".join(str(c).ljust(w) for c, w in zip(cells, widths)).rstrip()  # noqa: E731
-    return "\n".join([line(header), line(["-" * w for w in widths])] + [line(r) for r in rows])
+    return "\n".join(text_table(header, rows) + ["", "runs:"]
+                     + ["  " + line for line in text_table(lh, lrows, rule=False)])
 
 
 def _bounds(scn: dict):
@@ -210,37 +276,55 @@ def _bounds(scn: dict):
     return (plant.X.lower, plant.X.upper), (plant.U.lower, plant.U.upper)
 
 
-def plot(runs: list[LoadedRun], path: Path) -> Path:
+def compare_title(runs: list[LoadedRun]) -> str:
+    """``rampc compare: 8 runs of aircraft_nmpc differing in noise.type, seed``."""
+    names = list(dict.fromkeys(str(r.log.scenario.get("name", "?")) for r in runs))
+    diff = differences([r.log.scenario for r in runs])
+    what = f"{len(runs)} runs of {', '.join(names)}"
+    return (f"rampc compare: {what}" + (f", differing in {', '.join(diff)}" if diff else "")
+            + ": states and inputs")
+
+
+def _signal(sig: dict, topic: str, key: str) -> tuple[list[str], list[str]]:
+    entry = sig.get(topic, {}).get(key, {})
+    return list(entry.get("names") or []), (entry.get("unit") or "").split(",")
+
+
+def plot(runs: list[LoadedRun], path: Path, title: str | None = None) -> Path:
     """States (dense truth) and inputs (held) of every run on one time axis, with each run's
-    constraint bounds (dotted); raises ValueError for runs of different plants."""
+    constraint bounds (dotted), titled ``title`` (default :func:`compare_title`) and, for
+    several runs, the legend table under the axes; raises ValueError for runs of
+    different plants."""
     problem = overlay_problem(runs)
     if problem:
         raise ValueError(problem)
-    from rampc_cli.analysis.plotting import pyplot
+    from rampc_cli.analysis.plotting import axis_label, lay_out, pyplot
 
     plt = pyplot()
 
     sig = runs[0].log.signals
-    x_names = sig.get("/truth/x", {}).get("x", {}).get("names") or []
-    u_names = sig.get("/plant/u", {}).get("u", {}).get("names") or []
-    x_units = (sig.get("/truth/x", {}).get("x", {}).get("unit") or "").split(",")
-    u_units = (sig.get("/plant/u", {}).get("u", {}).get("unit") or "").split(",")
+    x_names, x_units = _signal(sig, "/truth/x", "x")
+    u_names, u_units = _signal(sig, "/plant/u", "u")
     n, m = max(len(x_names), 1), max(len(u_names), 1)
-    fig, axes = plt.subplots(n + m, 1, figsize=(9, 2.2 * (n + m)), sharex=True, squeeze=False)
+    fig, axes = plt.subplots(n + m, 1, figsize=(9, 1.9 * (n + m)), sharex=True, squeeze=False)
     axes = axes[:, 0]
     styles = ["-", "--", "-.", ":"]
+    handles = []
     for j, r in enumerate(runs):
-        ls = styles[j % len(styles)]
+        style = {"ls": styles[(j // 10) % len(styles)], "color": f"C{j % 10}", "lw": 1.3}
         t, x = r.log.trajectory()
         tu, u = r.log.series("/plant/u", "u")
         for i in range(min(n, x.shape[1] if x.ndim == 2 else 0)):
-            axes[i].plot(t, x[:, i], ls, label=r.label)
+            line, = axes[i].plot(t, x[:, i], label=r.label, **style)
+            if i == 0:
+                handles.append(line)
         if u.size:
             t_end = float(r.log.scenario.get("duration", tu[-1]))
             for i in range(min(m, u.shape[1])):
-                axes[n + i].step(np.append(tu, t_end), np.append(u[:, i], u[-1, i]), ls,
-                                 where="post", label=r.label)
+                axes[n + i].step(np.append(tu, t_end), np.append(u[:, i], u[-1, i]),
+                                 where="post", label=r.label, **style)
     drawn: set = set()
+    bound = None
     for r in runs:
         box = _bounds(r.log.scenario)
         if box is None:
@@ -249,23 +333,45 @@ def plot(runs: list[LoadedRun], path: Path) -> Path:
             for v in (lo, hi):
                 if row < len(axes) and np.isfinite(v) and (row, float(v)) not in drawn:
                     drawn.add((row, float(v)))
-                    axes[row].axhline(v, color="0.35", ls=":", lw=1,
-                                      label="constraint" if row == 0 and len(drawn) == 1 else None)
+                    line = axes[row].axhline(v, color="0.35", ls=":", lw=1, label="constraint")
+                    bound = bound or line
     for i in range(n):
-        name = x_names[i] if i < len(x_names) else f"x{i + 1}"
-        unit = x_units[i] if i < len(x_units) and x_units[i] else ""
-        axes[i].set_ylabel(f"{name} [{unit}]" if unit else name)
+        axes[i].set_ylabel(axis_label(x_names[i] if i < len(x_names) else f"x{i + 1}",
+                                      x_units[i] if i < len(x_units) else ""))
     for i in range(m):
-        name = u_names[i] if i < len(u_names) else f"u{i + 1}"
-        unit = u_units[i] if i < len(u_units) and u_units[i] else ""
-        axes[n + i].set_ylabel(f"{name} [{unit}]" if unit else name)
+        axes[n + i].set_ylabel(axis_label(u_names[i] if i < len(u_names) else f"u{i + 1}",
+                                          u_units[i] if i < len(u_units) else ""))
     for ax in axes:
         ax.grid(True, alpha=0.3)
-    axes[0].legend(loc="best", fontsize="small")
     axes[-1].set_xlabel("t [s]")
-    fig.suptitle("rampc compare: " + " vs ".join(r.label for r in runs), fontsize="medium")
-    fig.tight_layout()
+    if len(runs) > 1:  # the legend is the table label → run, scenario, what differs
+        head, texts = _legend_table(*legend_rows(runs))
+        if bound is not None:
+            handles, texts = handles + [bound], texts + ["constraint bound"]
+        from matplotlib.lines import Line2D
+
+        header = Line2D([], [], ls="none")  # the table's header row: no line sample
+        lay_out(fig, title or compare_title(runs), [header, *handles], [head, *texts],
+                monospace=True)
+    else:
+        lay_out(fig, title or compare_title(runs), [bound] if bound is not None else None,
+                ["constraint bound"])
     path = Path(path)
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
+
+
+def _legend_table(header: list[str], rows: list[list[str]], wrap: int = 60) -> tuple[str, list[str]]:
+    """The legend table as monospace text: its header line and one entry per row, the last
+    column wrapped at ``wrap`` characters (continuation lines aligned under it), never cut."""
+    import textwrap
+
+    widths = [max(len(c) for c in col) for col in zip(header[:-1], *(r[:-1] for r in rows))]
+    lead = lambda cells: "".join(c.ljust(w + 2) for c, w in zip(cells, widths))  # noqa: E731
+    indent = " " * len(lead([""] * len(widths)))
+    entries = []
+    for r in rows:
+        parts = textwrap.wrap(r[-1], wrap, break_on_hyphens=False) or [""]
+        entries.append("\n".join([lead(r[:-1]) + parts[0]] + [indent + p for p in parts[1:]]))
+    return lead(header[:-1]) + header[-1], entries

@@ -383,11 +383,13 @@ def show(run_dir, repair):
 @click.option("--plot", type=click.Path(dir_okay=False), help="Write an overlay of states and inputs (PNG).")
 @click.option("--metric", default="total_cost", show_default=True,
               help="For a sweep with one gridded parameter: the metric --plot draws against it.")
-def compare(runs, form, plot, metric):
+@click.option("--label", "given", multiple=True, metavar="TEXT",
+              help="The label of a run in the table and the plot (repeatable: one per run, in order).")
+def compare(runs, form, plot, metric, given):
     """Metrics of RUNS side by side (read from their MCAP logs), with the change to the first.
 
     Runs are labelled by what differs between their scenarios (controller type, seed, a
-    --set value…). --plot overlays states and inputs with the constraint bounds; runs of
+    --set value…; a legend table names each label's run), or by --label. --plot overlays states and inputs with the constraint bounds; runs of
     different plants are refused for the overlay (the table shows the metrics they share).
     A sweep directory gives, per grid point, mean / std / min / max of every metric over
     its seeds; --plot then draws METRIC against the gridded parameter (or, without a grid,
@@ -398,11 +400,12 @@ def compare(runs, form, plot, metric):
       rampc compare runs/aircraft_ampc/<run> runs/aircraft_nmpc/<run> --plot fig23.png
       rampc compare runs/aircraft_nmpc @baseline   # all runs of a scenario folder, a named run
       rampc compare runs/horizon --metric total_cost --plot horizon.png
+      rampc compare A B --label baseline --label "noisy" --plot ab.png
     """
-    compare_command(runs, form, plot, metric)
+    compare_command(runs, form, plot, metric, given)
 
 
-def compare_command(runs, form, plot, metric) -> None:
+def compare_command(runs, form, plot, metric, given=()) -> None:
     from rampc_cli.analysis.compare import load_runs, overlay_problem, render
     from rampc_cli.analysis.compare import plot as draw
     from rampc_cli.cli.runs import resolve_refs
@@ -419,10 +422,16 @@ def compare_command(runs, form, plot, metric) -> None:
             except ValueError as exc:
                 click.echo(f"error: {exc}", err=True)
                 sys.exit(EXIT_INVALID)
+    if given and (len(given) != len(singles) or len(set(given)) < len(given)):
+        why = (f"{len(given)} --label for {len(singles)} run{'s' * (len(singles) != 1)}"
+               if len(given) != len(singles) else f"labels repeat ({', '.join(given)})")
+        click.echo(f"error: --label: {why}; give one distinct --label per run, in the order "
+                   "of the runs", err=True)
+        sys.exit(EXIT_INVALID)
     if not singles:
         return
     try:
-        loaded = load_runs(singles)
+        loaded = load_runs(singles, given)
     except FileNotFoundError as exc:
         click.echo(f"error: {exc}", err=True)
         sys.exit(EXIT_INVALID)
