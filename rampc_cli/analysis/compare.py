@@ -285,6 +285,13 @@ def compare_title(runs: list[LoadedRun]) -> str:
             + ": states and inputs")
 
 
+def states_title(run: LoadedRun) -> str:
+    """``figure states``: ``twolink_eampc (run 2026…): states and inputs with the
+    constraint bounds (Yang 2021 Figs 4.4 / 4.5 / 5.2)``."""
+    return (f"{run.log.scenario.get('name', '?')} (run {run.path.name}): states and inputs with "
+            "the constraint bounds (Yang 2021 Figs 4.4 / 4.5 / 5.2)")
+
+
 def _signal(sig: dict, topic: str, key: str) -> tuple[list[str], list[str]]:
     entry = sig.get(topic, {}).get(key, {})
     return list(entry.get("names") or []), (entry.get("unit") or "").split(",")

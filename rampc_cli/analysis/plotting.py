@@ -73,3 +73,19 @@ def lay_out(fig, title: str, handles=None, labels=None, legend_title: str | None
         legend.set_in_layout(False)
     fig.tight_layout(rect=(0.0, lh / H, 1.0, 1.0 - th / H))
     return legend
+
+
+def units_of(log, topic: str, key: str, n: int) -> list[str]:
+    """The ``n`` per-component units of a plant signal (``/truth/x`` → ``rad, rad/s``) from
+    the run's signal metadata; ``""`` where the log does not say."""
+    unit = (log.signals.get(topic, {}).get(key, {}).get("unit") or "").split(",")
+    return [(unit[i] if i < len(unit) else "").strip() for i in range(n)]
+
+
+def per_second(unit: str) -> str:
+    """The unit of a rate of a quantity in ``unit`` (``mm`` → ``mm/s``, ``m/s`` → ``m/s²``)."""
+    if not unit:
+        return "1/s"
+    if unit.endswith("/s"):
+        return unit + "²"
+    return f"({unit})/s" if "/" in unit else f"{unit}/s"

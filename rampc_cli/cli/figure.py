@@ -160,22 +160,24 @@ def states(run, out):
     Example:
       rampc figure states runs/twolink_eampc/<run> --out fig52.png
     """
-    from rampc_cli.analysis.compare import load_runs, plot
+    from rampc_cli.analysis.compare import load_runs, plot, states_title
 
     try:
-        runs = load_runs([run])
+        runs = load_runs([_run_dir(run)])
     except FileNotFoundError as exc:
         raise click.ClickException(str(exc)) from None
-    _report(plot(runs, _out(run, out, "fig_states.png")))
+    _report(plot(runs, _out(run, out, "fig_states.png"), title=states_title(runs[0])))
 
 
 @figure.command()
 @click.argument("scenario")
 @click.option("--out", default="partition.png", show_default=True, type=click.Path(dir_okay=False),
               help="PNG to write.")
-@click.option("--axes", "ax_idx", default="0,1", show_default=True,
-              help="The two components of θ = (x, σ) on the axes (0-based).")
-@click.option("--fix", default="", help="Values of all of θ (the axes' entries are ignored); default 0.")
+@click.option("--axes", "ax_idx", default=None,
+              help="The two components of θ = (x, σ) on the axes (0-based; default: the two "
+                   "parameters of the block with the most regions, e.g. x1 and σ1).")
+@click.option("--fix", default="", help="Values of all of θ (the axes' entries are ignored); "
+                                        "default 0, stated on the figure.")
 @click.option("--grid", default=300, show_default=True, help="Grid points per axis.")
 @click.option("--run", "run", default=None, type=click.Path(exists=True),
               help="A run of this scenario: report the share of its updates served explicitly.")
@@ -194,7 +196,9 @@ def partition(scenario, out, ax_idx, fix, grid, run):
         click.echo(str(err), err=True)
         sys.exit(2)
     try:
-        axes = tuple(int(v) for v in ax_idx.split(","))
+        axes = None if ax_idx is None else tuple(int(v) for v in ax_idx.split(","))
+        if axes is not None and len(axes) != 2:
+            raise ValueError(f"--axes {ax_idx}: give two components, e.g. --axes 0,2")
         share = None
         if run is not None:
             import json

@@ -28,7 +28,7 @@ def uncertainty_at(log, at: float) -> dict:
 
 
 def plot_uncertainty(log, at: float, out: Path) -> tuple[Path, str]:
-    from rampc_cli.analysis.plotting import pyplot
+    from rampc_cli.analysis.plotting import axis_label, per_second, pyplot, units_of
 
     plt = pyplot()
 
@@ -60,12 +60,15 @@ def plot_uncertainty(log, at: float, out: Path) -> tuple[Path, str]:
             color="C1", label=r"outer ball of $\mathcal{W}_k(t)$ per interval")
     ax.axhline(theta, color="k", ls="--", lw=1, label=r"$\theta$ (radius of $\Omega$)")
     ax.set_xlabel("t [s]")
-    ax.set_ylabel("radius")
+    n_x = len(log.signals.get("/truth/x", {}).get("x", {}).get("names") or [1])
+    rates = list(dict.fromkeys(per_second(v) for v in units_of(log, "/truth/x", "x", n_x)))
+    ax.set_ylabel(axis_label("radius (of a Δ, in ẋ's units)", ", ".join(rates)))
     ax.set_ylim(0, max(theta, radius.max()) * 1.6)
     ax.set_xlim(grid[0], grid[-1])
     ax.grid(True, alpha=0.3)
     ax.legend(loc="upper left", fontsize="small")
-    ax.set_title(f"Predicted uncertainty sets at t_k = {t_k:g} s (Yang 2021, Fig 2.5)",
+    ax.set_title(f"{log.scenario.get('name')}: predicted uncertainty sets at t_k = {t_k:g} s "
+                 "(Yang 2021, Fig 2.5)",
                  fontsize="medium")
     fig.tight_layout()
     out = Path(out)

@@ -65,13 +65,14 @@ def lemma1_phi0(scn: dict, plant) -> tuple[float, str] | None:
 
 
 def plot_sigma(log, out: Path) -> tuple[Path, str]:
-    from rampc_cli.analysis.plotting import pyplot
+    from rampc_cli.analysis.plotting import axis_label, per_second, pyplot, units_of
 
     plt = pyplot()
 
     d = sigma_data(log)
     n = d["sigma"].shape[1]
     names = d["plant"].state_names
+    units = [per_second(u) for u in units_of(log, "/truth/x", "x", n)]
     t_end = float(d["scenario"].get("duration", d["t"][-1]))
     fig, axes = plt.subplots(n, 1, figsize=(9, 2.2 * n), sharex=True, squeeze=False)
     for i, ax in enumerate(axes[:, 0]):
@@ -79,7 +80,7 @@ def plot_sigma(log, out: Path) -> tuple[Path, str]:
         ax.step(np.append(d["t"], t_end), np.append(d["sigma"][:, i], d["sigma"][-1, i]), "--",
                 where="post", lw=1.2, label="σ_k (estimate)")
         ax.plot(d["t"], d["f_k"][:, i], ".", ms=3, label="f(x_k)")
-        ax.set_ylabel(f"component {names[i]}")
+        ax.set_ylabel(axis_label(f"f, σ ({names[i]})", units[i]))
         ax.grid(True, alpha=0.3)
     axes[0, 0].legend(loc="best", fontsize="small")
     axes[-1, 0].set_xlabel("t [s]")
@@ -111,12 +112,23 @@ def parse_fix(fix: str, d: int) -> np.ndarray:
     return vals
 
 
-def plot_partition(scn, out: Path, axes: tuple[int, int] = (0, 1), fix: str = "", grid: int = 300,
+def default_axes(c: dict, n: int) -> tuple[int, int]:
+    """The slice ``figure partition`` draws by default: the two parameters of the block with
+    the most regions (its own x_i–σ_i plane), else (x1, σ1) of an unsplit θ = (x, σ)."""
+    blocks = [b for b in c["blocks"] if len(b["theta"]) >= 2]
+    if blocks:
+        best = max(blocks, key=lambda b: b["n_regions"])
+        return int(best["theta"][0]), int(best["theta"][1])
+    return 0, n
+
+
+def plot_partition(scn, out: Path, axes: tuple[int, int] | None = None, fix: str = "", grid: int = 300,
                    explicit_share: float | None = None) -> tuple[Path, str]:
     """A 2-D slice of the explicit partition of an EAMPC scenario ``scn`` (a :class:`Scenario`)
-    in the components ``axes`` of θ = (x, σ), the others fixed at ``fix``; returns the PNG and
-    a one-line summary."""
-    from rampc_cli.analysis.plotting import pyplot
+    in the components ``axes`` of θ = (x, σ) (default :func:`default_axes`), the others
+    fixed at ``fix`` (default 0) and stated on the figure; returns the PNG and the
+    complexity report."""
+    from rampc_cli.analysis.plotting import axis_label, lay_out, pyplot
 
     plt = pyplot()
     from matplotlib.colors import ListedColormap
@@ -129,7 +141,11 @@ def plot_partition(scn, out: Path, axes: tuple[int, int] = (0, 1), fix: str = ""
     cfg = scn.controller.model_copy(update={"solver": "explicit"})
     ctrl = cfg.build(plant)
     part = ctrl.partition
-    i0, i1 = axes
+    c = ctrl.complexity()
+    i0, i1 = axes if axes is not None else default_axes(c, plant.n)
+    if not (0 <= i0 < part.d and 0 <= i1 < part.d) or i0 == i1:
+        raise ValueError(f"--axes {i0},{i1}: give two different components of θ = (x, σ), "
+                         f"0..{part.d - 1}")
     base = parse_fix(fix, part.d)
     g0 = np.linspace(part.theta_lo[i0], part.theta_hi[i0], grid)
     g1 = np.linspace(part.theta_lo[i1], part.theta_hi[i1], grid)
@@ -141,20 +157,39 @@ def plot_partition(scn, out: Path, axes: tuple[int, int] = (0, 1), fix: str = ""
     remap = {r: j for j, r in enumerate(shown)}
     img = np.where(reg >= 0, np.vectorize(lambda r: remap.get(r, -1))(reg), np.nan)
     fig, ax = plt.subplots(figsize=(6.5, 5.5))
-    rng = np.random.default_rng(0)
-    cmap = ListedColormap(rng.uniform(0.25, 0.95, size=(max(len(shown), 1), 3))).with_extremes(bad="white")
+    tab = plt.get_cmap("tab20").colors  # distinct neighbours; cycles past 20 regions
+    cmap = ListedColormap([tab[j % 20] for j in range(max(len(shown), 1))]).with_extremes(bad="white")
     ax.pcolormesh(G0, G1, np.ma.masked_invalid(img), cmap=cmap, shading="auto")
-    names = [*(f"x{i + 1}" for i in range(plant.n)), *(f"σ{i + 1}" for i in range(plant.n))]
-    ax.set_xlabel(names[i0])
-    ax.set_ylabel(names[i1])
-    c = ctrl.complexity()
-    ax.set_title(f"{scn.name}: {len(shown)} regions in this slice; {c['n_regions']} stored in "
-                 f"{len(c['blocks'])} block(s) ({'complete' if c['complete'] else 'incomplete'})",
-                 fontsize="medium")
-    fig.tight_layout()
+    k = np.nan_to_num(img, nan=-1)  # region boundaries, so thin regions show too
+    edge = np.zeros(k.shape, bool)
+    edge[1:, :] |= (k[1:, :] != k[:-1, :]) & (k[1:, :] >= 0) & (k[:-1, :] >= 0)
+    edge[:, 1:] |= (k[:, 1:] != k[:, :-1]) & (k[:, 1:] >= 0) & (k[:, :-1] >= 0)
+    ax.pcolormesh(G0, G1, np.ma.masked_where(~edge, edge.astype(float)), cmap="gray_r",
+                  vmin=0, vmax=2.5, shading="auto")
+    names, units = theta_names(plant)
+    ax.set_xlabel(axis_label(names[i0], units[i0]))
+    ax.set_ylabel(axis_label(names[i1], units[i1]))
+    fixed = [f"{names[j]} = {base[j]:g}" + (f" [{units[j]}]" if units[j] else "")
+             for j in range(part.d) if j not in (i0, i1)]
+    block = next((j for j, b in enumerate(c["blocks"]) if {i0, i1} <= set(b["theta"])), None)
+    where = f" (block {block}'s own parameters)" if block is not None and len(c["blocks"]) > 1 else ""
+    lay_out(fig, f"{scn.name}: explicit law on ({names[i0]}, {names[i1]}){where}, {len(shown)} "
+            f"regions in this slice ({c['n_regions']} stored in {len(c['blocks']) or 1} block(s), "
+            f"{'complete' if c['complete'] else 'incomplete'}); white: infeasible\n"
+            + ("fixed: " + ", ".join(fixed) if fixed else "no other parameters"))
     fig.savefig(out, dpi=120)
     plt.close(fig)
     return Path(out), complexity_report(c, explicit_share)
+
+
+def theta_names(plant) -> tuple[list[str], list[str]]:
+    """Names and units of θ = (x, σ): ``x1 … xn`` in the state units, ``σ1 … σn`` in theirs
+    per second (σ estimates f(x), a rate of the state; (4.11))."""
+    from rampc_cli.analysis.plotting import per_second
+
+    units = [str(u) for u in getattr(plant, "state_units", [""] * plant.n)]
+    return ([*(f"x{i + 1}" for i in range(plant.n)), *(f"σ{i + 1}" for i in range(plant.n))],
+            [*units, *(per_second(u) for u in units)])
 
 
 def complexity_report(c: dict, explicit_share: float | None = None) -> str:

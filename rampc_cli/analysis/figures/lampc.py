@@ -25,6 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
+from rampc_cli.analysis.plotting import axis_label, units_of
+
 
 def _series(log, topic: str, key: str) -> tuple[np.ndarray, np.ndarray]:
     if topic not in log.messages:
@@ -90,7 +92,7 @@ def plot_states(log, out: Path) -> Path:
         ax.plot(ty, y[:, i], ".", color="C1", ms=2.5, label=r"$\bar{x}(t_k)$ (sampled, noisy)")
         name = names[i] if i < len(names) else f"x{i + 1}"
         unit = units[i] if i < len(units) else ""
-        ax.set_ylabel(f"{name} [{unit}]" if unit else name)
+        ax.set_ylabel(axis_label(name, unit))
         ax.axhline(0, color="k", lw=0.5)
         ax.grid(True, alpha=0.3)
     axes[0].legend(loc="upper right", fontsize="small")
@@ -101,10 +103,12 @@ def plot_states(log, out: Path) -> Path:
     if u_max:
         for s in (-1, 1):
             ax.axhline(s * u_max[0], color="r", ls="--", lw=0.8)
-    ax.set_ylabel("u [m/s²]")
+    u_name = (log.signals.get("/plant/u", {}).get("u", {}).get("names") or ["u"])[0]
+    ax.set_ylabel(axis_label(u_name, units_of(log, "/plant/u", "u", 1)[0]))
     ax.set_xlabel("t [s]")
     ax.grid(True, alpha=0.3)
-    fig.suptitle("State and input under LAMPC (Yang 2021, Fig 3.3)", fontsize="medium")
+    fig.suptitle(f"{log.scenario.get('name')}: state and input under LAMPC (Yang 2021, Fig 3.3)",
+                 fontsize="medium")
     fig.tight_layout()
     fig.savefig(out, dpi=120)
     plt.close(fig)
@@ -123,11 +127,12 @@ def plot_value(log, out: Path) -> Path:
         ax.axhline(p["V_floor"], color="C2", ls=":", lw=1,
                    label=f"floor (median, last quarter) = {p['V_floor']:.3g}")
         ax.set_yscale(scale)
-        ax.set_ylabel("V" + (" (log)" if scale == "log" else ""))
+        ax.set_ylabel(axis_label("V" + (" (log)" if scale == "log" else ""), "1"))
         ax.grid(True, alpha=0.3, which="both")
     axes[0].legend(loc="upper right", fontsize="small")
     axes[1].set_xlabel(r"$t_k$ [s]")
-    fig.suptitle(r"Optimal value $V(\bar{x}(t_k))$ at the samples (Yang 2021, Fig 3.4)",
+    fig.suptitle(f"{log.scenario.get('name')}: " r"optimal value $V(\bar{x}(t_k))$ at the samples "
+                 "(Yang 2021, Fig 3.4)",
                  fontsize="medium")
     fig.tight_layout()
     fig.savefig(out, dpi=120)
@@ -160,7 +165,8 @@ def plot_intervals(log, out: Path) -> Path:
     ax.set_ylim(bottom=0)
     ax.set_xlabel(r"$t_k$ [s]")
     ax.grid(True, alpha=0.3)
-    fig.suptitle("Self-triggered inter-sample intervals and horizons (Yang 2021, Fig 3.5)",
+    fig.suptitle(f"{log.scenario.get('name')}: self-triggered inter-sample intervals and horizons "
+                 "(Yang 2021, Fig 3.5)",
                  fontsize="medium")
     fig.tight_layout()
     fig.savefig(out, dpi=120)
