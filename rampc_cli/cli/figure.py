@@ -11,10 +11,11 @@ import click
 
 @click.group()
 def figure():
-    """Dissertation figures drawn from a run's MCAP (Figs 2.5, 3.3–3.5, 4.4–4.6, 5.2–5.3).
+    """Dissertation figures drawn from a run's MCAP (Figs 2.5, 3.3–3.5, 4.4–4.6, 5.2–5.3,
+    5.7–5.8).
 
     --out is the PNG to write (default: a file in the run directory; `figure lampc` writes
-    three: --out is their file stem or directory).
+    three, `figure arm` two: --out is their file stem or directory).
 
     \b
     Example:
@@ -79,15 +80,22 @@ LAMPC_FIGURES = (("states", "fig3_3_states"), ("value", "fig3_4_value"),
                  ("intervals", "fig3_5_intervals"))
 
 
-def lampc_targets(run_dir: Path, out: str | None) -> list[Path]:
-    """The three PNGs of ``figure lampc``: ``--out`` ending in ``.png`` is a file stem
-    (``fig3.png`` → ``fig3_states.png``, ``fig3_value.png``, ``fig3_intervals.png``), any
-    other ``--out`` a directory (created) for ``fig3_3_states.png`` …; default: RUN."""
+def lampc_targets(run_dir: Path, out: str | None, figures=LAMPC_FIGURES) -> list[Path]:
+    """The PNGs of a figure command that writes several (``figure lampc``, ``figure arm``):
+    ``--out`` ending in ``.png`` is a file stem (``fig3.png`` → ``fig3_states.png``,
+    ``fig3_value.png``, ``fig3_intervals.png``), any other ``--out`` a directory (created)
+    for ``fig3_3_states.png`` …; default: RUN."""
     if out and Path(out).suffix.lower() == ".png":
         p = Path(out)
-        return [p.with_name(f"{p.stem}_{short}.png") for short, _ in LAMPC_FIGURES]
+        return [p.with_name(f"{p.stem}_{short}.png") for short, _ in figures]
     d = Path(out) if out else run_dir
-    return [d / f"{name}.png" for _, name in LAMPC_FIGURES]
+    return [d / f"{name}.png" for _, name in figures]
+
+
+class BadInput(click.ClickException):
+    """One line and exit 2 (a run or an argument the command cannot take)."""
+
+    exit_code = 2
 
 
 @figure.command()
@@ -127,6 +135,40 @@ def lampc(run, out):
     click.echo(format_summary(summary))
     for p in paths:
         click.echo(f"plot: {p}")
+
+
+ARM_FIGURES = (("path", "fig5_7_path"), ("joints", "fig5_8_joints"))
+
+
+@figure.command()
+@click.argument("run")
+@click.option("--out", type=click.Path(),
+              help="A file stem (arm.png → arm_path.png, arm_joints.png) or a directory for "
+                   "fig5_7_path.png, fig5_8_joints.png (default: the run directory).")
+def arm(run, out):
+    """Figs 5.7–5.8 of a PincherX RUN: the gripper's 3-D path with the target; its position
+    and the joint angles against their targets over time.
+
+    \b
+    Example:
+      rampc figure arm runs/pincherx_reach/<run> --out arm.png
+    """
+    from rampc_cli.analysis.figures.arm import arm_summary, plot_joints, plot_path
+
+    run_dir = _run_dir(run)
+    targets = lampc_targets(run_dir, out, ARM_FIGURES)
+    if out and Path(out).is_file() and Path(out).suffix.lower() != ".png":
+        raise BadInput(f"--out {out}: a file that is not a .png; give a directory or a file "
+                       "stem such as arm.png")
+    log = _log(run)
+    try:
+        summary = arm_summary(log)
+    except ValueError as exc:
+        raise BadInput(str(exc)) from None
+    targets[0].parent.mkdir(parents=True, exist_ok=True)
+    click.echo(summary)
+    for draw, target in zip((plot_path, plot_joints), targets):
+        click.echo(f"plot: {draw(log, target)}")
 
 
 @figure.command()

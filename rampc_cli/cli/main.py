@@ -112,12 +112,15 @@ def run(scenario, out, sets, seed, duration, rerun, rerun_addr, quiet, verbose, 
     outcome = execute(scn, Path(out), rerun=rerun, source=scenario, argv=["rampc", *sys.argv[1:]],
                       show_progress=not quiet and sys.stdout.isatty(), warn=warn, labels=labels)
     m = outcome.metrics
+    mcap = outcome.run_dir.path / "log.mcap"
     if not quiet:
         if outcome.rerun_destination:
             say(f"rerun: {outcome.rerun_destination}")
+        # what the run reported as it happened (start-up, how it ended), before the summary
+        report_events(mcap, say, verbose=verbose, info=True, digest=False)
         ending = outcome.run_dir.read_manifest().get("ending", outcome.status)
         say(f"status: {outcome.status}{f' ({ending})' if ending != outcome.status else ''}"
-            f"{simulated_text(outcome.run_dir.path / 'log.mcap', scn.duration)}"
+            f"{simulated_text(mcap, scn.duration)}"
             f" after {m.get('updates', 0)} updates in "
             f"{outcome.wall_time:.2f} s wall ({m.get('fallbacks', 0)} fallbacks)")
         from rampc_cli.guarantees.monitors import (
@@ -131,9 +134,8 @@ def run(scenario, out, sets, seed, duration, rerun, rerun_addr, quiet, verbose, 
             say(f"total cost ∫L dt = {m['total_cost']:.4g}; solve time median "
                 f"{m.get('solve_time_ms.median', float('nan')):.3f} ms, "
                 f"p95 {m.get('solve_time_ms.p95', float('nan')):.3f} ms")
-    report_events(outcome.run_dir.path / "log.mcap",
-                  say if not quiet else (lambda msg: click.echo(msg, err=True)), verbose=verbose,
-                  info=not quiet)
+    report_events(mcap, say if not quiet else (lambda msg: click.echo(msg, err=True)),
+                  verbose=verbose, info=False)
     if outcome.error:  # never silenced
         click.echo(f"error: {outcome.error} (details in {outcome.run_dir.path / 'error.txt'})",
                    err=True)
@@ -173,9 +175,10 @@ def readable_info(message: str, verbose: bool, law: dict | None = None) -> str |
 
 
 def report_events(mcap_path: Path, say, shown: int = 3, verbose: bool = False,
-                  info: bool = True) -> None:
+                  info: bool = True, digest: bool = True) -> None:
     """Echo the controller's start-up information (partition size…; the theory constants
-    with ``verbose``), how the run ended, and a digest of the warnings and errors logged."""
+    with ``verbose``) and how the run ended, in the order they happened (``info``), and a
+    digest of the warnings and errors logged (``digest``)."""
     from rampc_cli.record.mcap_read import read_mcap
 
     if not mcap_path.exists():
@@ -189,7 +192,7 @@ def report_events(mcap_path: Path, say, shown: int = 3, verbose: bool = False,
             line = readable_info(e["message"], verbose, law)
             if line:
                 say(f"info: {line}")
-    for level in ("warning", "error"):
+    for level in ("warning", "error") if digest else ():
         msgs = [readable_info(e["message"], verbose, law) or e["message"]
                 for _, e in events if e["level"] == level]
         if msgs:
