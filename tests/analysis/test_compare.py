@@ -28,9 +28,14 @@ def test_labels_name_what_differs():
     assert differences([ampc, nmpc]) == ["controller.type"]
     assert labels([ampc, nmpc]) == ["ampc", "nmpc"]
     a, b = resolved("aircraft_nmpc"), resolved("aircraft_nmpc", "seed=3", "controller.horizon=0.5")
-    assert labels([a, b]) == ["seed=0, controller.horizon=1.5", "seed=3, controller.horizon=0.5"]
+    # keys by their shortest unambiguous suffix, every value in full
+    assert labels([a, b]) == ["seed=0, horizon=1.5", "seed=3, horizon=0.5"]
     r = resolved("aircraft_nmpc", "controller.cost.R=[1.0]")
-    assert labels([a, r]) == ["controller.cost.R=[0.01]", "controller.cost.R=[1.0]"]
+    assert labels([a, r]) == ["R=[0.01]", "R=[1.0]"]
+    # many runs, many keys: each names what it departs from the common value in
+    n = resolved("aircraft_nmpc", "noise.type=uniform_ball", "noise.radius=0.05")
+    assert labels([a, b, r, n]) == ["aircraft_nmpc", "seed=3, horizon=0.5", "R=[1.0]",
+                                    "noise.type=uniform_ball"]
     assert labels([a, a]) == ["aircraft_nmpc #1", "aircraft_nmpc #2"]  # nothing differs
     # an aircraft and a crane differ in nearly everything: their names say it
     assert labels([a, resolved("crane_nmpc")]) == ["aircraft_nmpc", "crane_nmpc"]

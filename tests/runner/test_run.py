@@ -295,7 +295,11 @@ def test_run_output_planned_and_simulated_time_quiet_and_verbose(tmp_path):
     assert reach.returncode == 0, reach.stderr
     lines = reach.stdout.splitlines()
     assert "37.5 s simulated (planned)" in lines[0]
-    assert "at t = 8.25 s simulated of 37.5 s planned" in lines[1]  # the stop rule ended it
+    # in the order they happened: start-up, the stop rule, then the summary of the run
+    assert lines[1].startswith("info: explicit law: 3 blocks, 63 regions")
+    assert lines[2].startswith("info: stop rule met") and "at t=8.250 s" in lines[2]
+    assert lines[3].startswith("status: completed (stop_rule)")
+    assert "at t = 8.25 s simulated of 37.5 s planned" in lines[3]  # the stop rule ended it
     plain, verbose, quiet = (rampc_in_process("run", SCENARIOS / "poly2_eampc.yaml", "--out", tmp_path,
                                               "--rerun", "off", "--duration", "0.5", *flag)
                              for flag in ([], ["-v"], ["-q"]))
