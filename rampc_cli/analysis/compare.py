@@ -326,7 +326,7 @@ def plot(runs: list[LoadedRun], path: Path, title: str | None = None) -> Path:
             if i == 0:
                 handles.append(line)
         if u.size:
-            t_end = float(r.log.scenario.get("duration", tu[-1]))
+            t_end = float(t[-1]) if len(t) else float(tu[-1])  # where the run ended (a stop rule: early)
             for i in range(min(m, u.shape[1])):
                 axes[n + i].step(np.append(tu, t_end), np.append(u[:, i], u[-1, i]),
                                  where="post", label=r.label, **style)

@@ -211,6 +211,18 @@ def test_figure_arm_draws_figs_5_7_and_5_8_from_the_pincherx_log(tmp_path, figur
     assert all(not lb.overlaps(ax.get_tightbbox(r)) for ax in axes)
     assert "from the target" in proc.stdout and "largest joint error" in proc.stdout
 
+    # Fig 5.9 (figure sigma) of the same run: units, the legend off the data, drawn to the stop
+    sigma = rampc_in_process("figure", "sigma", d, "--out", tmp_path / "sigma.png")
+    assert sigma.returncode == 0, sigma.stderr
+    fig = figures[-1]
+    assert [ax.get_ylabel() for ax in fig.axes] == ["f, σ (e_x) [mm/s]", "f, σ (e_y) [mm/s]",
+                                                   "f, σ (e_z) [mm/s]"]
+    t_stop = mcap_messages(log, "/truth/segment")[-1]["t"][-1]
+    ends = {line.get_label(): line.get_xdata()[-1] for line in fig.axes[0].get_lines()}
+    assert ends["f(x(t)) (truth)"] == pytest.approx(t_stop) == ends["σ_k (estimate)"]  # not 37.5 s
+    r = renderer(fig)
+    assert all(not fig.legends[0].get_window_extent(r).overlaps(ax.get_tightbbox(r)) for ax in fig.axes)
+
 
 def test_figure_arm_of_another_plant_is_one_line_exit_2(eight):
     proc = rampc_in_process("figure", "arm", eight[0])

@@ -62,7 +62,7 @@ def plot_uncertainty(log, at: float, out: Path) -> tuple[Path, str]:
     ax.set_xlabel("t [s]")
     n_x = len(log.signals.get("/truth/x", {}).get("x", {}).get("names") or [1])
     rates = list(dict.fromkeys(per_second(v) for v in units_of(log, "/truth/x", "x", n_x)))
-    ax.set_ylabel(axis_label("radius (of a Δ, in ẋ's units)", ", ".join(rates)))
+    ax.set_ylabel(axis_label("radius", ", ".join(rates)))
     ax.set_ylim(0, max(theta, radius.max()) * 1.6)
     ax.set_xlim(grid[0], grid[-1])
     ax.grid(True, alpha=0.3)

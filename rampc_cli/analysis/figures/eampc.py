@@ -65,7 +65,7 @@ def lemma1_phi0(scn: dict, plant) -> tuple[float, str] | None:
 
 
 def plot_sigma(log, out: Path) -> tuple[Path, str]:
-    from rampc_cli.analysis.plotting import axis_label, per_second, pyplot, units_of
+    from rampc_cli.analysis.plotting import axis_label, lay_out, per_second, pyplot, units_of
 
     plt = pyplot()
 
@@ -73,7 +73,7 @@ def plot_sigma(log, out: Path) -> tuple[Path, str]:
     n = d["sigma"].shape[1]
     names = d["plant"].state_names
     units = [per_second(u) for u in units_of(log, "/truth/x", "x", n)]
-    t_end = float(d["scenario"].get("duration", d["t"][-1]))
+    t_end = float(d["t_dense"][-1]) if len(d["t_dense"]) else float(d["t"][-1])  # a stop rule ends early
     fig, axes = plt.subplots(n, 1, figsize=(9, 2.2 * n), sharex=True, squeeze=False)
     for i, ax in enumerate(axes[:, 0]):
         ax.plot(d["t_dense"], d["f_dense"][:, i], "-", lw=1.2, label="f(x(t)) (truth)")
@@ -82,11 +82,9 @@ def plot_sigma(log, out: Path) -> tuple[Path, str]:
         ax.plot(d["t"], d["f_k"][:, i], ".", ms=3, label="f(x_k)")
         ax.set_ylabel(axis_label(f"f, σ ({names[i]})", units[i]))
         ax.grid(True, alpha=0.3)
-    axes[0, 0].legend(loc="best", fontsize="small")
     axes[-1, 0].set_xlabel("t [s]")
-    fig.suptitle(f"{d['scenario'].get('name')}: σ_k vs f(x) (Yang 2021 Fig 4.6 / 5.3)",
-                 fontsize="medium")
-    fig.tight_layout()
+    lay_out(fig, f"{d['scenario'].get('name')}: σ_k vs f(x) (Yang 2021 Fig 4.6 / 5.3)",
+            *axes[0, 0].get_legend_handles_labels())
     out = Path(out)
     fig.savefig(out, dpi=120)
     plt.close(fig)

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rampc_cli.analysis.plotting import axis_label, units_of
+from rampc_cli.analysis.plotting import axis_label, lay_out, units_of
 
 
 def _series(log, topic: str, key: str) -> tuple[np.ndarray, np.ndarray]:
@@ -95,8 +95,7 @@ def plot_states(log, out: Path) -> Path:
         ax.set_ylabel(axis_label(name, unit))
         ax.axhline(0, color="k", lw=0.5)
         ax.grid(True, alpha=0.3)
-    axes[0].legend(loc="upper right", fontsize="small")
-    t_end = float(log.scenario.get("duration", tu[-1]))
+    t_end = float(t[-1]) if len(t) else float(tu[-1])
     ax = axes[n]
     ax.step(np.append(tu, t_end), np.append(u[:, 0], u[-1, 0]), where="post", color="C2", lw=1.0)
     u_max = log.scenario.get("plant", {}).get("u_max")
@@ -107,9 +106,8 @@ def plot_states(log, out: Path) -> Path:
     ax.set_ylabel(axis_label(u_name, units_of(log, "/plant/u", "u", 1)[0]))
     ax.set_xlabel("t [s]")
     ax.grid(True, alpha=0.3)
-    fig.suptitle(f"{log.scenario.get('name')}: state and input under LAMPC (Yang 2021, Fig 3.3)",
-                 fontsize="medium")
-    fig.tight_layout()
+    lay_out(fig, f"{log.scenario.get('name')}: state and input under LAMPC (Yang 2021, Fig 3.3)",
+            *axes[0].get_legend_handles_labels(), fontsize=10)
     fig.savefig(out, dpi=120)
     plt.close(fig)
     return out
