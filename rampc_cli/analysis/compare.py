@@ -280,7 +280,7 @@ def compare_title(runs: list[LoadedRun]) -> str:
     """``rampc compare: 8 runs of aircraft_nmpc differing in noise.type, seed``."""
     names = list(dict.fromkeys(str(r.log.scenario.get("name", "?")) for r in runs))
     diff = differences([r.log.scenario for r in runs])
-    what = f"{len(runs)} runs of {', '.join(names)}"
+    what = f"{len(runs)} run{'s' * (len(runs) != 1)} of {', '.join(names)}"
     return (f"rampc compare: {what}" + (f", differing in {', '.join(diff)}" if diff else "")
             + ": states and inputs")
 
