@@ -238,16 +238,22 @@ def partition(scenario, out, ax_idx, fix, grid, run):
         click.echo(str(err), err=True)
         sys.exit(2)
     try:
-        axes = None if ax_idx is None else tuple(int(v) for v in ax_idx.split(","))
-        if axes is not None and len(axes) != 2:
-            raise ValueError(f"--axes {ax_idx}: give two components, e.g. --axes 0,2")
+        axes = None
+        if ax_idx is not None:
+            parts = ax_idx.split(",")
+            if len(parts) != 2 or not all(p.strip().isdigit() for p in parts):
+                raise ValueError(f"--axes {ax_idx}: give two 0-based components of θ = (x, σ), "
+                                 "e.g. --axes 0,2")
+            axes = tuple(int(p) for p in parts)
         share = None
         if run is not None:
             import json
 
             share = json.loads((_run_dir(run) / "metrics.json").read_text()).get("explicit_share")
         path, summary = plot_partition(scn, Path(out), axes, fix, grid, explicit_share=share)
-    except (ValueError, OSError) as exc:
+    except ValueError as exc:  # --axes, --fix, not an EAMPC scenario: bad input
+        raise BadInput(str(exc)) from None
+    except OSError as exc:
         raise click.ClickException(str(exc)) from None
     _report(path, summary)
 

@@ -228,3 +228,11 @@ def test_figure_arm_of_another_plant_is_one_line_exit_2(eight):
     proc = rampc_in_process("figure", "arm", eight[0])
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1, proc.stderr
     assert "no /arm/joints (plant 'aircraft')" in proc.stderr and "pincherx_reach" in proc.stderr
+
+
+@pytest.mark.parametrize("axes", ["0", "0,x", "0,9", "1,1"])
+def test_figure_partition_bad_axes_is_one_line_exit_2(tmp_path, axes):
+    proc = rampc_in_process("figure", "partition", "poly2_eampc", "--axes", axes,
+                            "--out", tmp_path / "p.png")
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1, proc.stderr
+    assert f"--axes {axes}:" in proc.stderr and not (tmp_path / "p.png").exists()
