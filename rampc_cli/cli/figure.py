@@ -11,10 +11,11 @@ import click
 
 @click.group()
 def figure():
-    """Dissertation figures drawn from a run's MCAP (Figs 2.5, 3.3–3.5, 4.4–4.6, 5.2–5.3).
+    """Dissertation figures drawn from a run's MCAP (Figs 2.5, 3.3–3.5, 4.4–4.6, 5.2–5.3,
+    5.7–5.8).
 
     --out is the PNG to write (default: a file in the run directory; `figure lampc` writes
-    three: --out is their file stem or directory).
+    three, `figure arm` two: --out is their file stem or directory).
 
     \b
     Example:
@@ -79,15 +80,22 @@ LAMPC_FIGURES = (("states", "fig3_3_states"), ("value", "fig3_4_value"),
                  ("intervals", "fig3_5_intervals"))
 
 
-def lampc_targets(run_dir: Path, out: str | None) -> list[Path]:
-    """The three PNGs of ``figure lampc``: ``--out`` ending in ``.png`` is a file stem
-    (``fig3.png`` → ``fig3_states.png``, ``fig3_value.png``, ``fig3_intervals.png``), any
-    other ``--out`` a directory (created) for ``fig3_3_states.png`` …; default: RUN."""
+def lampc_targets(run_dir: Path, out: str | None, figures=LAMPC_FIGURES) -> list[Path]:
+    """The PNGs of a figure command that writes several (``figure lampc``, ``figure arm``):
+    ``--out`` ending in ``.png`` is a file stem (``fig3.png`` → ``fig3_states.png``,
+    ``fig3_value.png``, ``fig3_intervals.png``), any other ``--out`` a directory (created)
+    for ``fig3_3_states.png`` …; default: RUN."""
     if out and Path(out).suffix.lower() == ".png":
         p = Path(out)
-        return [p.with_name(f"{p.stem}_{short}.png") for short, _ in LAMPC_FIGURES]
+        return [p.with_name(f"{p.stem}_{short}.png") for short, _ in figures]
     d = Path(out) if out else run_dir
-    return [d / f"{name}.png" for _, name in LAMPC_FIGURES]
+    return [d / f"{name}.png" for _, name in figures]
+
+
+class BadInput(click.ClickException):
+    """One line and exit 2 (a run or an argument the command cannot take)."""
+
+    exit_code = 2
 
 
 @figure.command()
@@ -129,6 +137,40 @@ def lampc(run, out):
         click.echo(f"plot: {p}")
 
 
+ARM_FIGURES = (("path", "fig5_7_path"), ("joints", "fig5_8_joints"))
+
+
+@figure.command()
+@click.argument("run")
+@click.option("--out", type=click.Path(),
+              help="A file stem (arm.png → arm_path.png, arm_joints.png) or a directory for "
+                   "fig5_7_path.png, fig5_8_joints.png (default: the run directory).")
+def arm(run, out):
+    """Figs 5.7–5.8 of a PincherX RUN: the gripper's 3-D path with the target; its position
+    and the joint angles against their targets over time.
+
+    \b
+    Example:
+      rampc figure arm runs/pincherx_reach/<run> --out arm.png
+    """
+    from rampc_cli.analysis.figures.arm import arm_summary, plot_joints, plot_path
+
+    run_dir = _run_dir(run)
+    targets = lampc_targets(run_dir, out, ARM_FIGURES)
+    if out and Path(out).is_file() and Path(out).suffix.lower() != ".png":
+        raise BadInput(f"--out {out}: a file that is not a .png; give a directory or a file "
+                       "stem such as arm.png")
+    log = _log(run)
+    try:
+        summary = arm_summary(log)
+    except ValueError as exc:
+        raise BadInput(str(exc)) from None
+    targets[0].parent.mkdir(parents=True, exist_ok=True)
+    click.echo(summary)
+    for draw, target in zip((plot_path, plot_joints), targets):
+        click.echo(f"plot: {draw(log, target)}")
+
+
 @figure.command()
 @click.argument("run")
 @click.option("--out", type=click.Path(dir_okay=False),
@@ -160,22 +202,24 @@ def states(run, out):
     Example:
       rampc figure states runs/twolink_eampc/<run> --out fig52.png
     """
-    from rampc_cli.analysis.compare import load_runs, plot
+    from rampc_cli.analysis.compare import load_runs, plot, states_title
 
     try:
-        runs = load_runs([run])
+        runs = load_runs([_run_dir(run)])
     except FileNotFoundError as exc:
         raise click.ClickException(str(exc)) from None
-    _report(plot(runs, _out(run, out, "fig_states.png")))
+    _report(plot(runs, _out(run, out, "fig_states.png"), title=states_title(runs[0])))
 
 
 @figure.command()
 @click.argument("scenario")
 @click.option("--out", default="partition.png", show_default=True, type=click.Path(dir_okay=False),
               help="PNG to write.")
-@click.option("--axes", "ax_idx", default="0,1", show_default=True,
-              help="The two components of θ = (x, σ) on the axes (0-based).")
-@click.option("--fix", default="", help="Values of all of θ (the axes' entries are ignored); default 0.")
+@click.option("--axes", "ax_idx", default=None,
+              help="The two components of θ = (x, σ) on the axes (0-based; default: the two "
+                   "parameters of the block with the most regions, e.g. x1 and σ1).")
+@click.option("--fix", default="", help="Values of all of θ (the axes' entries are ignored); "
+                                        "default 0, stated on the figure.")
 @click.option("--grid", default=300, show_default=True, help="Grid points per axis.")
 @click.option("--run", "run", default=None, type=click.Path(exists=True),
               help="A run of this scenario: report the share of its updates served explicitly.")
@@ -194,14 +238,22 @@ def partition(scenario, out, ax_idx, fix, grid, run):
         click.echo(str(err), err=True)
         sys.exit(2)
     try:
-        axes = tuple(int(v) for v in ax_idx.split(","))
+        axes = None
+        if ax_idx is not None:
+            parts = ax_idx.split(",")
+            if len(parts) != 2 or not all(p.strip().isdigit() for p in parts):
+                raise ValueError(f"--axes {ax_idx}: give two 0-based components of θ = (x, σ), "
+                                 "e.g. --axes 0,2")
+            axes = tuple(int(p) for p in parts)
         share = None
         if run is not None:
             import json
 
             share = json.loads((_run_dir(run) / "metrics.json").read_text()).get("explicit_share")
         path, summary = plot_partition(scn, Path(out), axes, fix, grid, explicit_share=share)
-    except (ValueError, OSError) as exc:
+    except ValueError as exc:  # --axes, --fix, not an EAMPC scenario: bad input
+        raise BadInput(str(exc)) from None
+    except OSError as exc:
         raise click.ClickException(str(exc)) from None
     _report(path, summary)
 
