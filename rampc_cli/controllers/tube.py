@@ -7,7 +7,11 @@ octagon for n = 2, else the box) provably containing the disturbance one period 
 from ``Δ(t) ∈ Ω = B(θ)``, θ from the ``uncertainty``
 constants as for ``minmax`` ((2.6)–(2.7)); the RKKM outer ε-approximation ``Z`` of the mRPI
 set of ``e⁺ = (A_d + B_d K)e + w`` (:mod:`rampc_cli.solvers.invariant_sets`); the tightened
-sets ``X ⊖ Z``, ``U ⊖ KZ``. With ``constraints: hard`` empty tightened sets are a
+sets ``X ⊖ Z``, ``U ⊖ KZ``; with ``terminal_invariant: mpi`` (the default for hard
+constraints) the terminal set ``O_∞``, the maximal positively invariant set of
+``A_d + B_d K`` inside ``(X_f ⊖ Z) ∩ {Kz ∈ U ⊖ KZ}`` (Gilbert–Tan,
+:mod:`rampc_cli.solvers.positive_invariance`): control invariant for the nominal system,
+which recursive feasibility needs (``X_f ⊖ Z`` alone need not be). With ``constraints: hard`` empty tightened sets are a
 validation error that says by how much; ``constraints: soft`` softens them (exact ℓ1).
 
 Every ``δ``: solve the nominal QP (:mod:`rampc_cli.solvers.tube_qp`, DAQP) with the initial
@@ -29,7 +33,7 @@ its feedback), ``/controller/prediction`` (the nominal plan ``z``, ``v``) and
 from __future__ import annotations
 
 import math
-from typing import ClassVar, Literal, Union
+from typing import ClassVar, Literal, Optional, Union
 
 import numpy as np
 from pydantic import Field, PositiveFloat
@@ -71,6 +75,18 @@ class TubeConfig(QpOnlyConfig):
         default="hard", description="hard: tightened sets must be non-empty; soft: exact ℓ1 "
         "penalty on the tightened state and input rows")
     soft_penalty: PositiveFloat = Field(default=1e3, description="ρ per unit slack (constraints: soft)")
+    terminal_invariant: Optional[Literal["mpi", "none"]] = Field(
+        default=None, description="z_N's terminal set: mpi = also in the maximal positively "
+        "invariant set of A_d + B_d K inside (X_f ⊖ Z) ∩ {Kz ∈ U ⊖ KZ} (Gilbert–Tan: control "
+        "invariant, what recursive feasibility needs); none = X_f ⊖ Z only (in general not "
+        "invariant); default: mpi with constraints: hard, none with soft")
+
+    @property
+    def terminal_mode(self) -> str:
+        """``mpi`` or ``none`` (the default resolved: mpi for hard constraints)."""
+        if self.terminal_invariant is not None:
+            return self.terminal_invariant
+        return "mpi" if self.constraints == "hard" else "none"
 
 
     def size_problems(self, n: int, m: int) -> list[str]:
@@ -91,7 +107,8 @@ class TubeConfig(QpOnlyConfig):
         try:
             design = TubeDesign.compute(self, plant_cfg.build())
         except ValueError as exc:
-            return [f"[feedback] {exc}"]
+            key = "terminal_invariant" if "terminal invariant" in str(exc) else "feedback"
+            return [f"[{key}] {exc}"]
         if self.constraints == "hard" and design.empty:
             return [f"[constraints] the tightened sets are empty: "
                     f"{'; '.join(design.empty)} (θ = {design.theta:.4g}); use constraints: soft, "
@@ -99,14 +116,14 @@ class TubeConfig(QpOnlyConfig):
         if self.constraints == "hard":
             from rampc_cli.solvers.tube_qp import TubeQP
 
-            res = TubeQP(design.spec, design.K, design.Z).solve(
+            res = TubeQP(design.spec, design.K, design.Z, terminal=design.terminal).solve(
                 np.asarray(plant_cfg.x0, float), x_ref=self.cost.x_ref, u_ref=self.cost.u_ref)
             if not res.success:
                 return [f"[plant.x0] tube MPC with hard constraints has no feasible nominal plan "
                         f"from x0 = {plant_cfg.x0} (QP {res.status}; X ⊖ Z = "
                         f"[{design.x_lo[0].round(4).tolist()}, {design.x_hi[0].round(4).tolist()}], "
-                        f"U ⊖ KZ = [{design.u_lo.round(4).tolist()}, {design.u_hi.round(4).tolist()}]); "
-                        f"use constraints: soft or another x0"]
+                        f"U ⊖ KZ = [{design.u_lo.round(4).tolist()}, {design.u_hi.round(4).tolist()}]"
+                        f"{design.terminal_phrase()}); use constraints: soft or another x0"]
         return []
 
     def build(self, plant: Plant) -> TubeController:
@@ -116,13 +133,39 @@ class TubeConfig(QpOnlyConfig):
 class TubeDesign:
     """``K``, ``W̄``, ``Z`` and the tightened sets of a tube config on a plant."""
 
-    def __init__(self, cfg: TubeConfig, plant: Plant, spec, K, theta, mrpi: MrpiApproximation):
+    def __init__(self, cfg: TubeConfig, plant: Plant, spec, K, theta, mrpi: MrpiApproximation,
+                 Ad=None, Bd=None):
         from rampc_cli.solvers.tube_qp import empty_rows, tightened_bounds
 
         self.cfg, self.plant, self.spec, self.K, self.theta, self.mrpi = cfg, plant, spec, K, theta, mrpi
+        self.Ad, self.Bd = Ad, Bd
         self.Z = mrpi.Z
         (self.x_lo, self.x_hi), (self.u_lo, self.u_hi) = tightened_bounds(spec, K, self.Z)
         self.empty = empty_rows(spec, K, self.Z)
+        self.terminal, self.mpi_steps = None, None
+        if cfg.terminal_mode == "mpi" and not self.empty:
+            self.terminal, self.mpi_steps = self._mpi()
+
+    def _mpi(self):
+        """O_∞ of ``A_d + B_d K`` in ``(X_f ⊖ Z) ∩ {Kz ∈ U ⊖ KZ}`` (finite rows only)."""
+        from rampc_cli.solvers.positive_invariance import Polytope, mpi_set
+
+        lo, hi = self.x_lo[-1], self.x_hi[-1]
+        n = lo.size
+        H = np.vstack([np.eye(n), -np.eye(n), self.K, -self.K])
+        h = np.r_[hi, -lo, self.u_hi, -self.u_lo]
+        keep = np.isfinite(h)
+        try:
+            m = mpi_set(self.Ad + self.Bd @ self.K, Polytope(H[keep], h[keep]))
+        except ValueError as exc:
+            raise ValueError(f"no terminal invariant set ({exc}); use terminal_invariant: none") from exc
+        return m.P, m.steps
+
+    def terminal_phrase(self) -> str:
+        if self.terminal is None:
+            return ""
+        return (f"; z_N in the invariant set O_∞ of A + BK ({len(self.terminal.h)} facets, "
+                f"determined after {self.mpi_steps} steps)")
 
     @classmethod
     def compute(cls, cfg: TubeConfig, plant: Plant) -> TubeDesign:
@@ -139,7 +182,7 @@ class TubeDesign:
                                math.nan, math.nan).theta
         W, facets = period_disturbance_zonotope(plant.A, theta, cfg.period, cfg.w_directions)
         mrpi = mrpi_outer(d.Ad + d.Bd @ K, W, facets, cfg.epsilon)
-        return cls(cfg, plant, spec, K, theta, mrpi)
+        return cls(cfg, plant, spec, K, theta, mrpi, d.Ad, d.Bd)
 
     def summary(self) -> dict:
         m = self.mrpi
@@ -149,7 +192,9 @@ class TubeDesign:
                 "kz_half_widths": self.Z.linear_map(self.K).half_widths().tolist(),
                 "x_lo": self.x_lo[0].tolist(), "x_hi": self.x_hi[0].tolist(),
                 "u_lo": self.u_lo.tolist(), "u_hi": self.u_hi.tolist(),
-                "generators": int(self.Z.G.shape[1]), "empty": "; ".join(self.empty)}
+                "generators": int(self.Z.G.shape[1]), "empty": "; ".join(self.empty),
+                "terminal_H": [] if self.terminal is None else self.terminal.H.tolist(),
+                "terminal_h": [] if self.terminal is None else self.terminal.h.tolist()}
 
     def message(self) -> str:
         s = self.summary()
@@ -158,6 +203,7 @@ class TubeDesign:
                f"K = {f(self.K.reshape(-1))}; Z (RKKM, s = {s['s']}, α = {s['alpha']:.3g}, "
                f"ε = {s['epsilon']:.3g}) spans ±{f(s['z_half_widths'])}, KZ ±{f(s['kz_half_widths'])}; "
                f"X ⊖ Z = [{f(s['x_lo'])}, {f(s['x_hi'])}], U ⊖ KZ = [{f(s['u_lo'])}, {f(s['u_hi'])}]")
+        msg += self.terminal_phrase()
         if self.empty:
             msg += f"; EMPTY: {s['empty']} — softened ({self.cfg.constraints})"
         return msg
@@ -173,7 +219,7 @@ class TubeController:
             raise ValueError("tube: the tightened sets are empty: " + "; ".join(self.design.empty))
         self.K = self.design.K
         soft = cfg.soft_penalty if cfg.constraints == "soft" else None
-        self.solver = TubeQP(self.design.spec, self.K, self.design.Z, soft)
+        self.solver = TubeQP(self.design.spec, self.K, self.design.Z, soft, terminal=self.design.terminal)
         self.x_ref, self.u_ref = cfg.cost.references(plant.n, plant.m)
         self.dt, self.N = cfg.period, cfg.N
         self.U = plant.U

@@ -5,9 +5,12 @@ sampled error system (:mod:`rampc_cli.solvers.invariant_sets`), each update solv
 
     min_{z_0, v}  J(z_0, v)                 (the nominal cost of :mod:`rampc_cli.solvers.ocp`, Δ ≡ 0)
     s.t.  z_{i+1} = A_d z_i + B_d v_i,  x − z_0 ∈ Z,
-          z_i ∈ X ⊖ Z (i = 0..N),  z_N ∈ X_f ⊖ Z,  v_i ∈ U ⊖ K Z,
+          z_i ∈ X ⊖ Z (i = 0..N),  z_N ∈ X_f ⊖ Z,  v_i ∈ U ⊖ K Z,  [z_N ∈ P]
 
-and applies ``u = v_0 + K(x − z_0)``. ``J`` and the prediction come from
+and applies ``u = v_0 + K(x − z_0)``. ``P`` (optional, ``terminal``) is a polytope
+``{H z ≤ h}`` imposed as ``H z_N ≤ h − 10⁻⁶`` (DAQP's primal tolerance: then ``z_N ∈ P``
+exactly): the control-invariant terminal set recursive feasibility needs
+(:mod:`rampc_cli.solvers.positive_invariance`). ``J`` and the prediction come from
 :class:`~rampc_cli.solvers.qp.CondensedQP` (called, not copied): ``J = ½UᵀHU + pᵀFᵀU +
 ½pᵀYp`` and ``Z_{1..N} = G U + E p`` with ``p = [z_0; 0; x_r; u_r]``. ``Z`` is a zonotope
 ``{Gz ξ : ‖ξ‖_∞ ≤ 1}``, so ``z_0 = x − Gz ξ`` with the decision ``(U, ξ)``; the box
@@ -33,6 +36,7 @@ import numpy as np
 from rampc_cli.interfaces import SolvePath, SolveResult
 from rampc_cli.solvers.invariant_sets import Zonotope
 from rampc_cli.solvers.ocp import OcpSpec, refuse_unsupported
+from rampc_cli.solvers.positive_invariance import Polytope
 from rampc_cli.solvers.qp import CondensedQP
 from rampc_cli.solvers.soft_qp import SoftRowsQP
 
@@ -83,7 +87,7 @@ class TubeQP:
     path = SolvePath.QP
 
     def __init__(self, spec: OcpSpec, K: np.ndarray, Z: Zonotope, soft: float | None = None,
-                 eps_e: float = 1e-6, representation: str = "auto"):
+                 eps_e: float = 1e-6, representation: str = "auto", terminal: Polytope | None = None):
         base = CondensedQP(spec)
         self.base, self.spec, self.K, self.Z = base, spec, np.atleast_2d(K), Z
         n, m, N = base.n, base.m, base.N
@@ -112,6 +116,9 @@ class TubeQP:
         self.rows = np.flatnonzero(np.isfinite(lo) | np.isfinite(hi))
         self.soft = None if soft is None else float(soft)
         soft_rows = [A_nodes[self.rows]]
+        # z_N ∈ P (a polytope terminal set, e.g. the MPI set of A_d + B_d K): rows H z_N ≤ h − tol
+        self.t_rows = (np.zeros((0, n)), np.zeros(0)) if terminal is None else (terminal.H, terminal.h - PRIMAL_TOL)
+        soft_rows.append(self.t_rows[0] @ A_nodes[N * n:])
         self.urows = np.zeros(0, int)
         Uh = spec.U
         inf = np.full(m, np.inf)
@@ -147,6 +154,9 @@ class TubeQP:
         off = np.concatenate([t, b.E @ p])  # node offsets (nodes 0..N)
         r_lo = self.x_lo.reshape(-1)[self.rows] - off[self.rows]
         r_hi = self.x_hi.reshape(-1)[self.rows] - off[self.rows]
+        Ht, ht = self.t_rows
+        r_lo = np.concatenate([r_lo, np.full(len(ht), -np.inf)])
+        r_hi = np.concatenate([r_hi, ht - Ht @ off[self.N * n:]])
         if self.soft is not None:
             r_lo = np.concatenate([r_lo, np.tile(self.u_lo, self.N)[self.urows]])
             r_hi = np.concatenate([r_hi, np.tile(self.u_hi, self.N)[self.urows]])
