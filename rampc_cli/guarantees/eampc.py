@@ -178,43 +178,128 @@ def check(scn, plant) -> Check:
     need = T * s["phi_T"]
     c.add("assumptions", "Theorem 1: x_0 ∈ X ⊖ B(Tφ(T))", f"margin {fmt(margin)}", f"needs {fmt(need)}",
           "holds" if margin >= need else f"fails (by {fmt(need - margin)})")
-    # (4.22): 0 ∈ int X̄_N; X̄_N ⊕ B(γ_{N−1}) ⊂ X_U = {x ∈ X̄_{N−1} | h(x) ∈ U}, h = −B⁺(x/T + f(x))
-    epsN = s["eps"][N]
-    c.add("assumptions", "(4.22) 0 ∈ int X̄_N", f"ε_N = {fmt(epsN)}", "",
-          "holds" if epsN < float(np.min(half)) else "fails (X̄_N empty)")
-    g1 = float(s["gammas"][N - 1]) if N >= 1 else 0.0
-    grow = epsN - g1
-    inner = s["eps"][N - 1] if N >= 2 else 0.0
-    c.add("assumptions", "(4.22) X̄_N ⊕ B(γ_{N−1}) ⊂ X̄_{N−1}", f"ε_N − γ_{{N−1}} = {fmt(grow)}",
-          f"ε_{{N−1}} = {fmt(inner)}",
-          "holds" if grow >= inner - 1e-12 else f"fails (by {fmt(inner - grow)})")
-    Binv = np.linalg.pinv(Bu)
-    lo, hi = X.lower + epsN - g1, X.upper - epsN + g1
-    if np.all(lo <= hi):
-        P = grid(lo, hi)
-        H = np.array([-Binv @ (p / T + plant.drift_numpy(p)) for p in P])
-        excess = float(np.max(U.violation(H)))
-        c.add("assumptions", "(4.22) h(x) = −B⁺(x/T + f(x)) ∈ U on X̄_N ⊕ B(γ_{N−1})",
-              f"max excess {fmt(excess)}", f"sampled {len(P)} points",
-              "holds" if excess <= 1e-9 else f"fails (h leaves U by up to {fmt(excess)})",
-              short=f"(4.22) fails: h leaves U by up to {fmt(excess)}")
-        nxt = np.array([p + T * (Bu @ h) + T * plant.drift_numpy(p) for p, h in zip(P, H)])
-        lim = float(np.min(half)) - epsN - T * s["phi_NT"]
-        out = float(np.max(np.linalg.norm(nxt, np.inf, axis=1)))
-        c.add("assumptions", "(4.23) x + BTh(x) + Tf(x) ∈ X̄_N ⊖ B(Tφ(NT))",
-              f"max ‖·‖∞ {fmt(out)}", f"bound {fmt(lim)}; sampled {len(P)} points",
-              "holds" if out <= lim + 1e-9 else f"fails (by {fmt(out - lim)})")
-    else:
-        c.add("assumptions", "(4.22)–(4.23) on X̄_N ⊕ B(γ_{N−1})", "", "", "fails (X̄_N is empty)")
-    c.add("assumptions", "(4.24) Lipschitz L, V_f; L ≥ η(‖x‖)", "", "quadratic cost on bounded X",
-          "holds" if np.all(np.linalg.eigvalsh(cfg.cost.matrices(n, plant.m)[0]) > 0)
-          else "fails (Q not positive definite: no class-K lower bound η)")
-    c.add("assumptions", "(4.25) V_f decrease under h up to d", "", "",
-          "not checked (holds for some d on a bounded set; d is not computed)")
+    recursion_items(c, cfg, plant, {"l_x": l_x, "f_max": f_max, "bu_max": bu_max})
     c.add("run time", "Ch. 4 Lemma 1 ‖f(x) − σ_k‖ ≤ φ(t − t_k)", "", "", "not checked (a run-time fact: monitor sigma_error)")
     c.add("run time", "Ch. 4 Lemma 2 ‖x(t) − z_k(t)‖ ≤ Tφ(T)", fmt(T * s["phi_T"]), "",
           "not checked (a run-time fact: monitor model_mismatch)")
     return c
+
+
+def _recursion_margin(lo, hi, gammas) -> tuple[float, int]:
+    """``min`` over ``i = 1..N−1`` of how far ``S_{i+1} ⊕ B(γ_i)`` stays inside ``S_i`` (box
+    rows; ``+inf`` where both are free) and the worst ``i``."""
+    worst, at = np.inf, 0
+    for i in range(1, len(lo)):  # lo[i-1] is node i
+        with np.errstate(invalid="ignore"):
+            m = np.r_[(lo[i] - gammas[i]) - lo[i - 1], hi[i - 1] - (hi[i] + gammas[i])]
+        m = np.where(np.isnan(m), np.inf, m)
+        if m.min() < worst:
+            worst, at = float(m.min()), i
+    return worst, at
+
+
+def recursion_items(c: Check, cfg, plant, k: dict) -> None:
+    """Theorem 2 on the node sets the FHOCP imposes (``node_sets``, ``terminal_set``,
+    ``state_constraints``): the recursion ``S_{i+1} ⊕ B(γ_i) ⊆ S_i`` of its proof, (4.22)
+    and (4.23) for ``S_N`` (X̄_N ∩ X_f), and (4.25)'s ``d`` (:mod:`rampc_cli.guarantees.eampc_terminal`)."""
+    from rampc_cli.controllers.eampc import _weights, node_bounds
+    from rampc_cli.guarantees.eampc_terminal import StepModel, certify_step
+    from rampc_cli.solvers.certified import NotCertifiable
+
+    N, T, X, U = cfg.N, cfg.T, plant.X, plant.U
+    t = Tightening(float(k["l_x"]), float(k["f_max"]), float(k["bu_max"]), T, cfg.Gamma, N, cfg.tightening)
+    gam = t.gammas
+    try:
+        lo, hi = node_bounds(cfg, X, t)
+    except ValueError as exc:
+        c.add("assumptions", "Theorem 2: the imposed node sets", "", "", f"fails ({exc})",
+              short="an imposed node set is empty", how="analytic")
+        return
+    half = np.minimum(hi - np.zeros_like(hi), -lo).min(axis=1)
+    rule = (f"node_sets: {cfg.node_sets}" if cfg.state_constraints else "state_constraints: false") + \
+        f", terminal_set: {cfg.terminal_set if isinstance(cfg.terminal_set, str) else 'box'}"
+    c.add("sets", f"imposed S_1..S_{N} (X̄ at the nodes, S_N ∩ X_f), min half-width",
+          ", ".join(fmt(float(v)) for v in half), rule, "", how="analytic")
+    # Theorem 1 (4.17): the first predicted node keeps the inter-sample margin 2Tφ(T)
+    need1 = 2 * T * t.phi(T)
+    m1 = float(np.min(np.r_[lo[0] - X.lower, X.upper - hi[0]]))
+    c.add("assumptions", "Theorem 1 (4.17): S_1 ⊆ X ⊖ B(2Tφ(T))", f"margin {fmt(m1)}", f"needs {fmt(need1)}",
+          "holds" if m1 >= need1 * (1 - 1e-12) else
+          (f"fails (S_1 is {'unbounded' if not np.isfinite(m1) else 'short by ' + fmt(need1 - m1)}: "
+           "x(t) ∈ X between samples not established)"),
+          short="" if m1 >= need1 * (1 - 1e-12) else "Theorem 1: S_1 ⊄ X ⊖ B(2Tφ(T))", how="analytic")
+    worst, at = _recursion_margin(lo, hi, gam)
+    c.add("assumptions", "Theorem 2: S_{i+1} ⊕ B(γ_i) ⊆ S_i, i = 1..N−1 (the imposed sets)",
+          f"min margin {fmt(worst)}" + (f" (node {at})" if np.isfinite(worst) else ""),
+          "γ_i (4.20); boxes grown by γ_i", "holds" if worst >= -1e-12 else
+          f"fails (S_{at + 1} ⊕ B(γ_{at}) leaves S_{at} by {fmt(-worst)}: the shifted plan of Theorem 2's "
+          "proof need not be feasible)",
+          short="" if worst >= -1e-12 else f"Theorem 2 recursion fails for {rule} (by {fmt(-worst)} at node {at})",
+          how="analytic")
+    sN_lo, sN_hi = lo[-1], hi[-1]
+    c.add("assumptions", "(4.22) 0 ∈ int S_N", f"min half-width {fmt(float(half[-1]))}", "",
+          "holds" if np.all(sN_lo < 0) and np.all(sN_hi > 0) else "fails (0 is not inside S_N)",
+          how="analytic")
+    Bu = np.asarray(plant.input_matrix, float)
+    Bp = np.linalg.pinv(Bu)
+    f0 = np.asarray(plant.drift_numpy(np.zeros(plant.n)), float)
+    h0 = float(np.max(np.abs(Bp @ f0)))
+    c.add("assumptions", "(4.22) h(0) = 0, h(x) ∈ U for h = sat_U(−B⁺(x/T + f(x)))", f"|B⁺f(0)| = {fmt(h0)}",
+          "analytic (saturated to U; the controller's terminal_law)",
+          "holds" if h0 <= 1e-12 else f"fails (h(0) ≠ 0: B⁺f(0) = {fmt(h0)})", how="analytic")
+    g1 = float(gam[N - 1])
+    S_lo, S_hi = sN_lo - g1, sN_hi + g1
+    tphi = T * t.phi(N * T)
+    t_lo, t_hi = sN_lo + tphi, sN_hi - tphi
+    name = "(4.23) x + BTh(x) + Tf(x) ∈ S_N ⊖ B(Tφ(NT)) on S_N ⊕ B(γ_{N−1})"
+    if not (np.all(np.isfinite(S_lo)) and np.all(np.isfinite(S_hi))):
+        free = bool(np.all(~np.isfinite(t_lo)) and np.all(~np.isfinite(t_hi)))
+        c.add("assumptions", name, "S_N unbounded", "", "holds (no terminal state constraint)" if free
+              else "not checked (S_N unbounded in some coordinates)", how="analytic" if free else "not checked")
+        d_bound = np.nan
+    elif np.any(t_lo >= t_hi):
+        c.add("assumptions", name, f"Tφ(NT) = {fmt(tphi)}", "", f"fails (S_N ⊖ B(Tφ(NT)) is empty: "
+              f"S_N's half-width {fmt(float(half[-1]))} < Tφ(NT))", short="(4.23) fails: S_N ⊖ B(Tφ(NT)) empty",
+              how="analytic")
+        d_bound = np.nan
+    else:
+        Q, R, P = _weights(cfg, plant.n, plant.m)
+        w = 1.0 if cfg.stage_cost == "sum" else T
+        try:
+            cert = certify_step(StepModel.of(plant, T), S_lo, S_hi, t_lo, t_hi, weights=(Q, R, P, w))
+        except NotCertifiable as exc:
+            cert = None
+            c.add("assumptions", name, "", f"no interval enclosure of f ({exc})", "not checked",
+                  short="(4.23) not checked (f has no interval enclosure)", how="not checked")
+        d_bound = np.nan
+        if cert is not None:
+            box = f"S = ±{fmt(float(np.max(S_hi)))}, target ±{fmt(float(np.min(t_hi)))}"
+            if cert.holds:
+                d_bound = cert.d_bound
+                c.add("assumptions", name, f"g(S) ⊆ [{', '.join(fmt(v) for v in cert.g_lo)}] .. "
+                      f"[{', '.join(fmt(v) for v in cert.g_hi)}]",
+                      f"{box}; interval enclosure over {cert.boxes} boxes (solvers/certified)", "holds (certified)",
+                      how="certified")
+            elif cert.violation is not None:
+                x = ", ".join(fmt(v) for v in cert.violation)
+                c.add("assumptions", name, f"at x = ({x}) g leaves the target by {fmt(cert.worst)}",
+                      f"{box}; a point of S (found by bisection)",
+                      f"fails (g(x) leaves S_N ⊖ B(Tφ(NT)) by {fmt(cert.worst)} at x = ({x}))",
+                      short=f"(4.23) fails by {fmt(cert.worst)} at x = ({x})", how="analytic")
+            else:
+                c.add("assumptions", name, f"enclosure excess {fmt(cert.worst)}",
+                      f"{box}; undecided within {cert.boxes} boxes", "unproven (not decided)",
+                      True, "(4.23) undecided", how="certified")
+    c.add("assumptions", "(4.24) Lipschitz L, V_f; L ≥ η(‖x‖)", "", "quadratic cost on bounded X",
+          "holds" if np.all(np.linalg.eigvalsh(cfg.cost.matrices(plant.n, plant.m)[0]) > 0)
+          else "fails (Q not positive definite: no class-K lower bound η)", how="analytic")
+    if np.isfinite(d_bound):
+        c.add("assumptions", "(4.25) V_f(g(x)) − V_f(x) ≤ −L(x, h(x)) + d on S_N ⊕ B(γ_{N−1})",
+              f"d ≤ {fmt(d_bound)}", "interval bound over the (4.23) boxes", "holds (certified, with this d)",
+              how="certified")
+    else:
+        c.add("assumptions", "(4.25) V_f decrease under h up to d", "", "",
+              "not checked (d is bounded only where (4.23) is certified)", how="not checked")
 
 
 class LemmaBounds:
