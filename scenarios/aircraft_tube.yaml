@@ -8,9 +8,15 @@
 # x0 = [1, 1] exists, so hard tube MPC is refused at validation (aircraft_tube_soft.yaml is
 # that case, softened); from x0 = [1, 1] the hard problem is feasible for a ≤ 0.6, not for
 # a = 0.7. a = 0.5 (θ = 0.7071) keeps a margin: W̄ ⊆ {|w| ≤ [0.0702, 0.0695]} per δ, Z spans
-# ±[0.818, 0.688], KZ ±0.969, X ⊖ Z = ±[1.182, 1.312], U ⊖ KZ = ±1.031. The tube then
-# guarantees x(kδ) ∈ z_k ⊕ Z ⊆ X and u ∈ U at every update (tests/test_tube.py also checks
-# the dense true trajectory, which the guarantee does not cover between samples).
+# ±[0.818, 0.688], KZ ±0.969, X ⊖ Z = ±[1.182, 1.312], U ⊖ KZ = ±1.031. The box X ⊖ Z is
+# not control invariant (at its corners ±(1.182, 1.312) the best v ∈ U ⊖ KZ misses it by
+# 0.093), so z_N is also kept in O_∞, the maximal positively invariant set of A_d + B_d K in
+# (X ⊖ Z) ∩ {|Kz| ≤ 1.031} (terminal_invariant: mpi, the default with hard constraints; 4
+# facets, certified invariant by LPs at its vertices, margin 0.051). The tube then
+# guarantees recursive feasibility, x(kδ) ∈ z_k ⊕ Z ⊆ X and u ∈ U at every update
+# (tests/test_tube.py also checks the dense true trajectory, which the guarantee does not
+# cover between samples). The closed loop from x0 is the same as without O_∞ (total cost
+# 3.868 either way: the terminal rows are never active).
 name: aircraft_tube
 description: >
   Short-period aircraft, tube MPC (hard), Δ = 0.5 [1, 1]ᵀ sin(0.4πt), 10 s

@@ -8,7 +8,13 @@ description: >
   PincherX-100, EAMPC in task space (x = gripper − target, u = gripper velocity):
   T = 0.75 s, Γ = 0.5, 10 prediction steps, 50 cycles, stop when every joint is within
   0.0012 rad of its target angle; four simulated XL430 servos (profile, lag, vibration,
-  4096-tick encoders), goals from the least-motion velocity IK.
+  4096-tick encoders), goals from the least-motion velocity IK. Not guaranteed; unproven:
+  (1) that l_x = 0.01/s, f_max = 2 mm/s bound the mismatch between the servo-level arm and
+  the controller's integrator model (f ≡ 0), on which Lemmas 1–2 rest (certified only for
+  the model); (2) Theorem 2's Assumption 1: uniform node sets break its recursion by
+  γ_9 = 20.9 mm, and with Γ = 0.5 no terminal box meets (4.23) (one step must shrink by
+  γ_9 + Tφ(NT) = 21.4 mm, |u|T is 4.5 mm; with Γ = 0.01 and per-step sets `rampc check`
+  proves Assumption 1 for the model).
 seed: 0
 duration: 37.5         # 50 cycles of T = 0.75 s (§5.3); the stop rule ends the run earlier
 

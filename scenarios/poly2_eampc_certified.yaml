@@ -1,28 +1,38 @@
-# EAMPC on the nonlinear 2-state example of Yang (2021) §4.7 (docs/algorithms.md §5 poly2; Table 4.2,
-# Figs 4.4–4.6). Compare with scenarios/poly2_nmpc.yaml (same cost, horizon, period, x0):
-#   rampc run scenarios/poly2_eampc.yaml; rampc run scenarios/poly2_nmpc.yaml
-#   rampc compare runs/poly2_eampc/<run> runs/poly2_nmpc/<run>
+# EAMPC on poly2 (Yang 2021 §4.7) with every assumption of Theorems 1–3 computed, not assumed:
+# `rampc check scenarios/poly2_eampc_certified.yaml` says guaranteed. What it takes:
+# - l_x = 8.001, f_max = 15.001: the certified ∞-norm constants over X (|∂f2/∂x2| = 0.3·25 +
+#   0.5; |f2| ≤ 2.5 + 12.5), not §4.7's 2.5 and 12.5 (below the certified lower bounds).
+# - node_sets: per_step: X̄_i at node i. Theorem 2's shifted plan needs S_{i+1} ⊕ B(γ_i) ⊆ S_i;
+#   (4.21)'s per-step sets meet it with equality, the uniform X̄_N of §4.7 misses by γ_{N−1}.
+# - T = 0.002 s (N = 4 as §4.7): (4.23) asks one step of h = sat_U(−B⁺(x/T + f(x))) to move
+#   X̄_N ⊕ B(γ_3) into X̄_N ⊖ B(Tφ(4T)): a shrink of γ_3 + Tφ(4T) ≈ 1643 T² against T·max|u2| = 5T
+#   (x2's input), so T ≤ 0.003. At T = 0.002: γ_3 = 0.00334, Tφ(4T) = 0.00323, and the interval
+#   enclosure of the one-step map (guarantees/eampc_terminal.py) proves (4.23) on all of X̄_N =
+#   {‖x‖∞ ≤ 4.991} (terminal_set: tightened; terminal_set: certified finds the same box).
+#   At §4.7's T = 0.05 no box works: the shrink needed is 1.16, one step removes 0.25.
+# - (4.25)'s d is bounded over the same boxes (d ≤ 12.46), so Theorem 3's UUB holds with it.
+# The price: a horizon of N·T = 8 ms, i.e. the FHOCP is nearly a one-step law; x(t) ∈ X is
+# guaranteed between the samples (Theorem 1), the monitors sigma_error and model_mismatch
+# check Lemmas 1–2 on the dense truth.
+#   rampc check scenarios/poly2_eampc_certified.yaml
+#   rampc run scenarios/poly2_eampc_certified.yaml
 name: poly2_eampc_certified
 description: >
-  poly2, explicit adaptive MPC: T = 0.05 s, N = 4, Γ = 0.04, uniform tightening (4.21) to
-  ‖x‖∞ ≤ 3.378, explicit mp-QP partition in θ = (x_k, σ_k), DAQP fallback outside it.
+  poly2, explicit adaptive MPC with a complete warrant: certified l_x = 8.001, f_max = 15.001,
+  T = 2 ms, N = 4, Γ = 0.04, per-step (4.21) sets, (4.23) certified on X̄_N: guaranteed.
 seed: 0
 duration: 3.0
 
 plant:
   type: poly2
-  # The dissertation prints no initial state. x0 = (3.5, −3.5) is the largest symmetric
-  # corner inside §4.7's uniform tightened set X̄_N = {‖x‖∞ ≤ 3.52}; it is kept under the
-  # default (4.21) sets (X̄_N = 3.378): node 0 is not constrained, the first FHOCP is
-  # feasible from there, and Theorem 1's x(t0) ∈ X ⊖ B(Tφ(T)) = {‖x‖∞ ≤ 4.85} holds. In this quadrant the quadratic term 0.1x1² pushes x1
-  # away from 0 (ẋ1 = +2.1 at u = 0) while the cubic −0.1x2³ pulls x2 in (ẋ2 = +6.0),
-  # so both nonlinearities matter on the way to the origin.
+  # x0 as poly2_eampc.yaml: Theorem 1's x(t0) ∈ X ⊖ B(Tφ(T)) holds (margin 1.5), and the
+  # first FHOCP is feasible (the check's premise "feasible at t0" is checked by the run).
   x0: [3.5, -3.5]
 
 controller:
   type: eampc
   horizon: 0.008        # N·T: N = 4 prediction steps (§4.7)
-  T: 0.002              # T [s]
+  T: 0.002              # T [s] (§4.7: 0.05; see the header for why 2 ms)
   Gamma: 0.04           # Γ of (4.11) (§4.7)
   cost:                 # L = ¼(xᵀx + uᵀu), V_f = ¼xᵀx (§4.7)
     Q: [0.25, 0.25]
@@ -32,12 +42,10 @@ controller:
   # scores; `--set controller.stage_cost=sum` gives (4.9) as printed (Σ L + V_f), whose
   # inputs are ~20× more expensive relative to the terminal cost (see Table 4.2 notes).
   stage_cost: riemann
-  l_x: 8.001
-  f_max: 15.001
+  l_x: 8.001            # certified ≤ 8 over X (rampc check); 8.001 clears the rounding
+  f_max: 15.001         # certified ≤ 15 over X
   norm: inf             # §4.7 uses the uniform norm
-  # (4.21) as printed (the default, what Theorem 1 needs): ‖x‖∞ ≤ 5, 4.708, 4.413, 3.970,
-  # 3.378. `--set controller.tightening=example` gives §4.7's printed 4.85, 4.56, 4.12,
-  # 3.52 (they drop the inter-sample margin Tφ(T) = 0.146: a heuristic).
+  # (4.21) as printed: ε_i = 0.00166, 0.00333, 0.00584, 0.00918 (‖x‖∞ ≤ 4.998 … 4.991).
   tightening: theory
   node_sets: per_step
   terminal_set: tightened

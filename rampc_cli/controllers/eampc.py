@@ -32,8 +32,11 @@ poly2 but tightens too little by Tφ(T) (the state may leave X between samples b
 that), so it is a heuristic; ``none`` uses ``X`` (no guarantee). ``f_max = l_x max_X ‖x‖``
 (4.7) unless given. A box minus a ball of radius ε (∞- or 2-norm) is the box shrunk by ε
 on every side. ``node_sets: uniform`` uses the tightest ``X̄_N`` at every node (what §4.7
-does), ``per_step`` uses ``X̄_i`` at node ``i``. Node ``N`` is also in ``X_f``
-(``terminal_set``: ``tightened`` = ``X̄_N``, ``X``, ``none`` or a box).
+does), ``per_step`` uses ``X̄_i`` at node ``i``; only ``per_step`` meets Theorem 2's
+recursion ``X̄_{i+1} ⊕ B(γ_i) ⊆ X̄_i`` (the check reads the imposed sets). Node ``N`` is also
+in ``X_f`` (``terminal_set``: ``tightened`` = ``X̄_N``; ``certified`` = the largest ``s·X̄_N``,
+``s ≤ 1``, on which (4.23) is certified for ``h = sat_U(−B⁺(x/T + f(x)))``,
+:mod:`rampc_cli.guarantees.eampc_terminal`, a validation error if none; ``X``, ``none`` or a box).
 
 Config keys use the dissertation's letters, one meaning each: ``T`` the sampling period,
 ``Gamma`` the estimator gain Γ (γ_j are the bounds (4.20)); the old ``period``/``gamma``
@@ -183,8 +186,10 @@ class EampcConfig(HorizonPeriod, DelayCompensation):
         default="theory", description="theory: ε_i of (4.21) as printed (guaranteed); example: §4.7's numbers, without the margin Tφ(T) (heuristic); none: X")
     node_sets: Literal["uniform", "per_step"] = Field(
         default="uniform", description="uniform: X̄_N at every node (§4.7); per_step: X̄_i at node i")
-    terminal_set: Union[Literal["tightened", "X", "none"], BoxSpec] = Field(
-        default="tightened", description="X_f at node N: tightened (X̄_N), X, none, or a box")
+    terminal_set: Union[Literal["tightened", "certified", "X", "none"], BoxSpec] = Field(
+        default="tightened", description="X_f at node N: tightened (X̄_N); certified (the largest "
+        "s·X̄_N, s ≤ 1, on which (4.23) is certified for h = sat_U(−B⁺(x/T + f(x))): "
+        "guarantees/eampc_terminal.py); X; none; or a box")
     state_constraints: bool = Field(default=True, description="impose x̄^i ∈ X̄_i at nodes 1..N")
     input_constraints: bool = Field(default=True, description="impose ū^i ∈ U")
     solver: Literal["explicit", "online", "auto"] = Field(
@@ -215,6 +220,31 @@ class EampcConfig(HorizonPeriod, DelayCompensation):
             problems.append("[cost.P] EAMPC needs P given (or 'none'), not 'riccati'")
         return problems
 
+    def imposed_sets(self, plant: Plant, tight: Tightening):
+        """The state bounds the FHOCP imposes at nodes 1..N (:func:`node_bounds`)."""
+        return node_bounds(self, plant.X, tight, plant)
+
+    def weights(self, n: int, m: int):
+        """``Q, R, P`` of (4.9) as matrices."""
+        return _weights(self, n, m)
+
+    def plant_problems(self, plant_cfg) -> list[str]:
+        """``terminal_set: certified`` must find its box (a validation error otherwise)."""
+        problems = super().plant_problems(plant_cfg)
+        if problems or self.terminal_set != "certified":
+            return problems
+        from rampc_cli.guarantees.eampc import eampc_constants
+
+        plant = plant_cfg.build()
+        try:
+            k = eampc_constants(self, plant)
+            tight = Tightening(float(k["l_x"]), float(k["f_max"]), float(k["bu_max"]), self.T,
+                               self.Gamma, self.N, self.tightening)
+            node_bounds(self, plant.X, tight, plant)
+        except (ValueError, TypeError) as exc:
+            return [f"[terminal_set] {exc}"]
+        return []
+
     def build(self, plant: Plant) -> EampcController:
         return self.compensated(EampcController(self, plant), plant)
 
@@ -232,8 +262,9 @@ def _weights(cfg: EampcConfig, n: int, m: int):
     return Q, R, Pm
 
 
-def node_bounds(cfg: EampcConfig, X: Box, tight: Tightening):
-    """State bounds at nodes 1..N, (N, n) each; raises if a tightened set is empty."""
+def node_bounds(cfg: EampcConfig, X: Box, tight: Tightening, plant: Plant | None = None):
+    """State bounds at nodes 1..N, (N, n) each; raises if a tightened set is empty (or, for
+    ``terminal_set: certified``, needing ``plant``, if no certified terminal box exists)."""
     N, n = cfg.N, X.dim
     lo = np.full((N, n), -np.inf)
     hi = np.full((N, n), np.inf)
@@ -244,6 +275,8 @@ def node_bounds(cfg: EampcConfig, X: Box, tight: Tightening):
             lo[i - 1], hi[i - 1] = X.lower + e, X.upper - e
     if cfg.terminal_set == "tightened":
         flo, fhi = X.lower + eps[N], X.upper - eps[N]
+    elif cfg.terminal_set == "certified":
+        flo, fhi = _certified_box(cfg, X, tight, plant)
     elif cfg.terminal_set == "X":
         flo, fhi = X.lower, X.upper
     elif cfg.terminal_set == "none":
@@ -258,6 +291,21 @@ def node_bounds(cfg: EampcConfig, X: Box, tight: Tightening):
                          f"[{X.lower.tolist()}, {X.upper.tolist()}]): reduce T, l_x, f_max or N, "
                          "or choose tightening: none (no guarantee)")
     return lo, hi
+
+
+def _certified_box(cfg, X, tight, plant):
+    from rampc_cli.guarantees.eampc_terminal import certified_terminal_box
+
+    if plant is None:
+        raise ValueError("terminal_set: certified needs the plant")
+    N, T = cfg.N, cfg.T
+    lo, hi = X.lower + tight.eps[N], X.upper - tight.eps[N]  # X̄_N
+    got = certified_terminal_box(plant, T, lo, hi, float(tight.gammas[N - 1]), T * tight.phi(N * T))
+    if got is None:
+        raise ValueError(f"terminal_set: certified: no box s·X̄_N (s ∈ (0, 1]) satisfies (4.23) with "
+                         f"γ_{{N−1}} = {tight.gammas[N - 1]:.4g}, Tφ(NT) = {T * tight.phi(N * T):.4g}: "
+                         "shorten T or N, or choose another terminal_set (no guarantee)")
+    return got[0], got[1]
 
 
 def problem3(cfg: EampcConfig, plant: Plant, Bu: np.ndarray, tight: Tightening,
@@ -283,7 +331,7 @@ def problem3(cfg: EampcConfig, plant: Plant, Bu: np.ndarray, tight: Tightening,
     H = 2 * (Su.T @ Qb @ Su + Rb)
     F = 2 * Su.T @ Qb @ Sx
     Y = 2 * Sx.T @ Qb @ Sx
-    lo, hi = node_bounds(cfg, plant.X, tight)
+    lo, hi = node_bounds(cfg, plant.X, tight, plant)
     lo, hi = lo.reshape(-1), hi.reshape(-1)
     rows = np.flatnonzero(np.isfinite(lo) | np.isfinite(hi))
     C, S = Su[n:][rows], Sx[n:][rows]

@@ -33,7 +33,7 @@ its feedback), ``/controller/prediction`` (the nominal plan ``z``, ``v``) and
 from __future__ import annotations
 
 import math
-from typing import ClassVar, Literal, Optional, Union
+from typing import ClassVar, Literal, Union
 
 import numpy as np
 from pydantic import Field, PositiveFloat
@@ -75,7 +75,7 @@ class TubeConfig(QpOnlyConfig):
         default="hard", description="hard: tightened sets must be non-empty; soft: exact ℓ1 "
         "penalty on the tightened state and input rows")
     soft_penalty: PositiveFloat = Field(default=1e3, description="ρ per unit slack (constraints: soft)")
-    terminal_invariant: Optional[Literal["mpi", "none"]] = Field(
+    terminal_invariant: Literal["mpi", "none"] | None = Field(
         default=None, description="z_N's terminal set: mpi = also in the maximal positively "
         "invariant set of A_d + B_d K inside (X_f ⊖ Z) ∩ {Kz ∈ U ⊖ KZ} (Gilbert–Tan: control "
         "invariant, what recursive feasibility needs); none = X_f ⊖ Z only (in general not "
@@ -125,6 +125,10 @@ class TubeConfig(QpOnlyConfig):
                         f"U ⊖ KZ = [{design.u_lo.round(4).tolist()}, {design.u_hi.round(4).tolist()}]"
                         f"{design.terminal_phrase()}); use constraints: soft or another x0"]
         return []
+
+    def design(self, plant: Plant) -> TubeDesign:
+        """``K``, ``W̄``, ``Z``, the tightened and terminal sets on ``plant``."""
+        return TubeDesign.compute(self, plant)
 
     def build(self, plant: Plant) -> TubeController:
         return self.compensated(TubeController(self, plant), plant)

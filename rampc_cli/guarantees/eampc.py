@@ -135,22 +135,22 @@ def check(scn, plant) -> Check:
                   "unproven (sampled: a lower estimate)" if lx_seen <= l_x * (1 + 1e-9) else
                   f"wrong (given {fmt(l_x)} < sampled sup ‖∂f/∂x‖{norm} = {fmt(lx_seen)}; Lemma 1 (4.13) is not backed)",
                   lx_seen <= l_x * (1 + 1e-9), f"l_x = {fmt(l_x)} only sampled" if lx_seen <= l_x * (1 + 1e-9)
-                  else f"l_x = {fmt(l_x)} below the sampled {fmt(lx_seen)}")
+                  else f"l_x = {fmt(l_x)} below the sampled {fmt(lx_seen)}", how="sampled")
         if not ok_f:
             c.add("constants", f"f_max (4.7), ‖·‖{norm}", fmt(f_max),
                   f"{fsrc}; no certificate; sampled max ‖f(x)‖{norm} = {fmt(f_seen)} over {len(pts)} points",
                   "unproven (sampled: a lower estimate)" if f_seen <= f_max * (1 + 1e-9) else
                   f"wrong (given {fmt(f_max)} < sampled {fmt(f_seen)})", f_seen <= f_max * (1 + 1e-9),
                   f"f_max = {fmt(f_max)} only sampled" if f_seen <= f_max * (1 + 1e-9)
-                  else f"f_max = {fmt(f_max)} below the sampled {fmt(f_seen)}")
+                  else f"f_max = {fmt(f_max)} below the sampled {fmt(f_seen)}", how="sampled")
     bu_max = max_norm_over_box(Bu, U.lower, U.upper, cfg.norm)
-    c.add("constants", "max_U ‖Bu‖", fmt(bu_max), "analytic (box vertices)", "holds")
-    c.add("constants", "Γ ∈ (0, 1) (4.11)", f"{G:g}", "given", "holds")
+    c.add("constants", "max_U ‖Bu‖", fmt(bu_max), "analytic (box vertices)", "holds", how="analytic")
+    c.add("constants", "Γ ∈ (0, 1) (4.11)", f"{G:g}", "given (validated)", "holds", how="analytic")
     mode = cfg.tightening  # theory | example | none
     s = eampc_sets(l_x, f_max, bu_max, T, G, N, mode)
     th = eampc_sets(l_x, f_max, bu_max, T, G, N, "theory")
-    c.add("constants", "Tφ(T) (4.13)", fmt(T * s["phi_T"]), f"φ(T) = {fmt(s['phi_T'])}", "holds")
-    c.add("constants", "Λ(T) (4.19)", fmt(s["Lambda"]), "", "holds")
+    c.add("constants", "Tφ(T) (4.13)", fmt(T * s["phi_T"]), f"φ(T) = {fmt(s['phi_T'])}", "holds", how="analytic")
+    c.add("constants", "Λ(T) (4.19)", fmt(s["Lambda"]), "", "holds", how="analytic")
     half = np.minimum(X.upper, -X.lower)  # the box is shrunk by ε on every side
     radii = ", ".join(fmt(e) for e in s["eps"])
     widths = ", ".join(fmt(float(np.min(half)) - e) for e in s["eps"])
@@ -167,22 +167,30 @@ def check(scn, plant) -> Check:
         heur = True
     c.add("sets", f"ε_0..ε_{N} [tightening: {mode}]", radii, used, v, heur,
           {"theory": "", "example": "tightening: example (§4.7's sets, without the inter-sample "
-           "margin Tφ(T))", "none": "no tightening (tightening: none)"}[mode])
-    c.add("sets", f"X̄_0..X̄_{N} = X ⊖ B(ε_i), min half-width", widths, "", "")
+           "margin Tφ(T))", "none": "no tightening (tightening: none)"}[mode], how="analytic")
+    c.add("sets", f"X̄_0..X̄_{N} = X ⊖ B(ε_i), min half-width", widths, "", "", how="analytic")
     if mode != "theory":
         c.add("sets", "(4.21) as printed would give", ", ".join(fmt(float(np.min(half)) - e) for e in th["eps"]),
-              "", "")
+              "", "", how="analytic")
     # Theorem 1: x0 ∈ X ⊖ B(Tφ(T))
     x0 = np.asarray(scn.plant.x0, float)
     margin = float(np.min(np.minimum(X.upper - x0, x0 - X.lower)))
     need = T * s["phi_T"]
     c.add("assumptions", "Theorem 1: x_0 ∈ X ⊖ B(Tφ(T))", f"margin {fmt(margin)}", f"needs {fmt(need)}",
-          "holds" if margin >= need else f"fails (by {fmt(need - margin)})")
+          "holds" if margin >= need else f"fails (by {fmt(need - margin)})", how="analytic")
     recursion_items(c, cfg, plant, {"l_x": l_x, "f_max": f_max, "bu_max": bu_max})
-    c.add("run time", "Ch. 4 Lemma 1 ‖f(x) − σ_k‖ ≤ φ(t − t_k)", "", "", "not checked (a run-time fact: monitor sigma_error)")
+    c.add("run time", "Ch. 4 Lemma 1 ‖f(x) − σ_k‖ ≤ φ(t − t_k)", "", "", "not checked (a run-time fact: monitor sigma_error)",
+          how="not checked")
     c.add("run time", "Ch. 4 Lemma 2 ‖x(t) − z_k(t)‖ ≤ Tφ(T)", fmt(T * s["phi_T"]), "",
-          "not checked (a run-time fact: monitor model_mismatch)")
+          "not checked (a run-time fact: monitor model_mismatch)", how="not checked")
     return c
+
+
+def _box(lo, hi) -> str:
+    """``±a`` for a cube about 0, else ``[lo] .. [hi]``."""
+    if np.allclose(lo, -hi) and np.allclose(hi, hi[0]):
+        return f"±{fmt(float(hi[0]))}"
+    return f"[{', '.join(fmt(v) for v in lo)}] .. [{', '.join(fmt(v) for v in hi)}]"
 
 
 def _recursion_margin(lo, hi, gammas) -> tuple[float, int]:
@@ -202,15 +210,14 @@ def recursion_items(c: Check, cfg, plant, k: dict) -> None:
     """Theorem 2 on the node sets the FHOCP imposes (``node_sets``, ``terminal_set``,
     ``state_constraints``): the recursion ``S_{i+1} ⊕ B(γ_i) ⊆ S_i`` of its proof, (4.22)
     and (4.23) for ``S_N`` (X̄_N ∩ X_f), and (4.25)'s ``d`` (:mod:`rampc_cli.guarantees.eampc_terminal`)."""
-    from rampc_cli.controllers.eampc import _weights, node_bounds
     from rampc_cli.guarantees.eampc_terminal import StepModel, certify_step
     from rampc_cli.solvers.certified import NotCertifiable
 
-    N, T, X, U = cfg.N, cfg.T, plant.X, plant.U
+    N, T, X = cfg.N, cfg.T, plant.X
     t = Tightening(float(k["l_x"]), float(k["f_max"]), float(k["bu_max"]), T, cfg.Gamma, N, cfg.tightening)
     gam = t.gammas
     try:
-        lo, hi = node_bounds(cfg, X, t)
+        lo, hi = cfg.imposed_sets(plant, t)
     except ValueError as exc:
         c.add("assumptions", "Theorem 2: the imposed node sets", "", "", f"fails ({exc})",
               short="an imposed node set is empty", how="analytic")
@@ -263,7 +270,7 @@ def recursion_items(c: Check, cfg, plant, k: dict) -> None:
               how="analytic")
         d_bound = np.nan
     else:
-        Q, R, P = _weights(cfg, plant.n, plant.m)
+        Q, R, P = cfg.weights(plant.n, plant.m)
         w = 1.0 if cfg.stage_cost == "sum" else T
         try:
             cert = certify_step(StepModel.of(plant, T), S_lo, S_hi, t_lo, t_hi, weights=(Q, R, P, w))
@@ -273,7 +280,7 @@ def recursion_items(c: Check, cfg, plant, k: dict) -> None:
                   short="(4.23) not checked (f has no interval enclosure)", how="not checked")
         d_bound = np.nan
         if cert is not None:
-            box = f"S = ±{fmt(float(np.max(S_hi)))}, target ±{fmt(float(np.min(t_hi)))}"
+            box = f"S = {_box(S_lo, S_hi)}, target {_box(t_lo, t_hi)}"
             if cert.holds:
                 d_bound = cert.d_bound
                 c.add("assumptions", name, f"g(S) ⊆ [{', '.join(fmt(v) for v in cert.g_lo)}] .. "

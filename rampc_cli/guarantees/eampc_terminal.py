@@ -169,3 +169,45 @@ def certify_step(model: StepModel, S_lo, S_hi, t_lo, t_hi, max_boxes: int = 2000
     g_hi = np.vstack(done_hi).max(axis=0)
     return StepCertificate(True, used, g_lo, g_hi, None, worst,
                            d_bound if weights is not None else np.nan)
+
+
+_BOXES: dict = {}
+
+
+def certified_terminal_box(plant, T: float, lo, hi, gamma: float, tphi: float, steps: int = 12):
+    """``terminal_set: certified``: the largest ``X_f = s·[lo, hi]`` (``s ∈ (0, 1]``, the node-N
+    box scaled about 0, bisection in ``steps`` halvings) for which (4.23) is certified on
+    ``X_f ⊕ B(γ_{N−1})`` into ``X_f ⊖ B(Tφ(NT))``; ``(lo_f, hi_f, s)``, or ``None`` when no
+    such ``s`` is found. ``s ≤ 1`` keeps Theorem 2's recursion of the per-step sets
+    (``s X̄_N ⊕ B(γ_{N−1}) ⊆ X̄_N ⊕ B(γ_{N−1})``). Cached in the process (check and build)."""
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    try:
+        graph = plant.drift.serialize()
+    except Exception:  # noqa: BLE001 - not serialisable: no cache
+        graph = None
+    key = (graph, float(T), np.asarray(plant.input_matrix, float).tobytes(), plant.U.lower.tobytes(),
+           plant.U.upper.tobytes(), lo.tobytes(), hi.tobytes(), float(gamma), float(tphi), steps)
+    if graph is not None and key in _BOXES:
+        return _BOXES[key]
+    model = StepModel.of(plant, T)
+    half = float(np.min(np.minimum(hi, -lo)))
+
+    def ok(s):
+        if s * half <= tphi:
+            return False
+        return certify_step(model, s * lo - gamma, s * hi + gamma, s * lo + tphi, s * hi - tphi).holds
+
+    if ok(1.0):
+        out = (lo, hi, 1.0)
+    else:
+        a, b, best = 0.0, 1.0, None
+        for _ in range(steps):
+            m = (a + b) / 2
+            if ok(m):
+                a, best = m, m
+            else:
+                b = m
+        out = None if best is None else (best * lo, best * hi, best)
+    if graph is not None:
+        _BOXES[key] = out
+    return out

@@ -24,13 +24,13 @@ def check(scn, plant) -> Check:
     terminal_items(c, cfg, plant)
     c.add("assumptions", "scope of the guarantee", "", "",
           "holds at sampling instants, for w in the one-period set W̄ ⊇ W (from Ω); not between "
-          "samples, not for measurement noise")
+          "samples, not for measurement noise", how="given")
     if cfg.constraints == "soft":
         c.add("assumptions", "tightened constraints hard", f"soft, ρ = {cfg.soft_penalty:g}", "",
-              "softened: guaranteed only while the slack stays 0", True, "tightened constraints softened")
+              "softened: guaranteed only while the slack stays 0", True, "tightened constraints softened", how="analytic")
     if scn.noise.type != "none":
         c.add("assumptions", "measurement noise ω", scn.noise.type, "",
-              "not covered (the tube bounds Δ only)", True, "measurement noise ω not covered")
+              "not covered (the tube bounds Δ only)", True, "measurement noise ω not covered", how="not checked")
     return c
 
 
@@ -38,18 +38,17 @@ def terminal_items(c: Check, cfg, plant) -> None:
     """Recursive feasibility (Mayne et al. 2005): the terminal set the QP imposes on ``z_N``
     lies in ``X ⊖ Z`` and is control invariant for ``z⁺ = A_d z + B_d v``, ``v ∈ U ⊖ KZ``:
     LP certificates of :mod:`rampc_cli.solvers.positive_invariance`, computed, never assumed."""
-    from rampc_cli.controllers.tube import TubeDesign
     from rampc_cli.solvers.positive_invariance import TOL, Polytope, invariance_margins
 
     name = "terminal set control-invariant inside X ⊖ Z"
     try:
-        d = TubeDesign.compute(cfg, plant)
+        d = cfg.design(plant)
     except ValueError as exc:
-        c.add("sets", name, "", "", f"fails ({exc})", short=f"no terminal set ({exc})")
+        c.add("sets", name, "", "", f"fails ({exc})", short=f"no terminal set ({exc})", how="analytic")
         return
     if d.empty:
         c.add("sets", name, "", "", "fails (the tightened sets are empty)",
-              short="terminal set: the tightened sets are empty")
+              short="terminal set: the tightened sets are empty", how="analytic")
         return
     lo, hi = d.x_lo[-1], d.x_hi[-1]
     if d.terminal is not None:
@@ -59,7 +58,7 @@ def terminal_items(c: Check, cfg, plant) -> None:
         P, what = Polytope.box(lo, hi), "X_f ⊖ Z (terminal_invariant: none)"
     else:
         c.add("sets", name, "X_f ⊖ Z unbounded", "", "fails (no bounded terminal set: "
-              "recursive feasibility not established)", short="no bounded terminal set")
+              "recursive feasibility not established)", short="no bounded terminal set", how="analytic")
         return
     x_lo, x_hi = d.x_lo[0], d.x_hi[0]
     fin = np.isfinite(x_lo) & np.isfinite(x_hi)
@@ -71,14 +70,14 @@ def terminal_items(c: Check, cfg, plant) -> None:
     src = f"{what}; LP at each of its {len(V)} vertices (v ∈ U ⊖ KZ), LP support for X ⊖ Z"
     if inside < -TOL:
         c.add("sets", name, value, src, f"fails (leaves X ⊖ Z by {-inside:.4g})",
-              short="terminal set not inside X ⊖ Z")
+              short="terminal set not inside X ⊖ Z", how="analytic")
     elif margins[j] < -TOL:
         c.add("sets", name, value, src,
               f"fails (no v ∈ U ⊖ KZ keeps the vertex {vert} in the set: best margin {margins[j]:.4g}; "
               "recursive feasibility not established)",
-              short=f"terminal set not control invariant (margin {margins[j]:.4g} at {vert})")
+              short=f"terminal set not control invariant (margin {margins[j]:.4g} at {vert})", how="analytic")
     else:
-        c.add("sets", name, value, src, "holds")
+        c.add("sets", name, value, src, "holds", how="analytic")
 
 
 def monitors(scn, plant, controller) -> list:

@@ -91,8 +91,8 @@ class Polytope:
             raise ValueError("the polytope has an empty interior")
         n = self.H.shape[1]
         if n == 1:
-            lo = max((self.h[i] / self.H[i, 0] for i in range(len(self.h)) if self.H[i, 0] < 0))
-            hi = min((self.h[i] / self.H[i, 0] for i in range(len(self.h)) if self.H[i, 0] > 0))
+            lo = max(self.h[i] / self.H[i, 0] for i in range(len(self.h)) if self.H[i, 0] < 0)
+            hi = min(self.h[i] / self.H[i, 0] for i in range(len(self.h)) if self.H[i, 0] > 0)
             return np.array([[lo], [hi]])
         hs = HalfspaceIntersection(np.c_[self.H, -self.h], c)
         v = hs.intersections
