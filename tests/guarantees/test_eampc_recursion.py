@@ -112,3 +112,19 @@ def test_certified_terminal_set_where_all_of_the_node_set_passes():
     lo, hi = node_bounds(scn.controller, plant.X, ctl.tight, plant)
     assert hi[-1] == pytest.approx(5.0 - ctl.tight.eps[-1]) and lo[-1] == pytest.approx(-hi[-1])
     assert check_scenario(scn).guaranteed
+
+
+def test_poly2_eampc_certified_closed_loop_keeps_its_lemmas(tmp_path):
+    """0.6 s (300 updates) as shipped: no monitor breaks, the dense truth stays in X and every
+    update is solved (the recursive feasibility the check proves)."""
+    from rampc_cli.runner import execute
+
+    scn = load_scenario(str(SCENARIOS / "poly2_eampc_certified.yaml"), duration=0.6)
+    out = execute(scn, tmp_path, rerun="off", logger="inline")
+    assert out.status == "completed", out.error
+    m = out.metrics
+    assert m["updates"] == 300 and m["fallbacks"] == 0
+    for name in ("sigma_error", "model_mismatch", "state_excursion", "input_excursion"):
+        assert m[f"monitors.{name}.violations"] == 0, name
+    assert 0 < m["monitors.sigma_error.worst_ratio"] < 1
+    assert m["max_violation.x1"] == 0 and m["max_violation.x2"] == 0
