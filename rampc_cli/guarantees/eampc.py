@@ -236,12 +236,14 @@ def recursion_items(c: Check, cfg, plant, k: dict) -> None:
            "x(t) ∈ X between samples not established)"),
           short="" if m1 >= need1 * (1 - 1e-12) else "Theorem 1: S_1 ⊄ X ⊖ B(2Tφ(T))", how="analytic")
     worst, at = _recursion_margin(lo, hi, gam)
+    fin = np.abs(np.r_[lo.ravel(), hi.ravel()])
+    tol = 1e-12 * max(1.0, float(fin[np.isfinite(fin)].max(initial=1.0)))  # rounding of ε_i sums
     c.add("assumptions", "Theorem 2: S_{i+1} ⊕ B(γ_i) ⊆ S_i, i = 1..N−1 (the imposed sets)",
           f"min margin {fmt(worst)}" + (f" (node {at})" if np.isfinite(worst) else ""),
-          "γ_i (4.20); boxes grown by γ_i", "holds" if worst >= -1e-12 else
+          "γ_i (4.20); boxes grown by γ_i", "holds" if worst >= -tol else
           f"fails (S_{at + 1} ⊕ B(γ_{at}) leaves S_{at} by {fmt(-worst)}: the shifted plan of Theorem 2's "
           "proof need not be feasible)",
-          short="" if worst >= -1e-12 else f"Theorem 2 recursion fails for {rule} (by {fmt(-worst)} at node {at})",
+          short="" if worst >= -tol else f"Theorem 2 recursion fails for {rule} (by {fmt(-worst)} at node {at})",
           how="analytic")
     sN_lo, sN_hi = lo[-1], hi[-1]
     c.add("assumptions", "(4.22) 0 ∈ int S_N", f"min half-width {fmt(float(half[-1]))}", "",
