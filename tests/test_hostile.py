@@ -249,8 +249,13 @@ def test_a_sound_log_has_no_note_and_a_torn_tail_keeps_the_chunks_before_it(good
     data = (d / "log.mcap").read_bytes()
     sound = read_mcap(good_run / "log.mcap")
     with open(good_run / "log.mcap", "rb") as f:
-        chunks = sorted(make_reader(f).get_summary().chunk_indexes, key=lambda c: c.chunk_start_offset)
-    assert len(chunks) >= 2, "the fixture's log needs several chunks"
+        summary = make_reader(f).get_summary()
+    y_channel = next(i for i, c in summary.channels.items() if c.topic == "/plant/y")
+    # the last chunk holding /plant/y (on a loaded machine the time-based flushes may leave
+    # the final chunk with other topics only)
+    chunks = sorted((c for c in summary.chunk_indexes if y_channel in c.message_index_offsets),
+                    key=lambda c: c.chunk_start_offset)
+    assert len(chunks) >= 2, "the fixture's log needs several chunks holding /plant/y"
     last = chunks[-1]
     (d / "log.mcap").write_bytes(data[: last.chunk_start_offset + last.chunk_length // 2])
     log = read_log(d / "log.mcap")
