@@ -31,7 +31,13 @@ def undescribed(mcap_path) -> list[str]:
 @pytest.mark.slow
 @pytest.mark.parametrize("name", SHIPPED)
 def test_every_field_of_a_shipped_scenarios_log_has_a_description(name, tmp_path):
-    run = run_scenario(name, duration=1.0, out=tmp_path)
+    from rampc_cli.scenario import load_scenario
+
+    # 1 s of the scenario, or all of it when shorter (the CSTR's clock is in hours: 1.0 is
+    # 200 updates of a multistage NLP, 18 min on a loaded machine, where its own 0.05 h has
+    # every channel)
+    own = load_scenario(str(SCENARIOS / f"{name}.yaml")).duration
+    run = run_scenario(name, duration=min(1.0, own), out=tmp_path)
     assert undescribed(run.path / "log.mcap") == []
 
 
