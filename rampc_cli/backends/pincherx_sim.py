@@ -23,6 +23,7 @@ Truth in ``info``: ``x = FK(q_true) − p_ref`` (true horn angles, vibration inc
 ``t_{k+1}`` (zero at ``t = 0``); ``segment``: the true gripper path at ``dense_points``
 times of the interval. ``info["topics"]`` (the arm at the sample time) feeds
 ``/arm/links`` {strip3d: the chain base → gripper, 6 points, true angles},
+``/arm/frames`` {the URDF link frames of ``PincherArm.frames``, true angles},
 ``/arm/gripper`` {path3d: measured gripper position}, ``/arm/position`` {p: measured, mm},
 ``/arm/joints`` {q: encoder angles, q_true, q_target}, ``/arm/target`` {points3d} (at
 ``t = 0``); ``info["interval_topics"]`` (the command of the interval) ``/arm/command``
@@ -109,6 +110,7 @@ class PincherxSimBackend:
         x = self.plant.measure(qt)
         topics = {
             "/arm/links": {"strip3d": self.arm.points(qt)},
+            "/arm/frames": self.arm.frames(qt),
             "/arm/gripper": {"path3d": p_meas},
             "/arm/position": {"p": p_meas},
             "/arm/joints": {"q": qm, "q_true": qt, "q_target": self.q_star},

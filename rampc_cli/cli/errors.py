@@ -39,6 +39,10 @@ def describe(exc: BaseException) -> tuple[str, int]:
 
     if isinstance(exc, RunRefError):
         return f"error: {exc}", EXIT_INVALID
+    from rampc_cli.backends.dynamixel.arming import HardwareError
+
+    if isinstance(exc, HardwareError):  # the bus, a servo, a refusal: the message says what to do
+        return f"error: {_one_line(exc)}", EXIT_FAILED
     if isinstance(exc, KeyboardInterrupt):
         return "interrupted", EXIT_INTERRUPTED
     if isinstance(exc, RecursionError):

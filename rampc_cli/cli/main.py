@@ -95,11 +95,15 @@ def run(scenario, out, sets, seed, duration, rerun, rerun_addr, quiet, verbose, 
     from rampc_cli.scenario import load_scenario
 
     labels = run_labels(run_name, tags, note)
-    scenario = scenario_file(scenario)
+    scenario_arg, scenario = scenario, scenario_file(scenario)
     try:
         scn = load_scenario(scenario, sets, seed, duration)
     except ScenarioError as err:
         invalid(err)
+    if not armed and getattr(scn.backend, "moves_hardware", False):
+        invalid(f"error: {scn.name}: backend {scn.backend.type} moves the real arm; clear the "
+                f"workspace and run with --armed (`rampc probe {scenario_arg}` checks the bus "
+                "without moving anything)")
     # the hardware backend enables torque only when this says 1: an exported variable left in
     # the shell cannot arm a run without the flag
     os.environ["RAMPC_ARMED"] = "1" if armed else "0"
@@ -135,7 +139,7 @@ def run(scenario, out, sets, seed, duration, rerun, rerun_addr, quiet, verbose, 
                 f"{m.get('solve_time_ms.median', float('nan')):.3f} ms, "
                 f"p95 {m.get('solve_time_ms.p95', float('nan')):.3f} ms")
     report_events(mcap, say if not quiet else (lambda msg: click.echo(msg, err=True)),
-                  verbose=verbose, info=False)
+                  verbose=verbose, info=False, printed=outcome.error)
     if outcome.error:  # never silenced
         click.echo(f"error: {outcome.error} (details in {outcome.run_dir.path / 'error.txt'})",
                    err=True)
@@ -175,10 +179,11 @@ def readable_info(message: str, verbose: bool, law: dict | None = None) -> str |
 
 
 def report_events(mcap_path: Path, say, shown: int = 3, verbose: bool = False,
-                  info: bool = True, digest: bool = True) -> None:
+                  info: bool = True, digest: bool = True, printed: str | None = None) -> None:
     """Echo the controller's start-up information (partition size…; the theory constants
     with ``verbose``) and how the run ended, in the order they happened (``info``), and a
-    digest of the warnings and errors logged (``digest``)."""
+    digest of the warnings and errors logged (``digest``), leaving out ``printed`` (the
+    run's error, which its own ``error:`` line shows)."""
     from rampc_cli.record.mcap_read import read_mcap
 
     if not mcap_path.exists():
@@ -194,7 +199,7 @@ def report_events(mcap_path: Path, say, shown: int = 3, verbose: bool = False,
                 say(f"info: {line}")
     for level in ("warning", "error") if digest else ():
         msgs = [readable_info(e["message"], verbose, law) or e["message"]
-                for _, e in events if e["level"] == level]
+                for _, e in events if e["level"] == level and e["message"] != printed]
         if msgs:
             more = f" (+{len(msgs) - shown} more in /controller/event)" if len(msgs) > shown else ""
             say(f"{len(msgs)} {level}{'s' if len(msgs) > 1 else ''}: " + "; ".join(msgs[:shown]) + more)
@@ -551,6 +556,7 @@ def _register_commands() -> None:
     from rampc_cli.cli.emulate import emulate
     from rampc_cli.cli.export import export
     from rampc_cli.cli.figure import figure
+    from rampc_cli.cli.probe import probe
     from rampc_cli.cli.runs import runs
     from rampc_cli.cli.view import replay, view
 
@@ -563,6 +569,7 @@ def _register_commands() -> None:
     cli.add_command(runs)
     cli.add_command(view)
     cli.add_command(replay)
+    cli.add_command(probe)
 
 
 _register_commands()

@@ -10,7 +10,8 @@ chunk that fails its CRC) and keeps every complete record before it (``recovered
 
 :func:`read_mcap_reference` reads the same through the ``mcap`` library's reader and the
 standard ``json`` module (record by record): the independent yardstick of the tests and
-``benchmarks/bench_readback.py``. Both give the same :class:`RunLog`.
+``benchmarks/bench_readback.py``. Both give the same :class:`RunLog`. Both leave out the
+``/foxglove/...`` channels (:mod:`rampc_cli.record.foxglove`: a view of the others).
 """
 
 from __future__ import annotations
@@ -25,6 +26,8 @@ from pathlib import Path
 
 import numpy as np
 import orjson
+
+from rampc_cli.record.foxglove import PREFIX as FOXGLOVE_VIEW
 
 MAGIC = b"\x89MCAP0\r\n"
 OP_FOOTER, OP_CHANNEL, OP_MESSAGE, OP_CHUNK, OP_METADATA, OP_DATA_END = 0x02, 0x04, 0x05, 0x06, 0x0C, 0x0F
@@ -137,7 +140,7 @@ def read_mcap(path: Path | str) -> RunLog:
             complete = False  # a corrupt record: keep what came before it
     log.recovered = not complete
     for topic, datas in payloads.items():
-        if not datas:
+        if not datas or topic.startswith(FOXGLOVE_VIEW):
             continue
         log.messages.add_raw(topic, datas)
         log.times[topic] = (np.asarray(times[topic], np.int64) / 1e9).tolist()
@@ -249,5 +252,7 @@ def read_mcap_reference(path: Path | str) -> RunLog:
 
 
 def _add(log: RunLog, topic: str, message) -> None:
+    if topic.startswith(FOXGLOVE_VIEW):
+        return
     log.messages.setdefault(topic, []).append(json.loads(message.data))
     log.times.setdefault(topic, []).append(message.log_time / 1e9)

@@ -3,7 +3,8 @@
 Each channel carries a JSON Schema (draft 2020-12, ``$schema``) inferred from its first
 message (numbers, strings, booleans, vectors and matrices of numbers), every field
 ``required``, the signal names and units in each field's ``description``, so Foxglove and
-any MCAP reader can decode it. Metadata records: ``scenario`` (the resolved scenario as JSON), ``versions`` and
+any MCAP reader can decode it; events and the arm's geometry also on Foxglove's well-known
+schemas (``/foxglove/...``, :mod:`rampc_cli.record.foxglove`). Metadata records: ``scenario`` (the resolved scenario as JSON), ``versions`` and
 ``signals`` (names and units per topic field). Log time is simulated time in ns; the
 MCAP ``sequence`` is the controller step.
 
@@ -24,6 +25,7 @@ import orjson
 from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import CompressionType, Writer
 
+from rampc_cli.record.foxglove import SCHEMA_OF, FoxgloveView, schema_data
 from rampc_cli.record.sink import RunMeta, dumps
 
 COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
@@ -113,6 +115,7 @@ class McapSink:
         self._channels: dict[str, int] = {}
         self._signals: dict = {}
         self._last_flush = 0.0
+        self._foxglove = FoxgloveView()
 
     def open(self, meta: RunMeta) -> None:
         self._file = open(self.path, "wb")
@@ -135,17 +138,34 @@ class McapSink:
         self._channels[topic] = cid
         return cid
 
+    def _foxglove_channel(self, topic: str) -> int:
+        name = SCHEMA_OF[topic]
+        sid = self._writer.register_schema(name=name, encoding=SchemaEncoding.JSONSchema,
+                                           data=schema_data(name))
+        cid = self._channels[topic] = self._writer.register_channel(topic, MessageEncoding.JSON, sid)
+        return cid
+
     def write(self, topic: str, t: float, step: int, data: dict[str, Any]) -> None:
         msg = {"t": t, "step": step, **data} if "t" not in data else {"step": step, **data}
         self.write_encoded(topic, t, step, dumps(msg), msg)
 
     def write_encoded(self, topic: str, t: float, step: int, payload: bytes, msg=None) -> None:
-        """Write an already JSON-encoded message (the logger process's fast path)."""
+        """Write an already JSON-encoded message (the logger process's fast path), and its
+        Foxglove view (:mod:`rampc_cli.record.foxglove`)."""
         cid = self._channels.get(topic)
+        if cid is None or (msg is None and self._foxglove.wants(topic)):
+            msg = msg if msg is not None else orjson.loads(payload)
         if cid is None:
-            cid = self._channel(topic, msg if msg is not None else orjson.loads(payload))
+            cid = self._channel(topic, msg)
         ns = int(round(t * 1e9))
         self._writer.add_message(cid, log_time=ns, publish_time=ns, sequence=step, data=payload)
+        if self._foxglove.wants(topic):
+            for ftopic, fmsg in self._foxglove.translate(topic, t, msg):
+                fid = self._channels.get(ftopic)
+                if fid is None:
+                    fid = self._foxglove_channel(ftopic)
+                self._writer.add_message(fid, log_time=ns, publish_time=ns, sequence=step,
+                                         data=dumps(fmsg))
         now = time.monotonic()
         if now - self._last_flush >= self.flush_interval:
             self.flush()

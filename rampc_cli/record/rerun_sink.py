@@ -40,7 +40,8 @@ from rampc_cli.record.sink import RunMeta
 DEFAULT_URL = "rerun+http://127.0.0.1:9876/proxy"
 MODES = ("auto", "connect", "spawn", "save", "off")
 FLUSH_PERIOD = 0.25  # s of wall time between send_columns batches
-SKIPPED_TOPICS = {"/truth/segment"}  # too dense for the viewer; the MCAP keeps it
+# too dense for the viewer, or drawn already (/arm/links): the MCAP keeps them
+SKIPPED_TOPICS = {"/truth/segment", "/arm/frames"}
 SPATIAL_FIELDS = ("strip3d", "points3d", "path3d")
 MAX_TRAIL = 5000  # points kept in a path3d trail (the whole trail is logged each time)
 

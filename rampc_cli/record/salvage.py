@@ -22,7 +22,7 @@ from pathlib import Path
 
 import yaml
 
-from rampc_cli.record.mcap_read import RunLog, read_mcap
+from rampc_cli.record.mcap_read import FOXGLOVE_VIEW, RunLog, read_mcap
 
 MAGIC = b"\x89MCAP0\r\n"
 OP_CHANNEL, OP_MESSAGE, OP_CHUNK, OP_METADATA, OP_FOOTER = 0x04, 0x05, 0x06, 0x0C, 0x02
@@ -279,6 +279,8 @@ def salvage(path: Path | str) -> tuple[RunLog, str | None]:
         why = why or f"truncated at byte {len(data)}"
     for cid, t_ns, raw in s.messages:
         topic = s.channels.get(cid)
+        if topic and topic.startswith(FOXGLOVE_VIEW):
+            continue
         try:
             msg = json.loads(raw) if topic else None
         except (ValueError, RecursionError):

@@ -315,22 +315,31 @@ def test_backend_pure_safety_goal_limits_step_and_workspace():
 
 
 @needs_sdk
-def test_run_without_armed_refuses_and_never_enables_torque(tmp_path):
+def test_run_without_armed_is_refused_before_the_bus_with_no_run_directory(tmp_path):
+    """`rampc run` of a hardware scenario without --armed: exit 2, one line naming the fix
+    (and `rampc probe`), no run directory, not one packet on the bus."""
     with ServoBusEmulator() as emu:
         env = {k: v for k, v in os.environ.items() if k != "RAMPC_ARMED"}
         proc = subprocess.run(rampc_cmd("run", HW_SCENARIO, "--set", f"backend.port={emu.port}",
                                         "--rerun", "off", "--out", tmp_path, "--duration", "1.5"),
                               capture_output=True, text=True, timeout=120, env=env)
-        assert proc.returncode == 1
-        assert "refusing to move the arm without --armed" in proc.stderr
-        assert "torque was not enabled" in proc.stderr and "RAMPC_ARMED=1" in proc.stderr
+        assert sum(emu.seen.values()) == 0  # the bus was never touched
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "--armed" in lines[0] and "rampc probe" in lines[0], lines
+    assert proc.stdout == "" and list(tmp_path.iterdir()) == []
+
+
+@needs_sdk
+def test_the_backend_alone_still_refuses_to_enable_torque_without_arming(tmp_path):
+    """The API path (no CLI): the backend's own read-only check, then NotArmedError."""
+    with ServoBusEmulator() as emu:
+        outcome = _run(emu.port, tmp_path, armed=False)
         assert not [e for e in emu.events if e.kind.startswith("torque")]
         assert all(emu.torque(i) == 0 for i in range(1, 6))
-    run_dir = Path(proc.stdout.strip().splitlines()[-1])
-    manifest = json.loads((run_dir / "manifest.json").read_text())
-    assert manifest["status"] == "failed" and "NotArmedError" in manifest["error"]
+    assert outcome.status == "failed" and "refusing to move the arm without --armed" in outcome.error
+    manifest = json.loads(outcome.run_dir.manifest_path.read_text())
     assert manifest["hardware"]["exit"] == "torque was never enabled (nothing moved)"
-    assert manifest["hardware"]["fault"] is None and manifest["hardware"]["servos"] == {}
 
 
 @pytest.mark.slow

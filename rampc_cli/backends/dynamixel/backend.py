@@ -86,7 +86,7 @@ where it is. ``close`` prints the outcome (``rampc: arm: …``) on stderr.
 
 The truth ``x`` in ``info`` is the measurement itself (there is no other), ``Δ`` is the
 model mismatch over the interval, ``(y_{k+1} − y_k − T u_k)/T``, as ``pincherx_sim``
-reports it. ``info["topics"]``: ``/arm/links``, ``/arm/gripper``, ``/arm/position``,
+reports it. ``info["topics"]``: ``/arm/links``, ``/arm/frames``, ``/arm/gripper``, ``/arm/position``,
 ``/arm/joints`` (``q`` measured; ``q_true`` is the same, there is no other), ``/arm/target``
 (first sample); ``info["interval_topics"]``: ``/arm/command`` {q_goal, qdot}, ``/arm/ik``
 and ``/hardware/timing`` {latency, read, compute, write, wake, deadline_miss} (s).
@@ -258,6 +258,7 @@ class DynamixelBackend:
         q = self.q.copy()
         topics = {
             "/arm/links": {"strip3d": self.plant.arm.points(q)},
+            "/arm/frames": self.plant.arm.frames(q),
             "/arm/gripper": {"path3d": self.p.copy()},
             "/arm/position": {"p": self.p.copy()},
             "/arm/joints": {"q": q, "q_true": q, "q_target": self.q_star},

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import ClassVar, Literal
 
 from pydantic import Field, NonNegativeInt, PositiveFloat, field_validator, model_validator
 
@@ -14,6 +14,8 @@ class DynamixelConfig(Strict):
     """Real PincherX-100 over DYNAMIXEL SDK (Protocol 2.0); moves only with `rampc run --armed`."""
 
     type: Literal["dynamixel"] = "dynamixel"
+    # a run moves a real robot: `rampc run` refuses it without --armed before touching the bus
+    moves_hardware: ClassVar[bool] = True
     port: str = Field(default="/dev/ttyUSB0",
                       description="serial port of the U2D2 (Linux /dev/ttyUSB0; an emulator prints its /dev/pts/N)")
     baud_rate: Literal[57600, 115200, 1000000, 2000000, 3000000, 4000000] = Field(

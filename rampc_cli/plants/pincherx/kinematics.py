@@ -25,6 +25,9 @@ UPPER_ARM = 100.0
 UPPER_ARM_OFFSET = 35.0
 FOREARM = 100.0
 WRIST_TO_GRIPPER = 63.0 + 23.0 + 27.575  # 113.575 (ee_arm + ee_bar + ee_gripper)
+# the URDF's link frames along the chain (``PincherArm.frames``)
+LINK_FRAMES = ("base_link", "shoulder_link", "upper_arm_link", "forearm_link", "wrist_link",
+               "ee_gripper_link")
 
 # Joint limits, rad.
 URDF_LIMITS = (np.array([-math.pi + 1e-5, math.radians(-111), math.radians(-121), math.radians(-100)]),
@@ -109,6 +112,26 @@ class PincherArm:
         rs.append(r), zs.append(z)
         rs, zs = np.array(rs), np.array(zs)
         return np.stack([rs * math.cos(q1), rs * math.sin(q1), zs], axis=1)
+
+    def frames(self, q) -> dict:
+        """The URDF's link frames at joints ``q``, each in its parent (``base_link`` →
+        ``shoulder_link`` → ``upper_arm_link`` → ``forearm_link`` → ``wrist_link`` →
+        ``ee_gripper_link``): ``parent``, ``child``, ``translation`` (5, 3) mm and
+        ``rotation`` (5, 4) quaternions ``x, y, z, w`` (waist about z, the others about y).
+        Composed from the base, the frames' origins are :meth:`points`."""
+        q1, q2, q3, q4 = (float(v) for v in q)
+
+        def about(axis: int, angle: float) -> list[float]:
+            r = [0.0, 0.0, 0.0, math.cos(angle / 2)]
+            r[axis] = math.sin(angle / 2)
+            return r
+
+        return {"parent": list(LINK_FRAMES[:-1]), "child": list(LINK_FRAMES[1:]),
+                "translation": np.array([[0.0, 0.0, WAIST_Z], [0.0, 0.0, self.h - WAIST_Z],
+                                         [self.a_off, 0.0, self.a_up], [self.l_fore, 0.0, 0.0],
+                                         [self.l_ee, 0.0, 0.0]]),
+                "rotation": np.array([about(2, q1), about(1, q2), about(1, q3), about(1, q4),
+                                      [0.0, 0.0, 0.0, 1.0]])}
 
     def jacobian(self, q) -> np.ndarray:
         """``∂p/∂q`` (3, 4), mm/rad."""
