@@ -206,7 +206,7 @@ def test_export_data_csv_is_exact_and_selects_topics(tmp_path):
     cols = json.loads((out / "columns.json").read_text())
     assert cols["/plant/y"]["columns"]["y[1]"]["unit"] == "rad/s"
     bad = rampc_in_process("export-data", run.path, "--topics", "/nope", "--out", out)
-    assert bad.returncode == 1 and "no topic /nope" in bad.stderr and "Traceback" not in bad.stderr
+    assert bad.returncode == 2 and "no topic /nope" in bad.stderr and "Traceback" not in bad.stderr
 
 
 def test_the_readme_section_is_this_example():

@@ -10,7 +10,8 @@ Values are the MCAP's numbers, unchanged (CSV writes the shortest exact decimal 
 The log is read as ``rampc show`` reads it (:func:`rampc_cli.record.salvage.read_log`): a
 damaged one that was partly recovered is exported with a warning on stderr and its note in
 the files (Parquet metadata ``log``, ``columns.json`` key ``"log"``); an unreadable one is
-exit 1. Two topics that would be written to one file name are refused (exit 2).
+exit 1. A topic the run does not have (with the closest names) and two topics that would be
+written to one file name are refused (exit 2).
 """
 
 from __future__ import annotations
@@ -81,7 +82,7 @@ def export_data(run, form, topics, out_dir, quiet):
       python -c "import pyarrow.parquet as pq; print(pq.read_table('data/plant.y.parquet'))"
     """
     from rampc_cli.analysis.compare import resolve_run
-    from rampc_cli.cli.errors import EXIT_INVALID
+    from rampc_cli.cli.errors import EXIT_INVALID, did_you_mean
     from rampc_cli.cli.runs import resolve_refs
     from rampc_cli.record.salvage import read_log
     from rampc_cli.record.table import topic_table
@@ -91,14 +92,17 @@ def export_data(run, form, topics, out_dir, quiet):
     try:
         d = resolve_run(run)
     except FileNotFoundError as exc:
-        raise click.ClickException(str(exc)) from None
+        click.echo(f"error: {exc}", err=True)
+        sys.exit(EXIT_INVALID)
     log = read_log(d / "log.mcap")  # the salvaging reader, as `rampc show`
     if log.note and not log.messages:
         raise click.ClickException(f"{d / 'log.mcap'}: {log.note}")
     wanted = list(dict.fromkeys(_topics_arg(topics))) or log.topics()
     missing = [t for t in wanted if t not in log.messages]
-    if missing:
-        raise click.ClickException(f"{d}: no topic {', '.join(missing)}; topics: {', '.join(log.topics())}")
+    if missing:  # an argument error: exit 2, the closest topics first
+        hint = did_you_mean(missing[0], log.topics()) or f"; topics: {', '.join(log.topics())}"
+        click.echo(f"error: --topics: {d} has no topic {', '.join(missing)}{hint}", err=True)
+        sys.exit(EXIT_INVALID)
     files: dict[str, list[str]] = {}
     for topic in wanted:
         files.setdefault(f"{_file_stem(topic)}.{form}", []).append(topic)

@@ -256,8 +256,26 @@ def resolve(ref: str, root: str | Path = "runs") -> list[Path]:
         if runs:
             return runs
         raise RunRefError(f"{ref}: the pattern matches no run directory")
-    raise RunRefError(f"{ref}: no such run (a run directory, latest, @NAME, a scenario folder or "
-                      "a glob; `rampc runs` lists them)")
+    close = _near(ref, root)
+    hint = f"; did you mean {' or '.join(close)}?" if close else \
+        " (a run directory, latest, @NAME, a scenario folder or a glob; `rampc runs` lists them)"
+    raise RunRefError(f"{ref}: no such run{hint}")
+
+
+def _near(ref: str, root: Path) -> list[str]:
+    """The folders closest to a reference that names none (difflib): its siblings, and the
+    scenario folders and runs under ``root`` (``aircraft_nmpc`` → ``runs/aircraft_nmpc``)."""
+    if ref not in ("", ".") and (root / ref).is_dir():
+        return [str(root / ref)]
+    p = Path(ref)
+    pool = _subdirs(str(p.parent)) + _subdirs(str(root))
+    pool += [run for group in _subdirs(str(root)) for run in _subdirs(group)]
+    pool = [os.path.normpath(x) for x in dict.fromkeys(pool)]
+    close = difflib.get_close_matches(os.path.normpath(ref), pool, n=2, cutoff=0.75)
+    if not close:  # the same last part elsewhere: runs/x/<run> for a mistyped folder
+        by_name = {Path(x).name: x for x in pool}
+        close = [by_name[c] for c in difflib.get_close_matches(p.name, list(by_name), n=1, cutoff=0.8)]
+    return close
 
 
 def resolve_all(refs, root: str | Path = "runs") -> list[Path]:
