@@ -1,8 +1,10 @@
 """The run index over 10 000 synthetic runs: a query cold (index built from the manifests),
 warm (nothing changed), and after 100 manifests changed, against reading every manifest and
-metrics file directly (the baseline, same run).
+metrics file directly (the baseline, same run). Then a sweep's way of indexing its points
+(``RunIndex.add``): ``--points`` points one transaction per point against one per batch of
+``sweep.table.BATCH_POINTS`` (the sweep's way).
 
-    python benchmarks/bench_runs_index.py [--runs 10000] [--repeats 5]
+    python benchmarks/bench_runs_index.py [--runs 10000] [--repeats 5] [--points 1000]
 """
 
 from __future__ import annotations
@@ -46,6 +48,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--runs", type=int, default=10_000)
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--points", type=int, default=1000)
     a = ap.parse_args()
     where = ["controller=ampc", "total_cost<5", "tags=odd"]
     with tempfile.TemporaryDirectory() as tmp:
@@ -71,6 +74,31 @@ def main() -> None:
     print(f"  index cold (built from the manifests):            {med(cold):.3f} s  ({med(cold) / med(direct):.2f}× baseline)")
     print(f"  index warm (nothing changed):                      {med(warm):.3f} s  ({med(warm) / med(direct):.3f}× baseline)")
     print(f"  index after 100 manifests changed:                 {med(touched):.3f} s  ({med(touched) / med(direct):.3f}× baseline)")
+    if a.points:
+        batches(a.points, a.repeats)
+
+
+def batches(n: int, repeats: int) -> None:
+    """A sweep's points into the index: one transaction per point vs per batch."""
+    from rampc_cli.sweep.table import BATCH_POINTS
+
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp) / "runs"
+        points = make_runs(root, n)
+        per_point, per_batch = [], []
+        for _ in range(repeats):
+            (root / INDEX_FILE).unlink(missing_ok=True)
+            index = RunIndex(root)
+            per_point.append(timed(lambda index=index: [index.add([d]) for d in points]))
+            (root / INDEX_FILE).unlink(missing_ok=True)
+            index = RunIndex(root)
+            per_batch.append(timed(lambda index=index: [index.add(points[i:i + BATCH_POINTS])
+                                                        for i in range(0, n, BATCH_POINTS)]))
+    med = statistics.median
+    print(f"{n} sweep points into the index, medians of {repeats}:")
+    print(f"  one transaction per point (baseline):              {med(per_point):.3f} s")
+    print(f"  {f'one per batch of {BATCH_POINTS} (the sweep' + chr(39) + 's way):':<50}{med(per_batch):.3f} s  "
+          f"({med(per_batch) / med(per_point):.3f}× baseline)")
 
 
 if __name__ == "__main__":

@@ -4,7 +4,10 @@ The run directories stay the truth; the index is a cache of what their ``manifes
 ``metrics.json`` say, kept in ``<folder>/.rampc-index.sqlite`` (SQLite in WAL mode, so sweep
 workers and readers may use it at once). Every query first brings the index up to date: a
 manifest whose size or modification time changed is read again, a vanished run is dropped,
-so a missing, stale or deleted index is simply rebuilt. One row per run:
+so a missing, stale or deleted index is simply rebuilt. A sweep's points are also read from
+its Parquet table (``points/part-*.parquet``): a point that left no manifest there still has
+a row; a sweep indexes its points itself, one transaction per batch (:meth:`RunIndex.add`).
+One row per run:
 
 ``run`` (the directory), ``name``, ``tags``, ``note`` (``rampc run --name/--tag/--note``),
 ``scenario``, ``plant``, ``controller``, ``backend``, ``seed``, ``status``, ``ending``,
@@ -96,8 +99,11 @@ class RunIndex:
         db.execute("CREATE TABLE IF NOT EXISTS runs (run TEXT PRIMARY KEY, stamp TEXT, row TEXT)")
         return db
 
-    def _manifests(self) -> dict[str, str]:
-        """``{run dir: "size:mtime_ns"}`` of every run two levels below the root."""
+    def _manifests(self, db: sqlite3.Connection | None = None) -> dict[str, str]:
+        """``{run dir: "size:mtime_ns"}`` of every run two levels below the root; a sweep's
+        point with no manifest but a row in the sweep's Parquet table: ``"sweep:<parts>"``
+        (the table is read only when its parts changed since the index last saw them)."""
+        seen_parts = dict(db.execute("SELECT key, value FROM meta WHERE key LIKE 'parts:%'")) if db else {}
         out = {}
         top = str(self.root)
         for group in _subdirs(top):
@@ -107,21 +113,61 @@ class RunIndex:
                 except OSError:
                     continue
                 out[run] = f"{st.st_size}:{st.st_mtime_ns}"
+            stamp = _parts_stamp(group)
+            if not stamp:
+                continue
+            before, _, listed = seen_parts.get("parts:" + group, "").partition("\n")
+            if before == stamp:  # the table is unchanged: the point names it held
+                names = json.loads(listed)
+            else:
+                names = list(_sweep_points(group))
+                if db is not None:
+                    self._parts_seen.append(("parts:" + group, stamp + "\n" + json.dumps(names)))
+            for name in names:
+                out.setdefault(os.path.join(group, name), stamp)
         return out
+
+    def _row(self, run: str, stamp: str) -> dict:
+        if stamp.startswith("sweep:"):
+            group, name = os.path.split(run)
+            return sweep_row(Path(group), _sweep_points(group)[name])
+        return row_of(Path(run))
+
+    def add(self, runs) -> int:
+        """Index (or re-index) the run directories ``runs`` in ONE transaction: a sweep calls
+        it once per batch of finished points. Returns the rows written."""
+        rows = []
+        for run in map(str, runs):
+            try:
+                st = os.stat(run + "/manifest.json")
+            except OSError:
+                continue
+            rows.append((run, f"{st.st_size}:{st.st_mtime_ns}", orjson.dumps(row_of(Path(run)))))
+        if not rows or not self.root.is_dir():
+            return 0
+        db = self._connect()
+        try:
+            with db:
+                db.executemany("INSERT OR REPLACE INTO runs VALUES (?, ?, ?)", rows)
+        finally:
+            db.close()
+        return len(rows)
 
     def refresh(self, db: sqlite3.Connection | None = None) -> int:
         """Bring the index up to date with the run directories; returns the rows re-read."""
         own = db is None
         db = db or self._connect()
         try:
-            seen = self._manifests()
+            self._parts_seen: list[tuple[str, str]] = []
+            seen = self._manifests(db)
             known = dict(db.execute("SELECT run, stamp FROM runs"))
             stale = [r for r, s in seen.items() if known.get(r) != s]
             gone = [r for r in known if r not in seen]
             with db:
                 db.executemany("DELETE FROM runs WHERE run = ?", [(r,) for r in gone])
                 db.executemany("INSERT OR REPLACE INTO runs VALUES (?, ?, ?)",
-                               [(r, seen[r], orjson.dumps(row_of(Path(r)))) for r in stale])
+                               [(r, seen[r], orjson.dumps(self._row(r, seen[r]))) for r in stale])
+                db.executemany("INSERT OR REPLACE INTO meta VALUES (?, ?)", self._parts_seen)
             return len(stale)
         finally:
             if own:
@@ -162,6 +208,62 @@ class RunIndex:
 
     def names(self) -> list[str]:
         return sorted({r["name"] for r in self.rows() if r.get("name")})
+
+
+def _parts_stamp(group: str) -> str:
+    """``"sweep:<name>:<size>:<mtime_ns>;…"`` of a sweep's Parquet parts, ``""`` when the
+    folder is no sweep or has no table."""
+    if not os.path.isfile(os.path.join(group, "sweep.json")):
+        return ""
+    try:
+        with os.scandir(os.path.join(group, "points")) as it:
+            parts = sorted((e.name, e.stat()) for e in it
+                           if e.name.startswith("part-") and e.name.endswith(".parquet"))
+    except OSError:
+        return ""
+    return "sweep:" + ";".join(f"{n}:{st.st_size}:{st.st_mtime_ns}" for n, st in parts) if parts else ""
+
+
+_POINTS: dict[str, tuple[str, dict]] = {}  # sweep folder -> (parts stamp, its points)
+
+
+def _sweep_points(group: str) -> dict[str, dict]:
+    """``{point name: row of the sweep's Parquet table}`` (the latest row of each point, as
+    ``sweep.table.read_points`` keeps it); read once per state of the parts."""
+    stamp = _parts_stamp(group)
+    cached = _POINTS.get(group)
+    if cached and cached[0] == stamp:
+        return cached[1]
+    out: dict[str, dict] = {}
+    try:
+        import pyarrow.parquet as pq
+    except ImportError:
+        return out
+    for part in sorted(Path(group, "points").glob("part-*.parquet")):
+        try:
+            rows = pq.read_table(part).to_pylist()
+        except Exception:  # noqa: BLE001 - a damaged part: its points have their own files
+            continue
+        out.update({r["name"]: r for r in rows if isinstance(r.get("name"), str)})
+    _POINTS[group] = (stamp, out)
+    return out
+
+
+def sweep_row(sweep_dir: Path, point: dict) -> dict:
+    """The index row of a sweep point known only from the sweep's Parquet table (``--log
+    summary`` of a point that left no manifest, e.g. one that crashed its worker): status,
+    error, seed, grid values by their paths and metrics, the scenario from ``sweep.json``."""
+    sweep = _read_json(sweep_dir / "sweep.json")
+    definition = sweep.get("definition") if isinstance(sweep.get("definition"), dict) else {}
+    grid = {k[5:]: v for k, v in point.items() if k.startswith("grid.") and v is not None}
+    metrics = {k[7:]: v for k, v in point.items() if k.startswith("metric.") and v is not None}
+    row = {"run": str(sweep_dir / point["name"]), "name": None,
+           "scenario": Path(str(definition.get("scenario") or "")).stem or None,
+           "plant": None, "controller": None, "backend": None, "seed": point.get("seed"),
+           "status": point.get("status"), "ending": point.get("status"), "verdict": "—",
+           "created": sweep.get("created"), "tags": [], "note": point.get("error"),
+           "sweep": sweep_dir.name}
+    return {**metrics, **grid, **row}
 
 
 def _subdirs(path: str) -> list[str]:

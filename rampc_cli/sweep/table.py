@@ -5,7 +5,9 @@ again (``--resume``) has its latest row in a later part; :func:`read_points` kee
 
 Columns: ``index``, ``name``, ``seed``, ``status``, ``error``, ``wall_time_s``,
 ``grid.<path>`` (the value text), ``metric.<name>`` (numbers, null where absent).
-``api.open_sweep`` reads it instead of recomputing every point's metrics from its MCAP."""
+``api.open_sweep`` reads it instead of recomputing every point's metrics from its MCAP, and
+``rampc runs`` the points that left no manifest. Each batch also goes into the run index
+(:meth:`rampc_cli.record.index.RunIndex.add`: one transaction per batch, not per point)."""
 
 from __future__ import annotations
 
@@ -52,6 +54,7 @@ class PointTable:
 
     def flush(self) -> None:
         self.last = time.monotonic()
+        self._index()
         if not self.rows or self.pa is None:
             self.rows = []
             return
@@ -73,6 +76,20 @@ class PointTable:
         os.replace(tmp, path)
         self.next += 1
         self.rows = []
+
+    def _index(self) -> None:
+        """The batch's points into the run index of the folder above the sweep (``rampc
+        runs``): one transaction for the batch; a busy or read-only index is left to be
+        refreshed by its next query."""
+        import sqlite3
+
+        from rampc_cli.record.index import RunIndex
+
+        sweep_dir = self.dir.parent
+        try:
+            RunIndex(sweep_dir.parent).add(sweep_dir / r["name"] for r in self.rows)
+        except (sqlite3.Error, OSError):
+            pass
 
     close = flush
 

@@ -134,3 +134,52 @@ def test_a_bad_where_or_label_is_one_line(tmp_path):
     res = CliRunner().invoke(cli, ["run", "aircraft_nmpc", "--name", "../x", "--out", str(tmp_path)])
     assert res.exit_code == 2 and "--name '../x'" in res.output
     assert not any(tmp_path.iterdir())
+
+
+@pytest.fixture(scope="module")
+def summary_sweep(tmp_path_factory):
+    """A --log summary sweep of 5 points, indexed by the sweep itself in batches of 2."""
+    import sqlite3
+
+    import rampc_cli.sweep.table as table
+    from rampc_cli.sweep import run_sweep
+
+    root = tmp_path_factory.mktemp("sw") / "runs"
+    calls = []
+    real_add, batch = RunIndex.add, table.BATCH_POINTS
+
+    def counting_add(self, runs):
+        runs = list(runs)
+        calls.append(len(runs))
+        return real_add(self, runs)
+
+    RunIndex.add, table.BATCH_POINTS = counting_add, 2
+    try:
+        run_sweep(str(Path(__file__).resolve().parents[2] / "scenarios" / "aircraft_nmpc.yaml"),
+                  duration=0.3, seeds=[0, 1, 2, 3, 4], out=root, name="big", workers=1, log="summary")
+    finally:
+        RunIndex.add, table.BATCH_POINTS = real_add, batch
+    with sqlite3.connect(root / INDEX_FILE) as db:  # what the sweep wrote, before any query
+        indexed = sorted(Path(r).name for (r,) in db.execute("SELECT run FROM runs"))
+    return root, calls, indexed
+
+
+def test_a_sweep_indexes_its_points_one_transaction_per_batch(summary_sweep):
+    root, calls, indexed = summary_sweep
+    assert indexed == [f"p{i:04d}" for i in range(5)]
+    assert sum(calls) == 5 and len([c for c in calls if c]) <= 3 and max(calls) <= 2  # batches, not points
+
+
+def test_points_known_only_from_the_sweeps_parquet_table_are_listed(summary_sweep):
+    root, _, _ = summary_sweep
+    point = root / "big" / "p0003"
+    metrics = json.loads((point / "metrics.json").read_text())
+    (point / "manifest.json").unlink()  # as a point that crashed its worker leaves it
+    (point / "metrics.json").unlink()
+    rows = {Path(r["run"]).name: r for r in RunIndex(root).query(["sweep=big"])}
+    assert sorted(rows) == [f"p{i:04d}" for i in range(5)]
+    r = rows["p0003"]
+    assert r["seed"] == 3 and r["status"] == "completed" and r["scenario"] == "aircraft_nmpc"
+    assert r["total_cost"] == metrics["total_cost"] and r["updates"] == metrics["updates"]
+    res = runs_cli(root, "--where", "seed=3", "--where", "sweep=big", "--format", "json")
+    assert [Path(x["run"]).name for x in json.loads(res.stdout)] == ["p0003"]
