@@ -40,8 +40,6 @@ DURATION = "1.0"  # simulated seconds of every run the README starts (unless it 
 
 # Not run, with the reason (regex on the command text). Keep the list short and honest.
 ALLOWED = {
-    # the check of a real bus: opens /dev/ttyUSB0, which exists only with a U2D2 plugged in
-    r"pincherx_reach_hw(\.yaml)?$": "needs the real arm on /dev/ttyUSB0 (the emulator line covers the check)",
     # moves the real arm (no backend.port: the U2D2's /dev/ttyUSB0)
     r"pincherx_reach_hw(\.yaml)? --armed$": "moves the real arm on /dev/ttyUSB0",
     # a sweep on a scheduler at the example address 10.0.0.5 on a private network
