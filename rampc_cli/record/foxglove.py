@@ -10,8 +10,10 @@ messages Foxglove has a schema for (JSON encoding, the schemas of the npm packag
 - a ``frames`` message (``/arm/frames``: ``parent``, ``child``, ``translation`` mm,
   ``rotation`` quaternions) → ``/foxglove/tf`` (``foxglove.FrameTransforms``, metres);
 - the 3-D fields of the Rerun sink (``strip3d``, ``points3d``, ``path3d``) →
-  ``/foxglove/scene`` (``foxglove.SceneUpdate``): one entity per topic (its id), in frame
-  ``base_link``, replaced by each message (a ``path3d`` trail keeps its points so far).
+  ``/foxglove/scene`` (``foxglove.SceneUpdate``), in frame ``base_link``: a ``strip3d`` or
+  ``points3d`` topic is one entity (the topic its id) replaced by each message; a ``path3d``
+  trail adds one entity a message, ``<topic>#k``, the segment from point k − 1 to point k
+  (kept: lifetime 0), so the path so far is drawn and the log grows linearly.
 
 Lengths in ``mm`` (the field catalogue's unit) are written in metres, Foxglove's unit.
 Readers of the run (:func:`rampc_cli.record.mcap_read.read_mcap`) skip these channels:
@@ -29,7 +31,6 @@ LOG, TF, SCENE = "/foxglove/log", "/foxglove/tf", "/foxglove/scene"
 SCHEMA_OF = {LOG: "foxglove.Log", TF: "foxglove.FrameTransforms", SCENE: "foxglove.SceneUpdate"}
 LEVEL = {"debug": 1, "info": 2, "warning": 3, "error": 4, "fatal": 5}
 ROOT_FRAME = "base_link"
-MAX_TRAIL = 5000  # points kept in a path3d trail (as the Rerun sink does)
 _COLOUR = {"strip3d": (0.12, 0.47, 0.71), "points3d": (0.84, 0.15, 0.16), "path3d": (1.0, 0.5, 0.05)}
 
 
@@ -91,10 +92,10 @@ def frame_transforms(topic: str, t: float, msg: dict) -> dict:
 
 
 class FoxgloveView:
-    """The Foxglove messages answering one rampc message (it keeps the ``path3d`` trails)."""
+    """The Foxglove messages answering one rampc message (it keeps each ``path3d`` trail's last point)."""
 
     def __init__(self):
-        self._trails: dict[str, list[dict]] = {}
+        self._trails: dict[str, tuple[int, list[dict]]] = {}  # topic -> (k, [point k])
 
     @staticmethod
     def wants(topic: str) -> bool:
@@ -112,11 +113,11 @@ class FoxgloveView:
             if key not in msg:
                 continue
             s, rgb = _scale(topic, key), _COLOUR[key]
-            if key == "path3d":
-                trail = self._trails.setdefault(topic, [])
-                trail.append(_point(msg[key], s))
-                del trail[:-MAX_TRAIL]
-                ent = _entity(topic, t, lines=[_line(list(trail), rgb)])
+            if key == "path3d":  # one segment a message (the log grows linearly, not as n²)
+                k, last = self._trails.get(topic, (-1, []))
+                now = _point(msg[key], s)
+                ent = _entity(f"{topic}#{k + 1}", t, lines=[_line([*last, now], rgb)])
+                self._trails[topic] = (k + 1, [now])
             elif key == "strip3d":
                 value = msg[key]
                 nested = len(value) and len(value[0]) and hasattr(value[0][0], "__len__")

@@ -114,14 +114,17 @@ def test_scene_draws_the_links_and_the_gripper_path(pincherx_log):
     for _, upd in by_topic["/foxglove/scene"]:
         for e in upd["entities"]:
             entities.setdefault(e["id"], []).append(e)
-    assert {"/arm/links", "/arm/gripper", "/arm/target"} <= entities.keys()
+    assert {"/arm/links", "/arm/target"} <= entities.keys()
     for (_, links), e in zip(by_topic["/arm/links"], entities["/arm/links"]):
         pts = [[p["x"], p["y"], p["z"]] for p in e["lines"][0]["points"]]
         np.testing.assert_allclose(np.array(pts) * 1000.0, links["strip3d"], atol=1e-9)
-    trails = [len(e["lines"][0]["points"]) for e in entities["/arm/gripper"]]
-    assert trails == list(range(1, len(trails) + 1))  # the path so far grows by one point a sample
-    last = entities["/arm/gripper"][-1]["lines"][0]["points"][-1]
-    np.testing.assert_allclose([last[k] * 1000.0 for k in "xyz"], by_topic["/arm/gripper"][-1][1]["path3d"])
+    # the gripper path: one segment entity a sample, /arm/gripper#k from point k-1 to point k
+    path = np.array([m["path3d"] for _, m in by_topic["/arm/gripper"]])
+    segments = [entities[f"/arm/gripper#{k}"][0]["lines"][0]["points"] for k in range(len(path))]
+    assert [len(seg) for seg in segments] == [1] + [2] * (len(path) - 1)
+    for k, seg in enumerate(segments):
+        got = np.array([[p[c] for c in "xyz"] for p in seg]) * 1000.0
+        np.testing.assert_allclose(got, path[max(0, k - 1):k + 1], atol=1e-9)
 
 
 def test_readers_leave_the_foxglove_view_out(pincherx_log):
