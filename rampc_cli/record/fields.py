@@ -56,7 +56,9 @@ FIELDS: dict[str, dict[str, tuple[str, str]]] = {
         "theta": ("θ, the radius of Ω = B(θ) (2.6)", W), "w_box": ("half-widths of the one-period set W̄", X),
         "x_lo": ("lower bounds of X ⊖ Z", X), "x_hi": ("upper bounds of X ⊖ Z", X),
         "u_lo": ("lower bounds of U ⊖ KZ", U), "u_hi": ("upper bounds of U ⊖ KZ", U),
-        "z_half_widths": ("half-widths of the box around Z", X), "kz_half_widths": ("half-widths of the box around KZ", U)},
+        "z_half_widths": ("half-widths of the box around Z", X), "kz_half_widths": ("half-widths of the box around KZ", U),
+        "terminal_H": ("rows H of the terminal set O_∞ = {z : H z ≤ h} (maximal positively invariant under A + BK inside X ⊖ Z, KZ-tightened U)", "1/@x"),
+        "terminal_h": ("right-hand sides h of the terminal set O_∞ = {z : H z ≤ h}", ONE)},
     "/controller/uncertainty": {
         "centre": ("centres of the predicted sets W_k(t) at the plan's nodes t (2.15)–(2.16)", W),
         "radius": ("radii of the outer balls of W_k(t)", W),
