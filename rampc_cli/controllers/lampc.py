@@ -67,7 +67,12 @@ and the ``δ`` floor is inactive whenever ``ρ > δ``), else ``ρL/√(‖f‖²
 the single-shooting form by SQP (DAQP QPs, L-BFGS Hessian) from the candidate (3.11);
 when it does not pass its convergence test within ``sqp_max_iter`` iterations, IPOPT solves
 the multiple-shooting form from the same candidate (path ``ipopt_rescue``, an ``info``
-event). ``solver: ipopt`` is IPOPT on the multiple-shooting form only (the reference). The
+event). ``solver: ipopt`` is IPOPT on the multiple-shooting form only (the reference).
+``jit`` (default true): the SQP is compiled to C by the system compiler once per machine and
+kept in the cache, hash-checked before it is loaded (:mod:`rampc_cli.solvers.compiled`); it
+computes the same iterates. Without a compiler (or ``RAMPC_NO_JIT=1``) the interpreted SQP
+runs and one ``info`` event says so at the first sample, as it does when a cache entry was
+refused and rebuilt. The
 ``δ`` of (3.14) is the key ``threshold_floor``. The dissertation used the global solver
 BARON; both are local.
 
@@ -88,7 +93,7 @@ from __future__ import annotations
 from typing import Annotated, ClassVar, Literal, Union
 
 import numpy as np
-from pydantic import Field, NonNegativeFloat, PositiveFloat, PositiveInt
+from pydantic import Field, NonNegativeFloat, PositiveFloat, PositiveInt, StrictBool
 
 from rampc_cli.config.base import (
     BoxSpec,
@@ -168,6 +173,9 @@ class LampcConfig(DelayCompensation):
     sqp_max_iter: PositiveInt = Field(default=50, description="SQP iteration budget per solve")
     max_iter: PositiveInt = Field(default=100, description="IPOPT iteration limit per solve")
     tol: PositiveFloat = Field(default=1e-6, description="tolerance of IPOPT and of the SQP's convergence test")
+    jit: StrictBool = Field(
+        default=True, description="compile the SQP to C with the system compiler, once per machine "
+        "(kept in the cache, hash-checked); false, or no compiler: interpreted (same iterates)")
 
     def size_problems(self, n: int, m: int) -> list[str]:
         problems = super().size_problems(n, m)  # cost, terminal_set
@@ -362,7 +370,8 @@ class LampcController:
         cfg = self.cfg
         self.nlp = nlp = LamNlp(self.model, self.N, self.x_lo, self.x_hi, self.U.lower, self.U.upper,
                                 tol=cfg.tol, max_iter=cfg.max_iter,
-                                sqp_max_iter=cfg.sqp_max_iter if cfg.solver == "sqp" else None)
+                                sqp_max_iter=cfg.sqp_max_iter if cfg.solver == "sqp" else None,
+                                jit=cfg.jit)
         self.g_fun, self.J_fun, self.J_exact_fun, self.dt_fun = nlp.g_fun, nlp.J_fun, nlp.J_exact_fun, nlp.dt_fun
         self.lbg, self.ubg, self.lbx, self.ubx = nlp.lbg, nlp.ubg, nlp.lbx, nlp.ubx
         self.pack, self.unpack, self.rollout = nlp.pack, nlp.unpack, nlp.rollout
@@ -465,6 +474,8 @@ class LampcController:
             "/lampc/steps": {"dt": dts},
         })
         if self._first:
+            if self.nlp.jit_note:  # no compiler, or a refused cache entry (rebuilt)
+                events.append(("info", self.nlp.jit_note))
             info["/lampc/tightening"] = {
                 "epsilon": self.epsilon, "L_s": self.L_s, "L_f": self.L_f, "radii": self.radii,
                 "source": self.tightening_source, "theory_epsilon": self.theory_epsilon,

@@ -17,6 +17,10 @@ in two equivalent transcriptions, which have the same optimum:
   needs a positive definite one), warm-started from the caller's guess (the shifted plan
   (3.11)). ``success`` is sqpmethod's own convergence test (primal and dual infeasibility
   ≤ ``tol``) inside ``sqp_max_iter`` iterations; a caller falls back to IPOPT when it fails.
+  With ``jit`` the whole SQP (loop, derivatives, DAQP calls) is compiled to C once per
+  machine and kept in the cache (:mod:`rampc_cli.solvers.compiled`); it computes the same
+  iterates as the interpreted one. Without a C compiler the interpreted SQP runs
+  (:attr:`LamNlp.jit_note` says why).
 
 Both are local solvers (the dissertation used the global solver BARON).
 """
@@ -30,7 +34,7 @@ import numpy as np
 
 from rampc_cli.config.lazy import lazy
 from rampc_cli.interfaces import SolvePath, SolveResult
-from rampc_cli.solvers import memo
+from rampc_cli.solvers import compiled, memo
 from rampc_cli.solvers.nlp import ipopt_options
 
 ca = lazy("casadi")
@@ -71,8 +75,9 @@ class LamNlp:
 
     def __init__(self, model: LamModel, N: int, x_lo: np.ndarray, x_hi: np.ndarray,
                  u_lo: np.ndarray, u_hi: np.ndarray, *, tol: float, max_iter: int,
-                 sqp_max_iter: int | None = None):
-        """``x_lo, x_hi``: node bounds (N+1, n) (node 0 free); ``sqp_max_iter=None``: no SQP."""
+                 sqp_max_iter: int | None = None, jit: bool = False):
+        """``x_lo, x_hi``: node bounds (N+1, n) (node 0 free); ``sqp_max_iter=None``: no SQP;
+        ``jit``: the SQP compiled (kept in the cache), where a C compiler exists."""
         n, m = x_lo.shape[1], len(u_lo)
         self.model, self.n, self.m, self.N = model, n, m, N
         Xv, Uv, xbar = ca.SX.sym("X", n, N + 1), ca.SX.sym("U", m, N), ca.SX.sym("xbar", n)
@@ -102,9 +107,12 @@ class LamNlp:
         # x̂^1..x̂^k from x̂^0 under û^0..û^{k−1}, one call (the LAM (3.4) accumulated)
         self.roll = {k: model.step.mapaccum(f"roll{k}", k) for k in {N, N - 1} if k > 0}
         self._build_fused(z, xbar, g, ca.vertcat(*dts), J_ex)
-        self.sqp = None
+        self.sqp = self._sqp_call = self._sqp_exit = None
+        self.jit_note = None  # why the SQP is not compiled, or a cache entry was refused
         if sqp_max_iter is not None:
             self._build_sqp(x_lo, x_hi, tol, sqp_max_iter)
+            if jit:
+                self._compile_sqp()
 
     def _build_fused(self, z, xbar, g, dts, J_ex):
         """Few CasADi calls around each solve (each Python call costs ~20 µs):
@@ -152,6 +160,24 @@ class LamNlp:
                 "tol_pr": tol, "tol_du": tol}
         self.sqp = memo.nlpsol("lampc_sqp", "sqpmethod",
                              {"x": ca.vec(Uv), "p": xbar, "f": J, "g": g}, opts)
+        self._sqp_call = self.sqp
+
+    def _compile_sqp(self):
+        """The SQP as C (:func:`~rampc_cli.solvers.compiled.compile_functions`), its exit
+        read back as ``stats()`` (:class:`~rampc_cli.solvers.compiled.SqpExit`)."""
+        out = compiled.compile_functions([self.sqp], patch=compiled.sqpmethod_exit_patch,
+                                         patch_tag=compiled.SQP_PATCH_TAG)
+        if out is None:
+            self.jit_note = f"LAMPC SQP interpreted (not compiled): {compiled.STATUS['note']}"
+            return
+        self._sqp_call, self._sqp_exit = out.functions[0], compiled.SqpExit(out.lib)
+        if "refused" in out.note:
+            self.jit_note = f"LAMPC SQP compiled: {out.note}"
+
+    @property
+    def jit(self) -> bool:
+        """Whether the SQP runs compiled."""
+        return self._sqp_exit is not None
 
     # -- packing ------------------------------------------------------------------------
     def pack(self, X, U) -> np.ndarray:
@@ -187,11 +213,14 @@ class LamNlp:
         the returned ``z`` holds the LAM rollout of the solution's inputs (one ``post_u``)."""
         if self.sqp is None:
             raise RuntimeError("LamNlp was built without the SQP path (sqp_max_iter=None)")
+        exit_ = self._sqp_exit
         t0 = time.perf_counter()
-        sol = self.sqp(x0=np.asarray(guess_U, float).reshape(-1), p=xbar, lbx=self.u_lo,
-                       ubx=self.u_hi, lbg=self.sqp_lbg, ubg=self.sqp_ubg)
+        if exit_ is not None:
+            exit_.clear()
+        sol = self._sqp_call(x0=np.asarray(guess_U, float).reshape(-1), p=xbar, lbx=self.u_lo,
+                             ubx=self.u_hi, lbg=self.sqp_lbg, ubg=self.sqp_ubg)
         dt = time.perf_counter() - t0
-        st = self.sqp.stats()
+        st = self.sqp.stats() if exit_ is None else exit_.stats()
         z, *post = self.post_u(xbar, sol["x"].reshape((self.m, self.N)))
         return self._result(np.asarray(z, float).reshape(-1), float(sol["f"]), st, dt,
                             SolvePath.SQP, tuple(post))
