@@ -9,10 +9,12 @@ term. do-mpc discretises by orthogonal collocation (Radau, degree 2, its default
 RK4 (the scenario's substeps). Both loops are fed the same states by the same simulator
 (SciPy DOP853, rtol 1e-10, the input held over each period) for ``--steps`` periods.
 
-Printed, from one run: the closed-loop cost ratio rampc / do-mpc (both ``∫L dt + V_f(x_end)``
+The two loops run in lockstep, one period of each in turn, so that machine load falls on
+both alike. Printed, from one run: the closed-loop cost ratio rampc / do-mpc (both ``∫L dt + V_f(x_end)``
 integrated along the simulated trajectory), the largest state difference along the
 trajectory relative to the state range (``max |x_rampc − x_dompc| / (x_max − x_min)`` over
-states and samples), and the per-step wall ratio (median controller call, rampc / do-mpc).
+states and samples), and the per-step wall ratio (median controller call, rampc / do-mpc; also the CPU-time
+ratio, steadier on a loaded machine).
 
     .venv/bin/python benchmarks/peer_dompc_cstr.py            # 50 steps (do-mpc main.py)
     .venv/bin/python benchmarks/peer_dompc_cstr.py --steps 10
@@ -21,6 +23,7 @@ states and samples), and the per-step wall ratio (median controller call, rampc 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 import warnings
@@ -41,21 +44,28 @@ def simulate(plant, x, u, dt):
     return sol.y[:, -1], sol.sol
 
 
-def closed_loop(step, plant, x0, dt, steps, cost):
-    """Run ``step(x) -> u`` for ``steps`` periods: states (steps+1, n), cost, wall per step."""
-    x, xs, walls, total = np.asarray(x0, float), [np.asarray(x0, float)], [], 0.0
-    for _ in range(steps):
-        t0 = time.perf_counter()
-        u = np.asarray(step(x), float).reshape(-1)
-        walls.append(time.perf_counter() - t0)
-        x_next, dense = simulate(plant, x, u, dt)
-        ts = np.linspace(0.0, dt, 21)
-        from scipy.integrate import simpson
+def lockstep(steps_fns, plant, x0, dt, steps, cost):
+    """Run the closed loops ``step(x) -> u`` side by side for ``steps`` periods, one period of
+    each in turn (so machine load falls on all alike): per loop the states (steps+1, n), the
+    cost and the wall and CPU (process) time of each controller call."""
+    from scipy.integrate import simpson
 
-        total += simpson([cost.stage(dense(t), u) for t in ts], x=ts)
-        x = x_next
-        xs.append(x)
-    return np.array(xs), total + cost.terminal(x), np.array(walls)
+    loops = [{"x": np.asarray(x0, float), "xs": [np.asarray(x0, float)], "wall": [], "cpu": [],
+              "J": 0.0} for _ in steps_fns]
+    ts = np.linspace(0.0, dt, 21)
+    for _ in range(steps):
+        for step, lp in zip(steps_fns, loops):
+            x = lp["x"]
+            c0, t0 = time.process_time(), time.perf_counter()
+            u = np.asarray(step(x), float).reshape(-1)
+            lp["wall"].append(time.perf_counter() - t0)
+            lp["cpu"].append(time.process_time() - c0)
+            x_next, dense = simulate(plant, x, u, dt)
+            lp["J"] += simpson([cost.stage(dense(t), u) for t in ts], x=ts)
+            lp["x"] = x_next
+            lp["xs"].append(x_next)
+    return [(np.array(lp["xs"]), lp["J"] + cost.terminal(lp["x"]), np.array(lp["wall"]), np.array(lp["cpu"]))
+            for lp in loops]
 
 
 class Cost:
@@ -131,9 +141,12 @@ def main(argv=None) -> int:
     ctrl.reset(0)
     clock = {"t": 0.0}
 
+    iters = []
+
     def rampc_step(x):
         cmd = ctrl.step(clock["t"], x)
         clock["t"] += dt
+        iters.append(cmd.info["/controller/status"]["iterations"])
         return cmd.u
 
     mpc = dompc_controller(do_mpc, ca, plant, c, N, dt, cost)
@@ -143,8 +156,7 @@ def main(argv=None) -> int:
     def dompc_step(x):
         return mpc.make_step(x.reshape(-1, 1))
 
-    xr, Jr, wr = closed_loop(rampc_step, plant, x0, dt, args.steps, cost)
-    xd, Jd, wd = closed_loop(dompc_step, plant, x0, dt, args.steps, cost)
+    (xr, Jr, wr, cr), (xd, Jd, wd, cd) = lockstep([rampc_step, dompc_step], plant, x0, dt, args.steps, cost)
     span = plant.X.upper - plant.X.lower
     diff = np.abs(xr - xd) / span
     k, i = np.unravel_index(np.argmax(diff), diff.shape)
@@ -154,7 +166,11 @@ def main(argv=None) -> int:
     print(f"largest state difference {100 * diff.max():.3f} % of the range "
           f"({plant.state_names[i]} at step {k}: {xr[k, i]:.4f} vs {xd[k, i]:.4f})")
     print(f"per step (median wall)  rampc {1e3 * np.median(wr):.1f} ms   do-mpc "
-          f"{1e3 * np.median(wd):.1f} ms   ratio {np.median(wr) / np.median(wd):.3f}")
+          f"{1e3 * np.median(wd):.1f} ms   ratio {np.median(wr) / np.median(wd):.3f}   (target ≤ 0.5)")
+    print(f"per step (median CPU)   rampc {1e3 * np.median(cr):.1f} ms   do-mpc "
+          f"{1e3 * np.median(cd):.1f} ms   ratio {np.median(cr) / np.median(cd):.3f}")
+    print(f"rampc IPOPT iterations per step: median {np.median(iters):.0f} (max {max(iters)}); "
+          f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     print(f"final C_b  rampc {xr[-1, 1]:.4f}   do-mpc {xd[-1, 1]:.4f}   (target 0.6)")
     return 0
 

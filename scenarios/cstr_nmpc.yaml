@@ -11,7 +11,7 @@
 # Different (rampc has no such options): T_R ≤ 140 is a hard bound here (do-mpc: soft, penalty
 # 100); do-mpc penalises input changes (rterm F: 0.1, Q_dot: 1e-3), rampc's quadratic cost
 # penalises inputs against u_ref, so R is tiny and u_ref is do-mpc's u0 (30, −6000); do-mpc
-# discretises by orthogonal collocation (Radau, degree 2), rampc's NLP by RK4 (4 substeps).
+# discretises by orthogonal collocation (Radau, degree 2), rampc's NLP by RK4 (one step a period).
 #   rampc run scenarios/cstr_nmpc.yaml; rampc run scenarios/cstr_multistage.yaml
 #   rampc compare runs/cstr_nmpc/<run> runs/cstr_multistage/<run>
 name: cstr_nmpc
@@ -72,7 +72,10 @@ controller:
   type: nmpc
   period: 0.005         # do-mpc t_step [h]
   horizon: 0.1          # n_horizon 20 × t_step
-  substeps: 2           # RK4 steps per period (do-mpc: one Radau collocation element, degree 2)
+  # RK4 steps per period (do-mpc: one Radau collocation element of degree 2). One step: the
+  # closed loop is within 0.3 % of the range of two steps' and each solve costs half
+  # (benchmarks/peer_dompc_cstr.py).
+  substeps: 1
   cost:
     Q: [0.0, 1.0, 0.0, 0.0]           # lterm (C_b − 0.6)²
     P: [0.0, 1.0, 0.0, 0.0]           # mterm (C_b − 0.6)²

@@ -4,7 +4,12 @@ Decision variables: the node states ``x_0..x_N`` and the held inputs ``u_0..u_{N
 Each interval is integrated by ``substeps`` classic RK4 steps of the augmented system
 ``(ẋ, q̇) = (f(x, u) + w, ℓ(x, u))`` so the cost quadrature is as accurate as the
 dynamics (4th order; approximate, error O((δ/substeps)⁴)). Solved by IPOPT (MUMPS) built
-once; each solve is warm-started from the caller's guess (the shifted previous plan).
+once; each solve is warm-started from the caller's guess (the shifted previous plan) and,
+with ``warm_duals`` (default), from the previous solve's multipliers shifted by one interval
+(IPOPT ``warm_start_init_point``, a small initial barrier ``mu_init`` and the adaptive barrier
+update): on do-mpc's CSTR 8 IPOPT iterations a solve instead of 28, the same optimum to
+IPOPT's tolerance (benchmarks/peer_dompc_cstr.py). Most of an iteration is the exact
+Hessian of the RK4 transcription (``t_proc_nlp_hess_l`` in ``stats()``).
 """
 
 from __future__ import annotations
@@ -28,6 +33,10 @@ def ipopt_options(tol: float = 1e-8, max_iter: int = 200) -> dict:
 
 
 IPOPT_OPTIONS = ipopt_options()
+# a primal-dual warm start: IPOPT starts from the given multipliers, close to the optimum
+WARM_DUAL_OPTIONS = {"ipopt.warm_start_init_point": "yes", "ipopt.warm_start_bound_push": 1e-9,
+                     "ipopt.warm_start_mult_bound_push": 1e-9, "ipopt.mu_init": 1e-4,
+                     "ipopt.mu_strategy": "adaptive"}
 
 
 def rk4_interval(f: ca.Function, n: int, m: int, dt: float, substeps: int, stage):
@@ -55,7 +64,8 @@ class MultipleShootingNLP:
 
     path = SolvePath.NLP
 
-    def __init__(self, spec: OcpSpec, substeps: int = 4, options: dict | None = None):
+    def __init__(self, spec: OcpSpec, substeps: int = 4, options: dict | None = None,
+                 warm_duals: bool = True):
         plant = spec.plant
         n, m, N = plant.n, plant.m, spec.N
         self.spec, self.n, self.m, self.N = spec, n, m, N
@@ -79,7 +89,9 @@ class MultipleShootingNLP:
         z = ca.vertcat(ca.vec(Xv), ca.vec(Uv))
         p = ca.vertcat(x0, ca.vec(W), xr, ur)
         self.solver = memo.nlpsol("ocp", "ipopt", {"x": z, "p": p, "f": J, "g": ca.vertcat(*g)},
-                                {**IPOPT_OPTIONS, **(options or {})})
+                                {**IPOPT_OPTIONS, **(WARM_DUAL_OPTIONS if warm_duals else {}),
+                                 **(options or {})})
+        self.warm_duals = warm_duals
         self.nx = n * (N + 1)
         self.ng = n * (N + 1)
         lo, hi = spec.node_bounds()
@@ -88,10 +100,23 @@ class MultipleShootingNLP:
         uhi = spec.U.upper if spec.U is not None else np.full(m, np.inf)
         self.u_lo, self.u_hi = np.tile(ulo, N), np.tile(uhi, N)
         self._guess = None
+        self._duals = None  # (lam_x, lam_g) of the last solve, for warm_duals
 
     def reset(self) -> None:
-        """Nothing to forget: the last solution is only IPOPT's start (the same measurement
-        then gives the same plan to IPOPT's tolerance)."""
+        """Forget the last multipliers (the next solve starts IPOPT's duals afresh, as the
+        first solve of a run does); the last solution is only IPOPT's start."""
+        self._duals = None
+
+    def shifted_duals(self) -> dict:
+        """``lam_x0``, ``lam_g0``: the last solve's multipliers advanced by one interval, the
+        last node's (and input's) repeated, as the warm start shifts the plan."""
+        if self._duals is None:
+            return {}
+        n, m, N = self.n, self.m, self.N
+        lx, lg = self._duals
+        LX, LU, LG = lx[: self.nx].reshape(N + 1, n), lx[self.nx:].reshape(N, m), lg.reshape(N + 1, n)
+        return {"lam_x0": np.concatenate([LX[1:].reshape(-1), LX[-1], LU[1:].reshape(-1), LU[-1]]),
+                "lam_g0": np.concatenate([LG[1:].reshape(-1), LG[-1]])}
 
     def solve(self, x0, *, x_ref=None, u_ref=None, w=None, x_bounds=None,
               warm=None) -> SolveResult:
@@ -111,11 +136,16 @@ class MultipleShootingNLP:
             guess = np.concatenate([np.tile(x0, N + 1), np.zeros(N * m)])
         p = np.concatenate([x0, W.reshape(-1), xr, ur])
         t0 = time.perf_counter()
-        sol = self.solver(x0=guess, p=p, lbx=lbx, ubx=ubx, lbg=0, ubg=0)
+        duals = self.shifted_duals() if self.warm_duals and warm is not None else {}
+        sol = self.solver(x0=guess, p=p, lbx=lbx, ubx=ubx, lbg=0, ubg=0, **duals)
         dt = time.perf_counter() - t0
         stats = self.solver.stats()
         z = np.asarray(sol["x"]).reshape(-1)
         self._guess = z
+        if stats["success"]:
+            self._duals = (np.asarray(sol["lam_x"]).reshape(-1), np.asarray(sol["lam_g"]).reshape(-1))
+        else:  # a failed solve's multipliers are no start for the next
+            self._duals = None
         X = z[: self.nx].reshape(N + 1, n)
         U = z[self.nx:].reshape(N, m)
         return SolveResult(
