@@ -3,21 +3,23 @@
 For each configuration — the shipped ``scenarios/crane_lampc.yaml`` (N = 15, ε_s = 0.05)
 and the same scenario at the plain script's settings (N = 10, ε_s = 1e-4) — it:
 
-1. runs the closed loop with ``solver: sqp`` (default) and ``solver: ipopt`` (reference),
+1. runs the closed loop with ``solver: sqp`` (default, compiled: ``jit``), the same SQP
+   interpreted (``jit: false``) and ``solver: ipopt`` (reference),
    seeds 0..repeats−1, through the real runner (MCAP written, metrics read back): total
    cost, final ‖x‖, fallbacks (paths not from a solve) and IPOPT rescues of the SQP;
 2. replays the measured states ``y_k`` of the SQP run (seed 0) through three solvers, each
    warm-started from its own previous plan, **interleaved state by state** so machine
    load hits all alike (first step left out of the statistics):
-   - ``rampc sqp``: ``controller.step`` (warm start (3.11), SQP, bookkeeping),
+   - ``rampc sqp``: ``controller.step`` (warm start (3.11), SQP compiled, bookkeeping),
+   - ``sqp interp.``: the same with ``jit: false`` (CasADi's interpreted functions),
    - ``rampc ipopt``: ``controller.step`` with ``solver: ipopt``,
    - ``plain``: a plain CasADi + IPOPT single-shooting LAM NLP written out here by hand
      (N = 10, smooth norms ε = 1e-4, IPOPT defaults silenced, previous solution shifted
      as the initial guess): the simplest script a user would write (issue 13);
-   and reports step medians, p95, p99, the share of steps inside their own interval
+   and reports step medians (wall, and CPU time: steadier on a loaded machine), p95, p99, the share of steps inside their own interval
    ``Δt_0*``, p99 of step/``Δt_0*``, and the ratios of medians measured in this run.
 
-Targets (issue 13): median(rampc sqp) ≤ 0.5 × median(plain); p99 ≤ 25 % of the interval;
+Targets (issue 13, issue 26 item 4): median(rampc sqp) ≤ 0.35 × median(plain); p99 ≤ 25 % of the interval;
 closed-loop cost within 1 % of the IPOPT path; fallbacks no more than IPOPT's.
 
     python benchmarks/bench_lampc.py [--repeats 2] [--json]
@@ -90,11 +92,12 @@ def plain_solver(plant, ctrl_cfg, N=10, eps=1e-4):
 
 def closed_loop_metrics(base, changes, repeats, tmp: Path) -> dict:
     out = {}
-    for solver in ("sqp", "ipopt"):
+    for solver, extra in (("sqp", {}), ("sqp interp.", {"solver": "sqp", "jit": False}),
+                          ("ipopt", {"solver": "ipopt"})):
         rows = []
         for seed in range(repeats):
-            res = execute(scenario(base, {**changes, "solver": solver}, seed), tmp / f"{solver}{seed}",
-                          rerun="off")
+            res = execute(scenario(base, {**changes, "solver": "sqp", **extra}, seed),
+                          tmp / f"{solver.replace(' ', '_')}{seed}", rerun="off")
             m = res.metrics
             paths = read_mcap(res.run_dir.mcap).field("/controller/status", "path")
             rows.append({"total_cost": m["total_cost"], "final_state_norm": m["final_state_norm"],
@@ -123,26 +126,35 @@ def replay(base, changes) -> dict:
     comp.backend.close()
     plant = comp.plant
     fast = build(scn).controller
+    assert fast.nlp.jit or fast.nlp.jit_note, "jit neither on nor explained"
+    interp = build(scenario(base, {**changes, "jit": False})).controller
     ref = build(scenario(base, {**changes, "solver": "ipopt"})).controller
     plain = plain_solver(plant, scn.controller)
-    times = {"rampc sqp": [], "rampc ipopt": [], "plain": []}
+    names = ("rampc sqp", "sqp interp.", "rampc ipopt", "plain")
+    times = {k: [] for k in names}
+    cpu = {k: [] for k in names}
     dt0, plain_ok = [], 0
+
+    def timed(name, call, *args):
+        c0, t0 = time.process_time(), time.perf_counter()
+        out = call(*args)
+        times[name].append(time.perf_counter() - t0)
+        cpu[name].append(time.process_time() - c0)
+        return out
+
     for t, y in zip(ts, ys):
-        t0 = time.perf_counter()
-        cmd = fast.step(t, y)
-        times["rampc sqp"].append(time.perf_counter() - t0)
+        cmd = timed("rampc sqp", fast.step, t, y)
         dt0.append(cmd.t_next - t)
-        t0 = time.perf_counter()
-        ref.step(t, y)
-        times["rampc ipopt"].append(time.perf_counter() - t0)
-        t0 = time.perf_counter()
-        plain_ok += plain(y)
-        times["plain"].append(time.perf_counter() - t0)
+        timed("sqp interp.", interp.step, t, y)
+        timed("rampc ipopt", ref.step, t, y)
+        plain_ok += timed("plain", plain, y)
     dt0 = np.asarray(dt0[1:])
-    out = {"steps": len(ts) - 1, "plain_success": plain_ok, "interval_min_ms": float(dt0.min() * 1e3)}
+    out = {"steps": len(ts) - 1, "plain_success": plain_ok, "interval_min_ms": float(dt0.min() * 1e3),
+           "jit": bool(fast.nlp.jit), "jit_note": fast.nlp.jit_note}
     for k, v in times.items():
         v = np.asarray(v[1:])
-        out[k] = {"median_ms": float(np.median(v) * 1e3), "p95_ms": float(np.percentile(v, 95) * 1e3),
+        out[k] = {"median_ms": float(np.median(v) * 1e3), "cpu_median_ms": float(np.median(cpu[k][1:]) * 1e3),
+                  "p95_ms": float(np.percentile(v, 95) * 1e3),
                   "p99_ms": float(np.percentile(v, 99) * 1e3), "max_ms": float(v.max() * 1e3),
                   "fits_interval": float(np.mean(v < dt0)),
                   "p99_share_of_interval": float(np.percentile(v / dt0, 99))}
@@ -150,6 +162,10 @@ def replay(base, changes) -> dict:
     out["ratio_sqp_vs_plain"] = med["rampc sqp"] / med["plain"]
     out["ratio_sqp_vs_ipopt"] = med["rampc sqp"] / med["rampc ipopt"]
     out["ratio_ipopt_vs_plain"] = med["rampc ipopt"] / med["plain"]
+    out["ratio_interp_vs_plain"] = med["sqp interp."] / med["plain"]
+    cmed = {k: out[k]["cpu_median_ms"] for k in times}
+    out["cpu_ratio_sqp_vs_plain"] = cmed["rampc sqp"] / cmed["plain"]
+    out["cpu_ratio_interp_vs_plain"] = cmed["sqp interp."] / cmed["plain"]
     return out
 
 
@@ -172,7 +188,7 @@ def main(argv=None) -> dict:
         return result
     import os
 
-    print(f"crane LAMPC, {os.cpu_count()} cores; closed loop: seeds 0..{args.repeats - 1}; "
+    print(f"crane LAMPC, {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f}; closed loop: seeds 0..{args.repeats - 1}; "
           "replay: the SQP run's states (seed 0), solvers interleaved per state")
     for name, r in result.items():
         print(f"\n== {name}")
@@ -183,18 +199,23 @@ def main(argv=None) -> dict:
                   f"{', '.join(f'{v:.5f}' for v in fx)}; fallbacks {sum(x['fallbacks'] for x in rows)}, "
                   f"IPOPT rescues {sum(x['rescues'] for x in rows)}, updates {sum(x['updates'] for x in rows)}")
         cs = np.array([x["total_cost"] for x in r["closed_loop"]["sqp"]])
+        cn = np.array([x["total_cost"] for x in r["closed_loop"]["sqp interp."]])
         ci = np.array([x["total_cost"] for x in r["closed_loop"]["ipopt"]])
-        print(f"  cost sqp/ipopt − 1: {', '.join(f'{v:+.2e}' for v in cs / ci - 1)}   (target |·| ≤ 1e-2)")
+        print(f"  cost sqp/ipopt − 1: {', '.join(f'{v:+.2e}' for v in cs / ci - 1)}   (target |·| ≤ 1e-2); "
+              f"compiled/interpreted − 1: {', '.join(f'{v:+.2e}' for v in cs / cn - 1)}")
         p = r["replay"]
         print(f"  replay: {p['steps']} steps (first left out), shortest interval {p['interval_min_ms']:.1f} ms, "
               f"plain IPOPT success {p['plain_success']}/{p['steps'] + 1}")
-        for k in ("rampc sqp", "rampc ipopt", "plain"):
+        print(f"  rampc sqp compiled: {p['jit']}" + (f" ({p['jit_note']})" if p["jit_note"] else ""))
+        for k in ("rampc sqp", "sqp interp.", "rampc ipopt", "plain"):
             s = p[k]
-            print(f"    {k:12s} median {s['median_ms']:6.3f} ms  p95 {s['p95_ms']:6.3f}  p99 {s['p99_ms']:6.3f}  "
+            print(f"    {k:12s} median {s['median_ms']:6.3f} ms (CPU {s['cpu_median_ms']:6.3f})  p95 {s['p95_ms']:6.3f}  p99 {s['p99_ms']:6.3f}  "
                   f"max {s['max_ms']:6.3f}  inside Δt_0*: {s['fits_interval']:.1%}  p99 of step/Δt_0*: "
                   f"{s['p99_share_of_interval']:.3f}")
-        print(f"  ratios of medians (same run): sqp/plain {p['ratio_sqp_vs_plain']:.3f} (target ≤ 0.5), "
-              f"sqp/ipopt {p['ratio_sqp_vs_ipopt']:.3f}, rampc-ipopt/plain {p['ratio_ipopt_vs_plain']:.3f}")
+        print(f"  ratios of medians (same run): sqp/plain {p['ratio_sqp_vs_plain']:.3f} (target ≤ 0.35; "
+              f"CPU {p['cpu_ratio_sqp_vs_plain']:.3f}), interpreted sqp/plain {p['ratio_interp_vs_plain']:.3f} "
+              f"(CPU {p['cpu_ratio_interp_vs_plain']:.3f}), sqp/ipopt {p['ratio_sqp_vs_ipopt']:.3f}, "
+              f"rampc-ipopt/plain {p['ratio_ipopt_vs_plain']:.3f}")
     return result
 
 

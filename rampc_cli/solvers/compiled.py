@@ -70,6 +70,7 @@ def _casadi_dir() -> str:
 
 
 def entry_key(functions, patch_tag: str, cc: str) -> str:
+    """The SHA-256 naming the library of ``functions``: what it is built from and how."""
     h = hashlib.sha256(f"{FORMAT}|{ca.__version__}|{_casadi_dir()}|{cc}|{' '.join(FLAGS)}|"
                        f"{patch_tag}|".encode())
     for f in functions:
