@@ -2,8 +2,9 @@
 
 Every ``δ`` (``period``) it solves the problem of :mod:`rampc_cli.solvers.ocp` over ``N = T/δ``
 held inputs from the measurement ``y`` and applies the first input. Linear plants use the
-exact condensed QP (DAQP), others the multiple-shooting NLP (IPOPT); ``solver:`` forces
-either. A failed or infeasible solve falls back to the previous plan shifted by the time
+exact condensed QP (DAQP), others the multiple-shooting NLP (IPOPT, warm-started from the
+shifted plan and, with ``nlp_warm_start: primal_dual``, its shifted multipliers); ``solver:``
+forces either. A failed or infeasible solve falls back to the previous plan shifted by the time
 elapsed (an event is logged); the run goes on.
 
 Logged per update (``Command.info``): ``/controller/cost``, ``/controller/solve_time``,
@@ -53,6 +54,9 @@ class MpcConfigBase(HorizonPeriod, DelayCompensation):
     solver: Literal["auto", "qp", "nlp"] = Field(
         default="auto", description="auto: exact condensed QP for linear plants, NLP otherwise")
     substeps: PositiveInt = Field(default=4, description="RK4 steps per δ on the NLP path")
+    nlp_warm_start: Literal["primal_dual", "primal"] = Field(
+        default="primal_dual", description="NLP path: IPOPT starts from the shifted plan and its "
+        "shifted multipliers (primal_dual: fewer iterations) or from the plan only (primal)")
 
     def problem_size(self, n: int, m: int) -> tuple[int, int]:
         """(variables, constraints) of one solve, estimated: the condensed QP's N inputs, N
@@ -92,7 +96,9 @@ class MpcConfigBase(HorizonPeriod, DelayCompensation):
         from rampc_cli.solvers.qp import CondensedQP
 
         spec = spec or self.ocp_spec(plant)
-        return CondensedQP(spec) if self.uses_qp(plant.is_linear) else MultipleShootingNLP(spec, self.substeps)
+        if self.uses_qp(plant.is_linear):
+            return CondensedQP(spec)
+        return MultipleShootingNLP(spec, self.substeps, warm_duals=self.nlp_warm_start == "primal_dual")
 
 
 class QpOnlyConfig(MpcConfigBase):

@@ -131,3 +131,27 @@ def test_nominal_mpc_never_applies_an_infeasible_iterate(tmp_path):
                          ["controller.soft_constraints=null"])
     out_h = execute(hard, tmp_path, rerun="off", logger="inline")
     assert out_h.metrics["relaxed"] == 0 and out_h.metrics["fallbacks"] > 0
+
+
+def test_primal_dual_warm_start_reaches_the_same_plans_in_fewer_iterations():
+    """do-mpc's CSTR (scenarios/cstr_nmpc.yaml), ten periods: the NLP warm-started from the
+    shifted plan and its shifted multipliers and the one started from the plan only solve the
+    same problems (the same states, fed to both) to the same optimal costs, with fewer IPOPT
+    iterations in all."""
+    from rampc_cli.scenario import load_scenario
+
+    scn = load_scenario(str(SCENARIOS / "cstr_nmpc.yaml"))
+    plant = scn.plant.build()
+    fast = scn.controller.build(plant)
+    slow = scn.controller.model_copy(update={"nlp_warm_start": "primal"}).build(plant)
+    assert fast.solver.warm_duals and not slow.solver.warm_duals
+    x, dt, iters = np.asarray(scn.plant.x0, float), scn.controller.period, {"fast": 0, "slow": 0}
+    for k in range(10):
+        a, b = fast.step(k * dt, x), slow.step(k * dt, x)
+        for name, cmd in (("fast", a), ("slow", b)):
+            assert cmd.info["/controller/status"]["path"] == "nlp"
+            iters[name] += cmd.info["/controller/status"]["iterations"]
+        # the same optimum to IPOPT's tolerance (tol 1e-8 on a cost of ~1e-4: a few 1e-8 apart)
+        assert a.info["/controller/cost"]["cost"] == pytest.approx(b.info["/controller/cost"]["cost"], rel=1e-3)
+        x = solve_ivp(lambda _t, z, u=a.u: plant.f_numpy(z, u), (0.0, dt), x, rtol=1e-10, atol=1e-10).y[:, -1]
+    assert iters["fast"] < 0.6 * iters["slow"], iters
