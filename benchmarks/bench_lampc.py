@@ -169,13 +169,40 @@ def replay(base, changes) -> dict:
     return out
 
 
+def build_times(base) -> dict:
+    """Controller build (s) on a fresh machine (the SQP compiled), from the cache (the library
+    loaded after its hash check) and interpreted (``jit: false``), in a private temporary
+    cache, the in-process memos emptied before each."""
+    import os
+
+    from rampc_cli.solvers import compiled, memo
+
+    old = os.environ.get("RAMPC_CACHE_DIR")
+    out = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        os.environ["RAMPC_CACHE_DIR"] = tmp
+        try:
+            for name, changes in (("compile", {}), ("from cache", {}), ("interpreted", {"jit": False})):
+                compiled._LOADED.clear()
+                memo._MEMO.clear()
+                t0 = time.perf_counter()
+                build(scenario(base, changes))
+                out[name] = time.perf_counter() - t0
+        finally:
+            if old is None:
+                os.environ.pop("RAMPC_CACHE_DIR", None)
+            else:
+                os.environ["RAMPC_CACHE_DIR"] = old
+    return out
+
+
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=2, help="closed-loop seeds per solver")
     ap.add_argument("--json", action="store_true", help="print the result as JSON only")
     args = ap.parse_args(argv)
     base = yaml.safe_load(SCENARIO.read_text())
-    result = {}
+    result = {"build_s": build_times(base)}
     with tempfile.TemporaryDirectory() as tmp:
         for name, changes in CONFIGS.items():
             cl = closed_loop_metrics(base, changes, args.repeats, Path(tmp) / str(len(result)))
@@ -190,7 +217,12 @@ def main(argv=None) -> dict:
 
     print(f"crane LAMPC, {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f}; closed loop: seeds 0..{args.repeats - 1}; "
           "replay: the SQP run's states (seed 0), solvers interleaved per state")
+    b = result["build_s"]
+    print(f"controller build (shipped): {b['compile']:.2f} s compiling the SQP (once per machine), "
+          f"{b['from cache']:.2f} s from the cache, {b['interpreted']:.2f} s interpreted")
     for name, r in result.items():
+        if name == "build_s":
+            continue
         print(f"\n== {name}")
         for solver, rows in r["closed_loop"].items():
             c = np.array([x["total_cost"] for x in rows])
