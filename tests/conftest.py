@@ -20,6 +20,14 @@ def pytest_collection_modifyitems(config, items):
             item.add_marker(pytest.mark.hardware)
 
 
+# Each LAMPC problem structure is compiled to C once per cache (rampc_cli.solvers.compiled),
+# ~10 s for the crane and more on a loaded machine; the suite would pay it for every
+# structure its tests build. tests/solvers/test_compiled.py tests the compiled path (and
+# unsets this); everywhere else the interpreted SQP runs (the same iterates: that module
+# checks it). Set before any test runs, so the subprocesses the tests start inherit it.
+os.environ.setdefault("RAMPC_NO_JIT", "1")
+
+
 @pytest.fixture(scope="module")
 def fresh_partition_cache(tmp_path_factory):
     """EAMPC partitions built as on a fresh machine, in a cache of the module's own (use with

@@ -60,6 +60,9 @@ class Compiled:
     note: str
 
 
+MAX_SOURCE = 600_000  # characters of generated C compiled at most (the crane's SQP: 362 kB, ~10 s)
+
+
 def compiler() -> str | None:
     """The C compiler to use (``$CC``, else ``cc``, else ``gcc``), or None."""
     return shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
@@ -97,7 +100,11 @@ def _build(functions, name: str, patch, cc: str) -> bytes:
         lib_dir = _casadi_dir()
         cmd = [cc, *FLAGS, "-I", os.path.join(lib_dir, "include"), "-o", str(so), str(src),
                "-L", lib_dir, f"-Wl,-rpath,{lib_dir}", "-lm"]
-        if "daqp" in src.read_text():
+        text = src.read_text()
+        if len(text) > MAX_SOURCE:  # the compiler's time grows faster than the source
+            raise ValueError(f"the generated C is {len(text) // 1000} kB (> {MAX_SOURCE // 1000} kB: "
+                             "compiling it would take minutes); interpreted")
+        if "daqp" in text:
             cmd.append("-ldaqp")
         subprocess.run(cmd, check=True, capture_output=True, timeout=600)
         return so.read_bytes()

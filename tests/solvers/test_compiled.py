@@ -25,6 +25,13 @@ LAMPC = yaml.safe_load((SCENARIOS / "crane_lampc.yaml").read_text())
 needs_cc = pytest.mark.skipif(compiled.compiler() is None, reason="no C compiler")
 
 
+@pytest.fixture(autouse=True)
+def _jit_on(monkeypatch):
+    """The rest of the suite runs with ``RAMPC_NO_JIT=1`` (tests/conftest.py); here the
+    compiled path is the subject."""
+    monkeypatch.delenv("RAMPC_NO_JIT", raising=False)
+
+
 def lampc(**changes):
     cfg = LampcConfig.model_validate({**LAMPC["controller"], **changes})
     plant = CraneConfig(**{k: LAMPC["plant"][k] for k in ("x0", "x_max", "u_max")}).build()
@@ -144,6 +151,14 @@ def test_no_compiler_falls_back_to_the_interpreted_sqp_with_one_info_line(monkey
     assert infos == ["LAMPC SQP interpreted (not compiled): no C compiler (cc, gcc or $CC)"]
     assert first.info["/controller/status"]["path"] == "sqp"
     assert not ctrl.step(first.t_next, x0 * 0.9).events  # once, at the first sample
+
+
+def test_generated_source_over_the_cap_is_not_compiled(monkeypatch, tmp_path):
+    monkeypatch.setenv("RAMPC_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(compiled, "MAX_SOURCE", 1000)
+    ctrl = lampc()
+    assert not ctrl.nlp.jit and "kB (> 1 kB" in ctrl.nlp.jit_note
+    assert not list(tmp_path.rglob("*.so"))
 
 
 def test_jit_off_by_config_or_environment(monkeypatch):
