@@ -309,6 +309,10 @@ class DelayedBackend:
         ts = np.concatenate([np.asarray(inf["segment"][0], float) for inf in infos])
         xs = np.concatenate([np.asarray(inf["segment"][1], float) for inf in infos])
         out["segment"] = (ts, xs)
+        if all("segment_xdot" in inf for inf in infos):  # the true rate, piece by piece
+            out["segment_xdot"] = np.concatenate([np.asarray(inf["segment_xdot"], float) for inf in infos])
+        else:
+            out.pop("segment_xdot", None)
         out["events"] = [*events, *(e for inf in infos for e in inf.get("events", []))]
         if getattr(self.inner, "delta_is_interval_mismatch", False) and len(infos) > 1:
             # the model's mismatch over the whole period, (x_{k+1} − x_k − Σ T_j u_j)/T

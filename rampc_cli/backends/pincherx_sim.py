@@ -21,7 +21,8 @@ Truth in ``info``: ``x = FK(q_true) − p_ref`` (true horn angles, vibration inc
 ``delta`` the mismatch of the task-space model over the interval just run,
 ``(x_{k+1} − x_k − T u_k)/T`` — what ``σ_{k+1}`` estimates — logged as ``/truth/delta`` at
 ``t_{k+1}`` (zero at ``t = 0``); ``segment``: the true gripper path at ``dense_points``
-times of the interval. ``info["topics"]`` (the arm at the sample time) feeds
+times of the interval, ``segment_xdot`` its true velocity ``J(q) q̇`` there (the monitors'
+``f + Δ`` of the plant actually simulated, :mod:`rampc_cli.guarantees.monitors`). ``info["topics"]`` (the arm at the sample time) feeds
 ``/arm/links`` {strip3d: the chain base → gripper, 6 points, true angles},
 ``/arm/frames`` {the URDF link frames of ``PincherArm.frames``, true angles},
 ``/arm/gripper`` {path3d: measured gripper position}, ``/arm/position`` {p: measured, mm},
@@ -42,7 +43,7 @@ the servos' own (``vibration``).
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import ClassVar, Literal
 
 import numpy as np
 from pydantic import Field, NonNegativeFloat, NonNegativeInt, PositiveFloat, PositiveInt
@@ -59,6 +60,7 @@ class PincherxSimConfig(Strict):
     """PincherX-100 at servo level: 4 simulated XL430 servos, IK from the task-space command, FK of the encoders."""
 
     type: Literal["pincherx_sim"] = "pincherx_sim"
+    knows: ClassVar[str] = "truth"  # rampc_cli.guarantees.monitors: the monitors see the truth
     profile_velocity: NonNegativeInt = Field(
         default=60, le=32767, description="Profile Velocity, unit 0.229 rev/min (60 ≈ 1.44 rad/s); 0 = no limit (6.28 rad/s)")
     profile_acceleration: NonNegativeInt = Field(
@@ -103,6 +105,11 @@ class PincherxSimBackend:
 
     def _q_meas(self) -> np.ndarray:
         return np.array([ticks_to_rad(s.present_ticks()) for s in self.servos])
+
+    def _xdot(self) -> np.ndarray:
+        """The gripper's true velocity ``J(q) q̇``, mm/s (true angles and rates)."""
+        qt = self._q_true()
+        return self.arm.jacobian(qt) @ np.array([s.rate() for s in self.servos])
 
     def _snapshot(self, first: bool = False) -> tuple[np.ndarray, np.ndarray, dict]:
         qt, qm = self._q_true(), self._q_meas()
@@ -156,13 +163,15 @@ class PincherxSimBackend:
             s.set_goal(float(g))
         k = self.cfg.dense_points
         ts = np.linspace(self.t, float(until), k)
-        xs = np.empty((k, 3))
+        xs, xdot = np.empty((k, 3)), np.empty((k, 3))
         xs[0] = self.x
+        xdot[0] = self._xdot()
         for j in range(1, k):
             h = ts[j] - ts[j - 1]
             for s in self.servos:
                 s.advance(h)
             xs[j] = self.arm.fk(self._q_true()) - self.target
+            xdot[j] = self._xdot()
         x_prev = self.x
         self.t = float(until)
         y, x, topics = self._snapshot()
@@ -172,7 +181,8 @@ class PincherxSimBackend:
         bad = self.arm.limit_problems(qt)
         if bad:
             events.append(("error", f"t={self.t:.3f}s: joint limit violated: " + "; ".join(bad)))
-        info = {"x": x.copy(), "delta": delta, "u_applied": u, "segment": (ts, xs), "events": events,
+        info = {"x": x.copy(), "delta": delta, "u_applied": u, "segment": (ts, xs),
+                "segment_xdot": xdot, "events": events,
                 "topics": topics,
                 "interval_topics": {"/arm/command": {"q_goal": goal, "qdot": (goal - q_before) / T},
                                     "/arm/ik": step.report()}}

@@ -4,7 +4,7 @@ Gymnasium's shape: ``reset(seed) -> (y, info)``, ``advance(u, until) -> (y, info
 ``close()``. Each held interval is integrated by SciPy's adaptive ``solve_ivp`` (method
 and tolerances from the scenario) from the exact state at its start, so the truth is
 independent of the controllers' own discretisation. The truth (``x``, ``Δ``, the dense
-trajectory over the interval) is only in ``info``, for logging; ``y`` is what a sensor
+trajectory over the interval and the true rate ``segment_xdot = f(x, u) + Δ(t, x)`` on it) is only in ``info``, for logging; ``y`` is what a sensor
 would give (noise is added by :class:`rampc_cli.backends.noisy.NoisyBackend`).
 
 Inputs outside ``U`` are saturated (an actuator cannot exceed its limit) and reported.
@@ -16,7 +16,7 @@ right-hand sides raise (the run ends ``failed`` with the reason); a stop request
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import ClassVar, Literal
 
 import numpy as np
 from pydantic import Field, FiniteFloat, PositiveFloat, PositiveInt
@@ -30,6 +30,7 @@ class SimConfig(Strict):
     """Simulated plant: adaptive ODE integration of f + Δ under zero-order hold."""
 
     type: Literal["sim"] = "sim"
+    knows: ClassVar[str] = "truth"  # rampc_cli.guarantees.monitors: the monitors see the truth
     method: Literal["RK45", "DOP853", "LSODA", "Radau", "BDF"] = Field(
         default="DOP853", description="scipy.integrate.solve_ivp method")
     rtol: PositiveFloat = Field(default=1e-8, description="relative tolerance")
@@ -130,9 +131,15 @@ class SimBackend:
                                f"backend.divergence_limit = {self.cfg.divergence_limit:g} on "
                                f"[{self.t:.4g}, {until:.4g}] s")
         self.t, self.x = float(until), sol.y[:, -1].copy()
+        xs = np.ascontiguousarray(sol.y.T)
         info = {"x": self.x.copy(), "delta": delta(self.t, self.x), "u_applied": u,
-                "segment": (sol.t, np.ascontiguousarray(sol.y.T)), "events": events}
+                "segment": (sol.t, xs), "segment_xdot": self.rates(sol.t, xs, u), "events": events}
         return self.x.copy(), info
+
+    def rates(self, ts, xs, u) -> np.ndarray:
+        """The true ``ẋ = f(x, u) + Δ(t, x)`` at the segment's points (k, n)."""
+        f, delta = self._f, self.delta
+        return np.array([f(x, u) + delta(t, x) for t, x in zip(ts, xs)])
 
     def _stopped(self, u, until: float, events: list):
         """A stop request inside the integration: the state stays at the interval's start
@@ -141,7 +148,7 @@ class SimBackend:
                                        "signal; the state is logged at its start")]
         seg = (np.array([self.t]), self.x[None, :].copy())
         info = {"x": self.x.copy(), "delta": self.delta(self.t, self.x), "u_applied": u,
-                "segment": seg, "events": events}
+                "segment": seg, "segment_xdot": self.rates(*seg, u), "events": events}
         return self.x.copy(), info
 
     def close(self) -> None:

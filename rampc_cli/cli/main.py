@@ -127,19 +127,15 @@ def run(scenario, out, sets, seed, duration, rerun, rerun_addr, quiet, verbose, 
             f"{simulated_text(mcap, scn.duration)}"
             f" after {m.get('updates', 0)} updates in "
             f"{outcome.wall_time:.2f} s wall ({m.get('fallbacks', 0)} fallbacks)")
-        from rampc_cli.guarantees.monitors import (
-            guarantee_note,  # a broken bound the theory promised
-        )
-
-        note = guarantee_note(m, json.loads(outcome.run_dir.manifest_path.read_text()).get("check"))
-        if note:
-            say(note)
         if m.get("updates"):
             say(f"total cost ∫L dt = {m['total_cost']:.4g}; solve time median "
                 f"{m.get('solve_time_ms.median', float('nan')):.3f} ms, "
                 f"p95 {m.get('solve_time_ms.p95', float('nan')):.3f} ms")
     report_events(mcap, say if not quiet else (lambda msg: click.echo(msg, err=True)),
                   verbose=verbose, info=False, printed=outcome.error)
+    verdict = outcome.run_dir.read_manifest().get("verdict")
+    if verdict:  # rampc_cli.guarantees.monitors.run_verdict: the check and the monitors, one line
+        say(f"verdict: {verdict}")
     if outcome.error:  # never silenced
         click.echo(f"error: {outcome.error} (details in {outcome.run_dir.path / 'error.txt'})",
                    err=True)
@@ -352,6 +348,12 @@ def show(run_dir, repair):
             click.echo("\n".join(table(manifest["check"])))
         except Exception:  # noqa: BLE001 - a damaged record: the rest of the summary still shows
             click.echo("check:     unreadable in manifest.json")
+    if "verdict" in manifest:  # rampc_cli.guarantees.monitors.run_verdict, at the run's end
+        click.echo(f"verdict:   {manifest['verdict']}")
+    if "broken" in manifest:
+        from rampc_cli.record.index import broken_of
+
+        click.echo(f"broken:    {broken_of(manifest) or 'no (no monitored bound broke)'}")
     stored, metrics_problem = try_json_object(d / "metrics.json")
     if manifest.get("status") == "completed" and not metrics_problem and not log.note and stored:
         metrics = stored  # written by the runner from this very log when it completed

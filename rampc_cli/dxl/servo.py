@@ -90,6 +90,16 @@ class ServoModel:
         env = math.exp(-self.t / self.vibration_decay)
         return self.q + self.vibration * env * math.sin(2 * math.pi * self.vibration_hz * self.t)
 
+    def rate(self) -> float:
+        """The horn's true angular velocity, rad/s: the lag ``(q_profile − q)/τ`` plus the
+        derivative of the vibration term of :meth:`angle`."""
+        v = (self.q_profile - self.q) / self.tau
+        if self.vibration == 0.0:
+            return v
+        env = self.vibration * math.exp(-self.t / self.vibration_decay)
+        w = 2 * math.pi * self.vibration_hz
+        return v + env * (w * math.cos(w * self.t) - math.sin(w * self.t) / self.vibration_decay)
+
     def present_ticks(self) -> int:
         return rad_to_ticks(self.angle())
 

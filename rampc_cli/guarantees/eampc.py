@@ -6,9 +6,11 @@ the sets (4.21) (``tightening``: theory ⇒ printed (4.21); example ⇒ §4.7's 
 heuristic), Theorem 1's ``x_0 ∈ X ⊖ B(Tφ(T))``, (4.22)–(4.25).
 
 Monitors: ``sigma_error`` (Lemma 1 (4.13)): ``‖f(x(t)) − σ_k‖ ≤ φ(t − t_k)`` on the dense
-truth over ``[t_k, t_{k+1}]`` (``f`` the drift; a scenario Δ is not part of it);
-``model_mismatch`` (Lemma 2 (4.16)): ``‖x(t) − z_k(t)‖ ≤ Tφ(T)`` with
-``z_k(t) = x(t_k) + (t − t_k)(σ_k + B u_k)`` on the dense truth. Norms: the config's ``norm``.
+truth over ``[t_k, t_{k+1}]``, ``f = ẋ − Bu`` of the plant actually simulated (the model's
+drift plus Δ; on ``pincherx_sim`` the servos'); ``model_mismatch`` (Lemma 2 (4.16)):
+``‖x(t) − z_k(t)‖ ≤ Tφ(T)`` with ``z_k(t) = x(t_k) + (t − t_k)(σ_k + B u_k)`` on the dense
+truth; on hardware ``model_mismatch_y``, the same at the sample times from ``y``, with
+twice the noise radius as slack. Norms: the config's ``norm``.
 """
 
 from __future__ import annotations
@@ -312,12 +314,15 @@ def recursion_items(c: Check, cfg, plant, k: dict) -> None:
 
 
 class LemmaBounds:
-    """``sigma_error`` and ``model_mismatch`` (Ch. 4 Lemmas 1–2) on the dense truth."""
+    """``sigma_error`` and ``model_mismatch`` (Ch. 4 Lemmas 1–2) on the dense truth. The
+    lemmas' ``f`` is the drift of the plant actually simulated, ``ẋ − Bu`` (the backend's
+    ``segment_xdot``: the model's ``f`` plus the scenario's Δ on ``sim``, servo dynamics on
+    ``pincherx_sim``), not the controller's model."""
 
     def __init__(self, cfg, plant):
-        self.plant = plant
         self.ord = np.inf if cfg.norm == "inf" else 2
-        self.phi = eampc_constants(cfg, plant)["phi"]
+        c = eampc_constants(cfg, plant)
+        self.phi, self.l_x, self.f_max = c["phi"], c["l_x"], c["f_max"]
         self.T, self.Bu = cfg.T, np.asarray(plant.input_matrix, float)
 
     def update(self, t, t_next, cmd, before, after, emit) -> None:
@@ -327,15 +332,48 @@ class LemmaBounds:
         xs = np.atleast_2d(np.asarray(xs, float))
         sigma = np.asarray(cmd.info["/estimator/sigma"]["sigma"], float)
         tau = np.asarray(ts, float) - ts[0]
-        F = np.array([self.plant.drift_numpy(x) for x in xs])
-        err = np.linalg.norm(F - sigma, self.ord, axis=1)
-        bound = np.array([self.phi(v) for v in tau])
-        j = int(np.argmax(err / bound))
-        emit("sigma_error", float(err[j]), float(bound[j]))
         u = np.asarray(after["u_applied"], float)
-        z = xs[0] + tau[:, None] * (sigma + self.Bu @ u)[None, :]
+        bu = self.Bu @ u
+        if "segment_xdot" in after:
+            F = np.atleast_2d(np.asarray(after["segment_xdot"], float)) - bu[None, :]
+            err = np.linalg.norm(F - sigma, self.ord, axis=1)
+            bound = self.phi(tau)
+            j = int(np.argmax(err / bound))
+            emit("sigma_error", float(err[j]), float(bound[j]))
+        z = xs[0] + tau[:, None] * (sigma + bu)[None, :]
         mis = float(np.max(np.linalg.norm(xs - z, self.ord, axis=1)))
         emit("model_mismatch", mis, self.T * self.phi(self.T))
 
 
-EAMPC = Theory(check=check, monitors=lambda scn, plant, controller: [LemmaBounds(scn.controller, plant)])
+class MeasuredMismatch:
+    """``model_mismatch_y`` (Ch. 4 Lemma 2 at the sample times, from ``y`` alone; hardware):
+    ``value = ‖y(t_{k+1}) − y(t_k) − (t_{k+1} − t_k)(σ_k + B u_k)‖``, ``bound = Tφ(T) + 2ω̄``.
+    With ``y = x + ω``, ``‖ω‖ ≤ ω̄`` (:func:`~rampc_cli.guarantees.monitors.noise_radius`:
+    the scenario noise plus the encoders' rounding), the value is ``‖x(t_{k+1}) −
+    z_k(t_{k+1}) + ω_{k+1} − ω_k‖ ≤ ‖x(t_{k+1}) − z_k(t_{k+1})‖ + 2ω̄``, with ``z_k`` started
+    from the measured ``y(t_k)``: a value above the bound proves (4.16) broken for the σ_k
+    the controller used. Nothing about Δ is claimed."""
+
+    knows = "measurement"
+
+    def __init__(self, scn, plant):
+        from rampc_cli.guarantees.monitors import noise_radius
+
+        cfg = scn.controller
+        self.ord = np.inf if cfg.norm == "inf" else 2
+        self.phi, self.T = eampc_constants(cfg, plant)["phi"], cfg.T
+        self.Bu = np.asarray(plant.input_matrix, float)
+        self.slack = 2.0 * noise_radius(scn, plant, cfg.norm)
+
+    def update(self, t, t_next, cmd, before, after, emit) -> None:
+        if "/estimator/sigma" not in cmd.info or after.get("y") is None:
+            return
+        sigma = np.asarray(cmd.info["/estimator/sigma"]["sigma"], float)
+        u = np.asarray(after["u_applied"], float)
+        y0, y1 = np.asarray(before["y"], float), np.asarray(after["y"], float)
+        r = y1 - y0 - (t_next - t) * (sigma + self.Bu @ u)
+        emit("model_mismatch_y", float(np.linalg.norm(r, self.ord)), self.T * self.phi(self.T) + self.slack)
+
+
+EAMPC = Theory(check=check, monitors=lambda scn, plant, controller: [
+    LemmaBounds(scn.controller, plant), MeasuredMismatch(scn, plant)])

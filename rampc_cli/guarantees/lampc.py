@@ -3,6 +3,8 @@ back-offs (3.12), and the check of Theorems 1–2's assumptions.
 
 Check: ``L_f`` (3.13) against its certified bound (``common``), ε and ``L_s`` sampled, (3.12), (3.8), (3.9), (3.16) on sampled
 points, (3.10), (3.15), (3.18) not checked.
+
+Monitor: ``lam_error`` (Lemma 1, :class:`LamError`): the truth against the LAM's first step.
 """
 
 from __future__ import annotations
@@ -146,4 +148,35 @@ def check(scn, plant) -> Check:
     return c
 
 
-LAMPC = Theory(check=check)
+class LamError:
+    """``lam_error`` (Ch. 3 Lemma 1): ``‖x(t) − z(t)‖ ≤ D̂_k (e^{L_f (t − t_k)} − 1) + σ
+    e^{L_f (t − t_k)}`` on the dense truth over ``[t_k, t_{k+1}]``, with ``z(t) = x̄(t_k) +
+    f(x̄(t_k), û^0)(t − t_k)`` (``x̄(t_k)`` the measured state the plan starts from, ``û^0``
+    the applied input), ``D̂_k = ‖f(x̄(t_k), û^0)‖ (t_{k+1} − t_k)`` (the threshold of the
+    interval held), ``σ`` the config's ``noise_bound``, ``L_f`` the one the controller uses;
+    2-norm. At ``t_{k+1}`` the bound is the lemma's ε_k. The worst point of the interval
+    (largest ratio) is emitted."""
+
+    def __init__(self, cfg, plant):
+        self.plant, self.sigma = plant, float(cfg.noise_bound)
+        self.L_f = cfg.lipschitz if cfg.lipschitz is not None else plant.constants.get("L_f")
+
+    def update(self, t, t_next, cmd, before, after, emit) -> None:
+        pred = cmd.info.get("/controller/prediction")
+        if pred is None or self.L_f is None:
+            return
+        ts, xs = after["segment"]
+        xs = np.atleast_2d(np.asarray(xs, float))
+        tau = np.asarray(ts, float) - float(ts[0])
+        xbar = np.asarray(pred["x"], float)[0]
+        u = np.asarray(after["u_applied"], float)
+        dx = np.asarray(self.plant.f_numpy(xbar, u), float).reshape(-1)
+        D = float(np.linalg.norm(dx)) * (t_next - t)
+        q = np.exp(self.L_f * tau)
+        bound = D * (q - 1.0) + self.sigma * q
+        err = np.linalg.norm(xs - (xbar[None, :] + tau[:, None] * dx[None, :]), axis=1)
+        j = int(np.argmax(err / np.maximum(bound, 1e-300)))
+        emit("lam_error", float(err[j]), float(bound[j]))
+
+
+LAMPC = Theory(check=check, monitors=lambda scn, plant, controller: [LamError(scn.controller, plant)])

@@ -12,7 +12,8 @@ One row per run:
 ``run`` (the directory), ``name``, ``tags``, ``note`` (``rampc run --name/--tag/--note``),
 ``scenario``, ``plant``, ``controller``, ``backend``, ``seed``, ``status``, ``ending``,
 ``verdict`` (``guaranteed`` / ``heuristic`` from the check recorded at the start, ``broken``
-when a run-time monitor of a claimed guarantee fired), ``created``, ``sweep`` (the sweep
+when a run-time monitor fired, whatever the check said), ``broken`` (the manifest's first
+broken bound as ``<monitor> at t=<t> s (ratio <r>)``, else null), ``created``, ``sweep`` (the sweep
 folder a point belongs to) and every metric of ``metrics.json`` by its own name.
 
 A run reference (:func:`resolve`) is a run directory (or its ``log.mcap``/``manifest.json``),
@@ -33,10 +34,11 @@ from pathlib import Path
 import orjson
 
 INDEX_FILE = ".rampc-index.sqlite"
-SCHEMA = 1  # bump when the row layout changes: the index is then rebuilt
+SCHEMA = 2  # bump when the row layout changes: the index is then rebuilt
 COLUMNS = ("run", "name", "scenario", "plant", "controller", "backend", "seed", "status", "ending",
-           "verdict", "created", "tags", "note", "sweep")
-DEFAULT_SHOW = ("name", "scenario", "controller", "ending", "verdict", "total_cost", "created", "tags")
+           "verdict", "broken", "created", "tags", "note", "sweep")
+DEFAULT_SHOW = ("name", "scenario", "controller", "ending", "verdict", "broken", "total_cost", "created",
+                "tags")
 MAX_MANIFEST_BYTES = 1 << 20  # a manifest is a few kB; anything larger is not one of ours
 OPS = {"<=": operator.le, ">=": operator.ge, "!=": operator.ne, "==": operator.eq,
        "=": operator.eq, "<": operator.lt, ">": operator.gt, "~": lambda a, b: str(b) in str(a)}
@@ -57,13 +59,31 @@ def _read_json(path: Path) -> dict:
 
 
 def verdict_of(manifest: dict, metrics: dict) -> str:
-    """``broken`` (a claimed guarantee whose monitor fired), ``guaranteed``, ``heuristic`` or ``—``."""
+    """``broken`` (a monitored bound broke: the manifest's ``broken``, or for a run recorded
+    before it existed a fired monitor of a claimed guarantee), ``guaranteed``, ``heuristic``
+    or ``—``."""
     check = manifest.get("check") if isinstance(manifest.get("check"), dict) else {}
+    if "broken" in manifest:
+        if manifest["broken"]:
+            return "broken"
+        return ("guaranteed" if check.get("guaranteed") and manifest.get("monitors") else
+                "heuristic" if check else "—")
     fired = any(k.startswith("monitors.") and k.endswith(".violations") and v
                 for k, v in metrics.items() if isinstance(v, (int, float)))
     if check.get("guaranteed"):
         return "broken" if fired else "guaranteed"
     return "heuristic" if check else "—"
+
+
+def broken_of(manifest: dict) -> str | None:
+    """The ``broken`` column: ``<monitor> at t=<t> s (ratio <r>)`` or None."""
+    b = manifest.get("broken")
+    if not isinstance(b, dict):
+        return None
+    try:
+        return f"{b['monitor']} at t={float(b['t']):.4g} s (ratio {float(b['ratio']):.3g})"
+    except (KeyError, TypeError, ValueError):
+        return "unreadable"
 
 
 def row_of(run: Path) -> dict:
@@ -76,7 +96,7 @@ def row_of(run: Path) -> dict:
     row = {"run": str(run), "name": m.get("name"), "scenario": m.get("scenario"),
            "plant": m.get("plant"), "controller": m.get("controller"), "backend": m.get("backend"),
            "seed": m.get("seed"), "status": m.get("status"), "ending": m.get("ending", m.get("status")),
-           "verdict": verdict_of(m, metrics), "created": m.get("created"),
+           "verdict": verdict_of(m, metrics), "broken": broken_of(m), "created": m.get("created"),
            "tags": [str(t) for t in tags], "note": m.get("note"), "sweep": sweep}
     return {**metrics, **row}
 

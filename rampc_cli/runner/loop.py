@@ -108,7 +108,7 @@ def wire(scn, comp, sink, stop: StopFlag):
     update = PendingUpdate(sink, scn.logging.prediction, sink.flush if wall_clock else None)
     comp.controller.reset(scn.seed)
     y, info = backend.reset(scn.seed)
-    monitor = Monitors(scn, comp.plant, comp.controller)  # rampc_cli.guarantees.monitors: bounds vs truth
+    monitor = Monitors(scn, comp.plant, comp.controller)  # rampc_cli.guarantees.monitors: bounds vs truth (or y)
     if isinstance(backend, StoppableBackend):  # honoured inside long integrations, not only between steps
         backend.set_stop(lambda: stop.signal is not None)
     if wall_clock:
@@ -138,7 +138,7 @@ def closed_loop(scn, comp, sink, stop: StopFlag, progress=None, on_first_update=
             cmd = ctrl.step(t, y)
             if k == 0 and on_first_update is not None:
                 on_first_update()
-            before = info
+            before, y_before = info, y
             update.add(cmd.info, t, k)  # logged after u is applied
             guard.check(t, cmd.info)
             t_next = min(cmd.t_next, duration)
@@ -148,7 +148,7 @@ def closed_loop(scn, comp, sink, stop: StopFlag, progress=None, on_first_update=
             y, info = backend.advance(cmd.u, until=t_next)
             update()
             log_interval(sink, t, k, cmd, info)
-            log_topics(sink, t, k, monitor.update(t, t_next, cmd, before, info))
+            log_topics(sink, t, k, monitor.update(t, t_next, cmd, before, info, y_before, y))
             if progress is not None:
                 progress(t_next)
             t, k = t_next, k + 1

@@ -32,6 +32,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from rampc_cli.guarantees.check import check_record
+from rampc_cli.guarantees.monitors import backend_knows, run_verdict
 from rampc_cli.interfaces import RecordSink
 from rampc_cli.record.rundir import RunDir, git_commit, utc_now, versions
 from rampc_cli.record.sink import Fanout, RunMeta
@@ -119,6 +120,7 @@ class Run:
             facts.join()
             manifest = rd.start_manifest(scn.name, source, argv, labels)
             manifest["check"] = check_record(scn)  # rampc_cli.guarantees: what the controller can promise
+            manifest["monitors"] = backend_knows(scn)  # truth | measurement | None (no monitors)
         except BaseException as exc:
             stop.starting = False
             for sink in early:  # never opened: the child just exits
@@ -210,6 +212,9 @@ class Run:
         self.wall = time.perf_counter() - self.t_wall
         self.manifest.update(status=self.status, ending=self.ending, ended=utc_now(),
                              wall_time_s=round(self.wall, 4), error=self.error, rerun=self.rerun_dest)
+        self.manifest.setdefault("broken", None)
+        self.manifest["verdict"] = run_verdict(self.manifest.get("check"), self.manifest.get("monitors"),
+                                               self.manifest["broken"])
         if self.stop.later:
             self.manifest["signals_during_shutdown"] = self.stop.later
         self.rd.write_json(self.rd.manifest_path, self.manifest)
@@ -231,23 +236,27 @@ def describe(exc: BaseException) -> str:
 def record_metrics(rd: RunDir, sinks: list, manifest: dict) -> dict:
     """The run's metrics from its record alone (written to ``metrics.json``; ``{}`` for an
     empty record, none without one): the MCAP, or the record a sink kept in memory
-    (``--log summary``; the manifest then says ``log: summary``)."""
+    (``--log summary``; the manifest then says ``log: summary``). The manifest's ``broken``
+    (the first broken monitor bound, :func:`~rampc_cli.guarantees.monitors.first_broken`)
+    comes from the same record."""
+    from rampc_cli.guarantees.monitors import first_broken
+
     metrics = {}
     memory = [s.log() for s in sinks if isinstance(s, RecordSink)]
+    log = None
     if memory:
-        from rampc_cli.analysis.metrics import compute_metrics
-
         manifest["log"] = "summary"  # no log.mcap: the metrics are the record
-        if memory[0].messages:
-            metrics = compute_metrics(memory[0])
-        rd.write_json(rd.metrics_path, metrics)
+        log = memory[0]
     elif rd.mcap.exists():
-        from rampc_cli.analysis.metrics import compute_metrics  # after the loop: start-up
-        from rampc_cli.record.mcap_read import read_mcap
+        from rampc_cli.record.mcap_read import read_mcap  # after the loop: start-up
 
         log = read_mcap(rd.mcap)
+    if log is not None:
+        from rampc_cli.analysis.metrics import compute_metrics
+
         if log.messages:
             metrics = compute_metrics(log)
+            manifest["broken"] = first_broken(log)
         rd.write_json(rd.metrics_path, metrics)
     return metrics
 

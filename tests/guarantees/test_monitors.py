@@ -5,11 +5,14 @@ break; inside Ω no bound may break over 10 000 estimator samples."""
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from conftest import SCENARIOS, rampc_in_process
-from rampc_cli.guarantees.monitors import MAX_EVENTS, guarantee_note
+from rampc_cli.guarantees.monitors import MAX_EVENTS, run_verdict
 from rampc_cli.record.mcap_read import read_mcap
 from rampc_cli.runner import execute
 from rampc_cli.scenario import load_scenario
@@ -74,8 +77,138 @@ def test_the_run_says_a_bound_broke(tmp_path):
     res = rampc_in_process("run", AMPC, "--out", tmp_path, "--rerun", "off", "--duration", "1",
                            "--set", "disturbance.amplitude=[3, 3]")
     assert res.returncode == 0, res.stderr
-    line = next(t for t in res.stdout.splitlines() if t.startswith("monitors:"))
-    assert "no guarantee claimed" in line and "estimation_error" in line
-    note = guarantee_note({"monitors.w_set.violations": 3}, {"guaranteed": True})
-    assert note == "monitors: its controller claims a guarantee (rampc check) and broke a monitored bound: w_set ×3"
-    assert guarantee_note({"monitors.w_set.violations": 0}, {"guaranteed": True}) is None
+    lines = res.stdout.splitlines()
+    assert lines[-2].startswith("verdict: broken at t = ") and lines[-2].endswith(")")
+    run_dir = lines[-1]
+    manifest = json.loads((Path(run_dir) / "manifest.json").read_text())
+    b = manifest["broken"]
+    # the first violation in the record, found here from the /monitor topics themselves
+    log = read_mcap(Path(run_dir) / "log.mcap")
+    firsts = {}
+    for topic in log.topics():
+        if topic.startswith("/monitor/"):
+            bad = [(t, m["ratio"]) for t, m in zip(log.times[topic], log.messages[topic])
+                   if (m["ratio"] > 1 + 1e-9 if m["bound"] > 0 else m["ratio"] > 1e-9)]
+            if bad:
+                firsts[topic.split("/")[2]] = bad[0]
+    name = min(firsts, key=lambda k: (firsts[k][0], k))
+    assert (b["monitor"], b["t"], b["ratio"]) == (name, firsts[name][0], firsts[name][1])
+    assert lines[-2] == f"verdict: broken at t = {b['t']:.4g} s by {name} (ratio {b['ratio']:.3g})"
+    assert manifest["verdict"] == lines[-2][len("verdict: "):]
+
+
+def test_the_verdict_line_is_exactly_one_of_three():
+    g = {"verdict": "guaranteed", "guaranteed": True}
+    h = {"verdict": "heuristic: l_x only sampled", "guaranteed": False}
+    hit = {"t": 0.75, "monitor": "model_mismatch", "ratio": 8.88}
+    assert run_verdict(g, "truth", None) == "guaranteed (monitors held)"
+    assert run_verdict(h, "truth", None) == "heuristic: l_x only sampled"
+    assert run_verdict(g, None, None) == "heuristic: no monitors on this backend (the check says guaranteed)"
+    assert run_verdict(g, "truth", hit) == run_verdict(h, "measurement", hit) == \
+        "broken at t = 0.75 s by model_mismatch (ratio 8.88)"  # a broken bound is broken
+
+
+# -- pincherx_sim: the truth is the servos ------------------------------------------------------
+
+PINCHERX = str(SCENARIOS / "pincherx_reach.yaml")
+
+
+def test_pincherx_reach_breaks_ch4_lemma2_at_every_step(tmp_path):
+    """Issue 23: on the simulated arm ‖x(t_{k+1}) − z_k(t_{k+1})‖ ≤ Tφ(T) = 0.0675 fails at
+    every step, by up to 8.9×; the monitors must say so (today: no monitor on this backend)."""
+    out, log = run(tmp_path, PINCHERX)
+    seg = log.messages["/truth/segment"]
+    x0 = np.array([m["x"][0] for m in seg])
+    x1 = np.array([m["x"][-1] for m in seg])
+    sigma = np.array([m["sigma"] for m in log.messages["/estimator/sigma"]])
+    u = np.array([m["u"] for m in log.messages["/plant/u"]])
+    T, bound = 0.75, 0.0675  # Tφ(T) = 0.75 · 0.01 · (2 + 6) · (0.75 + 0.375)
+    at_samples = np.abs(x1 - x0 - T * (sigma + u)).max(axis=1) / bound  # ‖·‖∞, by hand
+    assert np.all(at_samples > 1) and at_samples.max() == pytest.approx(8.88, abs=0.01)
+    mm = log.messages["/monitor/model_mismatch"]
+    assert len(mm) == len(seg) and all(m["bound"] == pytest.approx(bound) for m in mm)
+    # the monitor takes the dense truth: never below the residual at the sample time
+    assert all(m["ratio"] >= r - 1e-9 for m, r in zip(mm, at_samples))
+    assert out.metrics["monitors.model_mismatch.violations"] == len(seg)
+    manifest = out.run_dir.read_manifest()
+    assert manifest["monitors"] == "truth"
+    assert manifest["broken"]["t"] == 0.0 and manifest["verdict"].startswith("broken at t = 0 s by ")
+    assert "/monitor/input_excursion" in log.topics() and "/monitor/state_excursion" in log.topics()
+
+
+def test_pincherx_sim_true_rate_is_the_derivative_of_its_true_path():
+    """``segment_xdot`` (J(q) q̇ of the servo model, vibration included) against central
+    differences of a finely sampled true path."""
+    from rampc_cli.scenario import load_scenario
+
+    scn = load_scenario(PINCHERX, ["backend.dense_points=1501"])
+    plant = scn.plant.build()
+    from rampc_cli.backends.disturbances import build_disturbance
+
+    be = scn.backend.build(plant, build_disturbance(scn.disturbance, plant.n), scn.plant.x0)
+    be.reset(0)
+    for k in range(2):
+        _, info = be.advance(np.array([-6.0, 6.0, 6.0]), until=0.75 * (k + 1))
+        ts, xs = info["segment"]
+        fd = np.gradient(xs, ts, axis=0)[1:-1]
+        xdot = np.asarray(info["segment_xdot"])[1:-1]
+        assert np.max(np.abs(fd - xdot)) < 0.02 * np.max(np.abs(xdot)), k
+        assert np.max(np.abs(xdot)) > 50.0  # mm/s: far beyond |u| ≤ 6 (vibration, profile)
+
+
+def test_sigma_error_compares_sigma_with_f_plus_delta(tmp_path):
+    """poly2_eampc under Δ = 3 sin(2π·20 t) (a whole number of periods per T = 0.05 s, so σ_k
+    cannot see it): against the nominal f σ looks fine (ratio < 1), against f + Δ it is not.
+    Recomputed here from the record with the plant's equations written out."""
+    sets = ["disturbance.type=sinusoid", "disturbance.amplitude=[3, 3]", "disturbance.frequency=20"]
+    out, log = run(tmp_path, str(SCENARIOS / "poly2_eampc.yaml"), sets, duration=1.0)
+    seg, sig = log.messages["/truth/segment"], log.messages["/estimator/sigma"]
+    true_r, nominal_r = [], []
+    for s, g in zip(seg, sig):
+        t, x = np.asarray(s["t"]), np.asarray(s["x"])
+        f = np.column_stack([0.1 * x[:, 0] ** 2 - 0.25 * x[:, 1], 0.5 * x[:, 0] - 0.1 * x[:, 1] ** 3])
+        delta = 3.0 * np.sin(2 * np.pi * 20.0 * t)[:, None] * np.ones((1, 2))
+        phi = 2.5 * (12.5 + 10.0) * (t - t[0] + 0.04 * 0.05)  # φ(τ) = l_x (f_max + max‖Bu‖∞)(τ + ΓT)
+        true_r.append(np.max(np.abs(f + delta - g["sigma"]).max(axis=1) / phi))
+        nominal_r.append(np.max(np.abs(f - g["sigma"]).max(axis=1) / phi))
+    assert max(nominal_r) < 1.0 < max(true_r)
+    assert out.metrics["monitors.sigma_error.worst_ratio"] == pytest.approx(max(true_r), rel=1e-6)
+    assert out.metrics["monitors.sigma_error.violations"] == sum(r > 1 + 1e-9 for r in true_r)
+
+
+# -- LAMPC: Ch. 3 Lemma 1 -----------------------------------------------------------------------
+
+CRANE = str(SCENARIOS / "crane_lampc.yaml")
+
+
+def _crane_f(x, u):
+    g, b = 9.81, 0.2
+    return np.array([x[1], u[0], x[3], -g * np.sin(x[2]) - u[0] * np.cos(x[2]) - b * x[3]])
+
+
+def _lam_ratios(log, sigma):
+    L_f = log.messages["/lampc/tightening"][0]["L_f"]
+    out = []
+    for s, p, u, iv in zip(log.messages["/truth/segment"], log.messages["/controller/prediction"],
+                           log.messages["/plant/u"], log.messages["/lampc/interval"]):
+        t, x = np.asarray(s["t"]), np.asarray(s["x"])
+        xbar, tau = np.asarray(p["x"][0]), t - t[0]
+        dx = _crane_f(xbar, np.asarray(u["u"]))
+        D = np.linalg.norm(dx) * (t[-1] - t[0])
+        bound = D * (np.exp(L_f * tau) - 1) + sigma * np.exp(L_f * tau)
+        if abs(t[-1] - t[0] - iv["dt0"]) < 1e-12:  # a full interval: the lemma's ε_k at its end
+            assert bound[-1] == pytest.approx(iv["epsilon_k"], rel=1e-6)
+        out.append(np.max(np.linalg.norm(x - xbar - tau[:, None] * dx, axis=1) / bound))
+    return np.array(out)
+
+
+def test_lampc_lemma1_monitor_holds_as_shipped_and_breaks_with_more_noise(tmp_path):
+    out, log = run(tmp_path, CRANE, duration=2.0)
+    r = _lam_ratios(log, 0.05)
+    assert len(log.messages["/monitor/lam_error"]) == len(r) > 3
+    assert out.metrics["monitors.lam_error.worst_ratio"] == pytest.approx(r.max(), rel=1e-6)
+    assert out.metrics["monitors.lam_error.violations"] == 0 and r.max() < 1
+    # noise four times the σ the controller assumes: e(t_k) = −ω already exceeds σ
+    loud, log2 = run(tmp_path / "loud", CRANE, ["noise.radius=0.2"], duration=2.0)
+    r2 = _lam_ratios(log2, 0.05)
+    assert loud.metrics["monitors.lam_error.violations"] == int(np.sum(r2 > 1 + 1e-9)) > 0

@@ -16,6 +16,7 @@ class DynamixelConfig(Strict):
     type: Literal["dynamixel"] = "dynamixel"
     # a run moves a real robot: `rampc run` refuses it without --armed before touching the bus
     moves_hardware: ClassVar[bool] = True
+    knows: ClassVar[str] = "measurement"  # rampc_cli.guarantees.monitors: y only, never Δ
     port: str = Field(default="/dev/ttyUSB0",
                       description="serial port of the U2D2 (Linux /dev/ttyUSB0; an emulator prints its /dev/pts/N)")
     baud_rate: Literal[57600, 115200, 1000000, 2000000, 3000000, 4000000] = Field(
@@ -83,6 +84,19 @@ class DynamixelConfig(Strict):
         if problems:
             raise ValueError("\n".join(problems))
         return self
+
+    def measurement_radius(self, plant) -> float:
+        """ω̄ with ``‖y − FK(q) + p_ref‖₂ ≤ ω̄`` for the encoder rounding (``|q_enc − q| ≤``
+        half a tick per joint): turning joint i by e moves the gripper by a chord
+        ``≤ R_i |e|``, ``R_i`` the largest distance from its axis to the gripper (waist and
+        shoulder: ``reach()``; elbow: forearm + wrist-to-gripper; wrist: wrist-to-gripper),
+        so by the triangle inequality ``ω̄ = (tick/2) Σ_i R_i`` (analytic, in mm). The
+        kinematic model itself is taken as exact (a link-length error is not in it)."""
+        from rampc_cli.dxl.xl430 import RAD_PER_TICK
+
+        arm = plant.arm
+        R = (arm.reach(), arm.reach(), arm.l_fore + arm.l_ee, arm.l_ee)
+        return 0.5 * RAD_PER_TICK * float(sum(R))
 
     def build(self, plant, disturbance, x0):
         from rampc_cli.backends.dynamixel.backend import DynamixelBackend
