@@ -22,6 +22,7 @@ import numpy as np
 from pydantic import Field, FiniteFloat, PositiveFloat, PositiveInt
 
 from rampc_cli.backends.delay import COMPUTE_DELAY_FIELD, ComputeDelay
+from rampc_cli.backends.disturbances import Zero
 from rampc_cli.config.base import Strict
 from rampc_cli.plants.base import Plant, saturate
 
@@ -137,9 +138,19 @@ class SimBackend:
         return self.x.copy(), info
 
     def rates(self, ts, xs, u) -> np.ndarray:
-        """The true ``ẋ = f(x, u) + Δ(t, x)`` at the segment's points (k, n)."""
-        f, delta = self._f, self.delta
-        return np.array([f(x, u) + delta(t, x) for t, x in zip(ts, xs)])
+        """The true ``ẋ = f(x, u) + Δ(t, x)`` at the segment's points (k, n); ``f`` in one
+        call for all of them (the matrices, the numpy twin, or one CasADi call on the
+        columns)."""
+        p = self.plant
+        if p.is_linear:
+            F = xs @ np.asarray(p.A, float).T + np.asarray(p.B, float) @ u
+        elif getattr(p, "drift_fast", None) is not None:
+            F = np.array([p.drift_fast(x) for x in xs]) + p.input_matrix @ u
+        else:
+            F = np.asarray(p.f(xs.T, u), float).T.reshape(xs.shape)
+        if isinstance(self.delta, Zero):
+            return F
+        return F + np.array([self.delta(t, x) for t, x in zip(ts, xs)])
 
     def _stopped(self, u, until: float, events: list):
         """A stop request inside the integration: the state stays at the interval's start

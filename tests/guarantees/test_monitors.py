@@ -212,3 +212,100 @@ def test_lampc_lemma1_monitor_holds_as_shipped_and_breaks_with_more_noise(tmp_pa
     loud, log2 = run(tmp_path / "loud", CRANE, ["noise.radius=0.2"], duration=2.0)
     r2 = _lam_ratios(log2, 0.05)
     assert loud.metrics["monitors.lam_error.violations"] == int(np.sum(r2 > 1 + 1e-9)) > 0
+
+
+# -- the verdict in the run index and rampc show -------------------------------------------------
+
+def test_broken_is_a_manifest_field_a_runs_column_and_a_show_line(tmp_path):
+    import sqlite3
+
+    from rampc_cli.record.index import INDEX_FILE, SCHEMA
+
+    root = tmp_path / "runs"
+    for path, dur in ((PINCHERX, None), (str(SCENARIOS / "poly2_eampc.yaml"), 0.5),
+                      (str(SCENARIOS / "aircraft_tube.yaml"), 0.5)):
+        args = ["run", path, "--out", root, "--rerun", "off"] + (["--duration", dur] if dur else [])
+        res = rampc_in_process(*args)
+        assert res.returncode == 0, res.stderr
+        verdict = res.stdout.splitlines()[-2]
+        m = json.loads((Path(res.stdout.splitlines()[-1]) / "manifest.json").read_text())
+        assert verdict == f"verdict: {m['verdict']}"
+        if m["broken"]:
+            assert m["verdict"].startswith(f"broken at t = {m['broken']['t']:.4g} s by {m['broken']['monitor']}")
+        elif m["check"]["guaranteed"]:
+            assert m["verdict"] == "guaranteed (monitors held)"
+        else:
+            assert m["verdict"] == m["check"]["verdict"] and m["verdict"].startswith("heuristic: ")
+
+    def listed():
+        res = rampc_in_process("runs", root, "--columns", "scenario,verdict,broken", "--format", "json")
+        assert res.returncode == 0, res.stderr
+        return {r["scenario"]: (r["verdict"], r["broken"]) for r in json.loads(res.stdout)}
+
+    rows = listed()
+    manifests = {json.loads(p.read_text())["scenario"]: json.loads(p.read_text())
+                 for p in root.glob("*/*/manifest.json")}
+    assert set(rows) == {"pincherx_reach", "poly2_eampc", "aircraft_tube"}
+    b = manifests["pincherx_reach"]["broken"]
+    assert rows["pincherx_reach"] == ("broken", f"model_mismatch at t=0 s (ratio {b['ratio']:.3g})")
+    assert b["monitor"] == "model_mismatch" and b["t"] == 0.0
+    for name in ("poly2_eampc", "aircraft_tube"):
+        m = manifests[name]
+        want = "broken" if m["broken"] else ("guaranteed" if m["check"]["guaranteed"] else "heuristic")
+        assert rows[name][0] == want
+    # the index is a cache: gone, or of the previous schema, it is rebuilt from the manifests
+    (root / INDEX_FILE).unlink()
+    assert listed() == rows
+    with sqlite3.connect(root / INDEX_FILE) as db:
+        db.execute("UPDATE meta SET value = ? WHERE key = 'schema'", (str(SCHEMA - 1),))
+        db.execute("UPDATE runs SET row = '{}'")
+    assert listed() == rows
+    table = rampc_in_process("runs", root).stdout.splitlines()
+    assert "broken" in table[0].split() and any("model_mismatch at t=0 s" in line for line in table)
+    show = rampc_in_process("show", next(root.glob("pincherx_reach/*")))
+    assert show.returncode == 0, show.stderr
+    lines = show.stdout.splitlines()
+    assert f"verdict:   {manifests['pincherx_reach']['verdict']}" in lines
+    assert f"broken:    model_mismatch at t=0 s (ratio {b['ratio']:.3g})" in lines
+
+
+# -- hardware (the dynamixel backend on the servo-bus emulator): only what y shows ---------------
+
+def test_hardware_monitors_use_y_only_with_twice_the_noise_radius_as_slack(tmp_path):
+    import os
+    import subprocess
+
+    pytest.importorskip("dynamixel_sdk")
+    from conftest import rampc_cmd
+    from rampc_cli.dxl.emulator import ServoBusEmulator
+    from rampc_cli.plants.pincherx.kinematics import PincherArm
+
+    hw = SCENARIOS / "pincherx_reach_hw.yaml"
+    q0 = list(load_scenario(str(hw)).plant.q0) + [0.0]
+    env = {k: v for k, v in os.environ.items() if k != "RAMPC_ARMED"}
+    with ServoBusEmulator(q0=q0, seed=0) as emu:
+        proc = subprocess.run(rampc_cmd("run", hw, "--armed", "--set", f"backend.port={emu.port}",
+                                        "--set", "backend.retries=10", "--set", "controller.solver=online",
+                                        "--set", "backend.on_exit=torque_off", "--rerun", "off",
+                                        "--out", tmp_path, "--duration", "3.0"),
+                              capture_output=True, text=True, timeout=180, env=env)
+    assert proc.returncode == 0, proc.stderr
+    run_dir = Path(proc.stdout.strip().splitlines()[-1])
+    log = read_mcap(run_dir / "log.mcap")
+    manifest = json.loads((run_dir / "manifest.json").read_text())
+    assert manifest["monitors"] == "measurement"
+    # no monitor claims the truth (Δ, the dense path) on hardware
+    assert {t for t in log.topics() if t.startswith("/monitor/")} == {"/monitor/model_mismatch_y",
+                                                                      "/monitor/input_excursion"}
+    a = PincherArm()
+    reach = np.hypot(a.a_up, a.a_off) + a.l_fore + a.l_ee
+    omega = 0.5 * (2 * np.pi / 4096) * (2 * reach + a.l_fore + 2 * a.l_ee)  # half a tick per joint
+    mm = log.messages["/monitor/model_mismatch_y"]
+    assert len(mm) == 4 and all(m["bound"] == pytest.approx(0.0675 + 2 * omega, rel=1e-9) for m in mm)
+    y = np.array([m["y"] for m in log.messages["/plant/y"]])
+    sigma = np.array([m["sigma"] for m in log.messages["/estimator/sigma"]])
+    u = np.array([m["u"] for m in log.messages["/plant/u"]])
+    by_hand = np.abs(y[1:] - y[:-1] - 0.75 * (sigma[:len(y) - 1] + u[:len(y) - 1])).max(axis=1)
+    assert np.allclose([m["value"] for m in mm[:len(by_hand)]], by_hand, rtol=1e-9, atol=1e-12)
+    assert manifest["verdict"] == run_verdict(manifest["check"], "measurement", manifest["broken"])
+    assert (manifest["broken"] is None) == all(m["ratio"] <= 1 + 1e-9 for m in mm)
