@@ -340,6 +340,10 @@ def _step_info(c: _Checker, info, n: int, m: int, advance: bool) -> None:
         c.require(_shape(xs) == (len(ts), n) and np.all(np.diff(ts) > 0), contract,
                   f"info['segment']: x has shape {_shape(xs)} for {len(ts)} increasing times, "
                   f"expected ({len(ts)}, {n})")
+        if "segment_xdot" in info:
+            c.require(_shape(info["segment_xdot"]) == (len(ts), n), contract,
+                      f"info['segment_xdot'] has shape {_shape(info['segment_xdot'])}, expected "
+                      f"({len(ts)}, {n}): the true ẋ at each segment point")
     _events(c, contract, info.get("events", []))
 
 

@@ -196,8 +196,10 @@ class StepInfo(TypedDict, total=False):
     measurement noise (set by :class:`rampc_cli.backends.noisy.NoisyBackend`). From
     ``advance`` also: ``u_applied`` (m,) the input held over the interval (after
     saturation); ``segment`` ``(t (k,), x (k, n))`` the dense true trajectory over it.
-    Optional: ``events`` [(level, message)]; ``topics`` {topic: message} about the sample
-    time (logged with ``/truth/x``, and once more for the state the loop ends in);
+    Optional: ``segment_xdot`` (k, n) the true ``ẋ`` at the segment's points (a backend that
+    knows the truth: the run-time monitors' ``f + Δ``); ``events`` [(level, message)];
+    ``topics`` {topic: message} about the sample time (logged with ``/truth/x``, and once
+    more for the state the loop ends in);
     ``interval_topics`` {topic: message} about the held interval (logged with
     ``/plant/u``); ``done`` True ends the run early (``done_reason`` says why). The runner
     reads nothing else: a signal worth keeping goes into ``topics``/``interval_topics``.
@@ -208,6 +210,7 @@ class StepInfo(TypedDict, total=False):
     omega: np.ndarray
     u_applied: np.ndarray
     segment: tuple[np.ndarray, np.ndarray]
+    segment_xdot: np.ndarray
     events: list[tuple[str, str]]
     topics: dict[str, dict[str, Any]]
     interval_topics: dict[str, dict[str, Any]]

@@ -157,21 +157,21 @@ def test_pincherx_sim_true_rate_is_the_derivative_of_its_true_path():
 
 
 def test_sigma_error_compares_sigma_with_f_plus_delta(tmp_path):
-    """poly2_eampc under Δ = 3 sin(2π·20 t) (a whole number of periods per T = 0.05 s, so σ_k
-    cannot see it): against the nominal f σ looks fine (ratio < 1), against f + Δ it is not.
+    """Issue 23's case: poly2_eampc under Δ = 3 sin(0.4πt) on both states. Against the nominal
+    f the ratio is 1.06 (what sigma_error logged); against f + Δ, the plant simulated, 25.6.
     Recomputed here from the record with the plant's equations written out."""
-    sets = ["disturbance.type=sinusoid", "disturbance.amplitude=[3, 3]", "disturbance.frequency=20"]
-    out, log = run(tmp_path, str(SCENARIOS / "poly2_eampc.yaml"), sets, duration=1.0)
+    sets = ["disturbance.type=sinusoid", "disturbance.amplitude=[3, 3]", "disturbance.frequency=0.2"]
+    out, log = run(tmp_path, str(SCENARIOS / "poly2_eampc.yaml"), sets)
     seg, sig = log.messages["/truth/segment"], log.messages["/estimator/sigma"]
     true_r, nominal_r = [], []
     for s, g in zip(seg, sig):
         t, x = np.asarray(s["t"]), np.asarray(s["x"])
         f = np.column_stack([0.1 * x[:, 0] ** 2 - 0.25 * x[:, 1], 0.5 * x[:, 0] - 0.1 * x[:, 1] ** 3])
-        delta = 3.0 * np.sin(2 * np.pi * 20.0 * t)[:, None] * np.ones((1, 2))
+        delta = 3.0 * np.sin(2 * np.pi * 0.2 * t)[:, None] * np.ones((1, 2))
         phi = 2.5 * (12.5 + 10.0) * (t - t[0] + 0.04 * 0.05)  # φ(τ) = l_x (f_max + max‖Bu‖∞)(τ + ΓT)
         true_r.append(np.max(np.abs(f + delta - g["sigma"]).max(axis=1) / phi))
         nominal_r.append(np.max(np.abs(f - g["sigma"]).max(axis=1) / phi))
-    assert max(nominal_r) < 1.0 < max(true_r)
+    assert max(nominal_r) == pytest.approx(1.06, abs=0.01) and max(true_r) == pytest.approx(25.6, abs=0.05)
     assert out.metrics["monitors.sigma_error.worst_ratio"] == pytest.approx(max(true_r), rel=1e-6)
     assert out.metrics["monitors.sigma_error.violations"] == sum(r > 1 + 1e-9 for r in true_r)
 
