@@ -99,8 +99,7 @@ class Omega:
 
 class Monitors:
     """The monitors of one run; :meth:`update` is called once per loop step. ``knows``: what
-    the backend knows (``None``: no monitors, ``active`` False); ``first``: the first broken
-    bound ``{t, monitor, ratio}`` or None."""
+    the backend knows (``None``: no monitors, ``active`` False)."""
 
     def __init__(self, scn, plant, controller):
         """Inactive without a backend that declares ``knows`` (a loop driven by stand-ins,
@@ -111,7 +110,6 @@ class Monitors:
         self.active = self.knows is not None
         self.events: dict[str, int] = {}
         self.items: list = []
-        self.first: dict | None = None
         if self.active:
             theory = theory_of(scn.controller)
             items = [StateExcursion(plant), InputExcursion(plant),
@@ -122,8 +120,6 @@ class Monitors:
         r = ratio(float(value), float(bound))
         out.append((f"/monitor/{name}", {"value": float(value), "bound": float(bound), "ratio": r}))
         if r > 1 + TOL if bound > 0 else r > TOL:
-            if self.first is None:
-                self.first = {"t": float(t), "monitor": name, "ratio": float(r)}
             n = self.events.get(name, 0) + 1
             self.events[name] = n
             if n <= MAX_EVENTS:
