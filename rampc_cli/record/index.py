@@ -281,7 +281,7 @@ def sweep_row(sweep_dir: Path, point: dict) -> dict:
            "scenario": Path(str(definition.get("scenario") or "")).stem or None,
            "plant": None, "controller": None, "backend": None, "seed": point.get("seed"),
            "status": point.get("status"), "ending": point.get("status"), "verdict": "—",
-           "created": sweep.get("created"), "tags": [], "note": point.get("error"),
+           "broken": None, "created": sweep.get("created"), "tags": [], "note": point.get("error"),
            "sweep": sweep_dir.name}
     return {**metrics, **grid, **row}
 
