@@ -313,7 +313,7 @@ def test_run_output_planned_and_simulated_time_quiet_and_verbose(tmp_path):
 
 def test_quiet_never_hides_an_error(tmp_path):
     proc = rampc_in_process("run", SCENARIOS / "pincherx_reach_hw.yaml", "--out", tmp_path,
-                            "--rerun", "off", "-q", "--set", f"backend.port={tmp_path}/no-such-port")
+                            "--rerun", "off", "-q", "--armed", "--set", f"backend.port={tmp_path}/no-such-port")
     assert proc.returncode == 1
     assert len(proc.stdout.splitlines()) == 1  # still only the run directory on stdout
     assert "error:" in proc.stderr and "no-such-port" in proc.stderr
