@@ -484,11 +484,11 @@ def _controller_reset(c: _Checker, ctrl, scn, plant) -> None:
 
 
 def _sim_backend(scn, plant):
-    from rampc_cli.backends.disturbances import build_disturbance
+    from rampc_cli.backends.disturbances import plant_disturbance
     from rampc_cli.backends.noisy import NoisyBackend
 
     noise, n = scn.noise, plant.n
-    inner = scn.backend.build(plant, build_disturbance(scn.disturbance, n), scn.plant.x0)
+    inner = scn.backend.build(plant, plant_disturbance(scn.disturbance, plant), scn.plant.x0)
     return NoisyBackend(inner, lambda rng: noise.build(n, rng))
 
 

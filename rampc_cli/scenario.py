@@ -81,7 +81,10 @@ def cross_field_problems(parts: dict, duration: float | None) -> list[str]:
     paths = [path for path in PARTS if parts.get(path) is not None]
     problems: list[str] = []
     for path in paths:
-        problems += problems_of(parts[path], path, "size_problems", n, m)
+        if path == "disturbance":
+            problems += _disturbance_size_problems(parts[path], p, n, m)
+        else:
+            problems += problems_of(parts[path], path, "size_problems", n, m)
     ctrl = parts.get("controller")
     refused = under("controller", capability_problems(ctrl, p)) if ctrl is not None else []
     if not problems:  # what needs the plant assumes the sizes fit (a tube design builds it)
@@ -95,6 +98,20 @@ def cross_field_problems(parts: dict, duration: float | None) -> list[str]:
         symbol = "δ" if key == "period" else key
         problems.append(f"[controller.{key}] {symbol} = {period} s exceeds the duration {duration} s")
     return problems
+
+
+def _disturbance_size_problems(spec, plant, n: int, m: int) -> list[str]:
+    """The disturbance is sized ``p = plant.disturbance_size()``: ``n`` unless Δ enters
+    through an n×p ``plant.disturbance_input``, which each problem then names."""
+    from rampc_cli.backends.disturbances import disturbance_size_problems
+
+    size = getattr(plant, "disturbance_size", None)
+    p = size() if callable(size) else n
+    problems = under("disturbance", disturbance_size_problems(spec, p, m, n))
+    if p == n and getattr(plant, "disturbance_input", "additive") == "additive":
+        return problems
+    why = f" (Δ ∈ R^{p} enters as E Δ through the {n}×{p} matrix plant.disturbance_input)"
+    return [q.replace("one per state", "one per entry of Δ") + why for q in problems]
 
 
 class Scenario(Strict):

@@ -25,7 +25,7 @@ from typing import Annotated, Literal, Union
 import numpy as np
 from pydantic import Field
 
-from rampc_cli.config.base import Matrix, Strict, Vector, check_len
+from rampc_cli.config.base import Matrix, Strict, Vector, check_len, under
 
 
 @dataclass(frozen=True)
@@ -82,6 +82,39 @@ def delta_bounds(spec, lower, upper, norm: str = "2") -> DeltaBounds:
             total = total + p
         return total
     return spec.delta_bounds(lower, upper, norm)
+
+
+def plant_disturbance(spec, plant):
+    """The effective disturbance of ``plant``: ``(t, x) -> E Δ(t, x) ∈ Rⁿ`` where
+    ``E = plant.disturbance_input`` (n×p; ``None``: the identity, Δ added to every ``ẋ_i``).
+    What the simulator adds, the runner logs as ``delta`` and the theory calls Δ."""
+    E = getattr(plant, "disturbance_input", None)
+    if E is None:
+        return build_disturbance(spec, plant.n)
+    return Entered(np.asarray(E, float), build_disturbance(spec, E.shape[1]))
+
+
+def plant_delta_bounds(spec, plant, norm: str = "2") -> DeltaBounds:
+    """The :class:`DeltaBounds` of ``E Δ`` over the plant's ``X``: each bound of Δ times the
+    induced ``‖E‖`` (``‖E v‖ ≤ ‖E‖ ‖v‖``); ``exact`` only when ``E`` is the identity."""
+    b = delta_bounds(spec, plant.X.lower, plant.X.upper, norm)
+    E = getattr(plant, "disturbance_input", None)
+    if E is None or (E.shape[0] == E.shape[1] and np.array_equal(E, np.eye(E.shape[0]))):
+        return b
+    k = matrix_norm(E, norm)
+    return DeltaBounds(k * b.sup, k * b.at_zero, k * b.lip_x, k * b.lip_t, (k * b.dt[0], k * b.dt[1]),
+                       (k * b.dx[0], k * b.dx[1]), exact=False)
+
+
+def disturbance_size_problems(spec, p: int, m: int, n: int) -> list[str]:
+    """Size problems of a ``disturbance:`` value for ``Δ ∈ Rᵖ`` on a plant of ``n`` states
+    (``p = n`` unless the plant gives an n×p ``disturbance_input``): ``size_problems(p, m)``
+    of each part, and for ``affine_state`` a p×n matrix."""
+    if isinstance(spec, list):
+        return [q for i, s in enumerate(spec) for q in under(str(i), disturbance_size_problems(s, p, m, n))]
+    if isinstance(spec, AffineStateConfig):
+        return spec.size_problems(p, m, n)
+    return spec.size_problems(p, m) if isinstance(spec, Strict) else []
 
 
 class NoDisturbanceConfig(Strict):
@@ -148,10 +181,13 @@ class AffineStateConfig(Strict):
         return DeltaBounds(top + plus.sup, plus.at_zero, Mn + plus.lip_x, plus.lip_t, plus.dt,
                            (plus.dx[0], Mn + plus.dx[1]), exact=plus is ZERO_BOUNDS and lo.size <= 14)
 
-    def size_problems(self, n: int, m: int) -> list[str]:
+    def size_problems(self, n: int, m: int, states: int | None = None) -> list[str]:
+        """``matrix`` is n×states (Δ ∈ Rⁿ, x ∈ R^states; states = n unless the plant has a
+        disturbance input matrix), ``plus`` sized like Δ."""
+        cols = n if states is None else states
         shape = (len(self.matrix), *{len(r) for r in self.matrix})
-        problems = [f"[matrix] must be {n}×{n} (got shape {shape})"] if shape != (n, n) else []
-        return problems + super().size_problems(n, m)  # `plus`
+        problems = [f"[matrix] must be {n}×{cols} (got shape {shape})"] if shape != (n, cols) else []
+        return problems + under("plus", disturbance_size_problems(self.plus, n, m, cols))
 
 
 DISTURBANCES = (NoDisturbanceConfig, SinusoidConfig, AffineStateConfig)  # the catalogue
@@ -192,6 +228,16 @@ class Affine:
 
     def __call__(self, t, x):
         return self.M @ x + self.plus(t, x)
+
+
+class Entered:
+    """``E Δ(t, x)``: a disturbance Δ ∈ Rᵖ entering through the n×p matrix ``E``."""
+
+    def __init__(self, E, delta):
+        self.E, self.delta = E, delta
+
+    def __call__(self, t, x):
+        return self.E @ self.delta(t, x)
 
 
 class Sum:

@@ -127,9 +127,28 @@ def check_scenario(scn) -> Check:
               "not checked (its config declares no theory: docs/adding-a-component.md)", True)
         computation_delay(scn, c)
         return c
-    c = theory.check(scn, scn.plant.build())
+    plant = scn.plant.build()
+    c = theory.check(scn, plant)
+    disturbance_entry(plant, c)
     computation_delay(scn, c)
     return c
+
+
+def disturbance_entry(plant, c: Check) -> None:
+    """A plant whose Δ enters through an n×p matrix ``E`` (``ẋ = f + E Δ``) says so: every
+    bound of Δ in the check (θ, l_Δ, …) and every monitor is of the effective ``E Δ``."""
+    import numpy as np
+
+    E = getattr(plant, "disturbance_input", None)
+    if E is None:
+        return
+    n, p = E.shape
+    rows = "; ".join(", ".join(f"{v:g}" for v in r) for r in E)
+    c.add("assumptions", "how Δ enters: ẋ = f(x, u) + E Δ, E = plant.disturbance_input",
+          f"[{rows}] ({n}×{p})",
+          f"the plant; ‖E‖₂ = {np.linalg.norm(E, 2):.4g}, ‖E‖∞ = {np.linalg.norm(E, np.inf):.4g}",
+          f"Δ ∈ R^{p}; θ, l_Δ, b_Δ, … and the monitors are of the effective E Δ ∈ R^{n} "
+          "(its bounds: Δ's times ‖E‖)", how="analytic")
 
 
 def computation_delay(scn, c: Check) -> None:

@@ -50,9 +50,9 @@ def norm_order(norm: str):
 
 def disturbance_samples(scn, plant, per_axis: int = 5, times: int = 201):
     """Δ(t, x) on a grid of X × [0, duration]: ``(t (k,), x (k, n), Δ (k, n))``."""
-    from rampc_cli.backends.disturbances import build_disturbance
+    from rampc_cli.backends.disturbances import plant_disturbance
 
-    delta = build_disturbance(scn.disturbance, plant.n)
+    delta = plant_disturbance(scn.disturbance, plant)
     xs = grid(plant.X.lower, plant.X.upper, per_axis, cap=2000)
     ts = np.linspace(0.0, scn.duration, times)
     T, Xs = np.repeat(ts, len(xs)), np.tile(xs, (len(ts), 1))

@@ -39,7 +39,10 @@ class Plant:
     :class:`rampc_cli.interfaces.Plant` contract).
 
     ``A``, ``B`` are set when ``f(x, u) = A x + B u`` exactly; controllers then use exact
-    (matrix-exponential) discretisation and the QP path.
+    (matrix-exponential) discretisation and the QP path. ``disturbance_input`` (n×p ``E``)
+    is how the scenario's ``Δ ∈ Rᵖ`` enters, ``ẋ = f + E Δ``; what the simulator, the
+    runner's truth and the theory call Δ is then ``E Δ``
+    (:func:`rampc_cli.backends.disturbances.plant_disturbance`).
     """
 
     name: str
@@ -53,6 +56,7 @@ class Plant:
     A: np.ndarray | None = None
     B: np.ndarray | None = None
     constants: TheoryConstants = field(default_factory=TheoryConstants)
+    disturbance_input: np.ndarray | None = None  # n×p E in ẋ = f + E Δ (None: the identity)
 
     @property
     def n(self) -> int:
@@ -146,6 +150,10 @@ class PlantConfigBase(Strict):
     def box_size_problems(self, n: int, m: int) -> list[str]:
         """Size problems of the fields the boxes are made of (before the boxes are built)."""
         return []
+
+    def disturbance_size(self) -> int:
+        """``p``, the size of the scenario's Δ (``n`` unless Δ enters through an n×p matrix)."""
+        return self.n_states
 
     def size_problems(self, n: int, m: int) -> list[str]:
         problems: list[str] = []

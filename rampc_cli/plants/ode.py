@@ -29,9 +29,16 @@ define             ``{name: expression}``, in order (e.g. an Arrhenius rate)
 rhs                ``{state name: expression}``: ``ẋ_i``, one per state
 x0                 initial state (in X); every expression must be finite there
 time               ``continuous`` (the only form: a discrete map is refused, see below)
-disturbance_input  ``additive``: Δ(t, x) is added to every ``ẋ_i`` (the only form)
+disturbance_input  ``additive`` (default): Δ(t, x) ∈ Rⁿ is added to every ``ẋ_i``; or an
+                   n×p matrix ``E``: ``ẋ = f(x, u) + E Δ(t, x)`` with the scenario's Δ ∈ Rᵖ
 constants          ``{l_x, l_u, L_f, f_max}`` you know for f (they enable ampc, eampc, …)
 =================  ======================================================================
+
+With a matrix ``E`` the scenario's ``disturbance:`` is sized p (a sinusoid's amplitude has p
+entries, an ``affine_state`` matrix is p×n); what the simulator adds, what the runner logs as
+``/truth/…delta`` and what the monitors and the controllers' theory call Δ is the
+effective n-vector ``E Δ`` (its bounds: those of Δ times ``‖E‖``,
+:func:`rampc_cli.backends.disturbances.plant_delta_bounds`). ``rampc check`` states it.
 
 Nothing in the file is ever run as Python: the expressions are parsed with :mod:`ast`,
 only whitelisted node types are accepted, and each is mapped to one CasADi SX operation.
@@ -45,8 +52,11 @@ The class-level facts (``OdeConfig.n_states``, ``provides``, the ``rampc list`` 
 are those of :meth:`OdeConfig.example`, a damped normalised pendulum; a scenario's plant
 has its own, from its expressions.
 
-Not supported (refused at validation): ``time: discrete`` (the controllers and the
-simulator integrate a continuous-time ``f``), a disturbance input matrix.
+Not supported (refused at validation): ``time: discrete``. The controllers, their
+guarantees (the dissertation's sampled-data setting: a continuous-time ``ẋ = f(x, u)``
+under a zero-order hold) and the simulator are for continuous time; a zero-order-hold
+model ``x⁺ = A_d x + B_d u`` at period ``T`` is the ODE ``ẋ = A x + B u`` with
+``A = logm(A_d)/T``, ``B = (A_d − I)⁻¹ A B_d`` (docs/your-own-system.md).
 """
 
 from __future__ import annotations
@@ -75,6 +85,14 @@ ca = lazy("casadi")
 Identifier = Annotated[str, StringConstraints(pattern=r"^[A-Za-z_][A-Za-z0-9_]*$", max_length=40)]
 MAX_STATES = 50
 Expression = Annotated[str, StringConstraints(max_length=100_000)]  # the grammar says more past 2000
+
+
+DISCRETE_REFUSED = (
+    "[time] a discrete map x⁺ = f(x, u) is not supported: the controllers, their guarantees (the "
+    "dissertation's sampled-data setting, a continuous-time ẋ = f(x, u) under a zero-order hold) "
+    "and the simulator are for continuous time; write the ODE and leave time: continuous (a "
+    "zero-order-hold x⁺ = A_d x + B_d u at period T is ẋ = A x + B u with A = logm(A_d)/T, "
+    "B = (A_d − I)⁻¹ A B_d; see docs/your-own-system.md)")
 
 
 class SignalSpec(Strict):
@@ -168,8 +186,8 @@ class OdeConfig(PlantConfigBase):
     rhs: dict[Identifier, Expression] = Field(description="ẋ_i for each state name, an expression")
     x0: Vector = Field(description="initial state, in the order of states")
     disturbance_input: Union[Literal["additive"], Matrix] = Field(
-        default="additive", description="how Δ enters: 'additive', added to every ẋ_i (the only "
-                                        "form; an input matrix is refused)")
+        default="additive", description="how Δ enters: 'additive' (Δ ∈ Rⁿ added to every ẋ_i) "
+                                        "or an n×p matrix E (ẋ = f + E Δ, the scenario's Δ ∈ Rᵖ)")
     constants: OdeConstants = Field(default_factory=OdeConstants,
                                     description="constants of f you know: l_x, l_u, L_f, f_max")
 
@@ -201,17 +219,31 @@ class OdeConfig(PlantConfigBase):
         if not problems:
             problems = self._expression_problems()
         if self.time == "discrete":
-            problems.append("[time] a discrete map x⁺ = f(x, u) is not supported: the simulator "
-                            "and the controllers integrate a continuous-time ẋ = f(x, u); write "
-                            "the ODE and leave time: continuous")
-        if self.disturbance_input != "additive":
-            problems.append("[disturbance_input] a disturbance input matrix is not supported: the "
-                            "simulator and the controllers' bounds take Δ(t, x) added to every "
-                            "ẋ_i; write disturbance_input: additive and give the disturbance "
-                            "zero entries on the states it does not enter")
+            problems.append(DISCRETE_REFUSED)
+        problems += self._input_matrix_problems()
         if problems:
             raise ValueError("\n".join(problems))
         return self
+
+    def _input_matrix_problems(self) -> list[str]:
+        E, n = self.disturbance_input, len(self.states)
+        if E == "additive":
+            return []
+        widths = {len(r) for r in E}
+        if len(E) != n or len(widths) != 1:
+            shape = f"{len(E)} rows of {'/'.join(str(w) for w in sorted(widths))} entries"
+            return [f"[disturbance_input] must be an n×p matrix E in ẋ = f + E Δ: {n} rows (one "
+                    f"per state) of p entries each (one per entry of Δ); got {shape}"]
+        return []
+
+    def disturbance_size(self) -> int:
+        """``p``: the columns of the disturbance input matrix (``n`` when additive)."""
+        E = self.disturbance_input
+        return len(self.states) if E == "additive" else len(E[0])
+
+    def input_matrix(self) -> np.ndarray | None:
+        """``E`` (n×p) as an array, ``None`` when Δ is additive (the identity)."""
+        return None if self.disturbance_input == "additive" else np.asarray(self.disturbance_input, float)
 
     def _name_problems(self) -> list[str]:
         problems, seen = [], {}
@@ -301,6 +333,11 @@ class OdeConfig(PlantConfigBase):
                 Box([s.min for s in self.inputs], [s.max for s in self.inputs]))
 
     def build(self) -> Plant:
+        plant = self._build()
+        plant.disturbance_input = self.input_matrix()
+        return plant
+
+    def _build(self) -> Plant:
         m = self.model()
         X, U = self.boxes()
         sn, su = [s.name for s in self.states], [s.unit for s in self.states]

@@ -18,12 +18,12 @@ class Components:
 def build(scn: Scenario, plant=None) -> Components:
     """The plant, controller and backend of a scenario; nothing random is drawn yet (every
     random source is seeded by ``reset(seed)``, see :func:`rampc_cli.runner.closed_loop`)."""
-    from rampc_cli.backends.disturbances import build_disturbance
+    from rampc_cli.backends.disturbances import plant_disturbance
     from rampc_cli.backends.noisy import NoisyBackend
 
     plant = plant or scn.plant.build()
     noise, n = scn.noise, plant.n  # reseeded by backend.reset(seed) (NoisyBackend)
-    backend = NoisyBackend(scn.backend.build(plant, build_disturbance(scn.disturbance, plant.n),
+    backend = NoisyBackend(scn.backend.build(plant, plant_disturbance(scn.disturbance, plant),
                                              scn.plant.x0), lambda rng: noise.build(n, rng))
     controller = scn.controller.build(plant)
     return Components(plant, controller, backend)

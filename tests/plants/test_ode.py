@@ -157,12 +157,148 @@ def test_names_must_be_unique_and_not_the_grammars(tmp_path):
     assert "already used by input" in msgs["plant.parameters.tau"]
 
 
-def test_a_disturbance_input_matrix_is_refused_with_the_way_out(tmp_path):
+# --------------------------------------------------------------------------- Δ through E
+
+PEND_E = """name: pend_e
+duration: DURATION
+plant:
+  type: ode
+  states:
+    - {name: theta, unit: rad, min: -1, max: 1}
+    - {name: omega, unit: rad/s, min: -1, max: 1}
+  inputs:
+    - {name: tau, unit: rad/s^2, min: -1, max: 1}
+  parameters: {b: 0.1}
+  rhs:
+    theta: omega
+    omega: -sin(theta) - b*omega + tau
+  disturbance_input: [[0], [2]]
+  x0: [0.6, -0.4]
+  constants: {l_x: 1.1, l_u: 1.0, f_max: 1.0}
+CONTROLLER
+disturbance:
+  type: affine_state
+  matrix: [[0.1, 0]]
+  plus: {type: sinusoid, amplitude: [0.05], frequency: 0.5}
+"""
+NMPC = """controller:
+  type: nmpc
+  period: 0.1
+  horizon: 0.3
+  cost: {type: quadratic, Q: [1, 1], R: [0.1]}"""
+EAMPC = """controller:
+  type: eampc
+  horizon: 0.2
+  T: 0.05
+  Gamma: 0.04
+  cost: {Q: [1, 1], R: [0.1], P: [1, 1]}
+  norm: inf
+  solver: online"""
+AMPC = """controller:
+  type: ampc
+  horizon: 0.3
+  period: 0.1
+  cost: {Q: [1, 1], R: [0.1], P: [1, 1]}
+  terminal_set: X
+  substeps: 2
+  a: 1.0
+  T_s: 0.01
+  uncertainty: {l_delta: 0.2, l_t: 0.63, b_delta: 0.1, l_delta_t: 0, b_delta_t: 0.63, l_delta_x: 0, b_delta_x: 0.2}"""
+
+
+def _delta_true(t, x):
+    """Δ ∈ R¹ of PEND_E, written out by hand: 0.1 θ + 0.05 sin(2π·0.5 t), entering ω̇ twice."""
+    return 0.1 * x[0] + 0.05 * np.sin(2 * np.pi * 0.5 * t)
+
+
+def _pend_e(tmp_path, controller: str, duration: float = 0.4, name: str = "s.yaml") -> str:
+    path = tmp_path / name
+    path.write_text(PEND_E.replace("CONTROLLER", controller).replace("DURATION", str(duration)))
+    return str(path)
+
+
+@pytest.mark.parametrize("controller", [NMPC, EAMPC], ids=["nmpc", "eampc"])
+def test_delta_entering_through_E_runs_and_the_logged_delta_is_E_delta(tmp_path, controller):
+    from scipy.integrate import solve_ivp
+
+    from rampc_cli.record.mcap_read import read_mcap
+    from rampc_cli.runner import execute
+
+    scn = load_scenario(_pend_e(tmp_path, controller))
+    out = execute(scn, tmp_path / "runs", rerun="off", logger="inline")
+    assert out.status == "completed", out.error
+    log = read_mcap(out.run_dir.path / "log.mcap")
+    t, x = log.series("/truth/x", "x")
+    td, d = log.series("/truth/delta", "delta")
+    assert np.array_equal(t, td) and d.shape == (len(t), 2) and len(t) >= 4
+    expected = np.array([[0.0, 2.0 * _delta_true(ti, xi)] for ti, xi in zip(t, x)])
+    assert np.allclose(d, expected, rtol=1e-12, atol=1e-14)
+    assert np.abs(d[:, 1]).max() > 0.05  # not a zero disturbance that would pass trivially
+    # the truth integrates f + E Δ: redo it by hand from x0 under the logged held inputs
+    tu, u = log.series("/plant/u", "u")
+
+    def rhs(s, z, uk):
+        return [z[1], -np.sin(z[0]) - 0.1 * z[1] + uk + 2.0 * _delta_true(s, z)]
+
+    z = np.array([0.6, -0.4])
+    for k in range(len(tu)):
+        end = tu[k + 1] if k + 1 < len(tu) else t[-1]
+        z = solve_ivp(rhs, (tu[k], end), z, args=(float(u[k][0]),), rtol=1e-10, atol=1e-12).y[:, -1]
+    assert np.allclose(z, x[-1], atol=1e-5), (z, x[-1])
+
+
+def test_the_disturbance_is_sized_p_and_each_problem_says_why(tmp_path):
+    path = tmp_path / "bad.yaml"
+    path.write_text(PEND_E.replace("CONTROLLER", NMPC).replace("DURATION", "0.4")
+                    .replace("matrix: [[0.1, 0]]", "matrix: [[0.1, 0], [0, 0]]")
+                    .replace("amplitude: [0.05]", "amplitude: [0.05, 0]"))
+    with pytest.raises(ScenarioError) as err:
+        load_scenario(str(path))
+    why = " (Δ ∈ R^1 enters as E Δ through the 2×1 matrix plant.disturbance_input)"
+    got = {(p.line, p.col, p.field, p.message) for p in err.value.problems}
+    assert got == {(24, 11, "disturbance.matrix", "must be 1×2 (got shape (2, 2))" + why),
+                   (25, 37, "disturbance.plus.amplitude", "must have 1 entries, one per entry of Δ (got 2)" + why)}
+    res = subprocess.run(rampc_cmd("validate", str(path)), capture_output=True, text=True)
+    assert res.returncode == 2 and "Traceback" not in res.stderr
+    assert f"{path}:24:11: disturbance.matrix: must be 1×2 (got shape (2, 2)){why}" in res.stderr
+
+
+@pytest.mark.parametrize("E, message", [
+    ("[[0, 1]]", "must be an n×p matrix E in ẋ = f + E Δ: 2 rows (one per state) of p entries each "
+                 "(one per entry of Δ); got 1 rows of 2 entries"),
+    ("[[0], [1, 2]]", "got 2 rows of 1/2 entries")])
+def test_a_disturbance_input_matrix_of_the_wrong_shape_is_one_line(tmp_path, E, message):
     path = tmp_path / "s.yaml"
-    path.write_text(HEAD + "  disturbance_input: [[0], [1]]\n  rhs: {theta: omega, omega: tau}\n" + TAIL)
+    path.write_text(HEAD + f"  disturbance_input: {E}\n  rhs: {{theta: omega, omega: tau}}\n" + TAIL)
     p = only_problem(str(path))
-    assert p.field == "plant.disturbance_input" and "not supported" in p.message and "additive" in p.message
-    assert p.line == 11
+    assert (p.field, p.line) == ("plant.disturbance_input", 11) and message in p.message
+
+
+def test_the_bounds_of_E_delta_are_those_of_delta_times_the_norm_of_E(tmp_path):
+    from rampc_cli.backends.disturbances import delta_bounds, plant_delta_bounds, plant_disturbance
+
+    scn = load_scenario(_pend_e(tmp_path, NMPC))
+    plant = scn.plant.build()
+    assert plant.disturbance_input.tolist() == [[0.0], [2.0]]
+    inner = delta_bounds(scn.disturbance, plant.X.lower, plant.X.upper, "2")
+    assert inner.sup == pytest.approx(0.15) and inner.lip_x == pytest.approx(0.1)  # |0.1θ| + 0.05
+    for norm in ("2", "inf"):
+        b = plant_delta_bounds(scn.disturbance, plant, norm)
+        assert (b.sup, b.at_zero, b.lip_x, b.lip_t) == pytest.approx((0.3, 0.1, 0.2, 2 * 0.05 * np.pi))
+        assert not b.exact
+    delta = plant_disturbance(scn.disturbance, plant)
+    assert np.allclose(delta(0.5, np.array([1.0, -1.0])), [0.0, 0.3])  # the sup, reached
+    assert scn.plant.disturbance_size() == 1 and OdeConfig.example().disturbance_size() == 2
+    assert OdeConfig.example().build().disturbance_input is None  # additive: the identity
+
+
+def test_the_check_states_how_delta_enters_and_its_theta_is_norm_E_times_the_bound(tmp_path):
+    res = subprocess.run(rampc_cmd("check", _pend_e(tmp_path, AMPC, duration=1.0)), capture_output=True, text=True)
+    assert res.returncode in (0, 1), res.stderr
+    assert "how Δ enters: ẋ = f(x, u) + E Δ, E = plant.disturbance_input = [0; 2] (2×1)" in res.stdout
+    assert "‖E‖₂ = 2" in res.stdout and "the monitors are of the effective E Δ ∈ R^2" in res.stdout
+    theta = next(line for line in res.stdout.splitlines() if "θ = l_Δ X̄ + b_Δ (2.6)" in line)
+    assert "max ‖Δ‖ = 0.3" in theta and theta.rstrip().endswith("holds"), theta  # ‖E‖ · 0.15
 
 
 def test_a_discrete_map_is_refused_with_the_way_out(tmp_path):
@@ -170,6 +306,21 @@ def test_a_discrete_map_is_refused_with_the_way_out(tmp_path):
     path.write_text(HEAD + "  time: discrete\n  rhs: {theta: omega, omega: tau}\n" + TAIL)
     p = only_problem(str(path))
     assert p.field == "plant.time" and "not supported" in p.message and "time: continuous" in p.message
+    assert "\n" not in p.message and "sampled-data" in p.message and "zero-order-hold" in p.message
+    assert "A = logm(A_d)/T, B = (A_d − I)⁻¹ A B_d" in p.message
+
+
+def test_the_zero_order_hold_recipe_of_the_discrete_message_is_right():
+    """x⁺ = A_d x + B_d u at period T is ẋ = A x + B u with A = logm(A_d)/T,
+    B = (A_d − I)⁻¹ A B_d (the recipe the refusal and docs/your-own-system.md give)."""
+    from scipy.linalg import expm, logm
+
+    A, B, T = np.array([[0.0, 1.0], [-2.0, -0.3]]), np.array([[0.0], [1.0]]), 0.1
+    M = expm(np.block([[A, B], [np.zeros((1, 3))]]) * T)  # the exact ZOH sampling
+    Ad, Bd = M[:2, :2], M[:2, 2:]
+    A2 = np.real(logm(Ad)) / T
+    assert np.allclose(A2, A, atol=1e-10)
+    assert np.allclose(np.linalg.solve(Ad - np.eye(2), A2 @ Bd), B, atol=1e-10)
 
 
 # --------------------------------------------------------------------------- what it builds
