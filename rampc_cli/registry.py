@@ -90,6 +90,30 @@ def cost_from_dict(data: dict):
     return catalogue("costs")[data.get("type", "quadratic")].model_validate(data)
 
 
+def cost_builtins(ctrl_cls) -> tuple[type[BaseModel], ...]:
+    """Returns the built-in cost classes the ``cost:`` field of controller class ``ctrl_cls``
+    takes (``()`` without one): a plugin cost joins that field when it subclasses one."""
+    import typing
+
+    field = ctrl_cls.model_fields.get("cost")
+    if field is None:
+        return ()
+    found, todo = [], [field.annotation]
+    while todo:
+        t = todo.pop(0)
+        if isinstance(t, type) and t in COSTS:
+            found.append(t)
+        else:
+            todo += list(typing.get_args(t))
+    return tuple(found)
+
+
+def cost_users(cost_cls) -> list[str]:
+    """Returns the controller types whose ``cost:`` can take the cost class ``cost_cls``."""
+    return [type_name(c) for c in family("controllers")
+            if any(issubclass(cost_cls, b) for b in cost_builtins(c))]
+
+
 # --------------------------------------------------------------------------- capabilities
 
 
@@ -317,6 +341,10 @@ def _register(fam: str, cls, origin: str) -> None:
         raise PluginError(f"{what}: type {tag!r} is already taken ({by}); rename the plugin's type")
     if not (cls.__doc__ or "").strip():
         raise PluginError(f"{what}: {cls.__name__} has no docstring (the one line `rampc list` prints)")
+    if fam == "costs" and not callable(getattr(cls, "stage_numpy", None)):
+        raise PluginError(f"{what}: {cls.__name__} fails the cost contract: no stage_numpy(x, u, plant) "
+                          "(the run metrics integrate it; subclass QuadraticCostConfig or "
+                          "FlowNormCostConfig, docs/adding-a-component.md)")
     check = _CHECKS.get(fam)
     if check is not None:
         from rampc_cli import conformance

@@ -192,28 +192,98 @@ _MODELS: dict[tuple, type[Scenario]] = {}
 def scenario_model() -> type[Scenario]:
     """The scenario model for the components known now: :class:`Scenario` itself, or (with
     plugins loaded, :func:`rampc_cli.registry.load_plugins`) a subclass whose ``type:``
-    unions also hold the plugins' config classes (cached per set of plugins)."""
+    unions also hold the plugins' config classes (cached per set of plugins): the top-level
+    ones, ``affine_state``'s nested ``plus:``, and each controller's ``cost:`` (the plugin
+    costs the controller can use, :func:`rampc_cli.registry.cost_users`)."""
     from pydantic import create_model
 
     from rampc_cli.backends.disturbances import DISTURBANCES
     from rampc_cli.registry import FAMILIES, family, plugin_key, tagged_union
 
     key = plugin_key()
-    fams = {f: family(f) for f in ("plants", "controllers", "backends", "disturbances")}
+    fams = {f: family(f) for f in ("plants", "controllers", "backends", "disturbances", "costs")}
     if all(fams[f] == FAMILIES[f] for f in fams):
         return Scenario
     if key not in _MODELS:
         fields = Scenario.model_fields
-        dist = tagged_union(DISTURBANCES + fams["disturbances"][len(DISTURBANCES):])
+        plugin_costs = fams["costs"][len(FAMILIES["costs"]):]
+        dist = _open_disturbances(DISTURBANCES + fams["disturbances"][len(DISTURBANCES):])
+        controllers = tuple(_open_costs(c, plugin_costs) for c in fams["controllers"])
         _MODELS[key] = create_model(
             "Scenario", __base__=Scenario, __doc__=Scenario.__doc__,
+            __validators__={"_plugin_costs": model_validator(mode="before")(_plugin_cost_refused)},
             plant=(tagged_union(fams["plants"]), ...),
-            controller=(tagged_union(fams["controllers"]), ...),
+            controller=(tagged_union(controllers), ...),
             backend=(tagged_union(fams["backends"]), Field(default_factory=SimConfig,
                                                           description=fields["backend"].description)),
             disturbance=(Union[dist, list[dist]], Field(default_factory=NoDisturbanceConfig,
                                                        description=fields["disturbance"].description)))
     return _MODELS[key]
+
+
+def _open_disturbances(classes):
+    """The disturbance union of ``classes`` with ``affine_state`` replaced by a subclass whose
+    ``plus:`` takes the same union (plugins nest like the built-ins)."""
+    from typing import ForwardRef
+
+    from pydantic import create_model
+
+    from rampc_cli.backends.disturbances import AffineStateConfig
+    from rampc_cli.registry import tagged_union
+
+    if not any(c is AffineStateConfig for c in classes):
+        return tagged_union(classes)
+    field = AffineStateConfig.model_fields["plus"]
+    opened = create_model("AffineStateConfig", __base__=AffineStateConfig, __doc__=AffineStateConfig.__doc__,
+                          plus=(Union[ForwardRef("OpenSpec"), None], Field(default=None, description=field.description)))
+    dist = tagged_union(tuple(opened if c is AffineStateConfig else c for c in classes))
+    opened.model_rebuild(_types_namespace={"OpenSpec": Union[dist, list[dist]]})
+    return dist
+
+
+def _open_costs(ctrl_cls, plugin_costs):
+    """``ctrl_cls``, or (when a plugin cost fits its ``cost:`` field) a subclass whose ``cost:``
+    also takes those plugin costs; a ``cost:`` without ``type:`` stays ``quadratic``."""
+    from pydantic import create_model, field_validator
+
+    from rampc_cli.registry import cost_builtins, tagged_union, type_name
+
+    builtins = cost_builtins(ctrl_cls)
+    fits = tuple(c for c in plugin_costs if any(issubclass(c, b) for b in builtins))
+    if not fits:
+        return ctrl_cls
+    field = ctrl_cls.model_fields["cost"]
+    default = type_name(builtins[0]) if len(builtins) == 1 else None  # a union already needs type:
+
+    def typed(cls, v):
+        return {"type": default, **v} if isinstance(v, dict) and default is not None else v
+
+    return create_model(ctrl_cls.__name__, __base__=ctrl_cls, __doc__=ctrl_cls.__doc__,
+                        __validators__={"_cost_type": field_validator("cost", mode="before")(typed)},
+                        cost=(tagged_union(builtins + fits), Field(description=field.description)))
+
+
+def _plugin_cost_refused(cls, data):
+    """A plugin cost named in a controller that cannot use it: one line saying which can."""
+    from rampc_cli.registry import FAMILIES, catalogue, cost_users
+
+    ctrl = data.get("controller") if isinstance(data, dict) else None
+    cost = ctrl.get("cost") if isinstance(ctrl, dict) else None
+    tag = cost.get("type") if isinstance(cost, dict) else None
+    costs = catalogue("costs")
+    if not isinstance(tag, str) or tag not in costs or costs[tag] in FAMILIES["costs"]:
+        return data
+    users = cost_users(costs[tag])
+    ctrl_cls = catalogue("controllers").get(ctrl.get("type"))
+    if ctrl_cls is None or ctrl.get("type") in users:
+        return data
+    from rampc_cli.registry import cost_builtins
+
+    takes = " or ".join(c.__name__ for c in cost_builtins(ctrl_cls)) or "no cost: field"
+    raise ValueError(f"[controller.cost.type] the plugin cost {tag!r} cannot be used by {ctrl['type']}: it "
+                     f"takes a cost that is a {takes} (a plugin cost subclasses one; "
+                     f"docs/adding-a-component.md); controllers that accept {tag!r}: "
+                     f"{', '.join(users) if users else 'none'}")
 
 
 def load_scenario(path: str, sets=(), seed=None, duration=None):

@@ -13,6 +13,7 @@ import shutil
 import subprocess
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from conftest import ROOT, rampc_cmd
@@ -138,3 +139,124 @@ def test_a_broken_plugin_file_is_refused_with_one_line(tmp_path, case):
 def test_a_plugin_path_that_is_not_a_python_file_is_one_line(tmp_path):
     line = one_line(cli("--plugin", tmp_path / "missing.py", "list"))
     assert "not a .py file" in line
+
+
+# --------------------------------------------------------------------------- nested unions
+
+NESTED = PLUGIN / "vanderpol_bryson.yaml"
+
+
+def _pulse_delta(t, x):
+    """Δ of vanderpol_bryson.yaml written out by hand: affine_state [[0, 0], [0.05, 0]] x plus
+    the plugin's pulse [0, 0.5]·exp(−((t − 0.5)/0.2)²)."""
+    return np.array([0.0, 0.05 * x[0] + 0.5 * np.exp(-(((t - 0.5) / 0.2) ** 2))])
+
+
+def _nested_run(out: Path, scenario: Path = NESTED, env=None, plugin=True):
+    args = ("--plugin", MODULE) if plugin else ()
+    res = cli(*args, "run", scenario, "--duration", "1.0", "--rerun", "off", "-q", "--out", out, env=env)
+    assert res.returncode == 0, res.stderr
+    return read_mcap(Path(res.stdout.strip().splitlines()[-1]) / "log.mcap")
+
+
+def test_a_plugin_cost_and_disturbance_nest_in_the_builtin_unions_and_run(tmp_path):
+    log = _nested_run(tmp_path / "runs")
+    t, x = log.series("/truth/x", "x")
+    _, d = log.series("/truth/delta", "delta")
+    assert np.allclose(d, [_pulse_delta(ti, xi) for ti, xi in zip(t, x)], rtol=1e-12, atol=1e-14)
+    assert d[:, 1].max() > 0.4  # the pulse (nested in plus:) really acted
+    # bryson with x_scale [1, 1], u_scale [3] is Q = diag(1, 1), R = 1/9: the same run as those weights
+    same = tmp_path / "same.yaml"
+    same.write_text(NESTED.read_text().replace("{type: bryson, x_scale: [1, 1], u_scale: [3]}",
+                                               "{type: quadratic, Q: [1, 1], R: [0.1111111111111111]}"))
+    _, x_q = _nested_run(tmp_path / "runs_q", same).series("/truth/x", "x")
+    assert np.allclose(x, x_q, rtol=0, atol=1e-7)
+    other = tmp_path / "other.yaml"
+    other.write_text(NESTED.read_text().replace("u_scale: [3]", "u_scale: [0.3]"))
+    _, x_o = _nested_run(tmp_path / "runs_o", other).series("/truth/x", "x")
+    assert np.abs(x - x_o).max() > 1e-3  # the cost's own fields decide the weights
+
+
+def test_the_nested_plugins_by_entry_point(tmp_path):
+    site = tmp_path / "site"
+    site.mkdir()
+    _dist_info(site, MODULE)
+    (site / "rampc_vanderpol-0.1.0.dist-info" / "entry_points.txt").write_text(
+        "[rampc.plants]\nvanderpol = rampc_vanderpol:VanderpolConfig\n"
+        "[rampc.costs]\nbryson = rampc_vanderpol:BrysonCostConfig\n"
+        "[rampc.disturbances]\npulse = rampc_vanderpol:PulseConfig\n")
+    env = {"PYTHONPATH": os.pathsep.join([str(site), os.environ.get("PYTHONPATH", "")])}
+    listed = cli("list", env=env).stdout
+    assert "bryson" in listed and "pulse" in listed
+    log = _nested_run(tmp_path / "runs", env=env, plugin=False)
+    t, x = log.series("/truth/x", "x")
+    _, d = log.series("/truth/delta", "delta")
+    assert np.allclose(d, [_pulse_delta(ti, xi) for ti, xi in zip(t, x)], rtol=1e-12, atol=1e-14)
+
+
+def test_without_the_plugin_a_nested_pulse_is_an_unknown_type():
+    res = cli("validate", NESTED)
+    assert res.returncode == 2 and "Traceback" not in res.stderr
+    assert (f"{NESTED}:18:16: disturbance.plus.type: unknown type 'pulse'; known types: none, sinusoid, "
+            "affine_state") in res.stderr
+
+
+COSTS = '''
+from typing import Literal
+from rampc_cli.config.base import Strict
+from rampc_cli.controllers.costs import FlowNormCostConfig
+
+
+class SoftCostConfig(FlowNormCostConfig):
+    """A flow-norm cost with another terminal weight (lampc's kind of cost)."""
+
+    type: Literal["soft"] = "soft"
+
+
+class OddCostConfig(Strict):
+    """A cost that is neither quadratic nor lampc's."""
+
+    type: Literal["odd"] = "odd"
+
+    def stage_numpy(self, x, u, plant=None):
+        return (x ** 4).sum(axis=1)
+
+
+rampc_plugins = {"costs": [SoftCostConfig, OddCostConfig]}
+'''
+
+
+@pytest.mark.parametrize("tag, users", [("soft", "lampc"), ("odd", "none")])
+def test_a_plugin_cost_a_controller_cannot_use_is_one_line_naming_who_can(tmp_path, tag, users):
+    plugin = tmp_path / "costs.py"
+    plugin.write_text(COSTS)
+    path = tmp_path / "s.yaml"
+    path.write_text(SCENARIO.read_text().replace("plant:\n  type: vanderpol\n  x0: [1.5, 0.0]",
+                                                 "plant:\n  type: double_integrator\n  x0: [0.5, 0.0]")
+                    .replace("{type: quadratic, Q: [1, 1], R: [0.1]}", f"{{type: {tag}}}"))
+    line = one_line(cli("--plugin", plugin, "validate", path))
+    assert line.startswith(f"{path}:13:16: controller.cost.type: the plugin cost '{tag}' cannot be used by nmpc: "
+                           "it takes a cost that is a QuadraticCostConfig"), line
+    assert line.endswith(f"controllers that accept '{tag}': {users}"), line
+
+
+def test_a_plugin_cost_without_stage_numpy_is_refused(tmp_path):
+    plugin = tmp_path / "bad.py"
+    plugin.write_text(COSTS.replace("def stage_numpy", "def stage"))
+    line = one_line(cli("--plugin", plugin, "list"))
+    assert "OddCostConfig fails the cost contract: no stage_numpy(x, u, plant)" in line, line
+
+
+def test_a_plugin_cost_of_lampcs_kind_runs_in_lampc(tmp_path):
+    """soft subclasses FlowNormCostConfig unchanged: lampc takes it, and the run equals flow_norm's."""
+    plugin = tmp_path / "costs.py"
+    plugin.write_text(COSTS)
+    crane = ROOT / "scenarios" / "crane_lampc.yaml"
+    soft = tmp_path / "soft.yaml"
+    soft.write_text(crane.read_text().replace("type: flow_norm ", "type: soft "))
+    runs = []
+    for args in (("--plugin", plugin, "run", soft), ("run", crane)):
+        res = cli(*args, "--duration", "1.0", "--rerun", "off", "-q", "--out", tmp_path / "runs")
+        assert res.returncode == 0, res.stderr
+        runs.append(read_mcap(Path(res.stdout.strip().splitlines()[-1]) / "log.mcap").series("/truth/x", "x")[1])
+    assert runs[0].shape == runs[1].shape and np.array_equal(runs[0], runs[1])
