@@ -41,6 +41,10 @@ plant:
   # Here, in the ∞-norm over X: ‖∂f/∂x‖∞ ≤ max(1, |cos θ| + b) = 1.1, ‖∂f/∂u‖∞ = 1 and
   # max_X ‖drift‖∞ ≤ 1.
   constants: {l_x: 1.1, l_u: 1.0, f_max: 1.0}
+  # How the disturbance enters: `additive` (Δ ∈ Rⁿ on every ẋ_i, the default) or an n×p
+  # matrix E, ẋ = f(x, u) + E Δ with Δ ∈ Rᵖ: e.g. [[0], [1]], a torque on ω̇ only (then
+  # disturbance: is sized p = 1). The model is continuous-time (time: discrete is refused).
+  # disturbance_input: additive
 
 controller:
   type: nmpc              # `rampc list` shows which controllers run on which plant
@@ -50,5 +54,5 @@ controller:
 
 noise:
   type: none              # measurement noise; `rampc list noise`
-# disturbance: Δ(t, x), added to every ẋ_i (`rampc list disturbances`), e.g.
+# disturbance: Δ(t, x), added to every ẋ_i, or E Δ (`rampc list disturbances`), e.g.
 #   disturbance: {type: sinusoid, amplitude: [0.0, 0.1], frequency: 0.5}
