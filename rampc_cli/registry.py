@@ -16,7 +16,7 @@ from pydantic import BaseModel, Field
 
 from rampc_cli.backends.disturbances import DISTURBANCES
 from rampc_cli.backends.dynamixel import DynamixelConfig
-from rampc_cli.backends.noise import GaussianConfig, NoNoiseConfig, UniformBallConfig
+from rampc_cli.backends.noise import GaussianConfig, MultisineNoiseConfig, NoNoiseConfig, UniformBallConfig
 from rampc_cli.backends.pincherx_sim import PincherxSimConfig
 from rampc_cli.backends.sim import SimConfig
 from rampc_cli.config import capabilities
@@ -40,7 +40,7 @@ PLANTS = (AircraftConfig, Poly2Config, TwolinkConfig, CraneConfig, PincherxConfi
 CONTROLLERS = (NmpcConfig, EampcConfig, AmpcConfig, MinmaxConfig, LampcConfig, TubeConfig,
                MultistageConfig)
 BACKENDS = (SimConfig, DynamixelConfig, PincherxSimConfig)
-NOISE = (NoNoiseConfig, UniformBallConfig, GaussianConfig)
+NOISE = (NoNoiseConfig, UniformBallConfig, GaussianConfig, MultisineNoiseConfig)
 COSTS = (QuadraticCostConfig, FlowNormCostConfig)
 # DISTURBANCES is declared in backends/disturbances.py: affine_state nests the union itself.
 

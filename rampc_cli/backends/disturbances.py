@@ -6,6 +6,8 @@ Catalogue (``type:``):
 - ``sinusoid``: ``Δ(t) = a · sin(2π f t + φ) + c`` (docs/algorithms.md §5 (a): ``a=[1,1]``, ``f=0.2 Hz``,
   i.e. ``sin(0.4πt)``).
 - ``affine_state``: ``Δ(t, x) = M x + Δ_plus(t, x)`` (docs/algorithms.md §5 (b)).
+- ``multisine``: ``Δ(t) = Σ_k a_k ⊙ sin(2π f_k t + φ_k) + c``, K sinusoids with a phase per
+  state (the candidates of ``rampc falsify``, :mod:`rampc_cli.falsify`).
 
 A scenario may give a list of disturbances; they are summed. The controller never sees
 ``Δ``: only the simulator evaluates it, and the runner logs it as truth.
@@ -190,7 +192,45 @@ class AffineStateConfig(Strict):
         return problems + under("plus", disturbance_size_problems(self.plus, n, m, cols))
 
 
-DISTURBANCES = (NoDisturbanceConfig, SinusoidConfig, AffineStateConfig)  # the catalogue
+class MultisineConfig(Strict):
+    """Sum of K sinusoids in time: Δ_i(t) = Σ_k amplitudes[k][i]·sin(2π·frequencies[k]·t + phases[k][i]) + offset[i]."""
+
+    type: Literal["multisine"] = "multisine"
+    amplitudes: Matrix = Field(description="K×n: amplitude of sinusoid k in state i (state-derivative units)")
+    frequencies: Vector = Field(description="K frequencies in Hz, each > 0")
+    phases: Matrix | None = Field(default=None, description="K×n phases in rad (default 0)")
+    offset: Vector | None = Field(default=None, description="constant added, per state")
+
+    def build(self, n: int):
+        K = len(self.frequencies)
+        phases = self.phases if self.phases is not None else [[0.0] * n] * K
+        return Multisine(self.amplitudes, self.frequencies, phases, self.offset or [0.0] * n)
+
+    def delta_bounds(self, lower, upper, norm: str = "2") -> DeltaBounds:
+        """Per state ``|Δ_i| ≤ Σ_k |a_ki| + |c_i|`` and ``|Δ̇_i| ≤ Σ_k 2πf_k|a_ki|`` (|sin|, |cos| ≤ 1);
+        both norms are monotone in the absolute entries, so ``sup ≤ ‖(Σ_k|a_ki| + |c_i|)_i‖``
+        and ``‖Δ̇‖ ≤ ‖(Σ_k 2πf_k|a_ki|)_i‖`` (not exact: the peaks need not align)."""
+        a = np.abs(np.asarray(self.amplitudes, float)).reshape(len(self.frequencies), -1)
+        c = np.abs(np.asarray(self.offset if self.offset is not None else np.zeros(a.shape[1]), float))
+        w = 2.0 * np.pi * np.asarray(self.frequencies, float)
+        top = vector_norm(a.sum(axis=0) + c, norm)
+        rate = vector_norm((w[:, None] * a).sum(axis=0), norm)
+        return DeltaBounds(top, top, 0.0, rate, (0.0, rate), (0.0, 0.0), exact=False)
+
+    def size_problems(self, n: int, m: int) -> list[str]:
+        problems: list[str] = []
+        K = len(self.frequencies)
+        if any(f <= 0 for f in self.frequencies):
+            problems.append("[frequencies] every frequency must be > 0 Hz")
+        for name, mat in (("amplitudes", self.amplitudes), ("phases", self.phases)):
+            if mat is not None and (len(mat) != K or any(len(r) != n for r in mat)):
+                problems.append(f"[{name}] must be K×n = {K}×{n} (one row per frequency, one "
+                                f"column per state; got {len(mat)} rows)")
+        check_len(problems, "offset", self.offset, n, "state")
+        return problems
+
+
+DISTURBANCES = (NoDisturbanceConfig, SinusoidConfig, AffineStateConfig, MultisineConfig)  # the catalogue
 DisturbanceConfig = Annotated[Union[DISTURBANCES], Field(discriminator="type")]
 DisturbanceSpec = Union[DisturbanceConfig, list[DisturbanceConfig]]
 AffineStateConfig.model_rebuild()
@@ -258,3 +298,16 @@ def build_disturbance(spec, n: int):
         parts = [s.build(n) for s in spec if not isinstance(s, NoDisturbanceConfig)]
         return parts[0] if len(parts) == 1 else (Sum(parts) if parts else Zero(n))
     return spec.build(n)
+
+
+class Multisine:
+    """Δ(t) = Σ_k a_k ⊙ sin(ω_k t + φ_k) + c."""
+
+    def __init__(self, amplitudes, frequencies, phases, offset):
+        self.a = np.asarray(amplitudes, float)
+        self.w = 2.0 * np.pi * np.asarray(frequencies, float)[:, None]
+        self.phase = np.asarray(phases, float)
+        self.c = np.asarray(offset, float)
+
+    def __call__(self, t, x):
+        return (self.a * np.sin(self.w * t + self.phase)).sum(axis=0) + self.c

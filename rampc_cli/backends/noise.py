@@ -6,6 +6,9 @@ Catalogue (``type:``):
 - ``uniform_ball``: ``ω`` uniform in the Euclidean ball ``B(radius)`` (so ``‖ω‖ ≤ σ``
   as Chapter 3 assumes).
 - ``gaussian``: ``ω ~ N(0, diag(std²))``, optionally clipped to ``‖ω‖ ≤ clip``.
+- ``multisine``: deterministic, ``ω_k = Σ_j a_j ⊙ sin(2π ν_j k + φ_j) + c`` at the k-th
+  measurement (``ν_j`` in cycles per measurement); ``‖ω_k‖₂ ≤ ‖(Σ_j |a_ji| + |c_i|)_i‖₂``
+  (:meth:`MultisineNoiseConfig.radius`). The candidates of ``rampc falsify``.
 
 Each model draws from its own ``numpy.random.Generator`` spawned from the scenario seed,
 so the same seed gives the same noise sequence whatever else changes.
@@ -13,12 +16,13 @@ so the same seed gives the same noise sequence whatever else changes.
 
 from __future__ import annotations
 
+import math
 from typing import Annotated, Literal, Union
 
 import numpy as np
 from pydantic import Field
 
-from rampc_cli.config.base import Strict, Vector, check_len
+from rampc_cli.config.base import Matrix, Strict, Vector, check_len
 
 
 class NoNoiseConfig(Strict):
@@ -71,5 +75,45 @@ class GaussianConfig(Strict):
                 if norm > clip:
                     w *= clip / norm
             return w
+
+        return draw
+
+
+class MultisineNoiseConfig(Strict):
+    """Deterministic noise: ω_k = Σ_j amplitudes[j]·sin(2π·frequencies[j]·k + phases[j]) + offset at measurement k."""
+
+    type: Literal["multisine"] = "multisine"
+    amplitudes: Matrix = Field(description="J×n: amplitude of term j in state i (state units)")
+    frequencies: Vector = Field(description="J frequencies in cycles per measurement")
+    phases: Matrix | None = Field(default=None, description="J×n phases in rad (default 0)")
+    offset: Vector | None = Field(default=None, description="constant bias, per state")
+
+    def size_problems(self, n: int, m: int) -> list[str]:
+        problems: list[str] = []
+        J = len(self.frequencies)
+        for name, mat in (("amplitudes", self.amplitudes), ("phases", self.phases)):
+            if mat is not None and (len(mat) != J or any(len(r) != n for r in mat)):
+                problems.append(f"[{name}] must be J×n = {J}×{n} (one row per frequency, one "
+                                f"column per state; got {len(mat)} rows)")
+        check_len(problems, "offset", self.offset, n, "state")
+        return problems
+
+    def radius(self) -> float:
+        """An analytic bound of ``‖ω_k‖₂``: ``|ω_ki| ≤ Σ_j |a_ji| + |c_i|`` (|sin| ≤ 1)."""
+        a = np.abs(np.asarray(self.amplitudes, float)).reshape(len(self.frequencies), -1)
+        c = np.abs(np.asarray(self.offset if self.offset is not None else np.zeros(a.shape[1]), float))
+        return float(np.linalg.norm(a.sum(axis=0) + c))
+
+    def build(self, n: int, rng: np.random.Generator):
+        a = np.asarray(self.amplitudes, float)
+        nu = 2.0 * math.pi * np.asarray(self.frequencies, float)[:, None]
+        ph = np.asarray(self.phases, float) if self.phases is not None else np.zeros_like(a)
+        c = np.asarray(self.offset if self.offset is not None else np.zeros(n), float)
+        count = [0]
+
+        def draw():
+            k = count[0]
+            count[0] += 1
+            return (a * np.sin(nu * k + ph)).sum(axis=0) + c
 
         return draw
