@@ -557,6 +557,7 @@ def _register_commands() -> None:
     from rampc_cli.cli.data import export_data
     from rampc_cli.cli.emulate import emulate
     from rampc_cli.cli.export import export
+    from rampc_cli.cli.falsify import falsify
     from rampc_cli.cli.figure import figure
     from rampc_cli.cli.probe import probe
     from rampc_cli.cli.runs import runs
@@ -568,6 +569,7 @@ def _register_commands() -> None:
     cli.add_command(export_data)
     cli.add_command(init)
     cli.add_command(check)
+    cli.add_command(falsify)
     cli.add_command(runs)
     cli.add_command(view)
     cli.add_command(replay)
