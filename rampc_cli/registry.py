@@ -16,7 +16,12 @@ from pydantic import BaseModel, Field
 
 from rampc_cli.backends.disturbances import DISTURBANCES
 from rampc_cli.backends.dynamixel import DynamixelConfig
-from rampc_cli.backends.noise import GaussianConfig, MultisineNoiseConfig, NoNoiseConfig, UniformBallConfig
+from rampc_cli.backends.noise import (
+    GaussianConfig,
+    MultisineNoiseConfig,
+    NoNoiseConfig,
+    UniformBallConfig,
+)
 from rampc_cli.backends.pincherx_sim import PincherxSimConfig
 from rampc_cli.backends.sim import SimConfig
 from rampc_cli.config import capabilities

@@ -3,14 +3,17 @@ the objective CMA-ES minimises (the smallest of them).
 
 - ``state margin``: ``min_t min_i min(x_i − lo_i, hi_i − x_i) / half-width_i`` of ``X`` on the
   dense true trajectory (``/truth/segment``): below 0 exactly when ``state_excursion`` fires;
-- ``input margin``: the same for the applied input in ``U`` (``/plant/u``);
+- ``input excursion``: minus how far the applied input leaves ``U`` (``/plant/u``), only when it
+  does (an input on the boundary of ``U`` is admissible and common: saturation);
 - ``monitor <name>``: ``1 − worst_ratio`` of every run-time monitor with a positive bound
   (:mod:`rampc_cli.guarantees.monitors`; broken when its ``violations`` count is positive);
-- ``fallbacks``: minus the updates whose solve failed (a claimed recursive feasibility lost);
+- ``fallbacks``: minus the updates after the first whose solve failed (recursive feasibility
+  lost; a first problem infeasible at ``x0`` is outside what the theorem assumes, as below);
 - ``spec``: the robustness of the user's STL specification (:mod:`rampc_cli.falsify.stl`).
 
-A run refused at validation (e.g. an ``x0`` from which the tightened problem is infeasible:
-outside what the theorem assumes) scores :data:`OUTSIDE` and breaks nothing.
+A run refused at validation, or whose first problem has no solution (an ``x0`` from which
+the tightened problem is infeasible: outside what the theorem assumes), scores
+:data:`OUTSIDE` and breaks nothing.
 """
 
 from __future__ import annotations
@@ -67,14 +70,21 @@ def score_run(result: dict, run_dir, plant, spec=None) -> Score:
         if error and error.startswith("ScenarioError"):
             return Score(OUTSIDE, status="outside", error=error, worst="refused at validation")
         return Score(-math.inf, {"run": -math.inf}, [f"the run {status}: {error}"], "run", status, error)
+    from rampc_cli.analysis.metrics import OK_PATHS, RELAXED_PATHS
     from rampc_cli.record.mcap_read import read_mcap
 
     m = result.get("metrics", {})
     log = read_mcap(Path(run_dir) / "log.mcap")
+    failed = [p not in OK_PATHS | RELAXED_PATHS for p in log.field("/controller/status", "path")]
+    if failed and failed[0]:
+        return Score(OUTSIDE, status="outside", worst="no solution at x0 (initial feasibility)",
+                     error="the first problem has no solution at x0")
     t, x = log.trajectory()
     t_u, u = log.series("/plant/u", "u")
-    terms = {"state margin": margin(x, plant.X.lower, plant.X.upper),
-             "input margin": margin(u, plant.U.lower, plant.U.upper)}
+    terms = {"state margin": margin(x, plant.X.lower, plant.X.upper)}
+    u_out = float(np.max(plant.U.violation(u))) if len(u) else 0.0
+    if u_out > 0:
+        terms["input excursion"] = -u_out
     broken = []
     for key, value in sorted(m.items()):
         if not (key.startswith("monitors.") and key.endswith(".violations")):
@@ -86,9 +96,12 @@ def score_run(result: dict, run_dir, plant, spec=None) -> Score:
             broken.append(f"monitor {name} ×{value} ({what})")
         if name not in EXCURSIONS:
             terms[f"monitor {name}"] = 1.0 - worst
-    if m.get("fallbacks"):
-        terms["fallbacks"] = -float(m["fallbacks"])
-        broken.append(f"{m['fallbacks']} updates fell back (the solve failed)")
+    lost = sum(failed)
+    if lost:
+        first = log.times.get("/controller/status", [0.0] * len(failed))[failed.index(True)]
+        terms["fallbacks"] = -float(lost)
+        broken.append(f"{lost} updates had no solution (first at t = {first:.4g} s): recursive "
+                      "feasibility lost")
     if spec is not None:
         signals = {name: x[:, i] for i, name in enumerate(plant.state_names)}
         if len(t_u):

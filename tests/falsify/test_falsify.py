@@ -1,0 +1,143 @@
+"""``rampc falsify``: the candidates lie in the class the scenario declares (checked on the
+signals themselves, densely), bad input is one line and exit 2, a guaranteed scenario gives
+nothing within a small budget, and what is found is reproduced by ``rampc run`` on the file."""
+
+import json
+import subprocess
+
+import numpy as np
+import pytest
+
+from conftest import SCENARIOS, rampc_cmd
+from rampc_cli.backends.disturbances import build_disturbance
+from rampc_cli.backends.noise import MultisineNoiseConfig
+from rampc_cli.falsify.objective import margin
+from rampc_cli.falsify.space import assumption_class, decode
+from rampc_cli.record.mcap_read import read_mcap
+from rampc_cli.scenario import load_scenario
+
+TUBE, CRANE, POLY2 = (SCENARIOS / f"{n}.yaml" for n in ("aircraft_tube", "crane_lampc", "poly2_eampc"))
+
+
+def falsify(tmp_path, *args, timeout=900):
+    proc = subprocess.run(rampc_cmd("falsify", *args, "--out", tmp_path), capture_output=True,
+                          text=True, timeout=timeout)
+    return proc, (sorted(tmp_path.glob("*-falsify*")) or [None])[-1]
+
+
+def test_disturbance_candidates_stay_in_the_tube_class_on_the_dense_signal():
+    scn = load_scenario(str(TUBE))
+    plant = scn.plant.build()
+    cls = assumption_class(scn, plant)
+    unc = scn.controller.uncertainty
+    assert cls.delta_sup == unc.b_delta and cls.delta_rate == min(unc.l_t, unc.b_delta_t)
+    assert cls.dims["noise"] == 0 and cls.dims["x0"] == 2
+    rng = np.random.default_rng(1)
+    ts = np.linspace(0.0, 20.0, 20_001)
+    for _ in range(8):
+        z = rng.random(cls.dimension)
+        z[0] = 1.0  # full gain: on the boundary of the class
+        cand = decode(z, cls)
+        from rampc_cli.backends.disturbances import MultisineConfig
+
+        delta = build_disturbance(MultisineConfig.model_validate(cand.disturbance), 2)
+        d = np.array([delta(t, None) for t in ts])
+        assert np.linalg.norm(d, axis=1).max() <= unc.b_delta
+        rate = np.linalg.norm(np.diff(d, axis=0), axis=1).max() / (ts[1] - ts[0])
+        assert rate <= cls.delta_rate * (1 + 1e-6)
+        assert all(lo <= v <= hi for v, lo, hi in zip(cand.x0, cls.x0_lower, cls.x0_upper))
+    # the scaling is tight: one bound is active at full gain
+    from rampc_cli.backends.disturbances import MultisineConfig
+
+    b = MultisineConfig.model_validate(cand.disturbance).delta_bounds(plant.X.lower, plant.X.upper)
+    assert max(b.sup / cls.delta_sup, b.dt[1] / cls.delta_rate) == pytest.approx(1.0, rel=1e-6)
+
+
+def test_noise_candidates_stay_in_the_lampc_noise_bound():
+    scn = load_scenario(str(CRANE))
+    cls = assumption_class(scn, scn.plant.build())
+    assert cls.noise_radius == scn.controller.noise_bound == 0.05 and cls.dims["disturbance"] == 0
+    rng = np.random.default_rng(2)
+    for _ in range(10):
+        cand = decode(rng.random(cls.dimension), cls)
+        draw = MultisineNoiseConfig.model_validate(cand.noise).build(4, None)
+        w = np.array([draw() for _ in range(3000)])
+        assert np.linalg.norm(w, axis=1).max() <= 0.05
+
+
+def test_margin_is_negative_exactly_outside_the_box():
+    assert margin([[0.5, 0.0]], [-1, -1], [1, 1]) == pytest.approx(0.5)
+    assert margin([[1.2, 0.0]], [-1, -1], [1, 1]) == pytest.approx(-0.2)
+
+
+@pytest.mark.parametrize("spec, says", [("always (abs(x1) <= ", "Syntax"),
+                                        ("always (abs(q) <= 2)", "unknown signal 'q'")])
+def test_a_bad_spec_is_one_line_and_exit_2(tmp_path, spec, says):
+    proc, folder = falsify(tmp_path, TUBE, "--spec", spec, "--budget", "4")
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and says in lines[0] and "Traceback" not in proc.stderr
+    assert folder is None  # refused before anything ran
+
+
+@pytest.mark.slow
+def test_the_guaranteed_tube_breaks_nothing_in_a_small_budget(tmp_path):
+    check = subprocess.run(rampc_cmd("check", TUBE), capture_output=True, text=True, timeout=300)
+    assert "verdict: guaranteed" in check.stdout
+    proc, folder = falsify(tmp_path, TUBE, "--budget", "8", "--popsize", "4")
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert proc.stdout.startswith("nothing broke in 8 candidates")
+    report = json.loads((folder / "falsify.json").read_text())
+    assert not report["broken"] and len(report["candidates"]) == 8 and len(report["generations"]) == 2
+    assert all(c["score"]["objective"] > 0 for c in report["candidates"])
+    assert (folder / "falsify.png").stat().st_size > 1000 and (folder / "closest.yaml").is_file()
+    assert "generation 1: 8/8 runs" in proc.stderr
+
+
+@pytest.mark.slow
+def test_poly2_eampc_with_the_example_tightening_is_broken_and_the_file_reproduces_it(tmp_path):
+    proc, folder = falsify(tmp_path, POLY2, "--set", "controller.tightening=example", "--x0-radius",
+                           "0.3", "--budget", "60")
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    assert proc.stdout.startswith("broken: monitor ") and "counterexample.yaml" in proc.stdout
+    report = json.loads((folder / "falsify.json").read_text())
+    best = report["best"]
+    name = best["score"]["worst"].split()[1]
+    x0 = json.loads(best["sets"][0].partition("=")[2])
+    assert np.abs(x0).max() <= 4.85  # inside Theorem 1's x(t0) ∈ X ⊖ B(Tφ(T))
+    run = subprocess.run(rampc_cmd("run", folder / "counterexample.yaml", "--out", tmp_path / "rep",
+                                   "--rerun", "off", "-q"), capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    metrics = json.loads(next((tmp_path / "rep").rglob("metrics.json")).read_text())
+    assert metrics[f"monitors.{name}.violations"] > 0
+    assert metrics[f"monitors.{name}.worst_ratio"] == pytest.approx(1.0 - best["score"]["objective"], rel=1e-9)
+
+
+@pytest.mark.slow
+def test_an_stl_spec_is_falsified_with_its_rtamt_robustness(tmp_path):
+    # x2 starts in [−4.5, −2.5] (x0 ± 0.2·5) and decays: the spec fails iff |x2(0)| > 4
+    spec = "always (abs(x2) <= 4)"
+    proc, folder = falsify(tmp_path, POLY2, "--spec", spec, "--x0-radius", "0.2", "--budget", "30")
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    assert f"spec '{spec}' violated" in proc.stdout
+    report = json.loads((folder / "falsify.json").read_text())
+    best = report["best"]
+    run = subprocess.run(rampc_cmd("run", folder / "counterexample.yaml", "--out", tmp_path / "rep",
+                                   "--rerun", "off", "-q"), capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    _, x = read_mcap(next((tmp_path / "rep").rglob("log.mcap"))).trajectory()
+    truth = 4.0 - np.abs(x[:, 1]).max()  # the robustness of `always (|x2| ≤ 4)`, by hand
+    assert truth < 0 and best["score"]["terms"]["spec"] == pytest.approx(truth, abs=1e-9)
+
+
+@pytest.mark.slow
+def test_the_search_is_deterministic_for_a_seed(tmp_path):
+    args = (POLY2, "--budget", "6", "--popsize", "3", "--seed", "7", "-q")
+    runs = [falsify(tmp_path / str(i), *args) for i in range(2)]
+    reports = [json.loads((f / "falsify.json").read_text()) for _, f in runs]
+    assert [c["sets"] for c in reports[0]["candidates"]] == [c["sets"] for c in reports[1]["candidates"]]
+    assert [c["score"]["objective"] for c in reports[0]["candidates"]] == \
+        [c["score"]["objective"] for c in reports[1]["candidates"]]
+    other = falsify(tmp_path / "other", POLY2, "--budget", "3", "--popsize", "3", "--seed", "8", "-q")[1]
+    assert json.loads((other / "falsify.json").read_text())["candidates"][0]["sets"] != \
+        reports[0]["candidates"][0]["sets"]
