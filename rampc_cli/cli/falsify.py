@@ -50,7 +50,20 @@ def falsify(scenario, budget, executor, workers, spec, seed, out, sets, duration
         if not quiet:
             click.echo(msg, err=True)
 
+    bar = None
+    if not quiet and sys.stderr.isatty():
+        from tqdm import tqdm
+
+        bar = tqdm(total=budget, unit="run", desc="falsify", leave=False)
+
+    def candidate(rec):
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix_str(f"c{rec['index']:04d}: {rec['score']['objective']:.3g}")
+
     def progress(g):
+        if bar is not None:
+            bar.clear()
         say(f"falsify: generation {g['generation']}: {g['evaluated']}/{budget} runs, best "
             f"{g['best']:.4g} ({g['worst_term']}), best so far {g['best_so_far']:.4g}, "
             f"{g['elapsed_s']:.1f} s")
@@ -59,7 +72,7 @@ def falsify(scenario, budget, executor, workers, spec, seed, out, sets, duration
         result = run_falsify(scenario, sets=sets, budget=budget, executor=executor, workers=workers,
                              spec_text=spec, seed=seed, out=out, x0_radius=x0_radius,
                              duration=duration, point_timeout=point_timeout, popsize=popsize,
-                             progress=progress, announce=say)
+                             progress=progress, announce=say, on_candidate=candidate)
     except ScenarioError as err:
         click.echo(str(err), err=True)
         sys.exit(2)
@@ -69,6 +82,9 @@ def falsify(scenario, budget, executor, workers, spec, seed, out, sets, duration
     except RuntimeError as exc:  # the executor could not start (dask missing, no scheduler)
         click.echo(f"error: {exc}", err=True)
         sys.exit(2)
+    finally:
+        if bar is not None:
+            bar.close()
     n = len(result.candidates)
     rate = f"{60.0 * n / result.wall_time:.1f} candidates/min" if result.wall_time > 0 else ""
     say(f"report: {result.path / 'falsify.json'}, plot {result.path / 'falsify.png'} ({n} runs, "

@@ -57,7 +57,8 @@ def run_falsify(scenario_path: str, *, sets=(), budget: int = 200, executor: str
                 out="runs", x0_radius: float = 0.1, duration: float | None = None,
                 point_timeout: float | None = None, popsize: int | None = None,
                 progress: Callable[[dict], None] | None = None,
-                announce: Callable[[str], None] = lambda line: None) -> FalsifyResult:
+                announce: Callable[[str], None] = lambda line: None,
+                on_candidate: Callable[[dict], None] | None = None) -> FalsifyResult:
     """Search the scenario's assumption class with at most ``budget`` runs (see the module)."""
     try:
         import cma
@@ -107,6 +108,8 @@ def run_falsify(scenario_path: str, *, sets=(), budget: int = 200, executor: str
                 rec = by_index[key]
                 rec["score"] = score_run(res, rec["run_dir"], plant, spec).as_dict()
                 rec["wall_time_s"] = res.get("wall_time_s")
+                if on_candidate:
+                    on_candidate(rec)
             candidates += batch
             values = [c["score"]["objective"] for c in batch]
             if take == len(zs):

@@ -59,13 +59,14 @@ class Executor:
 
         from rampc_cli.sweep.warm import run_on_dask_worker
 
-        keys = {}
+        keys, mine = {}, []  # this call's futures (run may be called again: rampc falsify)
         for key, args in tasks:
             # retries=0: a point that kills a Dask worker is not tried on the next one
             f = self.client.submit(run_on_dask_worker, key, args, self.limit, pure=False, retries=0)
             keys[f.key] = key
-            self.futures.append(f)
-        for f in as_completed(self.futures):
+            mine.append(f)
+        self.futures += mine
+        for f in as_completed(mine):
             if f.cancelled():
                 continue
             try:

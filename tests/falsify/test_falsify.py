@@ -115,8 +115,9 @@ def test_poly2_eampc_with_the_example_tightening_is_broken_and_the_file_reproduc
 
 @pytest.mark.slow
 def test_an_stl_spec_is_falsified_with_its_rtamt_robustness(tmp_path):
-    # x2 starts in [−4.5, −2.5] (x0 ± 0.2·5) and decays: the spec fails iff |x2(0)| > 4
-    spec = "always (abs(x2) <= 4)"
+    # x2 starts in [−4.5, −2.5] (x0 ± 0.2·5; beyond about −3.8 the first problem is
+    # infeasible: outside the class) and decays: the spec fails for x2(0) < −3.6
+    spec = "always (abs(x2) <= 3.6)"
     proc, folder = falsify(tmp_path, POLY2, "--spec", spec, "--x0-radius", "0.2", "--budget", "30")
     assert proc.returncode == 1, proc.stdout + proc.stderr
     assert f"spec '{spec}' violated" in proc.stdout
@@ -126,7 +127,7 @@ def test_an_stl_spec_is_falsified_with_its_rtamt_robustness(tmp_path):
                                    "--rerun", "off", "-q"), capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, run.stderr
     _, x = read_mcap(next((tmp_path / "rep").rglob("log.mcap"))).trajectory()
-    truth = 4.0 - np.abs(x[:, 1]).max()  # the robustness of `always (|x2| ≤ 4)`, by hand
+    truth = 3.6 - np.abs(x[:, 1]).max()  # the robustness of `always (|x2| ≤ 3.6)`, by hand
     assert truth < 0 and best["score"]["terms"]["spec"] == pytest.approx(truth, abs=1e-9)
 
 
@@ -141,3 +142,27 @@ def test_the_search_is_deterministic_for_a_seed(tmp_path):
     other = falsify(tmp_path / "other", POLY2, "--budget", "3", "--popsize", "3", "--seed", "8", "-q")[1]
     assert json.loads((other / "falsify.json").read_text())["candidates"][0]["sets"] != \
         reports[0]["candidates"][0]["sets"]
+
+
+@pytest.mark.slow
+def test_dask_and_local_executors_give_the_same_search(tmp_path):
+    pytest.importorskip("dask.distributed")
+    args = (POLY2, "--budget", "4", "--popsize", "2", "--seed", "3", "--workers", "2", "-q")
+    local = falsify(tmp_path / "local", *args)[1]
+    dask = falsify(tmp_path / "dask", *args, "--executor", "dask")[1]  # two generations: run() twice
+    a, b = (json.loads((f / "falsify.json").read_text())["candidates"] for f in (local, dask))
+    assert len(a) == len(b) == 4
+    assert [c["score"]["objective"] for c in a] == [c["score"]["objective"] for c in b]
+
+
+@pytest.mark.slow
+def test_crane_lampc_loses_feasibility_from_an_x0_in_a_wider_box(tmp_path):
+    # the heuristic back-off of crane_lampc (rampc check: heuristic) is not recursively feasible
+    proc, folder = falsify(tmp_path, CRANE, "--x0-radius", "0.5", "--budget", "14", "--duration", "2")
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    assert "recursive feasibility lost" in proc.stdout
+    run = subprocess.run(rampc_cmd("run", folder / "counterexample.yaml", "--out", tmp_path / "rep",
+                                   "--rerun", "off", "-q"), capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stderr
+    metrics = json.loads(next((tmp_path / "rep").rglob("metrics.json")).read_text())
+    assert metrics["fallbacks"] >= 1
