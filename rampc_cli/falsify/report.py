@@ -57,14 +57,19 @@ def write_plot(result) -> Path:
     g = result.generations
     fig, ax = plt.subplots(figsize=(6.4, 3.6))
     xs = [r["evaluated"] for r in g]
-    objs = [c["score"]["objective"] for c in result.candidates]
-    ax.plot(range(1, len(objs) + 1), [max(v, -1e3) for v in objs], ".", color="0.6", label="each candidate")
-    ax.plot(xs, [max(r["best"], -1e3) for r in g], "o-", label="best of the generation")
+    inside = [(i + 1, c["score"]["objective"]) for i, c in enumerate(result.candidates)
+              if c["score"]["status"] != "outside"]
+    outside = len(result.candidates) - len(inside)
+    if inside:
+        ax.plot([i for i, _ in inside], [max(v, -1e3) for _, v in inside], ".", color="0.6",
+                label="each candidate")
+    ax.plot(xs, [max(min(r["best"], 1e3), -1e3) for r in g], "o-", label="best of the generation")
     ax.plot(xs, [max(r["best_so_far"], -1e3) for r in g], "s--", label="best so far")
     ax.axhline(0.0, color="red", lw=1, label="broken below 0")
     ax.set_xlabel("candidates run")
     ax.set_ylabel("objective (smallest robustness)")
-    ax.set_title(f"rampc falsify: {result.path.name}")
+    note = f"; {outside} outside the class (refused at x0), not shown" if outside else ""
+    ax.set_title(f"rampc falsify: {result.path.name}{note}", fontsize=10)
     ax.legend(fontsize=8)
     fig.tight_layout()
     out = result.path / PLOT_FILE
