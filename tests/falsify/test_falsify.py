@@ -81,10 +81,12 @@ def test_a_bad_spec_is_one_line_and_exit_2(tmp_path, spec, says):
 
 
 @pytest.mark.slow
-def test_the_guaranteed_tube_breaks_nothing_in_a_small_budget(tmp_path):
-    check = subprocess.run(rampc_cmd("check", TUBE), capture_output=True, text=True, timeout=300)
+@pytest.mark.parametrize("name", ["aircraft_tube", "poly2_eampc_certified"])
+def test_a_guaranteed_scenario_breaks_nothing_in_a_small_budget(tmp_path, name):
+    path = SCENARIOS / f"{name}.yaml"
+    check = subprocess.run(rampc_cmd("check", path), capture_output=True, text=True, timeout=300)
     assert "verdict: guaranteed" in check.stdout
-    proc, folder = falsify(tmp_path, TUBE, "--budget", "8", "--popsize", "4")
+    proc, folder = falsify(tmp_path, path, "--budget", "8", "--popsize", "4")
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert proc.stdout.startswith("nothing broke in 8 candidates")
     report = json.loads((folder / "falsify.json").read_text())
