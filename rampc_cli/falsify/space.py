@@ -15,7 +15,8 @@ The class (what the theorem is stated for, :class:`AssumptionClass`):
 A candidate is a point ``z ∈ [0, 1]^d`` (what CMA-ES moves) decoded into a ``multisine``
 disturbance (K sinusoids, a phase per state, an offset), a ``multisine`` noise and an
 ``x0``. Each signal is scaled into the class by its analytic bounds (never by sampling):
-``s = gain · min(b_Δ / sup, b_Δt / rate)`` from its ``delta_bounds``, ``s = gain · σ /
+``s = gain · min(b_Δ / sup, b_Δt / rate)`` from its ``delta_bounds`` (times ``‖E‖`` on a plant
+that adds ``E Δ``), ``s = gain · σ /
 radius`` for the noise; the scaled bounds are checked again before a candidate is used.
 """
 
@@ -50,12 +51,15 @@ class AssumptionClass:
     X_upper: tuple[float, ...]
     sources: dict[str, str] = field(default_factory=dict)
     clear: tuple[str, ...] = ()  # parts set to `none` (the class has none, the scenario has some)
+    p: int | None = None  # the disturbance's size (the columns of the plant's E; None: n)
+    e_norm: float = 1.0  # ‖E‖: the plant adds E Δ, bounded by ‖E‖ times Δ's bounds
 
     @property
     def dims(self) -> dict[str, int]:
         """Parameters per part (0: not searched)."""
         n = self.n
-        return {"disturbance": K_DISTURBANCE * (1 + 2 * n) + n + 1 if self.delta_sup > 0 else 0,
+        p = self.p or n
+        return {"disturbance": K_DISTURBANCE * (1 + 2 * p) + p + 1 if self.delta_sup > 0 else 0,
                 "noise": K_NOISE * (1 + 2 * n) + n + 1 if self.noise_radius else 0,
                 "x0": n if self.x0_lower is not None and self.x0_lower != self.x0_upper else 0}
 
@@ -109,7 +113,7 @@ def _noise_radius(scn) -> tuple[float | None, str]:
 
 def assumption_class(scn, plant, x0_radius: float = 0.1) -> AssumptionClass:
     """The class of the scenario ``scn`` (its ``plant`` built) as the module docstring says."""
-    from rampc_cli.backends.disturbances import delta_bounds
+    from rampc_cli.backends.disturbances import matrix_norm, plant_delta_bounds
 
     lo, hi = np.asarray(plant.X.lower, float), np.asarray(plant.X.upper, float)
     n = int(plant.n)
@@ -122,7 +126,7 @@ def assumption_class(scn, plant, x0_radius: float = 0.1) -> AssumptionClass:
     else:
         norm = getattr(scn.controller, "norm", "2")
         norm = norm if norm in ("2", "inf") else "2"
-        b = delta_bounds(scn.disturbance, lo, hi, norm)
+        b = plant_delta_bounds(scn.disturbance, plant, norm)
         sup, rate = float(b.at_zero), float(min(b.lip_t, b.dt[1]))
         sources["disturbance"] = "the analytic bounds of the scenario's own disturbance (b_Δ, b_Δt)"
     radius, sources["noise"] = _noise_radius(scn)
@@ -138,8 +142,11 @@ def assumption_class(scn, plant, x0_radius: float = 0.1) -> AssumptionClass:
         sources["x0"] = "the plant derives its x0"
     clear = tuple(p for p, empty in (("disturbance", unc is not None and sup == 0),
                                      ("noise", radius == 0 and scn.noise.type != "none")) if empty)
+    E = getattr(plant, "disturbance_input", None)
+    p = None if E is None else int(np.asarray(E).shape[1])
+    e_norm = 1.0 if E is None else matrix_norm(E, norm)
     return AssumptionClass(n, norm, sup, rate, radius, x0_lo, x0_hi, tuple(map(float, lo)),
-                           tuple(map(float, hi)), sources, clear)
+                           tuple(map(float, hi)), sources, clear, p, e_norm)
 
 
 @dataclass
@@ -179,20 +186,21 @@ def decode_disturbance(z, cls: AssumptionClass) -> dict:
     """A ``multisine`` Δ in the class: ``z`` = gain, then :func:`_waves`."""
     from rampc_cli.backends.disturbances import MultisineConfig
 
-    rows, offset = _waves(z[1:], K_DISTURBANCE, cls.n)
+    rows, offset = _waves(z[1:], K_DISTURBANCE, cls.p or cls.n)
     freqs = [F_MIN * (F_MAX / F_MIN) ** f for f, _, _ in rows]
     raw = MultisineConfig(amplitudes=[a for _, a, _ in rows], frequencies=freqs,
                           phases=[p for _, _, p in rows], offset=offset)
     b = raw.delta_bounds(cls.X_lower, cls.X_upper, cls.norm)
-    limits = [cls.delta_sup / b.sup if b.sup > 0 else math.inf,
-              cls.delta_rate / b.dt[1] if b.dt[1] > 0 else math.inf]
+    k = cls.e_norm  # the plant adds E Δ: ‖E Δ‖ ≤ ‖E‖ ‖Δ‖
+    limits = [cls.delta_sup / (k * b.sup) if b.sup > 0 else math.inf,
+              cls.delta_rate / (k * b.dt[1]) if b.dt[1] > 0 else math.inf]
     s = float(z[0]) * min(limits) * SHRINK
     if not math.isfinite(s):
         s = 0.0
     cfg = MultisineConfig(amplitudes=[[s * v for v in a] for _, a, _ in rows], frequencies=freqs,
                           phases=[p for _, _, p in rows], offset=[s * v for v in offset])
     check = cfg.delta_bounds(cls.X_lower, cls.X_upper, cls.norm)
-    if check.sup > cls.delta_sup or check.dt[1] > cls.delta_rate:
+    if k * check.sup > cls.delta_sup or k * check.dt[1] > cls.delta_rate:
         raise AssertionError(f"a scaled candidate left the class ({check})")  # never: s is analytic
     return cfg.model_dump(mode="json")
 
