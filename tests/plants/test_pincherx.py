@@ -406,7 +406,11 @@ def test_pincherx_reach_runs_to_the_stop_rule_with_the_3d_recording(tmp_path):
     assert any(e.startswith("stop rule met") for e in events), events
     # the separable law: three complete per-axis partitions, every update explicit, no warning
     assert any("3 independent blocks" in e and e.endswith("complete") for e in events), events
-    assert not [e for e in log.messages["/controller/event"] if e["level"] == "warning"]
+    warnings = [e["message"] for e in log.messages["/controller/event"] if e["level"] == "warning"]
+    # only the monitors warn: the servo-level truth breaks Ch. 4 Lemmas 1–2 of the task-space
+    # model (the model–plant mismatch the headline's description names)
+    assert warnings and all(": monitor sigma_error: " in m or ": monitor model_mismatch: " in m
+                            for m in warnings), warnings
     assert set(log.field("/controller/status", "path")) == {"explicit"}
     _, q = log.series("/arm/joints", "q")
     _, q_star = log.series("/arm/joints", "q_target")
