@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 
-from rampc_cli.controllers.uncertainty import Bounds
+from rampc_cli.controllers.uncertainty import Bounds, gamma
 from rampc_cli.guarantees.check import Check, Theory
 from rampc_cli.guarantees.common import certified_item, fmt, omega_items, plant_lipschitz_items
 from rampc_cli.guarantees.monitors import Omega, ratio
@@ -42,54 +42,106 @@ def check(scn, plant, adaptive: bool) -> Check:
     T_s = getattr(cfg, "T_s", math.nan)
     b = Bounds.compute(dc, pc, a, T_s)
     plant_lipschitz_items(c, plant, pc, u.l_x, u.l_u, scn.plant)
-    c.add("constants", "X̄ = max_X ‖x‖, Ū = max_U ‖u‖", f"{fmt(pc.X_bar)}, {fmt(pc.U_bar)}",
-          "analytic (box vertices)", "holds")
+    extent_items(c, plant, pc)
     given_F = getattr(u, "F_bar", None) is not None
     if plant.is_linear and not given_F:
-        c.add("constants", "F̄ = max_{X×U} ‖f‖", fmt(pc.F_bar), "analytic (vertices, linear f)", "holds")
-    elif not certified_item(c, "constants", "F̄ = max_{X×U} ‖f‖", "F̄", pc.F_bar,
-                            "given by the scenario" if given_F else "the certified bound", scn.plant, plant,
-                            "f_max", "2"):
+        c.add("constants", "F̄ = max_{X×U} ‖f‖", fmt(pc.F_bar), "analytic (vertices, linear f)", "holds",
+              how="analytic")
+        F_how = "analytic"
+    elif certified_item(c, "constants", "F̄ = max_{X×U} ‖f‖", "F̄", pc.F_bar,
+                        "given by the scenario" if given_F else "the certified bound", scn.plant, plant,
+                        "f_max", "2"):
+        F_how = c.items[-1].how
+    else:
         c.add("constants", "F̄ = max_{X×U} ‖f‖", fmt(pc.F_bar), "sampled (a lower estimate)",
-              "not checked (sampled: a lower estimate)", True)
-    omega_items(c, scn, plant, dc, b)
+              "not checked (sampled: a lower estimate)", True, how="sampled")
+        F_how = "sampled"
+    d = omega_items(c, scn, plant, dc, b)
     if adaptive:
-        c.add("constants", "r (2.11)", fmt(b.r), "from the given constants", "holds")
-        c.add("constants", "γ(T_s) = 2rT_s + (1 − e^{−aT_s})θ (2.11)", fmt(b.gamma),
-              f"a = {a:g}, T_s = {T_s:g}", "holds")
-        c.add("constants", "ξ = l_u Ū + b_Δ, Υ(T_s)", f"{fmt(b.xi)}, {fmt(b.upsilon)}", "", "holds")
-        c.add("run time", "Lemma 1: ‖Δ − σ̂‖ ≤ γ(T_s) after the first sample", fmt(b.gamma), "",
-              "not checked (a run-time fact: monitor estimation_error)")
-        c.add("run time", "Lemma 2: Δ(t, x(t)) ∈ W_k(t) (2.15)–(2.16)", "", "",
-              "not checked (a run-time fact: monitor w_set)")
+        derived_items(c, b, d, F_how, a, T_s)
     c.add("assumptions", "Assumption 2 (i)–(v), (2.17): X_f RPI under h, V_f decrease", "",
           f"X_f = {cfg.terminal_set if isinstance(cfg.terminal_set, str) else 'box'}",
           "not checked (no terminal law h is constructed; the dissertation states it is "
-          "verified for the aircraft with X_f = X)")
+          "verified for the aircraft with X_f = X)", how="not checked")
     mode = cfg.node_constraints(plant.is_linear)
     exact = mode == "set"
     c.add("assumptions", "robust node constraints (Problem 2)", mode, "",
           "holds (every disturbance of the outer sets, linear plant)" if exact else
           f"fails (constraints: {mode} imposes them for a finite set only)", not exact,
-          "" if exact else f"node constraints for a finite set only (constraints: {mode})")
+          "" if exact else f"node constraints for a finite set only (constraints: {mode})", how="analytic")
     if not cfg.uses_qp(plant.is_linear):
         c.add("assumptions", "Problem 2 solved exactly", f"RK4 × {cfg.substeps} per δ, IPOPT",
               "solvers/minmax_nlp.py",
               "fails (the prediction is RK4 and IPOPT returns a local optimum of a non-convex NLP)",
-              True, "nonlinear prediction by RK4 and a local NLP optimum (IPOPT)")
+              True, "nonlinear prediction by RK4 and a local NLP optimum (IPOPT)", how="analytic")
     if cfg.soft_constraints is not None:
         c.add("assumptions", "node constraints hard", f"soft, ℓ1 penalty {cfg.soft_constraints:g}", "",
               "softened: guaranteed only while the penalty stays inactive (a run-time fact: "
               "/controller/minmax violation)", True,
               f"node constraints softened (ℓ1 penalty {cfg.soft_constraints:g}): a guarantee only "
-              "while the penalty stays inactive")
+              "while the penalty stays inactive", how="analytic")
     c.add("assumptions", "inner max of Problem 2", f"{cfg.cuts} cutting planes",
           "solvers/minmax.py" if cfg.uses_qp(plant.is_linear) else "solvers/minmax_nlp.py",
           ("holds for the constraints (exact); the worst-case cost is a lower estimate "
            "(extreme scenarios + cuts)") if exact else
           "heuristic (the worst-case cost is a lower estimate: extreme scenarios + cuts; "
-          "gap logged in /controller/minmax)", not exact)
+          "gap logged in /controller/minmax)", not exact, how="analytic")
     return c
+
+
+def extent_items(c: Check, plant, pc) -> None:
+    """X̄ = max_X ‖x‖ and Ū = max_U ‖u‖ (exact at a vertex) against the values used (an
+    override below them is ``wrong``)."""
+    for sym, used, box in (("X̄", pc.X_bar, plant.X), ("Ū", pc.U_bar, plant.U)):
+        exact = float(box.max_norm())
+        c.add("constants", f"{sym} = max ‖·‖ over {'X' if sym == 'X̄' else 'U'}", fmt(used),
+              f"analytic (box vertices: {fmt(exact)})",
+              "holds" if used >= exact * (1 - 1e-12) else f"wrong ({fmt(used)} < {fmt(exact)})", how="analytic")
+
+
+def weakest(*hows: str) -> str:
+    """The provenance of a value computed from values of these provenances."""
+    for h in ("not checked", "sampled", "given", "certified"):
+        if h in hows:
+            return h
+    return "analytic"
+
+
+def derived_items(c: Check, b: Bounds, d, F_how: str, a: float, T_s: float) -> None:
+    """r, γ(T_s), ξ (2.11) used against what (2.11) gives with Δ's bounds (``d``,
+    :class:`~rampc_cli.guarantees.common.DeltaCheck`) and the plant constants used: a value
+    below is ``wrong`` (Lemma 1's γ, the sets' φ are then not backed), whatever constant made it."""
+    db, pc = d.bounds, b.plant
+    how = weakest(d.how, F_how)
+    X_bar = d.rho[1]
+    if d.how != "analytic":  # no closed-form derivative bounds: r is unbacked
+        for name, v in (("r (2.11)", b.r), ("γ(T_s) = 2rT_s + (1 − e^{−aT_s})θ (2.11)", b.gamma)):
+            c.add("constants", name, fmt(v), "from the given constants",
+                  "not checked (Δ has no closed-form bounds: r needs ‖∂Δ/∂t‖, ‖∂Δ/∂x‖)", how="not checked")
+        need_r = need_g = math.nan
+    else:
+        need_r = db.dt[0] * X_bar + db.dt[1] + (db.dx[0] * X_bar + db.dx[1]) * (pc.F_bar + db.sup)
+        need_g = gamma(need_r, db.sup, a, T_s)
+        for name, sym, v, need, src in (
+                ("r (2.11)", "r", b.r, need_r, "r = l_Δt X̄ + b_Δt + (l_Δx X̄ + b_Δx)(F̄ + θ)"),
+                ("γ(T_s) = 2rT_s + (1 − e^{−aT_s})θ (2.11)", "γ(T_s)", b.gamma, need_g, f"a = {a:g}, T_s = {T_s:g}")):
+            ok = v >= need * (1 - 1e-9) - 1e-12
+            c.add("constants", name, fmt(v), f"{src} from the given constants; with Δ's analytic bounds "
+                  f"{fmt(need)}", "holds" if ok else
+                  f"wrong ({sym} = {fmt(v)} < {fmt(need)}, what (2.11) gives with Δ's analytic bounds)",
+                  short="" if ok else f"{sym} = {fmt(v)} below {fmt(need)}, what (2.11) gives with Δ's analytic "
+                  "bounds", how=how)
+    need_xi = pc.l_u * pc.U_bar + (db.at_zero if d.how == "analytic" else math.nan)
+    ok = d.how == "analytic" and b.xi >= need_xi * (1 - 1e-9) - 1e-12
+    c.add("constants", "ξ = l_u Ū + b_Δ, Υ(T_s)", f"{fmt(b.xi)}, {fmt(b.upsilon)}",
+          f"with Δ's {d.how} bound of ‖Δ(t, 0)‖: ξ ≥ {fmt(need_xi)}",
+          "holds" if ok else ("not checked (b_Δ only sampled)" if d.how != "analytic" else
+                              f"wrong (ξ = {fmt(b.xi)} < {fmt(need_xi)})"),
+          how=weakest(d.how, F_how) if d.how == "analytic" else "not checked")
+    c.add("run time", "Lemma 1: ‖Δ − σ̂‖ ≤ γ(T_s) after the first sample", fmt(b.gamma), "",
+          "not checked (a run-time fact: monitor estimation_error)", how="not checked")
+    c.add("run time", "Lemma 2: Δ(t, x(t)) ∈ W_k(t) (2.15)–(2.16)", "", "",
+          "not checked (a run-time fact: monitor w_set)", how="not checked")
 
 
 class EstimationError:

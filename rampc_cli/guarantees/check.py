@@ -2,6 +2,14 @@
 per scenario (``guaranteed`` or ``heuristic: …``), and the :class:`Theory` a controller
 config declares (``theory`` class attribute: its check and its run-time monitors).
 
+**Provenance decides the verdict.** Every item says how it was obtained (:data:`PROVENANCE`):
+``analytic`` (closed form, or decided exactly from the configuration), ``certified`` (an
+interval bound, :mod:`rampc_cli.solvers.certified`), ``given`` (a scenario's value that could
+only be compared with a lower bound), ``sampled`` (a lower estimate) or ``not checked``. The
+verdict is ``guaranteed`` only when every item outside ``run time`` (the lemmas the monitors
+watch) is ``analytic`` or ``certified`` and holds; any other item makes it ``heuristic``,
+naming the item and how it was obtained.
+
 ``check_scenario`` asks the scenario's controller config for its theory; nothing here knows
 a controller by name. The result is a plain dict (recorded in every run's manifest under
 ``check``)."""
@@ -13,6 +21,7 @@ from dataclasses import asdict, dataclass, field
 
 SECTIONS = ("constants", "sets", "assumptions", "run time")
 PROVENANCE = ("analytic", "certified", "given", "sampled", "not checked")  # how an item was obtained
+PROVEN = ("analytic", "certified")  # the provenances a guarantee can rest on
 
 
 @dataclass
@@ -44,11 +53,21 @@ class Check:
 
     @property
     def departures(self) -> list[str]:
-        out = [i.short or f"{i.name} {i.verdict}" for i in self.items
-               if i.heuristic or i.verdict.startswith(("fails", "wrong"))]
-        unchecked = [i.name for i in self.items  # an assumption nobody checked backs nothing
-                     if i.verdict.startswith("not checked") and i.section != "run time" and not i.heuristic]
-        return out + ([f"not checked: {'; '.join(unchecked)}"] if unchecked else [])
+        """What keeps the verdict from ``guaranteed``: failing or heuristic items, then items
+        not checked, then items whose provenance is not a proof (module docstring)."""
+        out, unchecked, weak = [], [], {}
+        for i in self.items:
+            if i.heuristic or i.verdict.startswith(("fails", "wrong")):
+                out.append(i.short or f"{i.name} {i.verdict}")
+            elif i.section == "run time":  # a lemma of the theorem, watched by a monitor
+                continue
+            elif i.verdict.startswith("not checked") or i.how == "not checked":
+                unchecked.append(i.name)  # an assumption nobody checked backs nothing
+            elif i.how not in PROVEN:
+                weak.setdefault(i.how or "no provenance stated", []).append(i.name)
+        out += [f"not checked: {'; '.join(unchecked)}"] if unchecked else []
+        labels = {"sampled": "only sampled", "given": "given, not proven"}
+        return out + [f"{labels.get(how, how)}: {'; '.join(names)}" for how, names in weak.items()]
 
     @property
     def verdict(self) -> str:
@@ -89,7 +108,9 @@ def table(check: dict) -> list[str]:
         if it["section"] != section:
             section = it["section"]
             lines.append(f"  {section}:")
-        src = f" [{it['source']}]" if it["source"] else ""
+        how = it.get("how") or "no provenance"
+        src = it["source"] if it["source"].startswith(how) else f"{how}; {it['source']}" if it["source"] else how
+        src = f" [{src}]"
         val = f" = {it['value']}" if it["value"] else ""
         lines.append(f"    {it['name']}{val}{src}" + (f": {it['verdict']}" if it["verdict"] else ""))
     lines.append(f"  verdict: {check['verdict']}")
@@ -124,7 +145,7 @@ def check_scenario(scn) -> Check:
     if theory is None:
         c = Check(scn.controller.type, "no theorem recorded for this controller")
         c.add("assumptions", "guarantee", "", "",
-              "not checked (its config declares no theory: docs/adding-a-component.md)", True)
+              "not checked (its config declares no theory: docs/adding-a-component.md)", True, how="not checked")
         computation_delay(scn, c)
         return c
     plant = scn.plant.build()
@@ -168,4 +189,4 @@ def computation_delay(scn, c: Check) -> None:
     c.add("assumptions", "computation delay (backend.compute_delay)", value,
           f"deadline {delay.deadline}",
           "not covered: the theorem applies u(t_k) from t_k; a delayed input is outside it" + how,
-          heuristic=True, short="not covered: computation delay")
+          heuristic=True, short="not covered: computation delay", how="analytic")

@@ -11,9 +11,11 @@ from __future__ import annotations
 
 import itertools
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
+from rampc_cli.backends.disturbances import DeltaBounds
 from rampc_cli.guarantees.check import Check
 
 SAMPLES_PER_AXIS = 0  # grid points per coordinate (0: as many as fit in the cap; box edges included)
@@ -60,45 +62,130 @@ def disturbance_samples(scn, plant, per_axis: int = 5, times: int = 201):
     return T, Xs, D, delta
 
 
-def omega_items(c: Check, scn, plant, dc, bounds, derivatives: bool = True) -> None:
-    """Assumption 1 (2.4)–(2.5) and Δ ∈ Ω = B(θ), against the scenario's Δ, sampled."""
+@dataclass(frozen=True)
+class DeltaCheck:
+    """What :func:`omega_items` found for Δ: its bounds (:class:`DeltaBounds`; from samples,
+    a lower estimate, when ``how == "sampled"``) and how they were obtained."""
+
+    bounds: DeltaBounds
+    how: str  # "analytic" | "sampled"
+    rho: tuple[float, float]  # (min_X ‖x‖, max_X ‖x‖): where the affine bounds of (2.5) must hold
+
+
+def analytic_delta_bounds(scn, plant, norm: str = "2") -> DeltaBounds | None:
+    """The closed-form :class:`DeltaBounds` of the scenario's Δ over X, or ``None`` when one of
+    its parts (a plugin type) states none."""
+    from rampc_cli.backends.disturbances import delta_bounds
+
+    parts = scn.disturbance if isinstance(scn.disturbance, list) else [scn.disturbance]
+    if not all(callable(getattr(p, "delta_bounds", None)) for p in parts):
+        return None
+    return delta_bounds(scn.disturbance, plant.X.lower, plant.X.upper, norm)
+
+
+def sampled_delta_bounds(scn, plant) -> tuple[DeltaBounds, str]:
+    """Lower estimates of ``sup``, ``at_zero``, ``lip_x``, ``lip_t`` of Δ from a grid of
+    X × [0, duration] (derivative bounds not estimated: NaN), and where they came from."""
     T, Xs, D, delta = disturbance_samples(scn, plant)
     k = len(T)
-    nD = np.linalg.norm(D, axis=1)
-    worst = float(nD.max())
-    c.add("constants", "θ = l_Δ X̄ + b_Δ (2.6)", fmt(bounds.theta), "from the given constants",
-          "holds" if worst <= bounds.theta * (1 + 1e-9) else
-          f"fails (max ‖Δ‖ = {fmt(worst)} > θ by {fmt(worst - bounds.theta)})")
-    c.items[-1].source += f"; Δ sampled at {k} points of X × [0, {scn.duration:g}] s, max ‖Δ‖ = {fmt(worst)}"
+    worst = float(np.linalg.norm(D, axis=1).max())
     ts = np.linspace(0.0, scn.duration, 2001)
     b0 = float(max(np.linalg.norm(delta(t, np.zeros(plant.n))) for t in ts))
-    c.add("constants", "b_Δ ≥ ‖Δ(t, 0)‖ (2.5)", fmt(dc.b_delta), f"given; sampled max {fmt(b0)} over 2001 t",
-          "holds" if b0 <= dc.b_delta * (1 + 1e-9) + 1e-12 else
-          f"wrong (given {fmt(dc.b_delta)} < sampled {fmt(b0)})")
-    # l_Δ: pairs of grid points at the same t; l_t: the same x at neighbouring t
     rng = np.random.default_rng(SEED)
     nx = k // len(np.unique(T))
-    Dg = D.reshape(-1, nx, plant.n)  # (times, points, n)
-    Xg = Xs[:nx]
+    Dg, Xg = D.reshape(-1, nx, plant.n), Xs[:nx]  # (times, points, n)
     ti, i, j = rng.integers(0, len(Dg), 4000), rng.integers(0, nx, 4000), rng.integers(0, nx, 4000)
     dx = np.linalg.norm(Xg[i] - Xg[j], axis=1)
     ok = dx > 0
     ld = float(np.max(np.linalg.norm(Dg[ti, i] - Dg[ti, j], axis=1)[ok] / dx[ok])) if ok.any() else 0.0
-    x_pts = Xs[rng.integers(0, k, 8)]  # 8 states × 2001 times
-    h = scn.duration / 2000
-    lt = 0.0
-    for x in x_pts:
+    h, lt = scn.duration / 2000, 0.0
+    for x in Xs[rng.integers(0, k, 8)]:  # 8 states × 2001 times
         vals = np.array([delta(t, x) for t in ts])
         lt = max(lt, float(np.max(np.linalg.norm(np.diff(vals, axis=0), axis=1)) / h))
-    for name, given_v, seen, eq in (("l_Δ", dc.l_delta, ld, "(2.4)"), ("l_t", dc.l_t, lt, "(2.4)")):
-        c.add("constants", f"{name} {eq}", fmt(given_v), f"given; sampled max ratio {fmt(seen)}",
-              "holds" if seen <= given_v * (1 + 1e-6) + 1e-9 else
-              f"wrong (given {fmt(given_v)} < sampled {fmt(seen)})")
-    if not derivatives:  # θ = l_Δ X̄ + b_Δ is all a tube or a scenario tree uses
-        return
-    c.add("constants", "l_Δt, b_Δt, l_Δx, b_Δx (2.5)",
-          f"{fmt(dc.l_delta_t)}, {fmt(dc.b_delta_t)}, {fmt(dc.l_delta_x)}, {fmt(dc.b_delta_x)}",
-          "given", "not checked (derivative bounds of Δ are not sampled)")
+    nan = (math.nan, math.nan)
+    return (DeltaBounds(worst, b0, ld, lt, nan, nan, exact=False),
+            f"sampled at {k} points of X × [0, {scn.duration:g}] s (a lower estimate: the disturbance "
+            "type states no closed-form bounds)")
+
+
+def _compare(c: Check, name: str, used: float, bound: float, exact: bool, how: str, src: str,
+             symbol: str) -> None:
+    """One constant used against Δ's bound: ``holds`` at or above an analytic bound; below an
+    exact one (or a sampled value, which Δ reaches) ``wrong``; below a bound that is not tight
+    ``unproven``; a sampled bound never gives ``holds``."""
+    ok = used >= bound * (1 - 1e-9) - 1e-12
+    if ok and how == "analytic":
+        c.add("constants", name, fmt(used), src, "holds", how=how)
+    elif ok:
+        c.add("constants", name, fmt(used), src, f"unproven (the sampled max {fmt(bound)} is a lower estimate)",
+              True, f"{symbol} only sampled", how=how)
+    elif exact or how == "sampled":
+        what = "the analytic sup" if how == "analytic" else "the sampled max"
+        c.add("constants", name, fmt(used), src,
+              f"wrong (given {fmt(used)} < {what} {fmt(bound)}, by {fmt(bound - used)})",
+              short=f"{symbol} = {fmt(used)} below {what} {fmt(bound)} of Δ", how=how)
+    else:
+        c.add("constants", name, fmt(used), src,
+              f"unproven ({fmt(used)} is below the analytic upper bound {fmt(bound)}, which is not tight)",
+              True, f"{symbol} = {fmt(used)} unproven (analytic bound {fmt(bound)})", how=how)
+
+
+def omega_items(c: Check, scn, plant, dc, bounds, derivatives: bool = True) -> DeltaCheck:
+    """Assumption 1 (2.4)–(2.5) and Δ ∈ Ω = B(θ) (2.6), the scenario's constants against the
+    closed-form bounds of its Δ over X (:func:`rampc_cli.backends.disturbances.delta_bounds`:
+    ``analytic``); a disturbance type without them is sampled (``sampled``: never ``holds``).
+    ``derivatives``: also (2.5)'s ``l_Δt, b_Δt`` and ``l_Δx, b_Δx`` (AMPC's r (2.11))."""
+    db = analytic_delta_bounds(scn, plant)
+    if db is not None:
+        how, where = "analytic", "closed form over X" + ("" if db.exact else " (triangle inequality: an upper bound)")
+    else:
+        db, where = sampled_delta_bounds(scn, plant)
+        how = "sampled"
+    rho = (float(np.linalg.norm(np.clip(0.0, plant.X.lower, plant.X.upper))), float(plant.X.max_norm()))
+    sup_src = f"θ from the given constants; {how} max ‖Δ‖ = {fmt(db.sup)} ({where})"
+    ok = bounds.theta >= db.sup * (1 - 1e-9) - 1e-12
+    if ok and how == "analytic":
+        c.add("constants", "θ = l_Δ X̄ + b_Δ (2.6)", fmt(bounds.theta), sup_src, "holds", how=how)
+    elif ok:
+        c.add("constants", "θ = l_Δ X̄ + b_Δ (2.6)", fmt(bounds.theta), sup_src,
+              f"unproven (the sampled max {fmt(db.sup)} is a lower estimate)", True, "θ only sampled", how=how)
+    elif db.exact or how == "sampled":
+        c.add("constants", "θ = l_Δ X̄ + b_Δ (2.6)", fmt(bounds.theta), sup_src,
+              f"fails (max ‖Δ‖ = {fmt(db.sup)} > θ by {fmt(db.sup - bounds.theta)})", how=how)
+    else:
+        c.add("constants", "θ = l_Δ X̄ + b_Δ (2.6)", fmt(bounds.theta), sup_src,
+              f"unproven (θ is below the analytic upper bound {fmt(db.sup)} of ‖Δ‖, which is not tight)",
+              True, f"θ = {fmt(bounds.theta)} unproven (analytic bound {fmt(db.sup)})", how=how)
+    for name, used, bound, sym in (("b_Δ ≥ ‖Δ(t, 0)‖ (2.5)", dc.b_delta, db.at_zero, "b_Δ"),
+                                   ("l_Δ (2.4)", dc.l_delta, db.lip_x, "l_Δ"),
+                                   ("l_t (2.4)", dc.l_t, db.lip_t, "l_t")):
+        _compare(c, name, used, bound, db.exact, how, f"given; {how} {fmt(bound)} ({where})", sym)
+    if derivatives:
+        pairs = (("l_Δt, b_Δt: ‖∂Δ/∂t‖ ≤ l_Δt‖x‖ + b_Δt (2.5)", (dc.l_delta_t, dc.b_delta_t), db.dt, "b_Δt"),
+                 ("l_Δx, b_Δx: ‖∂Δ/∂x‖ ≤ l_Δx‖x‖ + b_Δx (2.5)", (dc.l_delta_x, dc.b_delta_x), db.dx, "b_Δx"))
+        for name, (gl, gb), (al, ab), sym in pairs:
+            value = f"{fmt(gl)}, {fmt(gb)}"
+            if how != "analytic":
+                c.add("constants", name, value, "given", "not checked (no closed-form bound of the "
+                      "derivatives of this disturbance type; they are not sampled)", how="not checked")
+                continue
+            # both sides are affine in ‖x‖: compare them at the ends of ‖x‖ over X
+            short = min(((gl * q + gb) - (al * q + ab), q) for q in rho)
+            src = f"given; analytic ‖·‖ ≤ {fmt(al)}‖x‖ + {fmt(ab)} ({where}), ‖x‖ ∈ [{fmt(rho[0])}, {fmt(rho[1])}] on X"
+            label = sym.replace("b_", "l_") + ", " + sym
+            if short[0] >= -1e-9 * (1 + abs(al * short[1] + ab)):
+                c.add("constants", name, value, src, "holds", how=how)
+            elif db.exact:
+                c.add("constants", name, value, src,
+                      f"wrong ({fmt(gl * short[1] + gb)} < the analytic sup {fmt(al * short[1] + ab)} at "
+                      f"‖x‖ = {fmt(short[1])}, by {fmt(-short[0])})",
+                      short=f"{label} = {value} below the analytic sup of Δ's derivative "
+                      f"({fmt(al * short[1] + ab)} at ‖x‖ = {fmt(short[1])})", how=how)
+            else:
+                c.add("constants", name, value, src,
+                      f"unproven (below the analytic upper bound {fmt(al * short[1] + ab)} at ‖x‖ = "
+                      f"{fmt(short[1])}, which is not tight)", True, f"{label} = {value} unproven", how=how)
+    return DeltaCheck(db, how, rho)
 
 
 REL_GAP = 0.05  # the relative gap a certificate is refined to
@@ -148,7 +235,8 @@ def certified_item(c: Check, section: str, name: str, short_name: str, value: fl
         return False
     tail = "" if cert.converged else f"; {'; '.join(cert.notes) or 'not refined to the gap'}"
     verdict, heur, short = certified_verdict(short_name, value, cert, analytic)
-    c.add(section, name, fmt(value), f"{src}; {cert.summary()} over {domain}{tail}", verdict, heur, short)
+    how = "analytic" if verdict.startswith("holds (analytic") else "certified"
+    c.add(section, name, fmt(value), f"{src}; {cert.summary()} over {domain}{tail}", verdict, heur, short, how=how)
     return True
 
 
@@ -163,7 +251,7 @@ def plant_lipschitz_items(c: Check, plant, pc, given_lx, given_lu, plant_cfg=Non
             src = ("given by the scenario; " if given is not None else "") + \
                 f"analytic (‖{'A' if name[2] == 'x' else 'B'}‖₂ = {fmt(exact)}: exact for a linear plant)"
             c.add("constants", name, fmt(v), src, "holds" if v >= exact * (1 - 1e-12) else
-                  f"wrong ({fmt(v)} < ‖{'A' if name[2] == 'x' else 'B'}‖₂ = {fmt(exact)})")
+                  f"wrong ({fmt(v)} < ‖{'A' if name[2] == 'x' else 'B'}‖₂ = {fmt(exact)})", how="analytic")
         return
     done = {}
     for name, v, given, what in (("l_x (2.3)", pc.l_x, given_lx, "l_x"), ("l_u (2.3)", pc.l_u, given_lu, "l_u")):
@@ -183,7 +271,7 @@ def plant_lipschitz_items(c: Check, plant, pc, given_lx, given_lu, plant_cfg=Non
         c.add("constants", name, fmt(v), src,
               "unproven (sampled: a lower estimate)" if seen <= v * (1 + 1e-9) else
               f"wrong (used {fmt(v)} < sampled {fmt(seen)})", seen <= v * (1 + 1e-9),
-              f"{what} = {fmt(v)} only sampled")
+              f"{what} = {fmt(v)} only sampled", how="sampled")
 
 
 def lipschitz_samples(plant, pairs: int = 20000) -> tuple[float, float, int]:

@@ -72,7 +72,7 @@ def check(scn, plant) -> Check:
     if L_f is None or not certified_item(c, "constants", "L_f (3.13)", "L_f", L_f, src, scn.plant, plant,
                                          "l_x", "2", analytic=analytic):
         c.add("constants", "L_f (3.13)", fmt(L_f) if L_f is not None else "", src,
-              "not checked (no certificate: f is not an SX expression)", True, "L_f not certified")
+              "not checked (no certificate: f is not an SX expression)", True, "L_f not certified", how="not checked")
     model = cfg.lam_model(plant, L_f)
     eps_th, ls_th = theory_constants(model, plant, cfg.theory_grid)
     g = cfg.theory_grid + (cfg.theory_grid % 2)
@@ -89,31 +89,33 @@ def check(scn, plant) -> Check:
         c.add("constants", name, fmt(used), f"{how}; {sampled}: max {fmt(seen)}",
               "holds" if used >= seen * (1 - 1e-9) else f"wrong (used {fmt(used)} < sampled {fmt(seen)})",
               how != "theory", f"{name.split()[0]} = {fmt(used)} ({how}) below the sampled {fmt(seen)}"
-              if used < seen * (1 - 1e-9) else f"{name.split()[0]} {how}")
+              if used < seen * (1 - 1e-9) else f"{name.split()[0]} {how}",
+              how="sampled" if how == "theory" else "given")
     half = float(np.min(np.minimum(plant.X.upper, -plant.X.lower)))
     N = cfg.N
+    sampled_how = "sampled" if how == "theory" else "given"  # the sets are built from ε, L_s
     r_used = tightening_radii(eps, L_s, N)
     r_th = tightening_radii(eps_th, ls_th, N)
     c.add("sets", f"r_1..r_{N} used (3.12) [{how}]", ", ".join(fmt(r) for r in r_used[1:]), "",
           "holds" if how == "theory" else "heuristic (not the theory constants)", how != "theory",
-          f"heuristic back-offs r_1..r_{N} = {fmt(r_used[1])}..{fmt(r_used[N])}")
+          f"heuristic back-offs r_1..r_{N} = {fmt(r_used[1])}..{fmt(r_used[N])}", how="sampled")
     empty = next((i for i in range(1, N + 1) if r_th[i] >= half), None)
     c.add("sets", "(3.12) with the theory constants", f"r_1 = 2ε = {fmt(r_th[1])}",
           f"smallest half-width of X {fmt(half)}",
           "holds" if empty is None else f"fails (X_{empty} is empty: r_{empty} = {fmt(r_th[empty])} ≥ {fmt(half)})",
           short="" if empty is None else f"(3.12) with the theory constants (ε = {fmt(eps_th)}, "
-          f"L_s = {fmt(ls_th)}) empties X_{empty}")
+          f"L_s = {fmt(ls_th)}) empties X_{empty}", how="sampled")
     # (3.8)/(3.9) with the sets used
     rN = r_used[N] if cfg.terminal_set == "tightened" else 0.0
     c.add("assumptions", "(3.8) 0 ∈ int X_f", f"X_f = X ⊖ B({fmt(rN)})", "",
-          "holds" if rN < half else "fails (X_f empty)")
+          "holds" if rN < half else "fails (X_f empty)", how=sampled_how)
     ball = eps * (L_s + 1.0) ** (N - 1)
     need = rN - ball
     c.add("assumptions", "(3.9) X_f ⊕ B(ε(L_s+1)^{N−1}) ⊂ X_U ⊂ X_{N−1} (h saturated ⇒ h(x) ∈ U)",
           f"r_N − ε(L_s+1)^{{N−1}} = {fmt(need)}", f"r_{{N−1}} = {fmt(r_used[N - 1])}",
-          "holds" if need >= r_used[N - 1] - 1e-12 else f"fails (by {fmt(r_used[N - 1] - need)})")
+          "holds" if need >= r_used[N - 1] - 1e-12 else f"fails (by {fmt(r_used[N - 1] - need)})", how=sampled_how)
     c.add("assumptions", "(3.10) the LAM step under h keeps X_f ⊕ B(…) in X_f", "", "",
-          "not checked (set invariance of the LAM under h is not sampled)")
+          "not checked (set invariance of the LAM under h is not sampled)", how="not checked")
     # (3.16): V_f(x + f Δt) − V_f(x) ≤ −L(x, h(x)) Δt, on samples of X and on each axis
     K = cfg.terminal_gain(plant)
     pts = [grid(plant.X.lower, plant.X.upper, 5, cap=3000)]
@@ -142,9 +144,9 @@ def check(scn, plant) -> Check:
           f"max lhs − rhs {fmt(float(ex.max()))}",
           f"sampled {len(P)} points of X (grid and axes), {int(bad.sum())} fail",
           "holds" if not bad.any() else f"fails ({where})",
-          short=f"(3.16) fails ({where.split('; ')[-1]})")
+          short=f"(3.16) fails ({where.split('; ')[-1]})", how="sampled")
     c.add("assumptions", "(3.15), (3.17), (3.18) class-K bounds, Lipschitz L_c, L_Vf, ρ condition", "", "",
-          "not checked (the class-K functions are not constructed)")
+          "not checked (the class-K functions are not constructed)", how="not checked")
     return c
 
 

@@ -10,7 +10,7 @@ def check(scn, plant) -> Check:
     c.add("assumptions", "robustness under Δ, ω", "", "",
           "none claimed (the model ignores Δ and ω; constraint satisfaction and recursive "
           "feasibility hold for the nominal model only)", True,
-          "nominal MPC, no guarantee under Δ or ω")
+          "nominal MPC, no guarantee under Δ or ω", how="analytic")
     return c
 
 
