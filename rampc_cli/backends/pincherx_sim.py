@@ -61,6 +61,10 @@ class PincherxSimConfig(Strict):
 
     type: Literal["pincherx_sim"] = "pincherx_sim"
     knows: ClassVar[str] = "truth"  # rampc_cli.guarantees.monitors: the monitors see the truth
+    # what differs from the controller's model (rampc_cli.guarantees.mismatch samples it)
+    model_mismatch: ClassVar[str] = ("four simulated XL430 servos (profile, lag, vibration, 4096-tick "
+                                     "encoders, IK) under the task-space integrator model")
+    mismatch_samplable: ClassVar[bool] = True  # simulated: the check may run it open loop
     profile_velocity: NonNegativeInt = Field(
         default=60, le=32767, description="Profile Velocity, unit 0.229 rev/min (60 ≈ 1.44 rad/s); 0 = no limit (6.28 rad/s)")
     profile_acceleration: NonNegativeInt = Field(

@@ -32,6 +32,7 @@ class SimConfig(Strict):
 
     type: Literal["sim"] = "sim"
     knows: ClassVar[str] = "truth"  # rampc_cli.guarantees.monitors: the monitors see the truth
+    model_mismatch: ClassVar[str] = ""  # the plant integrated is the controller's model (+ Δ)
     method: Literal["RK45", "DOP853", "LSODA", "Radau", "BDF"] = Field(
         default="DOP853", description="scipy.integrate.solve_ivp method")
     rtol: PositiveFloat = Field(default=1e-8, description="relative tolerance")

@@ -127,7 +127,7 @@ def check_record(scn) -> dict:
 
     r = scn.resolved()
     key = json.dumps([r["plant"], r["controller"], r["disturbance"], r["noise"], r["duration"],
-                      r.get("backend", {}).get("compute_delay")], sort_keys=True)
+                      r.get("backend")], sort_keys=True)
     if key not in _RECORDS:
         try:
             _RECORDS[key] = check_scenario(scn).as_dict()
@@ -148,9 +148,12 @@ def check_scenario(scn) -> Check:
               "not checked (its config declares no theory: docs/adding-a-component.md)", True, how="not checked")
         computation_delay(scn, c)
         return c
+    from rampc_cli.guarantees.mismatch import mismatch_item
+
     plant = scn.plant.build()
     c = theory.check(scn, plant)
     disturbance_entry(plant, c)
+    mismatch_item(scn, c)
     computation_delay(scn, c)
     return c
 

@@ -137,7 +137,7 @@ def omega_items(c: Check, scn, plant, dc, bounds, derivatives: bool = True) -> D
     ``derivatives``: also (2.5)'s ``l_Δt, b_Δt`` and ``l_Δx, b_Δx`` (AMPC's r (2.11))."""
     db = analytic_delta_bounds(scn, plant)
     if db is not None:
-        how, where = "analytic", "closed form over X" + ("" if db.exact else " (triangle inequality: an upper bound)")
+        how, where = "analytic", "closed form over X" + ("" if db.exact else ", an upper bound: triangle inequality")
     else:
         db, where = sampled_delta_bounds(scn, plant)
         how = "sampled"

@@ -17,6 +17,7 @@ class DynamixelConfig(Strict):
     # a run moves a real robot: `rampc run` refuses it without --armed before touching the bus
     moves_hardware: ClassVar[bool] = True
     knows: ClassVar[str] = "measurement"  # rampc_cli.guarantees.monitors: y only, never Δ
+    model_mismatch: ClassVar[str] = "the real PincherX-100 under the task-space integrator model"
     port: str = Field(default="/dev/ttyUSB0",
                       description="serial port of the U2D2 (Linux /dev/ttyUSB0; an emulator prints its /dev/pts/N)")
     baud_rate: Literal[57600, 115200, 1000000, 2000000, 3000000, 4000000] = Field(
