@@ -15,6 +15,7 @@ the radius (the worst plan).
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -59,10 +60,7 @@ def check(scn, plant, adaptive: bool) -> Check:
     d = omega_items(c, scn, plant, dc, b)
     if adaptive:
         derived_items(c, b, d, F_how, a, T_s)
-    c.add("assumptions", "Assumption 2 (i)–(v), (2.17): X_f RPI under h, V_f decrease", "",
-          f"X_f = {cfg.terminal_set if isinstance(cfg.terminal_set, str) else 'box'}",
-          "not checked (no terminal law h is constructed; the dissertation states it is "
-          "verified for the aircraft with X_f = X)", how="not checked")
+    terminal_items(c, cfg, plant, b.theta, d)
     mode = cfg.node_constraints(plant.is_linear)
     exact = mode == "set"
     c.add("assumptions", "robust node constraints (Problem 2)", mode, "",
@@ -87,6 +85,96 @@ def check(scn, plant, adaptive: bool) -> Check:
           "heuristic (the worst-case cost is a lower estimate: extreme scenarios + cuts; "
           "gap logged in /controller/minmax)", not exact, how="analytic")
     return c
+
+
+def box_rpi_gain(A, B, lo, hi, ulo, uhi, theta: float):
+    """A linear terminal law ``h(x) = Kx`` that makes the box ``[lo, hi]`` robustly positively
+    invariant for ``ẋ = Ax + Bh(x) + w``, ``‖w‖₂ ≤ θ``, with ``h(x) ∈ U`` on it: the LP that
+    maximises the margin ``s`` (also of ``h ∈ U``) of Nagumo's condition on every face (``±(A v + B K v)_i + θ ≤ −s``
+    at the vertices ``v`` of the face ``x_i = hi_i`` / ``lo_i``: the field is affine on a face and
+    ``max_{‖w‖≤θ} w_i = θ``) and of ``ulo ≤ K v ≤ uhi`` at the box's vertices (convexity).
+    Returns ``(K, margin)``: ``margin ≥ 0`` ⇔ the box is RPI under ``h`` (Aubin's viability
+    theorem: ``F(x) = A x + B K x + B(θ)`` is Lipschitz with convex compact values)."""
+    from scipy.optimize import linprog
+
+    n, m = B.shape
+    V = np.array(list(itertools.product(*zip(lo, hi))), float)
+    rows, rhs = [], []
+    for i in range(n):
+        for side, bound in ((1.0, hi[i]), (-1.0, lo[i])):
+            for v in V[np.isclose(V[:, i], bound)]:
+                # side·(A v)_i + side·(B K v)_i + θ + s ≤ 0, K row-major in the variables
+                row = np.zeros(n * m + 1)
+                row[: n * m] = side * np.outer(B[i], v).reshape(-1)
+                row[-1] = 1.0
+                rows.append(row)
+                rhs.append(-side * float(A[i] @ v) - theta)
+    for v in V:
+        for j in range(m):
+            row = np.zeros(n * m + 1)
+            row[j * n:(j + 1) * n] = v
+            neg = -row
+            row[-1] = neg[-1] = 1.0  # the margin of h ∈ U too
+            rows += [row, neg]
+            rhs += [uhi[j], -ulo[j]]
+    cost = np.zeros(n * m + 1)
+    cost[-1] = -1.0
+    bounds = [(-1e3, 1e3)] * (n * m) + [(None, 1e3)]
+    res = linprog(cost, A_ub=np.array(rows), b_ub=np.array(rhs), bounds=bounds, method="highs")
+    if res.status != 0:
+        return None, -math.inf
+    K = res.x[: n * m].reshape(m, n)
+    # the margin recomputed from K (not the LP's s): what the verdict rests on
+    margin = min(-side * float((A[i] + B[i] @ K) @ v) - theta
+                 for i in range(n) for side, bound in ((1.0, hi[i]), (-1.0, lo[i]))
+                 for v in V[np.isclose(V[:, i], bound)])
+    uv = V @ K.T
+    margin = min(margin, float(np.min(uhi - uv)), float(np.min(uv - ulo)))
+    return K, margin
+
+
+def terminal_items(c: Check, cfg, plant, theta: float, d) -> None:
+    """Assumption 2 (i)–(v), (2.17) for a linear plant and a box X_f (``terminal_set: X`` or a
+    box): h(x) = Kx from :func:`box_rpi_gain` (``analytic``: exact vertex conditions); (iii),
+    (iv) from positive definite Q, P; (v) holds with the constant ``c`` bounded in closed form
+    (any finite c gives UUB; it sizes the ultimate bound). Otherwise ``not checked``."""
+    name = "Assumption 2 (i)–(v), (2.17): X_f RPI under h, h(X_f) ⊂ U, V_f decrease up to c"
+    Xf = cfg.terminal_set
+    if not plant.is_linear or Xf == "none" or cfg.cost.P in ("none", "riccati"):
+        c.add("assumptions", name, "", f"X_f = {Xf if isinstance(Xf, str) else 'box'}",
+              "not checked (a terminal law h is constructed for a linear plant, a box X_f and a "
+              "given P only)", how="not checked")
+        return
+    xr, ur = cfg.cost.references(plant.n, plant.m)
+    if np.any(xr != 0) or np.any(ur != 0):
+        c.add("assumptions", name, "", "tracking cost (x_ref, u_ref ≠ 0)",
+              "not checked (Assumption 2 is stated for the origin)", how="not checked")
+        return
+    lo, hi = (plant.X.lower, plant.X.upper) if Xf == "X" else (np.asarray(Xf.lower, float), np.asarray(Xf.upper, float))
+    where = "X_f = X" if Xf == "X" else f"X_f = box [{', '.join(fmt(v) for v in lo)}] … [{', '.join(fmt(v) for v in hi)}]"
+    inside = bool(np.all(lo >= plant.X.lower) and np.all(hi <= plant.X.upper) and np.all(lo < 0) and np.all(hi > 0))
+    K, margin = box_rpi_gain(plant.A, plant.B, lo, hi, plant.U.lower, plant.U.upper, theta)
+    Q, R = cfg.cost.matrices(plant.n, plant.m)
+    P = np.diag(cfg.cost.P) if not isinstance(cfg.cost.P[0], list) else np.asarray(cfg.cost.P, float)
+    pd = bool(np.all(np.linalg.eigvalsh(Q) > 0) and np.all(np.linalg.eigvalsh((P + P.T) / 2) > 0))
+    if K is None or margin < 0 or not inside or not pd:
+        why = ("X_f is not inside X with 0 in its interior" if not inside else
+               "Q or P not positive definite: (iii)–(iv) fail" if not pd else
+               f"no linear h with h(X_f) ⊂ U keeps X_f invariant under ‖w‖ ≤ θ = {fmt(theta)}: "
+               f"best margin {fmt(margin)}")
+        c.add("assumptions", name, "", where, f"fails ({why})", how="analytic",
+              short=f"Assumption 2 fails ({why})")
+        return
+    Acl = plant.A + plant.B @ K
+    M = Acl.T @ P + P @ Acl + Q + K.T @ R @ K
+    V = np.array(list(itertools.product(*zip(lo, hi))), float)
+    r2 = float(max(v @ v for v in V))
+    top = max(float(np.max(np.linalg.eigvalsh((M + M.T) / 2))), 0.0) * r2
+    cval = top + 2.0 * d.bounds.sup * float(np.linalg.norm(P, 2)) * math.sqrt(r2)
+    c.add("assumptions", name, f"h(x) = Kx, K = [{', '.join(fmt(k + 0.0) for k in K.reshape(-1))}]",
+          f"{where}; Nagumo's condition on every face and h ∈ U at the vertices (an LP, re-checked: "
+          f"margin {fmt(margin)} ≥ 0); Q, P ≻ 0; (2.17) holds with c ≤ {fmt(cval)}",
+          "holds", how="analytic")
 
 
 def extent_items(c: Check, plant, pc) -> None:

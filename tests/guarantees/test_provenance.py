@@ -140,3 +140,52 @@ def test_cli_check_shows_the_provenance():
     assert res.returncode == 0, res.stderr
     assert "[analytic; θ from the given constants; analytic max ‖Δ‖ = 4.243" in res.stdout
     assert res.stdout.splitlines()[-1].startswith("  verdict: heuristic: θ = l_Δ X̄ + b_Δ (2.6) fails")
+
+
+def test_aircraft_x_f_equal_to_x_is_invariant_under_no_terminal_law():
+    """Assumption 2 (ii) with X_f = X (the dissertation: "can be verified"): on the face x1 = 2
+    the field ẋ1 = −0.1686 x1 + 0.9562 x2 + w1 has no input, and at x2 = 2, w1 = θ = √2 it
+    points out by −0.3372 + 1.9124 + 1.4142 = 2.989, whatever h is."""
+    c = check_scenario(load_scenario(str(SCENARIOS / "aircraft_ampc.yaml")))
+    a2 = item(c, "Assumption 2")
+    out = -0.1686 * 2 + 0.9562 * 2 + 1.41421357
+    assert a2.how == "analytic" and a2.verdict.endswith(f"best margin {-out:.4g})")
+    assert a2.verdict.startswith("fails (no linear h") and "Assumption 2 fails" in c.verdict
+
+
+def test_the_certified_ampc_scenario_is_guaranteed_and_its_h_keeps_x_f(tmp_path):
+    import json
+
+    from rampc_cli.runner import execute
+
+    scn = load_scenario(str(SCENARIOS / "aircraft_ampc_certified.yaml"))
+    c = check_scenario(scn)
+    assert c.verdict == "guaranteed", c.verdict
+    assert {i.how for i in c.items if i.section != "run time"} <= {"analytic", "certified"}
+    a2 = item(c, "Assumption 2")
+    K = np.array([float(v) for v in a2.value.split("[")[1].rstrip("]").split(", ")]).reshape(1, 2)
+    # independent: the closed loop's field on a fine grid of every face of X_f, against every
+    # direction of w on the circle ‖w‖ = θ, points into the box; h stays in U
+    plant = scn.plant.build()
+    lo, hi = np.array([-2.0, -0.2]), np.array([2.0, 0.2])
+    theta = 0.0707107
+    W = theta * np.array([[np.cos(a), np.sin(a)] for a in np.linspace(0, 2 * np.pi, 73)])
+    Acl = plant.A + plant.B @ K
+    for i in range(2):
+        for side, b in ((1.0, hi[i]), (-1.0, lo[i])):
+            other = np.linspace(lo[1 - i], hi[1 - i], 201)
+            X = np.zeros((201, 2))
+            X[:, i], X[:, 1 - i] = b, other
+            flow = (X @ Acl.T)[:, None, :] + W[None, :, :]
+            assert np.max(side * flow[..., i]) <= -1e-6
+    V = np.array([[a, b] for a in (lo[0], hi[0]) for b in (lo[1], hi[1])])
+    assert np.all(np.abs(V @ K.T) <= 2.0)
+    # a short run: the monitors of Lemmas 1–2 hold and the manifest records the verdict
+    out = execute(load_scenario(str(SCENARIOS / "aircraft_ampc_certified.yaml"), duration=2.0), tmp_path,
+                  rerun="off", logger="inline")
+    manifest = json.loads(out.run_dir.manifest_path.read_text())
+    assert manifest["check"]["verdict"] == "guaranteed"
+    assert all(it["how"] for it in manifest["check"]["items"])
+    metrics = out.metrics
+    for mon in ("estimation_error", "w_set", "omega"):
+        assert metrics[f"monitors.{mon}.violations"] == 0 and metrics[f"monitors.{mon}.worst_ratio"] <= 1.0
