@@ -87,14 +87,15 @@ def check(scn, plant, adaptive: bool) -> Check:
     return c
 
 
-def box_rpi_gain(A, B, lo, hi, ulo, uhi, theta: float):
+def box_rpi_gain(A, B, lo, hi, ulo, uhi, theta: float, open_loop: bool = False):
     """A linear terminal law ``h(x) = Kx`` that makes the box ``[lo, hi]`` robustly positively
     invariant for ``ẋ = Ax + Bh(x) + w``, ``‖w‖₂ ≤ θ``, with ``h(x) ∈ U`` on it: the LP that
-    maximises the margin ``s`` (also of ``h ∈ U``) of Nagumo's condition on every face (``±(A v + B K v)_i + θ ≤ −s``
-    at the vertices ``v`` of the face ``x_i = hi_i`` / ``lo_i``: the field is affine on a face and
-    ``max_{‖w‖≤θ} w_i = θ``) and of ``ulo ≤ K v ≤ uhi`` at the box's vertices (convexity).
-    Returns ``(K, margin)``: ``margin ≥ 0`` ⇔ the box is RPI under ``h`` (Aubin's viability
-    theorem: ``F(x) = A x + B K x + B(θ)`` is Lipschitz with convex compact values)."""
+    maximises the margin ``s`` (also of ``h ∈ U``) of Nagumo's condition on every face
+    (``±(A v + B K v)_i + θ ≤ −s`` at the vertices ``v`` of the face ``x_i = hi_i`` / ``lo_i``:
+    the field is affine on a face and ``max_{‖w‖≤θ} w_i = θ``) and of ``ulo ≤ K v ≤ uhi`` at the
+    box's vertices (convexity). ``open_loop``: ``K = 0`` (``h ≡ 0``, an input Problem 2 can
+    hold). Returns ``(K, margin)``: ``margin ≥ 0`` ⇔ the box is RPI under ``h`` (Aubin's
+    viability theorem: ``F(x) = A x + B K x + B(θ)`` is Lipschitz with convex compact values)."""
     from scipy.optimize import linprog
 
     n, m = B.shape
@@ -119,7 +120,7 @@ def box_rpi_gain(A, B, lo, hi, ulo, uhi, theta: float):
             rhs += [uhi[j], -ulo[j]]
     cost = np.zeros(n * m + 1)
     cost[-1] = -1.0
-    bounds = [(-1e3, 1e3)] * (n * m) + [(None, 1e3)]
+    bounds = [(0.0, 0.0) if open_loop else (-1e3, 1e3)] * (n * m) + [(None, 1e3)]
     res = linprog(cost, A_ub=np.array(rows), b_ub=np.array(rhs), bounds=bounds, method="highs")
     if res.status != 0:
         return None, -math.inf
@@ -153,7 +154,11 @@ def terminal_items(c: Check, cfg, plant, theta: float, d) -> None:
     lo, hi = (plant.X.lower, plant.X.upper) if Xf == "X" else (np.asarray(Xf.lower, float), np.asarray(Xf.upper, float))
     where = "X_f = X" if Xf == "X" else f"X_f = box [{', '.join(fmt(v) for v in lo)}] … [{', '.join(fmt(v) for v in hi)}]"
     inside = bool(np.all(lo >= plant.X.lower) and np.all(hi <= plant.X.upper) and np.all(lo < 0) and np.all(hi > 0))
-    K, margin = box_rpi_gain(plant.A, plant.B, lo, hi, plant.U.lower, plant.U.upper, theta)
+    # Problem 2 optimises open-loop inputs for every Δ of W_k: Theorem 1's candidate (the
+    # shifted plan with h appended) is one of them only if h is an input, h ≡ 0
+    K0, margin0 = box_rpi_gain(plant.A, plant.B, lo, hi, plant.U.lower, plant.U.upper, theta, open_loop=True)
+    K, margin = (K0, margin0) if margin0 >= 0 else \
+        box_rpi_gain(plant.A, plant.B, lo, hi, plant.U.lower, plant.U.upper, theta)
     Q, R = cfg.cost.matrices(plant.n, plant.m)
     P = np.diag(cfg.cost.P) if not isinstance(cfg.cost.P[0], list) else np.asarray(cfg.cost.P, float)
     pd = bool(np.all(np.linalg.eigvalsh(Q) > 0) and np.all(np.linalg.eigvalsh((P + P.T) / 2) > 0))
@@ -171,10 +176,18 @@ def terminal_items(c: Check, cfg, plant, theta: float, d) -> None:
     r2 = float(max(v @ v for v in V))
     top = max(float(np.max(np.linalg.eigvalsh((M + M.T) / 2))), 0.0) * r2
     cval = top + 2.0 * d.bounds.sup * float(np.linalg.norm(P, 2)) * math.sqrt(r2)
-    c.add("assumptions", name, f"h(x) = Kx, K = [{', '.join(fmt(k + 0.0) for k in K.reshape(-1))}]",
-          f"{where}; Nagumo's condition on every face and h ∈ U at the vertices (an LP, re-checked: "
-          f"margin {fmt(margin)} ≥ 0); Q, P ≻ 0; (2.17) holds with c ≤ {fmt(cval)}",
-          "holds", how="analytic")
+    src = (f"{where}; Nagumo's condition on every face and h ∈ U at the vertices (an LP, re-checked: "
+           f"margin {fmt(margin)} ≥ 0); Q, P ≻ 0; (2.17) holds with c ≤ {fmt(cval)}")
+    if margin0 >= 0:
+        c.add("assumptions", name, "h ≡ 0 (an input Problem 2 holds)", src, "holds", how="analytic")
+        return
+    gain = f"h(x) = Kx, K = [{', '.join(fmt(k + 0.0) for k in K.reshape(-1))}]"
+    c.add("assumptions", name, gain, src,
+          f"unproven (h keeps X_f invariant, but it is a state feedback: Problem 2 optimises open-loop "
+          f"inputs for every Δ of W_k, so Theorem 1's candidate — the shifted plan with h appended — is "
+          f"not one of them; under h ≡ 0 X_f is not invariant: margin {fmt(margin0)})", True,
+          f"Assumption 2 only with a feedback h ({gain}); under the open-loop h ≡ 0 X_f is not invariant "
+          f"(margin {fmt(margin0)}): recursive feasibility of Problem 2 unproven", how="analytic")
 
 
 def extent_items(c: Check, plant, pc) -> None:

@@ -153,39 +153,53 @@ def test_aircraft_x_f_equal_to_x_is_invariant_under_no_terminal_law():
     assert a2.verdict.startswith("fails (no linear h") and "Assumption 2 fails" in c.verdict
 
 
-def test_the_certified_ampc_scenario_is_guaranteed_and_its_h_keeps_x_f(tmp_path):
+def test_a_feedback_terminal_law_does_not_make_open_loop_min_max_recursively_feasible():
+    """A thin box X_f = [−2, 2] × [−0.2, 0.2] is invariant on the aircraft under h(x) = Kx for a
+    small Δ, but Problem 2's inputs are open loop, and under h ≡ 0 it is not: on x2 = 0.2 at
+    x1 = −2 the field is 0.8004 − 0.0679 + θ > 0."""
+    scn = load_scenario(str(SCENARIOS / "aircraft_ampc.yaml"), [
+        "controller.terminal_set={lower: [-2, -0.2], upper: [2, 0.2]}", "disturbance.amplitude=[0.05, 0.05]",
+        "controller.uncertainty.b_delta=0.0707107", "controller.uncertainty.l_t=0.0888577",
+        "controller.uncertainty.b_delta_t=0.0888577"])
+    a2 = item(check_scenario(scn), "Assumption 2")
+    out = 0.4002 * 2 - 0.3393 * 0.2 + 0.0707107
+    assert a2.value.startswith("h(x) = Kx") and a2.heuristic and a2.how == "analytic"
+    assert a2.verdict.startswith("unproven (h keeps X_f invariant, but it is a state feedback")
+    assert a2.verdict.endswith(f"margin {-out:.4g})")
+
+
+def test_the_certified_ampc_scenario_is_guaranteed_and_h_0_keeps_x_f(tmp_path):
     import json
 
     from rampc_cli.runner import execute
 
-    scn = load_scenario(str(SCENARIOS / "aircraft_ampc_certified.yaml"))
+    scn = load_scenario(str(SCENARIOS / "ode_ampc_certified.yaml"))
     c = check_scenario(scn)
     assert c.verdict == "guaranteed", c.verdict
     assert {i.how for i in c.items if i.section != "run time"} <= {"analytic", "certified"}
     a2 = item(c, "Assumption 2")
-    K = np.array([float(v) for v in a2.value.split("[")[1].rstrip("]").split(", ")]).reshape(1, 2)
-    # independent: the closed loop's field on a fine grid of every face of X_f, against every
-    # direction of w on the circle ‖w‖ = θ, points into the box; h stays in U
+    assert a2.value == "h ≡ 0 (an input Problem 2 holds)" and "margin 0.8929" in a2.source
+    # independent: the open-loop field on a fine grid of every face of X, against every
+    # direction of w on the circle ‖w‖ = θ, points into the box by 1.6 − θ at least
     plant = scn.plant.build()
-    lo, hi = np.array([-2.0, -0.2]), np.array([2.0, 0.2])
-    theta = 0.0707107
+    A = np.array([[-1.0, 0.2], [0.1, -1.0]])
+    assert np.allclose(plant.A, A) and plant.is_linear
+    theta = 0.7071068
     W = theta * np.array([[np.cos(a), np.sin(a)] for a in np.linspace(0, 2 * np.pi, 73)])
-    Acl = plant.A + plant.B @ K
+    worst = -np.inf
     for i in range(2):
-        for side, b in ((1.0, hi[i]), (-1.0, lo[i])):
-            other = np.linspace(lo[1 - i], hi[1 - i], 201)
+        for side in (1.0, -1.0):
             X = np.zeros((201, 2))
-            X[:, i], X[:, 1 - i] = b, other
-            flow = (X @ Acl.T)[:, None, :] + W[None, :, :]
-            assert np.max(side * flow[..., i]) <= -1e-6
-    V = np.array([[a, b] for a in (lo[0], hi[0]) for b in (lo[1], hi[1])])
-    assert np.all(np.abs(V @ K.T) <= 2.0)
-    # a short run: the monitors of Lemmas 1–2 hold and the manifest records the verdict
-    out = execute(load_scenario(str(SCENARIOS / "aircraft_ampc_certified.yaml"), duration=2.0), tmp_path,
+            X[:, i], X[:, 1 - i] = 2.0 * side, np.linspace(-2.0, 2.0, 201)
+            worst = max(worst, float(np.max(side * ((X @ A.T)[:, None, :] + W[None, :, :])[..., i])))
+    assert worst == pytest.approx(-(1.6 - theta), abs=1e-6)
+    # a short run: the monitors of Lemmas 1–2 hold, no fallback, and the manifest records it
+    out = execute(load_scenario(str(SCENARIOS / "ode_ampc_certified.yaml"), duration=2.0), tmp_path,
                   rerun="off", logger="inline")
     manifest = json.loads(out.run_dir.manifest_path.read_text())
     assert manifest["check"]["verdict"] == "guaranteed"
     assert all(it["how"] for it in manifest["check"]["items"])
     metrics = out.metrics
+    assert metrics["fallbacks"] == 0 and metrics["max_violation.x1"] == 0 and metrics["max_violation.x2"] == 0
     for mon in ("estimation_error", "w_set", "omega"):
         assert metrics[f"monitors.{mon}.violations"] == 0 and metrics[f"monitors.{mon}.worst_ratio"] <= 1.0
