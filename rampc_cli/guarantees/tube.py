@@ -24,7 +24,7 @@ def check(scn, plant) -> Check:
     terminal_items(c, cfg, plant)
     c.add("assumptions", "scope of the guarantee", "", "",
           "holds at sampling instants, for w in the one-period set W̄ ⊇ W (from Ω); not between "
-          "samples, not for measurement noise", how="given")
+          "samples, not for measurement noise", how="analytic")  # the claim's scope, decided by the configuration
     if cfg.constraints == "soft":
         c.add("assumptions", "tightened constraints hard", f"soft, ρ = {cfg.soft_penalty:g}", "",
               "softened: guaranteed only while the slack stays 0", True, "tightened constraints softened", how="analytic")

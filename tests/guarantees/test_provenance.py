@@ -13,7 +13,6 @@ from rampc_cli.guarantees.check import PROVENANCE, Check, check_scenario, table
 from rampc_cli.scenario import load_scenario
 
 SCENARIO_FILES = sorted(SCENARIOS.glob("*.yaml"))
-WARRANTS = {"tube", "eampc"}  # their checks get `how` from helper warrants (guarantees/tube.py, eampc.py)
 
 
 def item(check, prefix):
@@ -25,10 +24,7 @@ def item(check, prefix):
 @pytest.mark.parametrize("path", SCENARIO_FILES, ids=[p.stem for p in SCENARIO_FILES])
 def test_every_item_of_every_shipped_scenario_says_how_it_was_obtained(path):
     c = check_scenario(load_scenario(str(path)))
-    missing = [i.name for i in c.items if i.how not in PROVENANCE]
-    if missing and c.controller in WARRANTS:
-        pytest.xfail(f"{c.controller}: provenance still missing for {missing}")
-    assert not missing
+    assert not [i.name for i in c.items if i.how not in PROVENANCE]
     d = c.as_dict()
     assert all(it["how"] in PROVENANCE for it in d["items"])  # it lands in every manifest's check
     if c.guaranteed:  # guaranteed rests on proofs only
