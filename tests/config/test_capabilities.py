@@ -17,7 +17,11 @@ from rampc_cli.registry import CONTROLLERS, PLANTS, compatibility, solver_option
 from rampc_cli.runner import execute
 from rampc_cli.scenario import Scenario
 
-RAW = {p.stem: yaml.safe_load(p.read_text()) for p in sorted(SCENARIOS.glob("*.yaml"))}
+# a *_certified scenario is tuned for its theorem (hard constraints, a plant written to fit it:
+# ode_ampc_certified's ode plant is linear, which the ode class cannot declare): not a config
+# to transplant, nor the pair's representative
+RAW = {p.stem: yaml.safe_load(p.read_text()) for p in sorted(SCENARIOS.glob("*.yaml"))
+       if not p.stem.endswith("_certified")}
 PLANT_CLS = {type_name(c): c for c in PLANTS}
 CTRL_CLS = {type_name(c): c for c in CONTROLLERS}
 
