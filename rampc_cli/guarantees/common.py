@@ -73,14 +73,15 @@ class DeltaCheck:
 
 
 def analytic_delta_bounds(scn, plant, norm: str = "2") -> DeltaBounds | None:
-    """The closed-form :class:`DeltaBounds` of the scenario's Δ over X, or ``None`` when one of
-    its parts (a plugin type) states none."""
-    from rampc_cli.backends.disturbances import delta_bounds
+    """The closed-form :class:`DeltaBounds` of the scenario's Δ (of ``E Δ`` on a plant with a
+    disturbance input matrix) over X, or ``None`` when one of its parts (a plugin type) states
+    none."""
+    from rampc_cli.backends.disturbances import plant_delta_bounds
 
     parts = scn.disturbance if isinstance(scn.disturbance, list) else [scn.disturbance]
     if not all(callable(getattr(p, "delta_bounds", None)) for p in parts):
         return None
-    return delta_bounds(scn.disturbance, plant.X.lower, plant.X.upper, norm)
+    return plant_delta_bounds(scn.disturbance, plant, norm)  # of E Δ when the plant gives E
 
 
 def sampled_delta_bounds(scn, plant) -> tuple[DeltaBounds, str]:
