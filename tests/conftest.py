@@ -74,6 +74,42 @@ def load(name: str) -> dict:
     return yaml.safe_load((SCENARIOS / f"{name}.yaml").read_text())
 
 
+def smoke_duration(scn) -> float:
+    """Three controller updates of a scenario (LAMPC, self-triggered, has no period: 0.3 s)."""
+    c = scn.controller
+    return 3 * getattr(c, getattr(c, "period_key", "period"), 0.1)
+
+
+@pytest.fixture(scope="session")
+def shipped_smoke_run(tmp_path_factory):
+    """``run(stem, sets=(), env=None)``: the shipped scenario ``scenarios/STEM.yaml`` run as
+    shipped for three updates (:func:`smoke_duration`; inline logger, no Rerun; EAMPC
+    partitions built in a cache of its own, as on a fresh machine), made once per session
+    and read by every test that needs it: test_conformance (it completes), record/test_schemas
+    (its log's fields are described). ``env``: variables set during the run. Returns the
+    :class:`~rampc_cli.runner.RunOutcome` (a failed run too: the test says why)."""
+    from rampc_cli.runner import execute
+    from rampc_cli.scenario import load_scenario
+
+    runs: dict = {}
+    cache = tmp_path_factory.mktemp("smoke_partitions")
+
+    def run(stem: str, sets=(), env=None):
+        key = (stem, tuple(sets))
+        if key not in runs:
+            path = str(SCENARIOS / f"{stem}.yaml")
+            scn = load_scenario(path, list(sets))
+            scn = load_scenario(path, list(sets), duration=smoke_duration(scn))
+            with pytest.MonkeyPatch.context() as mp:
+                for k, v in {"RAMPC_CACHE_DIR": str(cache), **(env or {})}.items():
+                    mp.setenv(k, v)
+                runs[key] = execute(scn, tmp_path_factory.mktemp(f"smoke_{stem}"), rerun="off",
+                                    logger="inline")
+        return runs[key]
+
+    return run
+
+
 def run_logged(tmp_path_factory, data: dict, tag: str):
     """Run a scenario (inline logger, no Rerun) into a fresh directory; ``(result, log)``."""
     from rampc_cli.record.mcap_read import read_mcap

@@ -269,12 +269,6 @@ def test_sink_round_trip(kind):
 # --------------------------------------------------------------------------- scenarios
 
 
-def _smoke_duration(scn) -> float:
-    """Three controller updates (LAMPC, self-triggered, has no period: 0.3 s)."""
-    c = scn.controller
-    return 3 * getattr(c, getattr(c, "period_key", "period"), 0.1)
-
-
 @pytest.fixture(scope="module")
 def servo_bus():
     from rampc_cli.dxl.emulator import ServoBusEmulator
@@ -296,19 +290,19 @@ def _smoke_marks(stem: str) -> list:
 
 @pytest.mark.parametrize("path", [pytest.param(p, id=p.stem, marks=_smoke_marks(p.stem))
                                   for p in SCENARIO_FILES])
-def test_scenario_smoke_run(path, tmp_path, request, monkeypatch):
+def test_scenario_smoke_run(path, shipped_smoke_run, request):
     """Every shipped scenario runs a few updates as shipped (the hardware one against the
     servo-bus emulator on a pty, armed, torque off at the end instead of the 3 s move back
-    to rest)."""
+    to rest). The run is conftest's ``shipped_smoke_run``: made once, read again by
+    record/test_schemas."""
     raw = RAW[path.stem]
-    sets = []
+    sets, env = [], {}
     if _bus_backend((raw.get("backend") or {}).get("type", "sim")):
         sets = [f"backend.port={request.getfixturevalue('servo_bus')}", "backend.on_exit=torque_off"]
-        monkeypatch.setenv("RAMPC_ARMED", "1")
-    scn = load_scenario(str(path), sets)
-    scn = load_scenario(str(path), sets, duration=_smoke_duration(scn))
-    out = execute(scn, tmp_path, rerun="off", logger="inline")
+        env = {"RAMPC_ARMED": "1"}
+    out = shipped_smoke_run(path.stem, sets, env)
     assert out.status == "completed", out.error
+    scn = load_scenario(str(path), sets)
     assert out.metrics["updates"] >= 2
     log = read_mcap(out.run_dir.mcap)
     assert len(log.messages["/truth/x"]) >= out.metrics["updates"]  # AMPC samples between updates

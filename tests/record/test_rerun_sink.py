@@ -180,6 +180,14 @@ def free_port():
         return s.getsockname()[1]
 
 
+def _series_or_none(path: Path) -> list:
+    """The /plant/y times in a recording another process is still writing ([] until readable)."""
+    try:
+        return list(read_scalar_series(path, "/plant/y")[0])
+    except Exception:  # noqa: BLE001 - not written yet, or written half-way
+        return []
+
+
 @pytest.mark.filterwarnings("ignore:RRD file has no footer")  # the receiver is killed
 def test_auto_with_viewer_tees_to_viewer_and_file(tmp_path):
     """`rerun --save` is a headless gRPC receiver: it stands in for the viewer."""
@@ -195,7 +203,7 @@ def test_auto_with_viewer_tees_to_viewer_and_file(tmp_path):
     cmd = [str(exe), "--save", str(received), "--bind", "127.0.0.1", "--port", str(port)]
     server = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
-        deadline = time.monotonic() + 20
+        deadline = time.monotonic() + 60  # returns as soon as it listens (a loaded machine: seconds)
         while not rerun_sink.viewer_listening(url):
             assert time.monotonic() < deadline, "rerun receiver did not start"
             time.sleep(0.05)
@@ -205,7 +213,9 @@ def test_auto_with_viewer_tees_to_viewer_and_file(tmp_path):
         assert sink.destination == f"streaming to {url} and saved {rrd}"
         ts, ys, _ = drive(sink, n=50)
         sink.close()
-        time.sleep(0.5)  # let the receiver write what it got
+        deadline = time.monotonic() + 60  # let the receiver write what it got (not a fixed sleep)
+        while len(_series_or_none(received)) < len(ys) and time.monotonic() < deadline:
+            time.sleep(0.1)
     finally:
         server.terminate()
         server.wait(timeout=10)

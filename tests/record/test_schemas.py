@@ -1,19 +1,25 @@
 """Every field of every channel of every shipped scenario's log has a description with its
-unit (what Foxglove shows), read back from the MCAP's JSON Schemas with the mcap reader."""
+unit (what Foxglove shows), read back from the MCAP's JSON Schemas with the mcap reader.
+The logs are those of the session's smoke runs (conftest ``shipped_smoke_run``: three
+updates as shipped, the runs test_conformance checks): a channel is made by the first
+message on it, and the channels of three updates are those of 1 s (checked for every shipped
+scenario when this changed, except that a 1 s run of aircraft_nmpc_tracking also logs a
+/controller/event, whose schema the logs of other scenarios carry)."""
 
 from __future__ import annotations
 
 import json
 
 import pytest
+import yaml
 from mcap.reader import make_reader
 
 from conftest import SCENARIOS
-from rampc_cli.api import run_scenario
 from rampc_cli.record.fields import FIELDS
 from rampc_cli.record.mcap_sink import message_schema
 
-SHIPPED = sorted(p.stem for p in SCENARIOS.glob("*.yaml") if not p.stem.endswith("_hw"))
+SHIPPED = [pytest.param(p.stem, marks=[pytest.mark.slow] if yaml.safe_load(p.read_text())["controller"]["type"] == "eampc" else [])
+           for p in sorted(SCENARIOS.glob("*.yaml")) if not p.stem.endswith("_hw")]  # slow: partition builds
 
 
 def undescribed(mcap_path) -> list[str]:
@@ -28,17 +34,11 @@ def undescribed(mcap_path) -> list[str]:
     return out
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("name", SHIPPED)
-def test_every_field_of_a_shipped_scenarios_log_has_a_description(name, tmp_path):
-    from rampc_cli.scenario import load_scenario
-
-    # 1 s of the scenario, or all of it when shorter (the CSTR's clock is in hours: 1.0 is
-    # 200 updates of a multistage NLP, 18 min on a loaded machine, where its own 0.05 h has
-    # every channel)
-    own = load_scenario(str(SCENARIOS / f"{name}.yaml")).duration
-    run = run_scenario(name, duration=min(1.0, own), out=tmp_path)
-    assert undescribed(run.path / "log.mcap") == []
+def test_every_field_of_a_shipped_scenarios_log_has_a_description(name, shipped_smoke_run):
+    run = shipped_smoke_run(name)
+    assert run.status == "completed", run.error
+    assert undescribed(run.run_dir.mcap) == []
 
 
 def test_descriptions_carry_the_plants_units():
