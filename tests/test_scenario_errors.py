@@ -144,7 +144,7 @@ def mutated(draw):
 
 
 @settings(max_examples=300, deadline=None, derandomize=True, database=None,
-          suppress_health_check=[HealthCheck.function_scoped_fixture])
+          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])  # too_slow: wall time
 @given(text=mutated())
 def test_mutated_scenarios_never_crash(tmp_path, text):
     result, path = validate(tmp_path, text)

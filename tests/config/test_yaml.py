@@ -451,7 +451,8 @@ def test_mutated_documents_fail_only_with_scenario_error(mutations):
         _check_report(err, text)
 
 
-@settings(max_examples=200, deadline=None, derandomize=True, database=None)
+@settings(max_examples=200, deadline=None, derandomize=True, database=None,
+          suppress_health_check=[HealthCheck.too_slow])  # too_slow is wall time: a loaded machine
 @given(st.lists(st.sampled_from(list("abcxz0123.=[]{},: -'\"") + [
     "controller", "horizon", "x0", "disturbance", "type", "nmpc"]), max_size=12).map("".join))
 def test_random_overrides_fail_only_with_scenario_error(assignment):

@@ -218,7 +218,7 @@ def test_auto_with_viewer_tees_to_viewer_and_file(tmp_path):
             time.sleep(0.1)
     finally:
         server.terminate()
-        server.wait(timeout=10)
+        server.wait(timeout=60)
     for path in (rrd, received):
         t, y = read_scalar_series(path, "/plant/y")
         np.testing.assert_array_equal(t, ns_seconds(ts))

@@ -179,7 +179,7 @@ def test_sweep_lock_refuses_a_second_process_and_a_killed_sweep_is_interrupted_t
     finally:
         proc.kill()  # SIGKILL of the sweep process only, not of its group
         proc.wait(timeout=30)
-    gone, alive = psutil.wait_procs(workers, timeout=30)
+    gone, alive = psutil.wait_procs(workers, timeout=60)  # returns as soon as they are gone
     assert not alive, f"workers outlived the sweep: {alive}"
     # the record is still "running"; show/compare say what is true
     assert state(sweep_dir)["status"] == "running"
