@@ -99,6 +99,19 @@ def _refused_at(raw: dict, solver: str | None) -> list:
     return err.value.problems
 
 
+def _auto_resolves_to(scn, plant: str, ctrl: str, solver: str | None, verdict: str) -> str | None:
+    """``solver: auto`` of a config whose ``solver:`` is read only through ``uses_qp`` (nmpc,
+    ampc, minmax, multistage, tube: the QP on a linear plant, else the NLP): the option it
+    resolves to, when that option's own case here runs (the same verdict), else None. The two
+    cases build the same controller from the same scenario, so the run is made once."""
+    if solver != "auto" or not hasattr(scn.controller, "uses_qp"):
+        return None
+    resolved = "qp" if scn.controller.uses_qp(PLANT_CLS[plant].linear) else "nlp"
+    if resolved in solver_options(CTRL_CLS[ctrl]) and works(CTRL_CLS[ctrl], PLANT_CLS[plant], resolved) == verdict:
+        return resolved
+    return None
+
+
 @pytest.mark.parametrize("plant,ctrl,solver", CASES)
 def test_every_pair_runs_or_is_refused_by_validate(plant, ctrl, solver, tmp_path):
     raw = pair_scenario(plant, ctrl, solver)
@@ -122,6 +135,9 @@ def test_every_pair_runs_or_is_refused_by_validate(plant, ctrl, solver, tmp_path
         assert any(p.field == "controller.constraints" and "'scenarios'" in p.message for p in problems)
         raw["controller"]["constraints"] = "auto"
     scn = Scenario.model_validate(raw)
+    resolved = _auto_resolves_to(scn, plant, ctrl, solver, verdict)
+    if resolved is not None:  # validated; its run is the `resolved` case's (the same controller)
+        return
     out = execute(scn, tmp_path, rerun="off", logger="inline")
     assert out.status == "completed", out.error
     assert out.metrics["updates"] >= 1  # a self-triggered LAMPC step may span the 0.3 s
