@@ -88,8 +88,8 @@ def pair_scenario(plant: str, ctrl: str, solver: str | None) -> dict:
     return raw
 
 
-CASES = [pytest.param(p, c, s, id=f"{p}-{c}-{s or 'default'}",
-                      marks=[pytest.mark.slow] if c == "eampc" else [])  # partition builds
+CASES = [pytest.param(p, c, s, id=f"{p}-{c}-{s or 'default'}",  # slow: partition builds, scenario NLPs
+                      marks=[pytest.mark.slow] if c == "eampc" or (c in ("ampc", "minmax", "multistage") and s == "nlp") else [])
          for c in CTRL_CLS for s in solver_options(CTRL_CLS[c]) for p in PLANT_CLS]
 
 
