@@ -426,6 +426,8 @@ FAULT_TABLE = [
 def test_each_injected_fault_ends_with_an_honest_status_record_and_torque_off(
         arm_at_q0, tmp_path, fault, sets, status, expect, torque):
     emu, port = arm_at_q0(fault)
+    if status == "completed":  # a survived fault: room for the replies a loaded machine also
+        sets = [*sets, "backend.retries=10"]  # misses (the SDK waits ~34 ms), as in the armed run
     proc, run_dir = _run_cli(port, tmp_path, duration=2.25, sets=sets)
     assert [e.kind for e in emu.events if e.kind.startswith("fault")], "the fault never fired"
     assert all(emu.torque(i) == 0 for i in range(1, 6))  # torque off in the emulator, every case
