@@ -376,7 +376,8 @@ def test_nan_input_is_refused_by_the_simulator():
 
 def test_stop_request_is_honoured_inside_an_integration():
     """Counted, not timed: the integration ends at the first poll of the stop request (every
-    256 right-hand sides; Δ is evaluated once per right-hand side)."""
+    256 right-hand sides; Δ is evaluated once per right-hand side, the 256th raises before
+    it; the stopped step's info adds Δ and the true ẋ at the interval's start: 2 more)."""
     evaluations = [0]
 
     def delta(t, x):
@@ -388,7 +389,7 @@ def test_stop_request_is_honoured_inside_an_integration():
     b.set_stop(lambda: True)
     evaluations[0] = 0
     x, info = b.advance(np.array([0.5]), 1000.0)  # would take minutes at this tolerance
-    assert evaluations[0] <= 256 and b.t == 0.0 and np.allclose(x, [1, 1])
+    assert evaluations[0] <= 257 and b.t == 0.0 and np.allclose(x, [1, 1])
     assert any("stopped by a signal" in m for _, m in info["events"])
 
 
