@@ -81,7 +81,7 @@ def test_a_bad_spec_is_one_line_and_exit_2(tmp_path, spec, says):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["aircraft_tube", "poly2_eampc_certified"])
+@pytest.mark.parametrize("name", ["aircraft_tube", "poly2_eampc_certified", "ode_ampc_certified"])
 def test_a_guaranteed_scenario_breaks_nothing_in_a_small_budget(tmp_path, name):
     path = SCENARIOS / f"{name}.yaml"
     check = subprocess.run(rampc_cmd("check", path), capture_output=True, text=True, timeout=300)
