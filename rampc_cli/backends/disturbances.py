@@ -211,23 +211,34 @@ class MultisineConfig(Strict):
         both norms are monotone in the absolute entries, so ``sup ≤ ‖(Σ_k|a_ki| + |c_i|)_i‖``
         and ``‖Δ̇‖ ≤ ‖(Σ_k 2πf_k|a_ki|)_i‖`` (not exact: the peaks need not align)."""
         a = np.abs(np.asarray(self.amplitudes, float)).reshape(len(self.frequencies), -1)
-        c = np.abs(np.asarray(self.offset if self.offset is not None else np.zeros(a.shape[1]), float))
         w = 2.0 * np.pi * np.asarray(self.frequencies, float)
-        top = vector_norm(a.sum(axis=0) + c, norm)
+        top = vector_norm(multisine_peaks(self), norm)
         rate = vector_norm((w[:, None] * a).sum(axis=0), norm)
         return DeltaBounds(top, top, 0.0, rate, (0.0, rate), (0.0, 0.0), exact=False)
 
     def size_problems(self, n: int, m: int) -> list[str]:
-        problems: list[str] = []
-        K = len(self.frequencies)
-        if any(f <= 0 for f in self.frequencies):
-            problems.append("[frequencies] every frequency must be > 0 Hz")
-        for name, mat in (("amplitudes", self.amplitudes), ("phases", self.phases)):
-            if mat is not None and (len(mat) != K or any(len(r) != n for r in mat)):
-                problems.append(f"[{name}] must be K×n = {K}×{n} (one row per frequency, one "
-                                f"column per state; got {len(mat)} rows)")
-        check_len(problems, "offset", self.offset, n, "state")
-        return problems
+        problems = ["[frequencies] every frequency must be > 0 Hz"] if any(f <= 0 for f in self.frequencies) else []
+        return problems + multisine_problems(self, n, "K")
+
+
+def multisine_problems(cfg, n: int, rows: str) -> list[str]:
+    """Sizes of a sum of sinusoids (a ``multisine`` disturbance or noise): ``amplitudes`` and
+    ``phases`` one row per frequency (``rows`` names their count), one column per state."""
+    problems: list[str] = []
+    k = len(cfg.frequencies)
+    for name, mat in (("amplitudes", cfg.amplitudes), ("phases", cfg.phases)):
+        if mat is not None and (len(mat) != k or any(len(r) != n for r in mat)):
+            problems.append(f"[{name}] must be {rows}×n = {k}×{n} (one row per frequency, one "
+                            f"column per state; got {len(mat)} rows)")
+    check_len(problems, "offset", cfg.offset, n, "state")
+    return problems
+
+
+def multisine_peaks(cfg) -> np.ndarray:
+    """Per state ``Σ_k |a_ki| + |c_i|``: a bound of ``|Σ_k a_ki sin(·) + c_i|`` (|sin| ≤ 1)."""
+    a = np.abs(np.asarray(cfg.amplitudes, float)).reshape(len(cfg.frequencies), -1)
+    c = np.abs(np.asarray(cfg.offset if cfg.offset is not None else np.zeros(a.shape[1]), float))
+    return a.sum(axis=0) + c
 
 
 DISTURBANCES = (NoDisturbanceConfig, SinusoidConfig, AffineStateConfig, MultisineConfig)  # the catalogue

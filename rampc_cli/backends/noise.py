@@ -22,6 +22,7 @@ from typing import Annotated, Literal, Union
 import numpy as np
 from pydantic import Field
 
+from rampc_cli.backends.disturbances import multisine_peaks, multisine_problems
 from rampc_cli.config.base import Matrix, Strict, Vector, check_len
 
 
@@ -89,20 +90,11 @@ class MultisineNoiseConfig(Strict):
     offset: Vector | None = Field(default=None, description="constant bias, per state")
 
     def size_problems(self, n: int, m: int) -> list[str]:
-        problems: list[str] = []
-        J = len(self.frequencies)
-        for name, mat in (("amplitudes", self.amplitudes), ("phases", self.phases)):
-            if mat is not None and (len(mat) != J or any(len(r) != n for r in mat)):
-                problems.append(f"[{name}] must be J×n = {J}×{n} (one row per frequency, one "
-                                f"column per state; got {len(mat)} rows)")
-        check_len(problems, "offset", self.offset, n, "state")
-        return problems
+        return multisine_problems(self, n, "J")
 
     def radius(self) -> float:
         """An analytic bound of ``‖ω_k‖₂``: ``|ω_ki| ≤ Σ_j |a_ji| + |c_i|`` (|sin| ≤ 1)."""
-        a = np.abs(np.asarray(self.amplitudes, float)).reshape(len(self.frequencies), -1)
-        c = np.abs(np.asarray(self.offset if self.offset is not None else np.zeros(a.shape[1]), float))
-        return float(np.linalg.norm(a.sum(axis=0) + c))
+        return float(np.linalg.norm(multisine_peaks(self)))
 
     def build(self, n: int, rng: np.random.Generator):
         a = np.asarray(self.amplitudes, float)
