@@ -11,13 +11,48 @@ ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "scenarios"
 
 
+# The modules that take longest (wall seconds on the idle 2-core machine, 2026-12-20), run
+# first so that the two workers end together; any other module keeps its place after them.
+HEAVY_FIRST = ("tests/falsify/test_falsify.py", "tests/backends/test_dynamixel.py",
+               "tests/config/test_capabilities.py", "tests/sweep/test_sweep.py",
+               "tests/sweep/test_warm.py", "tests/test_plugins.py", "tests/guarantees/test_monitors.py",
+               "tests/test_hostile.py", "tests/runner/test_run.py", "tests/test_conformance.py")
+
+
+def pytest_configure(config):
+    """Bytecode for rampc_cli, once per session (in the xdist controller, before the workers
+    start): the suite starts a few hundred ``rampc`` processes, and a machine that sets
+    ``PYTHONDONTWRITEBYTECODE`` would recompile every module in each (~0.2 CPU-s). Written
+    where Python itself writes it (``__pycache__``, ignored by git)."""
+    if hasattr(config, "workerinput"):
+        return
+    import compileall
+
+    compileall.compile_dir(ROOT / "rampc_cli", quiet=2)
+
+
 def pytest_collection_modifyitems(config, items):
     """``hardware``: every test skipped without the DYNAMIXEL SDK (the 'hardware' extra):
     they drive the real SDK against the servo-bus emulator. (``slow`` is marked one way
-    only: ``@pytest.mark.slow`` on the test, in its file.)"""
+    only: ``@pytest.mark.slow`` on the test, in its file.)
+
+    xdist (``--dist loadgroup``): a module's tests run on one worker, in order, so its
+    fixtures are made once (the group is the module), unless the module sets
+    ``SPREAD_OVER_WORKERS = True`` (independent tests with cheap fixtures: each test may go
+    to either worker). :data:`HEAVY_FIRST` modules are scheduled first, spread tests last."""
     for item in items:
         if any("dynamixel-sdk" in str(m.kwargs.get("reason", "")) for m in item.iter_markers("skipif")):
             item.add_marker(pytest.mark.hardware)
+        if not getattr(item.module, "SPREAD_OVER_WORKERS", False) and item.get_closest_marker("xdist_group") is None:
+            item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::", 1)[0]))
+
+    def rank(item) -> int:
+        path = item.nodeid.split("::", 1)[0]
+        if path in HEAVY_FIRST:
+            return HEAVY_FIRST.index(path)
+        return len(HEAVY_FIRST) + bool(getattr(item.module, "SPREAD_OVER_WORKERS", False))
+
+    items.sort(key=rank)  # stable: the order within a module is kept
 
 
 # Each LAMPC problem structure is compiled to C once per cache (rampc_cli.solvers.compiled),

@@ -36,6 +36,7 @@ import pytest
 from conftest import ROOT, SCENARIOS
 
 README = ROOT / "README.md"
+SPREAD_OVER_WORKERS = True  # conftest: the items are independent, each may run on either worker
 DURATION = "1.0"  # simulated seconds of every run the README starts (unless it gives one)
 
 # Not run, with the reason (regex on the command text). Keep the list short and honest.
