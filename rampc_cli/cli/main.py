@@ -502,7 +502,7 @@ def sweep(scenario, seeds, grid, executor, workers, address, name, resume, out, 
     def to_interrupt(signum, frame):
         raise KeyboardInterrupt
 
-    signal.signal(signal.SIGTERM, to_interrupt)
+    previous = signal.signal(signal.SIGTERM, to_interrupt)  # restored when the sweep ends
     bar = None
     if not quiet and sys.stdout.isatty():
         from tqdm import tqdm
@@ -526,6 +526,7 @@ def sweep(scenario, seeds, grid, executor, workers, address, name, resume, out, 
         click.echo(f"error: {exc}", err=True)
         sys.exit(1)
     finally:
+        signal.signal(signal.SIGTERM, previous)
         if bar is not None:
             bar.close()
     if not quiet:
