@@ -73,8 +73,9 @@ PARTS = ("plant", "controller", "disturbance", "noise", "backend")
 def cross_field_problems(parts: dict, duration: float | None) -> list[str]:
     """``"[path] message"`` of the checks across components: every component's
     ``size_problems(n, m)`` and (when the sizes fit) ``plant_problems(plant)``, the
-    controller's needs against the plant's capabilities, and the controller period against
-    the duration. ``parts`` maps each of :data:`PARTS` to its validated config (a missing
+    controller's needs against the plant's capabilities, the backend's ``truth_problems(plant,
+    disturbance)`` (whether it can integrate them), and the controller period against the
+    duration. ``parts`` maps each of :data:`PARTS` to its validated config (a missing
     one is skipped: it had its own errors); the plant must be there."""
     p = parts["plant"]
     n, m = p.n_states, p.n_inputs
@@ -92,6 +93,9 @@ def cross_field_problems(parts: dict, duration: float | None) -> list[str]:
             if not (refused and path == "controller"):
                 problems += problems_of(parts[path], path, "plant_problems", p)
     problems += refused
+    backend = parts.get("backend")
+    if not problems and hasattr(backend, "truth_problems"):  # how the backend integrates the truth
+        problems += under("backend", backend.truth_problems(p, parts.get("disturbance")))
     key = getattr(ctrl, "period_key", "period")
     period = getattr(ctrl, key, 0.0)
     if duration is not None and period > duration:

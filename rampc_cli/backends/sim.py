@@ -3,7 +3,8 @@
 Gymnasium's shape: ``reset(seed) -> (y, info)``, ``advance(u, until) -> (y, info)``,
 ``close()``. Each held interval is integrated by SciPy's adaptive ``solve_ivp`` (method
 and tolerances from the scenario) from the exact state at its start, so the truth is
-independent of the controllers' own discretisation. The truth (``x``, ``Δ``, the dense
+independent of the controllers' own discretisation; ``method: exact`` gives a linear plant
+under an exosystem disturbance its closed-form solution instead (:mod:`rampc_cli.backends.exact`). The truth (``x``, ``Δ``, the dense
 trajectory over the interval and the true rate ``segment_xdot = f(x, u) + Δ(t, x)`` on it) is only in ``info``, for logging; ``y`` is what a sensor
 would give (noise is added by :class:`rampc_cli.backends.noisy.NoisyBackend`).
 
@@ -33,8 +34,10 @@ class SimConfig(Strict):
     type: Literal["sim"] = "sim"
     knows: ClassVar[str] = "truth"  # rampc_cli.guarantees.monitors: the monitors see the truth
     model_mismatch: ClassVar[str] = ""  # the plant integrated is the controller's model (+ Δ)
-    method: Literal["RK45", "DOP853", "LSODA", "Radau", "BDF"] = Field(
-        default="DOP853", description="scipy.integrate.solve_ivp method")
+    method: Literal["RK45", "DOP853", "LSODA", "Radau", "BDF", "exact"] = Field(
+        default="DOP853", description="scipy.integrate.solve_ivp method, or exact: the matrix "
+        "exponential of a linear plant under a none/sinusoid/multisine/affine_state disturbance "
+        "(no truncation error; rtol/atol unused)")
     rtol: PositiveFloat = Field(default=1e-8, description="relative tolerance")
     atol: PositiveFloat = Field(default=1e-10, description="absolute tolerance")
     dense_points: PositiveInt = Field(
@@ -50,6 +53,14 @@ class SimConfig(Strict):
     def build(self, plant: Plant, disturbance, x0):
         return self.compute_delay.wrap(SimBackend(self, plant, disturbance, x0), plant)
 
+    def truth_problems(self, plant_cfg, disturbance) -> list[str]:
+        """Whether ``method`` can integrate this plant under this disturbance."""
+        if self.method != "exact":
+            return []
+        from rampc_cli.backends.exact import exact_problems
+
+        return [f"[method] {p}" for p in exact_problems(plant_cfg, disturbance)]
+
 
 class SimBackend:
     """The true plant integrated under zero-order hold (a Backend, rampc_cli.interfaces)."""
@@ -58,6 +69,14 @@ class SimBackend:
         self.cfg, self.plant, self.delta = cfg, plant, disturbance
         self.x0 = np.asarray(x0, float)
         self._f = self._held(plant)
+        self._exact = None
+        if cfg.method == "exact":
+            from rampc_cli.backends.exact import ExactHold, exosystem
+
+            exo = exosystem(disturbance, plant.n, plant.n)
+            if not plant.is_linear or exo is None:  # validation refuses it first (truth_problems)
+                raise ValueError("backend.method exact needs a linear plant and an exosystem disturbance")
+            self._exact = ExactHold(plant.A, plant.B, exo)
         self.t, self.x = 0.0, self.x0.copy()
         self._stop = lambda: False
 
@@ -95,14 +114,25 @@ class SimBackend:
         return self.x.copy(), {"x": self.x.copy(), "delta": self.delta(0.0, self.x)}
 
     def advance(self, u, until: float):
-        from scipy.integrate import solve_ivp  # on first use: not on the way to the first update
-
         if not np.all(np.isfinite(np.asarray(u, float))):
             raise RuntimeError(f"the controller gave a non-finite input u = {np.asarray(u).tolist()} "
                                f"at t = {self.t:.4g} s")
         u, events = saturate(self.plant.U, u, self.t)
-        f, delta = self._f(u), self.delta
         k = max(2, self.cfg.dense_points)
+        if self._exact is not None:
+            ts, ys = np.linspace(self.t, until, k), self._exact.segment(self.x, u, self.t, until, k)
+        else:
+            sol = self._integrate(u, until, k)
+            if sol is None:
+                return self._stopped(u, until, events)
+            ts, ys = sol.t, sol.y
+        return self._finish(u, until, events, ts, ys)
+
+    def _integrate(self, u, until: float, k: int):
+        """``solve_ivp`` over the held interval (``None``: stopped by a signal inside it)."""
+        from scipy.integrate import solve_ivp  # on first use: not on the way to the first update
+
+        f, delta = self._f(u), self.delta
         t_eval = np.linspace(self.t, until, k)
         budget, stop, evals = self.cfg.max_rhs_evaluations, self._stop, [0]
 
@@ -121,21 +151,26 @@ class SimBackend:
                     f"the integration on [{self.t:.4g}, {until:.4g}] s did not finish within "
                     f"{budget} right-hand-side evaluations (stiff or non-finite dynamics); raise "
                     "backend.max_rhs_evaluations or loosen backend.rtol/atol") from None
-            return self._stopped(u, until, events)
+            return None
         if not sol.success:
             raise RuntimeError(f"simulation failed on [{self.t}, {until}]: {sol.message}")
-        if not np.all(np.isfinite(sol.y)):
+        return sol
+
+    def _finish(self, u, until: float, events: list, ts: np.ndarray, ys: np.ndarray):
+        """The interval's checks (finite, within ``divergence_limit``) and its ``info``."""
+        delta = self.delta
+        if not np.all(np.isfinite(ys)):
             raise RuntimeError(f"the simulated state diverged (non-finite) on [{self.t:.4g}, {until:.4g}] s")
-        worst = float(np.max(np.abs(sol.y)))
+        worst = float(np.max(np.abs(ys)))
         if worst > self.cfg.divergence_limit:
-            i = int(np.argmax(np.max(np.abs(sol.y), axis=1)))
+            i = int(np.argmax(np.max(np.abs(ys), axis=1)))
             raise RuntimeError(f"the state diverged: |x{i + 1}| reached {worst:.3g} > "
                                f"backend.divergence_limit = {self.cfg.divergence_limit:g} on "
                                f"[{self.t:.4g}, {until:.4g}] s")
-        self.t, self.x = float(until), sol.y[:, -1].copy()
-        xs = np.ascontiguousarray(sol.y.T)
+        self.t, self.x = float(until), ys[:, -1].copy()
+        xs = np.ascontiguousarray(ys.T)
         info = {"x": self.x.copy(), "delta": delta(self.t, self.x), "u_applied": u,
-                "segment": (sol.t, xs), "segment_xdot": self.rates(sol.t, xs, u), "events": events}
+                "segment": (ts, xs), "segment_xdot": self.rates(ts, xs, u), "events": events}
         return self.x.copy(), info
 
     def rates(self, ts, xs, u) -> np.ndarray:
