@@ -8,8 +8,8 @@ of these, their sums, entering through a plant's ``E``), the augmented state
     G = [[A + M, C, B], [0, S, 0], [0, 0, 0]],
 
 so ``z(t + h) = e^{G h} z(t)`` exactly (the zero-order-hold discretisation with the
-exosystem appended, as in Van Loan 1978; docs/algorithms.md §1). The truth then has no truncation error (``e^{Gh}`` by SciPy's Padé ``expm``,
-accurate to rounding), costs a matrix product per logged point instead of an adaptive
+exosystem appended, as in Van Loan 1978; docs/algorithms.md §1). The truth then has no
+truncation error (``e^{Gh}`` by SciPy's Padé ``expm``, accurate to rounding), costs a matrix product per logged point instead of an adaptive
 integration, and ``w(t)`` is evaluated in closed form at each interval's start, so nothing
 drifts over a long run. Any other plant or disturbance keeps ``solve_ivp``; a scenario that
 asks for ``exact`` where it does not apply is refused when validated (:func:`exact_problems`).

@@ -67,11 +67,11 @@ def test_the_aircraft_agrees_with_an_independent_tight_integration(disturbance):
     backend.reset()
     rng = np.random.default_rng(3)
     x, t = np.array(scn.plant.x0, float), 0.0
-    for k in range(20):
+    for _ in range(20):
         u = rng.uniform(-1, 1, 1)
         _, info = backend.advance(u, round(t + 0.1, 12))
         ts, xs = info["segment"]
-        ref = solve_ivp(lambda s, z: plant.A @ z + plant.B @ u + delta(s, z), (t, ts[-1]), x,
+        ref = solve_ivp(lambda s, z, u=u: plant.A @ z + plant.B @ u + delta(s, z), (t, ts[-1]), x,
                         method="DOP853", rtol=1e-13, atol=1e-15, t_eval=ts)
         np.testing.assert_allclose(xs, ref.y.T, rtol=0, atol=1e-11)
         x, t = ref.y[:, -1], ts[-1]
