@@ -10,6 +10,11 @@ import yaml
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "scenarios"
 
+# A machine that sets PYTHONDONTWRITEBYTECODE would have pytest rewrite every test module's
+# asserts again, in each worker, on every run (seconds of collection): the suite keeps its
+# caches where Python keeps them (__pycache__, ignored by git), for this process only.
+sys.dont_write_bytecode = False
+
 
 # The modules that take longest (wall seconds on the idle 2-core machine, 2026-12-20), run
 # first so that the two workers end together; any other module keeps its place after them.
