@@ -15,18 +15,25 @@ What counts as a command:
   (``…``, ``<…>``); a bare ``rampc compare`` is a mention, not a command.
 
 Runs are shortened by a ``rampc`` wrapper first on PATH (:data:`WRAPPER`): ``--duration``
-for ``run`` / ``sweep`` unless the command gives one, and at most two seeds per sweep.
+for ``run`` / ``sweep`` unless the command gives one, ``--rerun off`` for ``run`` unless it
+names ``--rerun`` (Rerun is tested in tests/record/test_rerun_sink.py, tests/runner/test_run.py),
+and at most two seeds per sweep. The wrapper hands the command to a warm server
+(:data:`SERVER`), which forks a real process for it from an interpreter that has already
+imported rampc (~1 s less a command). The README's first command, the main job, runs as a
+user types it: the console script exec'd, in full, Rerun on.
 The commands that only make sense with a real arm or a remote cluster are in
 :data:`ALLOWED` with the reason; an entry that matches no README command fails the test.
 """
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import shlex
 import subprocess
 import sys
+import tempfile
 import textwrap
 from dataclasses import dataclass
 from pathlib import Path
@@ -47,15 +54,21 @@ ALLOWED = {
     r"--executor dask --address tcp://10\.0\.0\.5": "needs the README's example Dask cluster",
 }
 
-WRAPPER = textwrap.dedent('''\
-    #!{python}
-    """rampc as the README types it, with shorter runs (tests/test_readme.py)."""
-    import os, re, sys
-    args = sys.argv[1:]
-    cmd = next((a for a in args if not a.startswith("-")), "")
+WRAPPER = textwrap.dedent("""\
+    #!{python} -S
+    \"\"\"rampc as the README types it, with shorter runs (tests/test_readme.py): started by the
+    warm server (SERVER) listening at $RAMPC_README_SERVER, else exec'd.\"\"\"
+    import json, os, re, signal, socket, sys
+    real, args = {real!r}, sys.argv[1:]
+    if os.environ.get("RAMPC_README_AS_TYPED") == "1":  # the console script, a fresh interpreter
+        os.execv(real, [real, *args])
+    words = [a for i, a in enumerate(args) if not a.startswith("-") and args[i - 1:i] != ["--plugin"]]
+    cmd = words[0] if words else ""
     if cmd in ("run", "sweep") and "--help" not in args and "-h" not in args:
         if "--duration" not in args:
             args += ["--duration", "{duration}"]
+        if cmd == "run" and not any(a == "--rerun" or a.startswith("--rerun=") for a in args):
+            args += ["--rerun", "off"]
         if "--seeds" in args:
             i = args.index("--seeds") + 1
             m = re.fullmatch(r"(\\d+)\\.\\.(\\d+)", args[i])
@@ -64,8 +77,114 @@ WRAPPER = textwrap.dedent('''\
                 args[i] = f"{{a}}..{{min(b, a + 1)}}"
             else:
                 args[i] = ",".join(args[i].split(",")[:2])
-    os.execv({real!r}, [{real!r}, *args])
-''')
+    sock = socket.socket(socket.AF_UNIX, socket.SOCK_SEQPACKET)
+    try:
+        sock.connect(os.environ["RAMPC_README_SERVER"])
+    except (KeyError, OSError):
+        os.execv(real, [real, *args])
+    msg = json.dumps({{"argv": [real, *args], "cwd": os.getcwd(), "env": dict(os.environ)}})
+    socket.send_fds(sock, [msg.encode()], [0, 1, 2])
+    pid = int(sock.recv(64))
+    for s in (signal.SIGTERM, signal.SIGINT, signal.SIGHUP, signal.SIGQUIT, signal.SIGUSR1, signal.SIGUSR2):
+        signal.signal(s, lambda n, _f: os.kill(pid, n))
+    how, _, code = sock.recv(64).decode().partition(" ")
+    if how == "signal":
+        signal.signal(int(code), signal.SIG_DFL)
+        os.kill(os.getpid(), int(code))
+    sys.exit(int(code) if how == "exit" else 70)
+""")
+
+# The warm server: one interpreter that has imported what every command imports, forking a
+# child per wrapper call (a real process: the caller's argv, cwd, environment and stdin/out/err,
+# its own exit status or signal, signals forwarded by the wrapper). The child runs the rampc
+# console script as __main__, as the interpreter would; it saves each call ~1 s of imports.
+SERVER = textwrap.dedent("""\
+    import gc, importlib, json, os, runpy, select, signal, socket, sys
+    path, log, preload = sys.argv[1], sys.argv[2], sys.argv[3:]
+    for m in preload:
+        importlib.import_module(m)
+    srv = socket.socket(socket.AF_UNIX, socket.SOCK_SEQPACKET)
+    srv.bind(path)
+    srv.listen(64)
+    rd, wr = os.pipe()
+    os.set_blocking(rd, False)
+    os.set_blocking(wr, False)
+    signal.set_wakeup_fd(wr)
+    signal.signal(signal.SIGCHLD, lambda *_: None)
+    stop = []
+    signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
+    children, orphans = {}, set()  # pid -> the wrapper's connection; pids whose wrapper is gone
+
+
+    def child(conn, fds, req):
+        signal.set_wakeup_fd(-1)
+        signal.signal(signal.SIGCHLD, signal.SIG_DFL)
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        for c in (srv, conn, *(c for c, _ in children.values())):
+            c.close()
+        os.close(rd)
+        os.close(wr)
+        for i, fd in enumerate(fds):
+            os.dup2(fd, i)
+            os.close(fd)
+        enc = sys.stdout.encoding
+        sys.stdin = sys.__stdin__ = open(0, encoding=enc, closefd=False)
+        sys.stdout = sys.__stdout__ = open(1, "w", buffering=1 if os.isatty(1) else -1, encoding=enc,
+                                          closefd=False)
+        sys.stderr = sys.__stderr__ = open(2, "w", buffering=1, encoding=enc, errors="backslashreplace",
+                                          closefd=False)
+        os.chdir(req["cwd"])
+        os.environ.clear()
+        os.environ.update(req["env"])
+        sys.argv = req["argv"]
+        runpy.run_path(req["argv"][0], run_name="__main__")
+        raise SystemExit(0)
+
+
+    gc.freeze()  # the preloaded objects: never collected, so a child does not touch (copy) their pages
+    print("ready", flush=True)
+    while not stop:
+        ready, _, _ = select.select([srv, rd, *(c for p, (c, _) in children.items() if p not in orphans)], [], [])
+        if srv in ready:
+            conn, _ = srv.accept()
+            msg, fds, _, _ = socket.recv_fds(conn, 1 << 20, 3)
+            req = json.loads(msg)
+            pid = os.fork()
+            if pid == 0:
+                child(conn, fds, req)
+            for fd in fds:
+                os.close(fd)
+            conn.send(str(pid).encode())
+            children[pid] = conn, req["argv"][1:]
+        for pid, (conn, _) in list(children.items()):
+            if conn in ready and pid not in orphans:  # the wrapper died: so does its command
+                orphans.add(pid)
+                os.kill(pid, signal.SIGTERM)
+        if rd in ready:
+            try:
+                while os.read(rd, 512):
+                    pass
+            except BlockingIOError:
+                pass
+            while children:
+                pid, status, use = os.wait4(-1, os.WNOHANG)
+                if pid == 0:
+                    break
+                conn, argv = children.pop(pid)
+                orphans.discard(pid)
+                code = os.waitstatus_to_exitcode(status)
+                with open(log, "a") as f:  # what ran, its status and CPU seconds (with its children)
+                    f.write(json.dumps([argv, code, round(use.ru_utime + use.ru_stime, 2)]) + "\\n")
+                try:
+                    conn.send((f"exit {code}" if code >= 0 else f"signal {-code}").encode())
+                except OSError:
+                    pass
+                conn.close()
+    for pid in children:
+        os.kill(pid, signal.SIGTERM)
+""")
+# What every command imports (and the heavy libraries most import), once, in the server.
+PRELOAD = ("rampc_cli.cli", "rampc_cli.runner", "casadi", "scipy.integrate", "scipy.optimize", "matplotlib")
 
 
 @dataclass
@@ -142,7 +261,9 @@ def allowed(command: str) -> str | None:
 
 @pytest.fixture(scope="module")
 def workdir(tmp_path_factory):
-    """The user's working directory: scenarios/ and examples/ as in a checkout, `rampc` the wrapper."""
+    """The user's working directory: scenarios/ and examples/ as in a checkout, `rampc` the
+    wrapper, served by the warm server (its calls listed in ``.bin/served.log``). Module
+    scope: one per xdist worker, so the items of this file may run on any worker, in any order."""
     d = tmp_path_factory.mktemp("readme")
     (d / "scenarios").symlink_to(SCENARIOS)
     (d / "examples").symlink_to(ROOT / "examples")
@@ -153,9 +274,22 @@ def workdir(tmp_path_factory):
     wrapper = bindir / "rampc"
     wrapper.write_text(WRAPPER.format(python=sys.executable, real=real, duration=DURATION))
     wrapper.chmod(0o755)
+    (bindir / "server.py").write_text(SERVER)
     env = {**os.environ, "PATH": f"{bindir}{os.pathsep}{os.environ['PATH']}", "RAMPC_ARMED": "0"}
     env.pop("RAMPC_RERUN_ADDR", None)
-    return d, env
+    env.pop("RAMPC_README_AS_TYPED", None)
+    sock = Path(tempfile.mkdtemp(prefix="rampc-readme-")) / "s"  # short: AF_UNIX paths ≤ 107 bytes
+    server = subprocess.Popen([sys.executable, str(bindir / "server.py"), str(sock), str(bindir / "served.log"),
+                               *PRELOAD], cwd=d, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                              text=True)
+    try:
+        assert server.stdout.readline().strip() == "ready", "the warm rampc server did not start"
+        yield d, {**env, "RAMPC_README_SERVER": str(sock)}
+    finally:
+        server.terminate()
+        server.wait(timeout=60)
+        sock.unlink(missing_ok=True)
+        sock.parent.rmdir()
 
 
 def bash(script: str, cwd: Path, env: dict, timeout: int = 900) -> subprocess.CompletedProcess:
@@ -222,6 +356,11 @@ def shipped_matching(names: list[str]) -> list[str]:
     return [s for n in names for s in stems if fnmatch.fnmatchcase(s, n)]
 
 
+# A scenario's run for the table rows, made by the first row (on this worker, in this
+# workdir) that needs it and read by the others: rows only read runs (figures, compare).
+ROW_RUNS: dict[tuple[Path, str], str] = {}
+
+
 def row_command(item: Item, cwd: Path, env: dict) -> str:
     """The span with RUN / SCENARIO / A B C replaced by runs of the row's scenarios."""
     cmd = item.commands[0]
@@ -233,9 +372,11 @@ def row_command(item: Item, cwd: Path, env: dict) -> str:
     wanted = {"RUN": scenarios[0]} if "RUN" in needs_runs else {}
     wanted.update({letter: scenarios[i] for i, letter in enumerate(letters)})
     for key, name in wanted.items():
-        proc = bash(f"rampc run scenarios/{name}.yaml -q --rerun off", cwd, env)
-        assert proc.returncode == 0, f"{item.id}: running {name} for {key}: {proc.stderr}"
-        runs[key] = proc.stdout.strip().splitlines()[-1]
+        if (cwd, name) not in ROW_RUNS:
+            proc = bash(f"rampc run scenarios/{name}.yaml -q --rerun off", cwd, env)
+            assert proc.returncode == 0, f"{item.id}: running {name} for {key}: {proc.stderr}"
+            ROW_RUNS[cwd, name] = proc.stdout.strip().splitlines()[-1]
+        runs[key] = ROW_RUNS[cwd, name]
     out = [runs.get(t, t) for t in tokens]
     return " ".join(f"scenarios/{scenarios[0]}.yaml" if t == "SCENARIO" else t for t in out)
 
@@ -262,7 +403,8 @@ def test_readme_command_runs(item, workdir):
             pytest.skip("; ".join(f"{c}: {allowed(c)}" for c in item.commands))
         started = cwd / f"emulators-{item.line}.pids"  # the PIDs this block started, only those
         started.write_text("")
-        proc = bash(block_script(item), cwd, {**env, "RAMPC_TEST_EMULATORS": str(started)})
+        as_typed = {"RAMPC_README_AS_TYPED": "1"} if item is ITEMS[0] else {}
+        proc = bash(block_script(item), cwd, {**env, "RAMPC_TEST_EMULATORS": str(started), **as_typed})
         pids = {int(p) for p in started.read_text().split()}
         assert wait_gone(pids), f"{item.id}: an emulator it started ({sorted(pids)}) outlived its block"
         if proc.returncode != 0:
@@ -316,3 +458,23 @@ def test_only_the_emulators_a_block_started_are_counted(workdir):
     finally:
         foreign.terminate()
         foreign.wait(timeout=60)
+
+
+def test_a_served_command_is_a_process_of_its_own(workdir):
+    """The warm server runs what the wrapper hands it as the user's shell would: in the
+    caller's directory and environment, its output on the caller's stdout/stderr, its exit
+    status the caller's (one line of ``served.log`` each); the README's first command is the
+    console script exec'd as typed (no shorter run, Rerun on)."""
+    cwd, env = workdir
+    log = cwd / ".bin" / "served.log"
+    proc = bash("mkdir -p sub && cd sub && rampc init t --plant ode && test -f t.yaml && "
+                "RAMPC_RERUN_ADDR=nonsense rampc run ../scenarios/poly2_nmpc.yaml", cwd, env)
+    assert proc.returncode == 2 and "error: --rerun-addr: Rerun address 'nonsense'" in proc.stderr, proc.stderr
+    served = [json.loads(line) for line in log.read_text().splitlines()]
+    assert [["init", "t", "--plant", "ode"], 0] in [s[:2] for s in served]
+    assert [["run", "../scenarios/poly2_nmpc.yaml", "--duration", DURATION, "--rerun", "off"], 2] in \
+        [s[:2] for s in served]
+    assert ITEMS[0].commands == ["rampc run scenarios/pincherx_reach.yaml"], "the README's first command moved"
+    proc = bash("rampc unserved", cwd, {**env, "RAMPC_README_AS_TYPED": "1"})
+    assert proc.returncode == 2 and "no command 'unserved'" in proc.stderr
+    assert "unserved" not in log.read_text()  # exec'd, not served
