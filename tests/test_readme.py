@@ -99,8 +99,8 @@ WRAPPER = textwrap.dedent("""\
 # its own exit status or signal, signals forwarded by the wrapper). The child runs the rampc
 # console script as __main__, as the interpreter would; it saves each call ~1 s of imports.
 SERVER = textwrap.dedent("""\
-    import gc, importlib, json, os, runpy, select, signal, socket, sys
-    path, log, preload = sys.argv[1], sys.argv[2], sys.argv[3:]
+    import ctypes, gc, importlib, json, os, runpy, select, signal, socket, sys
+    parent, path, log, preload = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4:]
     for m in preload:
         importlib.import_module(m)
     srv = socket.socket(socket.AF_UNIX, socket.SOCK_SEQPACKET)
@@ -113,6 +113,9 @@ SERVER = textwrap.dedent("""\
     signal.signal(signal.SIGCHLD, lambda *_: None)
     stop = []
     signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
+    ctypes.CDLL(None).prctl(1, int(signal.SIGTERM), 0, 0, 0)  # PR_SET_PDEATHSIG: ends with its pytest
+    if os.getppid() != int(parent):
+        stop.append(1)
     children, orphans = {}, set()  # pid -> the wrapper's connection; pids whose wrapper is gone
 
 
@@ -279,9 +282,9 @@ def workdir(tmp_path_factory):
     env.pop("RAMPC_RERUN_ADDR", None)
     env.pop("RAMPC_README_AS_TYPED", None)
     sock = Path(tempfile.mkdtemp(prefix="rampc-readme-")) / "s"  # short: AF_UNIX paths ≤ 107 bytes
-    server = subprocess.Popen([sys.executable, str(bindir / "server.py"), str(sock), str(bindir / "served.log"),
-                               *PRELOAD], cwd=d, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-                              text=True)
+    server = subprocess.Popen([sys.executable, str(bindir / "server.py"), str(os.getpid()), str(sock),
+                               str(bindir / "served.log"), *PRELOAD], cwd=d, env=env,
+                              stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, text=True)
     try:
         assert server.stdout.readline().strip() == "ready", "the warm rampc server did not start"
         yield d, {**env, "RAMPC_README_SERVER": str(sock)}
