@@ -59,20 +59,10 @@ class PointTable:
             self.rows = []
             return
         pa, pq = self.pa, self.pa.parquet
-        names = list(dict.fromkeys(k for r in self.rows for k in r))
-        columns = {}
-        for k in names:
-            vals = [r.get(k) for r in self.rows]
-            if k == "seed":  # seeds go up to 2⁶⁴ − 1
-                columns[k] = pa.array(vals, pa.uint64())
-            elif k.startswith("metric.") and any(isinstance(v, float) for v in vals):
-                columns[k] = pa.array([None if v is None else float(v) for v in vals], pa.float64())
-            else:
-                columns[k] = pa.array(vals)
         self.dir.mkdir(exist_ok=True)
         path = self.dir / f"part-{self.next:05d}.parquet"
         tmp = path.with_name(f".{path.name}.tmp")
-        pq.write_table(pa.table(columns), tmp)
+        pq.write_table(rows_table(pa, self.rows), tmp)
         os.replace(tmp, path)
         self.next += 1
         self.rows = []
@@ -92,6 +82,63 @@ class PointTable:
             pass
 
     close = flush
+
+
+def rows_table(pa, rows: list[dict]):
+    """The part's table: ``seed`` uint64 (seeds go up to 2⁶⁴ − 1), a ``metric.*`` column with
+    a float in it float64, every other column typed as ``pyarrow.array`` infers it."""
+    names = list(dict.fromkeys(k for r in rows for k in r))
+    columns = {}
+    for k in names:
+        vals = [r.get(k) for r in rows]
+        if k == "seed":
+            columns[k] = column(pa, vals, pa.uint64())
+        elif k.startswith("metric.") and any(isinstance(v, float) for v in vals):
+            columns[k] = column(pa, [None if v is None else float(v) for v in vals], pa.float64())
+        else:
+            columns[k] = column(pa, vals)
+    return pa.table(columns)
+
+
+_NUMPY = {"bool": "bool", "int64": "int64", "uint64": "uint64", "double": "float64"}
+
+
+def column(pa, vals: list, type_=None):
+    """``pyarrow.array(vals, type_)`` for the column types of the table (null, bool, int64,
+    uint64, float64, UTF-8 strings), built from its buffers: ``pyarrow.array`` imports pandas
+    at its first call (0.3 s of CPU, more than the sweep parent's whole per-point work for a
+    64-point sweep). Anything else goes to ``pyarrow.array`` itself."""
+    import numpy as np
+
+    given = [v for v in vals if v is not None]
+    if type_ is None:
+        kinds = {type(v) for v in given}
+        if not given:
+            return pa.nulls(len(vals))
+        type_ = {frozenset({bool}): pa.bool_(), frozenset({int}): pa.int64(),
+                 frozenset({float}): pa.float64(), frozenset({int, float}): pa.float64(),
+                 frozenset({str}): pa.string()}.get(frozenset(kinds))
+        if type_ is None or (type_ == pa.int64() and not all(-2**63 <= v < 2**63 for v in given)):
+            return pa.array(vals)  # a type of its own (or an int past int64): pyarrow decides
+    valid = np.fromiter((v is not None for v in vals), bool, len(vals))
+    nulls = len(vals) - len(given)
+    mask = None if not nulls else pa.py_buffer(np.packbits(valid, bitorder="little"))
+    if type_ == pa.string():
+        data = [v.encode("utf-8") if v is not None else b"" for v in vals]
+        offsets = np.zeros(len(vals) + 1, np.int64)
+        np.cumsum([len(b) for b in data], out=offsets[1:])
+        if offsets[-1] >= 2**31:
+            return pa.array(vals, type_)
+        return pa.Array.from_buffers(type_, len(vals), [mask, pa.py_buffer(offsets.astype(np.int32)),
+                                                       pa.py_buffer(b"".join(data))], nulls)
+    dtype = _NUMPY.get(str(type_))
+    if dtype is None:
+        return pa.array(vals, type_)
+    fill = False if dtype == "bool" else 0
+    values = np.array([fill if v is None else v for v in vals], dtype)
+    if dtype == "bool":
+        values = np.packbits(values, bitorder="little")
+    return pa.Array.from_buffers(type_, len(vals), [mask, pa.py_buffer(values)], nulls)
 
 
 def read_points(sweep_dir: Path) -> dict[str, dict] | None:
