@@ -23,9 +23,10 @@ from typing import Any
 
 import orjson
 from mcap.well_known import MessageEncoding, SchemaEncoding
-from mcap.writer import CompressionType, Writer
+from mcap.writer import CompressionType
 
 from rampc_cli.record.foxglove import SCHEMA_OF, FoxgloveView, schema_data
+from rampc_cli.record.mcap_writer import LeanWriter
 from rampc_cli.record.sink import RunMeta, dumps
 
 COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
@@ -119,7 +120,7 @@ class McapSink:
 
     def open(self, meta: RunMeta) -> None:
         self._file = open(self.path, "wb")
-        self._writer = Writer(self._file, compression=self.compression, chunk_size=256 * 1024)
+        self._writer = LeanWriter(self._file, compression=self.compression, chunk_size=256 * 1024)
         self._writer.start(profile="", library="rampc")
         self._writer.add_metadata("scenario", {"json": json.dumps(meta.scenario),
                                                "run_id": meta.run_id, "name": meta.scenario_name})
@@ -147,7 +148,11 @@ class McapSink:
 
     def write(self, topic: str, t: float, step: int, data: dict[str, Any]) -> None:
         msg = {"t": t, "step": step, **data} if "t" not in data else {"step": step, **data}
-        self.write_encoded(topic, t, step, dumps(msg), msg)
+        payload = dumps(msg)
+        cid = self._channels.get(topic)
+        if cid is None:
+            cid = self._channel(topic, msg)
+        self._add(cid, topic, t, step, payload, msg)
 
     def write_encoded(self, topic: str, t: float, step: int, payload: bytes, msg=None) -> None:
         """Write an already JSON-encoded message (the logger process's fast path), and its
@@ -157,15 +162,19 @@ class McapSink:
             msg = msg if msg is not None else orjson.loads(payload)
         if cid is None:
             cid = self._channel(topic, msg)
+        self._add(cid, topic, t, step, payload, msg)
+
+    def _add(self, cid: int, topic: str, t: float, step: int, payload: bytes, msg) -> None:
+        """The message on its channel at log time ``t`` in integer ns, its Foxglove view
+        (``msg`` decoded, for the topics the view wants), and a flush when it is due."""
         ns = int(round(t * 1e9))
-        self._writer.add_message(cid, log_time=ns, publish_time=ns, sequence=step, data=payload)
+        self._writer.add_message(cid, ns, payload, ns, step)
         if self._foxglove.wants(topic):
             for ftopic, fmsg in self._foxglove.translate(topic, t, msg):
                 fid = self._channels.get(ftopic)
                 if fid is None:
                     fid = self._foxglove_channel(ftopic)
-                self._writer.add_message(fid, log_time=ns, publish_time=ns, sequence=step,
-                                         data=dumps(fmsg))
+                self._writer.add_message(fid, ns, dumps(fmsg), ns, step)
         now = time.monotonic()
         if now - self._last_flush >= self.flush_interval:
             self.flush()
