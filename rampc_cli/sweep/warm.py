@@ -149,13 +149,30 @@ def context():
     return multiprocessing.get_context("spawn")
 
 
+def prewarm() -> None:
+    """Load here, once, what every point's first run would load in each worker: the modules
+    of recording and metrics, the manifest's package versions and git commit (two ``git``
+    processes). Forked workers inherit them (with spawn each worker loads them itself)."""
+    import rampc_cli.analysis.metrics  # noqa: F401
+    import rampc_cli.guarantees.mismatch  # noqa: F401
+    import rampc_cli.record.fields  # noqa: F401
+    import rampc_cli.record.mcap_read  # noqa: F401
+    import rampc_cli.record.mcap_sink  # noqa: F401
+    import rampc_cli.record.memory_sink  # noqa: F401
+    import rampc_cli.runner  # noqa: F401
+    from rampc_cli.record.rundir import git_commit, versions
+
+    versions()
+    git_commit()
+
+
 class WarmPool:
     """``workers`` warm workers; :meth:`run` yields ``(key, result)`` as points finish."""
 
     def __init__(self, workers: int, limit: float | None = None):
-        import rampc_cli.runner  # noqa: F401 - imported once here, inherited by forked workers
-
         self.ctx = context()
+        if self.ctx.get_start_method() == "fork":
+            prewarm()
         self.limit = limit
         self.workers = [WarmWorker(self.ctx) for _ in range(workers)]
         self.replaced = 0
