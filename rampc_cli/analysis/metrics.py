@@ -27,6 +27,7 @@
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any
@@ -43,11 +44,23 @@ RELAXED_PATHS = frozenset({SolvePath.SOFT})  # the ℓ1-softened optimum: relaxe
 
 
 def _plant(scn: dict):
-    """The scenario's plant config and model (costs such as ‖f(x, u)‖·(…) need it)."""
+    """The scenario's plant config and model (costs such as ‖f(x, u)‖·(…) need it); the
+    model of the same config class and fields is built once per process (a sweep worker's
+    points share it; building the aircraft takes as long as a tenth of its metrics)."""
     from rampc_cli.registry import plant_from_dict
 
     cfg = plant_from_dict(scn["plant"])
-    return cfg, cfg.build()
+    key = (type(cfg), json.dumps(scn["plant"], sort_keys=True, default=repr))
+    plant = _PLANTS.get(key)
+    if plant is None:
+        plant = cfg.build()
+        if len(_PLANTS) >= 8:
+            _PLANTS.pop(next(iter(_PLANTS)))
+        _PLANTS[key] = plant
+    return cfg, plant
+
+
+_PLANTS: dict = {}  # (config class, config JSON) -> its built model
 
 
 def _integrals(values: list[np.ndarray], times: list[np.ndarray]) -> np.ndarray:
@@ -60,6 +73,17 @@ def _integrals(values: list[np.ndarray], times: list[np.ndarray]) -> np.ndarray:
     for idx in by_len.values():
         out[idx] = simpson(np.stack([values[i] for i in idx]), x=np.stack([times[i] for i in idx]), axis=-1)
     return out
+
+
+@dataclass
+class Group:
+    """The dense segments of one length ``L``: their positions ``idx`` among the record's,
+    times ``t`` (k, L), states ``x`` (k, L, n), each stacked C-contiguous as
+    :func:`_integrals` stacks them."""
+
+    idx: list[int]
+    t: np.ndarray
+    x: np.ndarray
 
 
 def compute_metrics(log: RunLog) -> dict:
@@ -91,7 +115,8 @@ class Record:
     u: np.ndarray  # (K, m) its input
     t: list[np.ndarray] = field(default_factory=list)
     x: list[np.ndarray] = field(default_factory=list)
-    u_held: list[np.ndarray] = field(default_factory=list)
+    u_dense: list[np.ndarray] = field(default_factory=list)  # the input of each dense interval
+    groups: list[Group] = field(default_factory=list)
 
     @classmethod
     def of(cls, log: RunLog) -> Record:
@@ -105,13 +130,33 @@ class Record:
             held, u, tu = _delay_pieces(segs, delays)
         rec = cls(log, scn, plant_cfg, plant, cost_from_dict(cost_data) if cost_data is not None else None,
                   segs, delays, held, tu, u)
-        for seg, uk in zip(held, u):
-            ts, xs = np.asarray(seg["t"], float), np.asarray(seg["x"], float)
-            if len(ts) >= 2:
-                rec.t.append(ts)
-                rec.x.append(xs)
-                rec.u_held.append(np.repeat(uk[None, :], len(ts), 0))
+        dense = [(seg, uk) for seg, uk in zip(held, u) if len(seg["t"]) >= 2]
+        by_len: dict[int, list[int]] = {}
+        for i, (seg, _) in enumerate(dense):
+            by_len.setdefault(len(seg["t"]), []).append(i)
+        rec.t, rec.x = [None] * len(dense), [None] * len(dense)
+        for idx in by_len.values():  # each length's segments converted at once (the same floats)
+            ts = np.array([dense[i][0]["t"] for i in idx], float)
+            try:
+                xs = np.array([dense[i][0]["x"] for i in idx], float)
+            except ValueError:  # ragged
+                xs = None
+            if xs is None or xs.ndim != 3:  # not k × L × n: one segment at a time, as given
+                xs = [np.asarray(dense[i][0]["x"], float) for i in idx]
+            else:
+                rec.groups.append(Group(idx, ts, xs))
+            for j, i in enumerate(idx):
+                rec.t[i], rec.x[i] = ts[j], xs[j]
+        if len(rec.groups) != len(by_len):
+            rec.groups = []  # integrals then go segment by segment (:meth:`integral`)
+        rec.u_dense = [uk for _, uk in dense]
         return rec
+
+    @cached_property
+    def u_held(self) -> np.ndarray:
+        """The input at every dense sample (the samples of :attr:`X`), (Σ L, m)."""
+        lens = [len(ts) for ts in self.t]
+        return np.repeat(np.asarray(self.u_dense, float).reshape(len(lens), -1), lens, axis=0)
 
     @cached_property
     def X(self) -> np.ndarray:
@@ -125,6 +170,28 @@ class Record:
     def integral(self, values) -> float:
         """``Σ ∫ v dt`` over the held intervals (Simpson on each), ``values`` one array per interval."""
         return sum(float(v) for v in _integrals(values, self.t))
+
+    def sample_integral(self, values) -> float:
+        """:meth:`integral` of ``values`` given per sample of :attr:`X` (ΣL,), each length's
+        segments taken out as one (k, L) block (the same numbers as split and stacked)."""
+        values = np.asarray(values)
+        starts = np.cumsum([0] + [len(ts) for ts in self.t])
+        if not self.groups or values.ndim != 1:
+            return self.integral(np.split(values, starts[1:-1]))
+        out = np.empty(len(self.t))
+        for g in self.groups:
+            out[g.idx] = simpson(values[starts[g.idx][:, None] + np.arange(g.t.shape[1])], x=g.t, axis=-1)
+        return sum(float(v) for v in out)
+
+    def state_integral(self, f) -> float:
+        """:meth:`integral` of ``f(x)`` (elementwise in the samples: ``x`` (…, L, n) gives
+        (…, L)), computed on each length's stacked states at once (the same numbers)."""
+        if not self.groups:
+            return self.integral([f(xs) for xs in self.x])
+        out = np.empty(len(self.t))
+        for g in self.groups:
+            out[g.idx] = simpson(np.ascontiguousarray(f(g.x)), x=g.t, axis=-1)
+        return sum(float(v) for v in out)
 
     @cached_property
     def state_names(self) -> list[str]:
@@ -152,16 +219,15 @@ def total_costs(r: Record) -> dict:
         f"total_cost.{k}": c for k, c in common.items()}
     if not r.t:
         return dict.fromkeys(costs, 0.0)
-    U, cuts = np.concatenate(r.u_held), np.cumsum([len(ts) for ts in r.t])[:-1]
     # every segment's stage cost in one call, integrated per segment
-    return {key: r.integral(np.split(cost.stage_numpy(r.X, U, r.plant), cuts)) for key, cost in costs.items()}
+    return {key: r.sample_integral(cost.stage_numpy(r.X, r.u_held, r.plant)) for key, cost in costs.items()}
 
 
 def state_rms(r: Record) -> dict:
     """``rms.<state>``: the time-RMS of each true state over the dense truth."""
     if not r.x:
         return {}
-    return {f"rms.{name}": float(np.sqrt(r.integral([xs[:, i] ** 2 for xs in r.x]) / r.span))
+    return {f"rms.{name}": float(np.sqrt(r.state_integral(lambda x, i=i: x[..., i] ** 2) / r.span))
             if r.span > 0 else 0.0 for i, name in enumerate(r.state_names)}
 
 
@@ -173,7 +239,7 @@ def tracking_rms(r: Record) -> dict:
     names = r.state_names
     Q = np.atleast_2d(np.asarray(r.cost.Q, float))
     q = np.diag(Q) if Q.shape[0] == Q.shape[1] == len(names) else Q.reshape(-1)
-    return {f"rms_tracking.{name}": float(np.sqrt(r.integral([(xs[:, i] - x_ref[i]) ** 2 for xs in r.x])
+    return {f"rms_tracking.{name}": float(np.sqrt(r.state_integral(lambda x, i=i: (x[..., i] - x_ref[i]) ** 2)
                                                   / r.span)) for i, name in enumerate(names) if q[i] != 0}
 
 

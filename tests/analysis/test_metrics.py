@@ -53,3 +53,34 @@ def test_metrics_of_a_short_run_equal_the_frozen_ones(tmp_path, name):
         else:
             assert got == pytest.approx(value, rel=1e-9, abs=1e-12), key
 
+
+
+def test_the_block_integrals_are_the_segment_by_segment_ones_to_the_last_bit(tmp_path):
+    """The metrics integrate each length's segments as one stacked block (a sweep point's
+    metrics cost a third of what they did): exactly the numbers of the segments one by one,
+    also when the segments differ in length (every third one cut short here)."""
+    import numpy as np
+
+    from rampc_cli.analysis.metrics import Record, compute_metrics
+    from rampc_cli.record.mcap_read import read_mcap
+
+    scn = load_scenario(str(SCENARIOS / "aircraft_nmpc.yaml"), duration=1.0)
+    out = execute(scn, tmp_path, rerun="off", logger="inline")
+    assert out.status == "completed", out.error
+    assert compute_metrics(read_mcap(out.run_dir.mcap)) == out.metrics
+    for ragged in (False, True):
+        log = read_mcap(out.run_dir.mcap)
+        if ragged:
+            for seg in log.messages["/truth/segment"][::3]:
+                seg["t"], seg["x"] = seg["t"][:-4], seg["x"][:-4]
+        r = Record.of(log)
+        assert r.groups and sum(len(g.idx) for g in r.groups) == len(r.t)
+        assert len({len(t) for t in r.t}) == 1 + ragged
+        for i in range(r.X.shape[1]):
+            f = lambda x, i=i: (x[..., i] - 0.3) ** 2  # noqa: E731
+            assert r.state_integral(f) == r.integral([f(xs) for xs in r.x])
+        v = np.sin(r.X[:, 0]) * r.u_held[:, 0]
+        cuts = np.cumsum([len(t) for t in r.t])[:-1]
+        assert r.sample_integral(v) == r.integral(np.split(v, cuts))
+        assert np.array_equal(r.u_held, np.concatenate(
+            [np.repeat(np.asarray(u, float)[None, :], len(t), 0) for u, t in zip(r.u_dense, r.t)]))
