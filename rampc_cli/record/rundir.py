@@ -108,9 +108,9 @@ class RunDir:
         survives any process's death; a power cut costs the points since the kernel last
         wrote back, which ``--resume`` runs again because their files do not load)."""
         tmp = path.with_suffix(path.suffix + ".tmp")
-        with open(tmp, "w") as f:
-            json.dump(data, f, indent=2)
-            f.write("\n")
+        text = json.dumps(data, indent=2) + "\n"  # one write: json.dump's ~1 000 small ones
+        with open(tmp, "w") as f:  # cost a sweep point 2 ms per manifest
+            f.write(text)
             if SYNC:
                 f.flush()
                 os.fsync(f.fileno())
