@@ -25,6 +25,7 @@ import orjson
 from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import CompressionType
 
+from rampc_cli.record import rundir
 from rampc_cli.record.foxglove import SCHEMA_OF, FoxgloveView, schema_data
 from rampc_cli.record.mcap_writer import LeanWriter
 from rampc_cli.record.sink import RunMeta, dumps
@@ -181,9 +182,13 @@ class McapSink:
             self._last_flush = now
 
     def flush(self) -> None:
+        """Every message so far into the file (the OS has it: it survives this process's
+        death), and onto the disk unless :data:`rampc_cli.record.rundir.SYNC` is off (sweep
+        workers: a power cut costs the points since the kernel last wrote back)."""
         self._writer.flush()
         self._file.flush()
-        os.fsync(self._file.fileno())
+        if rundir.SYNC:
+            os.fsync(self._file.fileno())
 
     def close(self) -> None:
         if self._writer is not None:
