@@ -115,6 +115,7 @@ class McapSink:
         self._file = None
         self._writer = None
         self._channels: dict[str, int] = {}
+        self._topics: dict[str, tuple[int, bool]] = {}  # a topic's channel, whether Foxglove views it
         self._signals: dict = {}
         self._last_flush = 0.0
         self._foxglove = FoxgloveView()
@@ -150,36 +151,42 @@ class McapSink:
     def write(self, topic: str, t: float, step: int, data: dict[str, Any]) -> None:
         msg = {"t": t, "step": step, **data} if "t" not in data else {"step": step, **data}
         payload = dumps(msg)
-        cid = self._channels.get(topic)
-        if cid is None:
-            cid = self._channel(topic, msg)
-        self._add(cid, topic, t, step, payload, msg)
+        self._add(self._topics.get(topic) or self._known(topic, msg), topic, t, step, payload, msg)
 
     def write_encoded(self, topic: str, t: float, step: int, payload: bytes, msg=None) -> None:
         """Write an already JSON-encoded message (the logger process's fast path), and its
         Foxglove view (:mod:`rampc_cli.record.foxglove`)."""
-        cid = self._channels.get(topic)
-        if cid is None or (msg is None and self._foxglove.wants(topic)):
+        known = self._topics.get(topic)
+        if known is None or (msg is None and known[1]):
             msg = msg if msg is not None else orjson.loads(payload)
-        if cid is None:
-            cid = self._channel(topic, msg)
-        self._add(cid, topic, t, step, payload, msg)
+        self._add(known or self._known(topic, msg), topic, t, step, payload, msg)
 
-    def _add(self, cid: int, topic: str, t: float, step: int, payload: bytes, msg) -> None:
-        """The message on its channel at log time ``t`` in integer ns, its Foxglove view
-        (``msg`` decoded, for the topics the view wants), and a flush when it is due."""
+    def _known(self, topic: str, msg: dict) -> tuple[int, bool]:
+        """A topic's channel (made from its first message) and whether Foxglove views it."""
+        cid = self._channels.get(topic)
+        self._topics[topic] = (self._channel(topic, msg) if cid is None else cid,
+                               self._foxglove.wants(topic))
+        return self._topics[topic]
+
+    def _add(self, known: tuple[int, bool], topic: str, t: float, step: int, payload: bytes, msg) -> None:
+        """The message on its channel at log time ``t`` in integer ns, its Foxglove view,
+        and a flush when one is due."""
         ns = int(round(t * 1e9))
-        self._writer.add_message(cid, ns, payload, ns, step)
-        if self._foxglove.wants(topic):
-            for ftopic, fmsg in self._foxglove.translate(topic, t, msg):
-                fid = self._channels.get(ftopic)
-                if fid is None:
-                    fid = self._foxglove_channel(ftopic)
-                self._writer.add_message(fid, ns, dumps(fmsg), ns, step)
+        self._writer.add_message(known[0], ns, payload, ns, step)
+        if known[1]:
+            self._view(topic, t, ns, step, msg)
         now = time.monotonic()
         if now - self._last_flush >= self.flush_interval:
             self.flush()
             self._last_flush = now
+
+    def _view(self, topic: str, t: float, ns: int, step: int, msg: dict) -> None:
+        """The message's Foxglove view (:mod:`rampc_cli.record.foxglove`), at the same times."""
+        for ftopic, fmsg in self._foxglove.translate(topic, t, msg):
+            fid = self._channels.get(ftopic)
+            if fid is None:
+                fid = self._foxglove_channel(ftopic)
+            self._writer.add_message(fid, ns, dumps(fmsg), ns, step)
 
     def flush(self) -> None:
         """Every message so far into the file (the OS has it: it survives this process's

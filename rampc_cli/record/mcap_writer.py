@@ -23,6 +23,7 @@ from mcap.writer import Writer
 # opcode, record length, then the Message fields: channel_id u16, sequence u32,
 # log_time u64, publish_time u64 (the MCAP spec's Message record), then the data
 MESSAGE_HEAD = struct.Struct("<BQHIQQ")
+_MESSAGE = int(Opcode.MESSAGE)
 _FIELDS = MESSAGE_HEAD.size - 9  # the record length counts what follows opcode and length
 _INDEX_HEAD = "<BQHI"  # opcode, record length, channel_id u16, records length u32 (then u64 pairs)
 _KNOWN = ("_Writer__statistics", "_Writer__chunk_builder", "_Writer__chunk_size",
@@ -50,21 +51,23 @@ class LeanWriter(Writer):
                                                        "num_messages", "message_start_time",
                                                        "message_end_time"))
                       and hasattr(cb.record_writer, "_buffer"))
+        if self._lean:  # the objects Writer keeps for the file's life (a chunk resets in place)
+            self._stats, self._cb = self._Writer__statistics, cb
 
     def add_message(self, channel_id: int, log_time: int, data: bytes, publish_time: int,
                     sequence: int = 0):
         if not self._lean:
             return super().add_message(channel_id, log_time, data, publish_time, sequence)
-        head = MESSAGE_HEAD.pack(Opcode.MESSAGE, _FIELDS + len(data), channel_id, sequence,
+        head = MESSAGE_HEAD.pack(_MESSAGE, _FIELDS + len(data), channel_id, sequence,
                                  log_time, publish_time)  # packed first: a bad field raises here
-        stats = self._Writer__statistics
+        stats = self._stats
         if stats.message_count == 0 or log_time < stats.message_start_time:
             stats.message_start_time = log_time
         if log_time > stats.message_end_time:
             stats.message_end_time = log_time
         stats.channel_message_counts[channel_id] += 1
         stats.message_count += 1
-        cb = self._Writer__chunk_builder
+        cb = self._cb
         if cb.num_messages == 0 or log_time < cb.message_start_time:
             cb.message_start_time = log_time
         if log_time > cb.message_end_time:

@@ -95,6 +95,8 @@ class Fanout:
 
     def __init__(self, sinks: list[Sink]):
         self.sinks = list(sinks)
+        if len(self.sinks) == 1:  # a sweep point's one sink: its messages go straight to it
+            self.write = self.sinks[0].write
 
     def open(self, meta: RunMeta) -> None:
         for s in self.sinks:
