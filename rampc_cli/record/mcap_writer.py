@@ -3,19 +3,20 @@
 
 A run writes about 1 200 messages (12 topics × 100 steps); ``Writer.add_message`` spends
 about 7 µs on each (a ``Message`` dataclass, then ten small writes and two seeks into the
-chunk buffer), as much as a sweep point's metrics. :class:`LeanWriter` packs the message
+chunk buffer): 8 ms a run, more than its metrics take. :class:`LeanWriter` packs the message
 record in one ``struct`` call (and a chunk's message indexes in one each when ``Writer``
 closes the chunk) and keeps the same chunk, its message index, its time bounds and the
 file's statistics exactly as ``Writer`` does (its own code, ``mcap`` 1.6), so the
 file is byte for byte the one ``Writer`` writes (tests/record/test_mcap_writer.py), and
-chunks are still closed by ``Writer`` itself. Where ``Writer``'s internals are not the
-ones it knows (another ``mcap`` version), it is simply ``Writer``.
+chunks are still closed by ``Writer`` itself. With another ``mcap`` release than the
+ones it was checked against (:data:`KNOWN_VERSIONS`), it is simply ``Writer``.
 """
 
 from __future__ import annotations
 
 import struct
 
+import mcap
 from mcap.opcode import Opcode
 from mcap.records import MessageIndex
 from mcap.writer import Writer
@@ -26,6 +27,7 @@ MESSAGE_HEAD = struct.Struct("<BQHIQQ")
 _MESSAGE = int(Opcode.MESSAGE)
 _FIELDS = MESSAGE_HEAD.size - 9  # the record length counts what follows opcode and length
 _INDEX_HEAD = "<BQHI"  # opcode, record length, channel_id u16, records length u32 (then u64 pairs)
+KNOWN_VERSIONS = ("1.6.",)  # the mcap releases whose Writer internals it was checked against
 _KNOWN = ("_Writer__statistics", "_Writer__chunk_builder", "_Writer__chunk_size",
           "_Writer__finalize_chunk")
 
@@ -46,7 +48,8 @@ class LeanWriter(Writer):
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
         cb = getattr(self, "_Writer__chunk_builder", None)
-        self._lean = (all(hasattr(self, a) for a in _KNOWN) and cb is not None
+        self._lean = (str(getattr(mcap, "__version__", "")).startswith(KNOWN_VERSIONS)
+                      and all(hasattr(self, a) for a in _KNOWN) and cb is not None
                       and all(hasattr(cb, a) for a in ("message_indices", "record_writer",
                                                        "num_messages", "message_start_time",
                                                        "message_end_time"))
