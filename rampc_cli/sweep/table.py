@@ -11,6 +11,7 @@ Columns: ``index``, ``name``, ``seed``, ``status``, ``error``, ``wall_time_s``,
 
 from __future__ import annotations
 
+import functools
 import os
 import time
 from pathlib import Path
@@ -38,9 +39,14 @@ class PointTable:
         self.dir = Path(sweep_dir) / TABLE_DIR
         self.rows: list[dict] = []
         self.last = time.monotonic()
-        self.pa = _pyarrow()
         existing = sorted(self.dir.glob("part-*.parquet")) if self.dir.exists() else []
         self.next = int(existing[-1].stem.split("-")[1]) + 1 if existing else 0
+
+    @functools.cached_property
+    def pa(self):
+        """pyarrow, or None: imported with the first row (:meth:`add`), not before the sweep
+        starts: its 0.1 s then overlaps the workers' points instead of delaying them."""
+        return _pyarrow()
 
     def add(self, rec: dict) -> None:
         row = {"index": rec["index"], "name": rec["name"], "seed": rec["seed"],
@@ -49,6 +55,7 @@ class PointTable:
         row.update({f"grid.{k}": v for k, v in rec["grid"].items()})
         row.update({f"metric.{k}": v for k, v in (rec.get("metrics") or {}).items()})
         self.rows.append(row)
+        self.pa  # noqa: B018 - imported now, while the workers run points
         if len(self.rows) >= BATCH_POINTS or time.monotonic() - self.last >= BATCH_SECONDS:
             self.flush()
 
