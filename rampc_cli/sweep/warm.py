@@ -179,39 +179,48 @@ class WarmPool:
         self.stopping = False
 
     def run(self, tasks):
-        """``tasks``: ``(key, args)`` pairs (``args`` for :func:`~rampc_cli.sweep.worker.run_point`)."""
+        """``tasks``: ``(key, args)`` pairs (``args`` for :func:`~rampc_cli.sweep.worker.run_point`).
+        A worker that finishes takes its next point before its result is handed on, so it
+        never waits on what the sweep does with results (its table, ``sweep.json``)."""
         queue = deque(tasks)
         idle = list(self.workers)
         busy: list[WarmWorker] = []
         while queue or busy:
-            while queue and idle and not self.stopping:
-                w = idle.pop()
-                key, args = queue.popleft()
-                try:
-                    w.send(key, args, self.limit)
-                except (BrokenPipeError, OSError):  # died while idle: replace, retry the point
-                    queue.appendleft((key, args))
-                    idle.append(self._replace(w))
-                    continue
-                busy.append(w)
+            self._dispatch(queue, idle, busy)
             if not busy:
                 break
             deadlines = [w.deadline for w in busy if w.deadline is not None]
             timeout = max(0.0, min(deadlines) - time.monotonic()) if deadlines else None
             ready = set(wait([c for w in busy for c in (w.conn, w.proc.sentinel)], timeout=timeout))
             now = time.monotonic()
+            done = []
             for w in list(busy):
                 key = w.key
                 if w.conn in ready or w.proc.sentinel in ready:
                     res = w.receive()
                     busy.remove(w)
                     idle.append(w if w.key is None and w.proc.is_alive() else self._replace(w))
-                    yield key, res
+                    done.append((key, res))
                 elif w.deadline is not None and now >= w.deadline:
                     busy.remove(w)
                     idle.append(self._replace(w))
-                    yield key, failed(f"the point ran past its time limit of {self.limit:g} s; "
-                                      "its worker was killed")
+                    done.append((key, failed(f"the point ran past its time limit of {self.limit:g} s; "
+                                             "its worker was killed")))
+            self._dispatch(queue, idle, busy)
+            yield from done
+
+    def _dispatch(self, queue: deque, idle: list, busy: list) -> None:
+        """Idle workers take the next points (none once :meth:`interrupt` was called)."""
+        while queue and idle and not self.stopping:
+            w = idle.pop()
+            key, args = queue.popleft()
+            try:
+                w.send(key, args, self.limit)
+            except (BrokenPipeError, OSError):  # died while idle: replace, retry the point
+                queue.appendleft((key, args))
+                idle.append(self._replace(w))
+                continue
+            busy.append(w)
 
     def _replace(self, w: WarmWorker) -> WarmWorker:
         w.kill()
