@@ -23,9 +23,11 @@ from typing import Any
 
 import orjson
 from mcap.well_known import MessageEncoding, SchemaEncoding
-from mcap.writer import CompressionType, Writer
+from mcap.writer import CompressionType
 
+from rampc_cli.record import rundir
 from rampc_cli.record.foxglove import SCHEMA_OF, FoxgloveView, schema_data
+from rampc_cli.record.mcap_writer import LeanWriter
 from rampc_cli.record.sink import RunMeta, dumps
 
 COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
@@ -113,13 +115,14 @@ class McapSink:
         self._file = None
         self._writer = None
         self._channels: dict[str, int] = {}
+        self._topics: dict[str, tuple[int, bool]] = {}  # a topic's channel, whether Foxglove views it
         self._signals: dict = {}
         self._last_flush = 0.0
         self._foxglove = FoxgloveView()
 
     def open(self, meta: RunMeta) -> None:
         self._file = open(self.path, "wb")
-        self._writer = Writer(self._file, compression=self.compression, chunk_size=256 * 1024)
+        self._writer = LeanWriter(self._file, compression=self.compression, chunk_size=256 * 1024)
         self._writer.start(profile="", library="rampc")
         self._writer.add_metadata("scenario", {"json": json.dumps(meta.scenario),
                                                "run_id": meta.run_id, "name": meta.scenario_name})
@@ -147,34 +150,52 @@ class McapSink:
 
     def write(self, topic: str, t: float, step: int, data: dict[str, Any]) -> None:
         msg = {"t": t, "step": step, **data} if "t" not in data else {"step": step, **data}
-        self.write_encoded(topic, t, step, dumps(msg), msg)
+        payload = dumps(msg)
+        self._add(self._topics.get(topic) or self._known(topic, msg), topic, t, step, payload, msg)
 
     def write_encoded(self, topic: str, t: float, step: int, payload: bytes, msg=None) -> None:
         """Write an already JSON-encoded message (the logger process's fast path), and its
         Foxglove view (:mod:`rampc_cli.record.foxglove`)."""
-        cid = self._channels.get(topic)
-        if cid is None or (msg is None and self._foxglove.wants(topic)):
+        known = self._topics.get(topic)
+        if known is None or (msg is None and known[1]):
             msg = msg if msg is not None else orjson.loads(payload)
-        if cid is None:
-            cid = self._channel(topic, msg)
+        self._add(known or self._known(topic, msg), topic, t, step, payload, msg)
+
+    def _known(self, topic: str, msg: dict) -> tuple[int, bool]:
+        """A topic's channel (made from its first message) and whether Foxglove views it."""
+        cid = self._channels.get(topic)
+        self._topics[topic] = (self._channel(topic, msg) if cid is None else cid,
+                               self._foxglove.wants(topic))
+        return self._topics[topic]
+
+    def _add(self, known: tuple[int, bool], topic: str, t: float, step: int, payload: bytes, msg) -> None:
+        """The message on its channel at log time ``t`` in integer ns, its Foxglove view,
+        and a flush when one is due."""
         ns = int(round(t * 1e9))
-        self._writer.add_message(cid, log_time=ns, publish_time=ns, sequence=step, data=payload)
-        if self._foxglove.wants(topic):
-            for ftopic, fmsg in self._foxglove.translate(topic, t, msg):
-                fid = self._channels.get(ftopic)
-                if fid is None:
-                    fid = self._foxglove_channel(ftopic)
-                self._writer.add_message(fid, log_time=ns, publish_time=ns, sequence=step,
-                                         data=dumps(fmsg))
+        self._writer.add_message(known[0], ns, payload, ns, step)
+        if known[1]:
+            self._view(topic, t, ns, step, msg)
         now = time.monotonic()
         if now - self._last_flush >= self.flush_interval:
             self.flush()
             self._last_flush = now
 
+    def _view(self, topic: str, t: float, ns: int, step: int, msg: dict) -> None:
+        """The message's Foxglove view (:mod:`rampc_cli.record.foxglove`), at the same times."""
+        for ftopic, fmsg in self._foxglove.translate(topic, t, msg):
+            fid = self._channels.get(ftopic)
+            if fid is None:
+                fid = self._foxglove_channel(ftopic)
+            self._writer.add_message(fid, ns, dumps(fmsg), ns, step)
+
     def flush(self) -> None:
+        """Every message so far into the file (the OS has it: it survives this process's
+        death), and onto the disk unless :data:`rampc_cli.record.rundir.SYNC` is off (sweep
+        workers: a power cut costs the points since the kernel last wrote back)."""
         self._writer.flush()
         self._file.flush()
-        os.fsync(self._file.fileno())
+        if rundir.SYNC:
+            os.fsync(self._file.fileno())
 
     def close(self) -> None:
         if self._writer is not None:

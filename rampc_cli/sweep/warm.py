@@ -149,52 +149,78 @@ def context():
     return multiprocessing.get_context("spawn")
 
 
+def prewarm() -> None:
+    """Load here, once, what every point's first run would load in each worker: the modules
+    of recording and metrics, the manifest's package versions and git commit (two ``git``
+    processes). Forked workers inherit them (with spawn each worker loads them itself)."""
+    import rampc_cli.analysis.metrics  # noqa: F401
+    import rampc_cli.guarantees.mismatch  # noqa: F401
+    import rampc_cli.record.fields  # noqa: F401
+    import rampc_cli.record.mcap_read  # noqa: F401
+    import rampc_cli.record.mcap_sink  # noqa: F401
+    import rampc_cli.record.memory_sink  # noqa: F401
+    import rampc_cli.runner  # noqa: F401
+    from rampc_cli.record.rundir import git_commit, versions
+
+    versions()
+    git_commit()
+
+
 class WarmPool:
     """``workers`` warm workers; :meth:`run` yields ``(key, result)`` as points finish."""
 
     def __init__(self, workers: int, limit: float | None = None):
-        import rampc_cli.runner  # noqa: F401 - imported once here, inherited by forked workers
-
         self.ctx = context()
+        if self.ctx.get_start_method() == "fork":
+            prewarm()
         self.limit = limit
         self.workers = [WarmWorker(self.ctx) for _ in range(workers)]
         self.replaced = 0
         self.stopping = False
 
     def run(self, tasks):
-        """``tasks``: ``(key, args)`` pairs (``args`` for :func:`~rampc_cli.sweep.worker.run_point`)."""
+        """``tasks``: ``(key, args)`` pairs (``args`` for :func:`~rampc_cli.sweep.worker.run_point`).
+        A worker that finishes takes its next point before its result is handed on, so it
+        never waits on what the sweep does with results (its table, ``sweep.json``)."""
         queue = deque(tasks)
         idle = list(self.workers)
         busy: list[WarmWorker] = []
         while queue or busy:
-            while queue and idle and not self.stopping:
-                w = idle.pop()
-                key, args = queue.popleft()
-                try:
-                    w.send(key, args, self.limit)
-                except (BrokenPipeError, OSError):  # died while idle: replace, retry the point
-                    queue.appendleft((key, args))
-                    idle.append(self._replace(w))
-                    continue
-                busy.append(w)
+            self._dispatch(queue, idle, busy)
             if not busy:
                 break
             deadlines = [w.deadline for w in busy if w.deadline is not None]
             timeout = max(0.0, min(deadlines) - time.monotonic()) if deadlines else None
             ready = set(wait([c for w in busy for c in (w.conn, w.proc.sentinel)], timeout=timeout))
             now = time.monotonic()
+            done = []
             for w in list(busy):
                 key = w.key
                 if w.conn in ready or w.proc.sentinel in ready:
                     res = w.receive()
                     busy.remove(w)
                     idle.append(w if w.key is None and w.proc.is_alive() else self._replace(w))
-                    yield key, res
+                    done.append((key, res))
                 elif w.deadline is not None and now >= w.deadline:
                     busy.remove(w)
                     idle.append(self._replace(w))
-                    yield key, failed(f"the point ran past its time limit of {self.limit:g} s; "
-                                      "its worker was killed")
+                    done.append((key, failed(f"the point ran past its time limit of {self.limit:g} s; "
+                                             "its worker was killed")))
+            self._dispatch(queue, idle, busy)
+            yield from done
+
+    def _dispatch(self, queue: deque, idle: list, busy: list) -> None:
+        """Idle workers take the next points (none once :meth:`interrupt` was called)."""
+        while queue and idle and not self.stopping:
+            w = idle.pop()
+            key, args = queue.popleft()
+            try:
+                w.send(key, args, self.limit)
+            except (BrokenPipeError, OSError):  # died while idle: replace, retry the point
+                queue.appendleft((key, args))
+                idle.append(self._replace(w))
+                continue
+            busy.append(w)
 
     def _replace(self, w: WarmWorker) -> WarmWorker:
         w.kill()
