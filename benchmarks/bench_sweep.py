@@ -11,6 +11,8 @@
   scenario with ``--log summary`` (target ≤ 60 s on 2 cores, the floor being the points'
   own time / 2 ≈ 40 s); ``--mc 0`` skips it;
 - ``--dask``: the same 64 points on a Dask LocalCluster (warm worker per Dask worker);
+- ``--exact``: the Monte Carlo again with ``backend.method=exact`` (the closed-form truth of
+  the linear aircraft, :mod:`rampc_cli.backends.exact`, instead of DOP853);
 - **CPU** (local sweeps): the CPU time of the sweep (its process and its workers) against
   the own points' CPU time, the same ratio as the walls' on an idle machine, and less
   moved by other users' load than they are;
@@ -22,7 +24,7 @@ Per-point medians are printed too. Timings on a shared machine are noisy: compar
 ratios of one run, and note the load (``uptime``) printed at the start and end.
 
     python benchmarks/bench_sweep.py [--points 64] [--duration 10] [--workers 2] [--mc 1000]
-                                     [--serial 16] [--dask]
+                                     [--serial 16] [--dask] [--exact]
 """
 
 from __future__ import annotations
@@ -86,10 +88,10 @@ def cpu_now() -> float:
     return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
 
 
-def swept(seeds, duration, tmp, name, workers, log, executor="local"):
+def swept(seeds, duration, tmp, name, workers, log, executor="local", extra=()):
     """``(wall, median point wall, CPU seconds of the sweep and its workers)``."""
     c0, t0 = cpu_now(), time.perf_counter()
-    res = run_sweep(SCN, sets=SETS, duration=duration, seeds=seeds, executor=executor,
+    res = run_sweep(SCN, sets=[*SETS, *extra], duration=duration, seeds=seeds, executor=executor,
                     workers=workers, name=name, out=tmp, log=log)
     wall = time.perf_counter() - t0
     bad = [p for p in res.points if p["status"] != "completed"]
@@ -140,6 +142,8 @@ def main():
     ap.add_argument("--mc", type=int, default=1000, help="points of the Monte Carlo (0: skip)")
     ap.add_argument("--serial", type=int, default=16, help="points of the in-process medians (0: skip)")
     ap.add_argument("--dask", action="store_true", help="also the 64 points on a Dask LocalCluster")
+    ap.add_argument("--exact", action="store_true",
+                    help="also the Monte Carlo with backend.method=exact (the closed-form truth)")
     args = ap.parse_args()
     seeds = list(range(args.points))
     w = args.workers
@@ -157,6 +161,11 @@ def main():
             print(f"Monte Carlo {args.mc} points × {args.duration:g} s --log summary, {w} workers: "
                   f"wall {wall:.1f} s (target ≤ 60 s; floor ≈ {args.mc * per / w:.1f} s from the own "
                   f"median now, {per * 1e3:.1f} ms), median point {med * 1e3:.1f} ms in its worker")
+            if args.exact:
+                wall_x, med_x, _ = swept(mc_seeds, args.duration, tmp, "mc-exact", w, "summary",
+                                         extra=["backend.method=exact"])
+                print(f"  the same with backend.method=exact: wall {wall_x:.1f} s (×{wall_x / wall:.2f}), "
+                      f"median point {med_x * 1e3:.1f} ms in its worker")
     print(f"load average at end: {load()}")
 
 
