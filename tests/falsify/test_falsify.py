@@ -1,14 +1,19 @@
 """``rampc falsify``: the candidates lie in the class the scenario declares (checked on the
 signals themselves, densely), bad input is one line and exit 2, a guaranteed scenario gives
-nothing within a small budget, and what is found is reproduced by ``rampc run`` on the file."""
+nothing within a small budget, and what is found is reproduced by ``rampc run`` on the file.
+
+The CLI runs in this process (``rampc_in_process``: no signal or process boundary is under
+test here); its candidates still run in worker processes (the sweep's warm pool). The Dask
+search runs in a subprocess of its own: its cluster lives and dies with that process."""
 
 import json
 import subprocess
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from conftest import SCENARIOS, rampc_cmd
+from conftest import SCENARIOS, rampc_cmd, rampc_in_process
 from rampc_cli.backends.disturbances import build_disturbance
 from rampc_cli.backends.noise import MultisineNoiseConfig
 from rampc_cli.falsify.objective import margin
@@ -19,10 +24,16 @@ from rampc_cli.scenario import load_scenario
 TUBE, CRANE, POLY2 = (SCENARIOS / f"{n}.yaml" for n in ("aircraft_tube", "crane_lampc", "poly2_eampc"))
 
 
-def falsify(tmp_path, *args, timeout=900):
-    proc = subprocess.run(rampc_cmd("falsify", *args, "--out", tmp_path), capture_output=True,
-                          text=True, timeout=timeout)
+def falsify(tmp_path, *args):
+    proc = rampc_in_process("falsify", *args, "--out", tmp_path)
     return proc, (sorted(tmp_path.glob("*-falsify*")) or [None])[-1]
+
+
+def reproduce(folder, out):
+    """``rampc run`` on the counterexample file the search wrote; its run directory."""
+    run = rampc_in_process("run", folder / "counterexample.yaml", "--out", out, "--rerun", "off", "-q")
+    assert run.returncode == 0, run.stderr
+    return Path(run.stdout.strip().splitlines()[-1])
 
 
 def test_disturbance_candidates_stay_in_the_tube_class_on_the_dense_signal():
@@ -84,7 +95,7 @@ def test_a_bad_spec_is_one_line_and_exit_2(tmp_path, spec, says):
 @pytest.mark.parametrize("name", ["aircraft_tube", "poly2_eampc_certified", "ode_ampc_certified"])
 def test_a_guaranteed_scenario_breaks_nothing_in_a_small_budget(tmp_path, name):
     path = SCENARIOS / f"{name}.yaml"
-    check = subprocess.run(rampc_cmd("check", path), capture_output=True, text=True, timeout=300)
+    check = rampc_in_process("check", path)
     assert "verdict: guaranteed" in check.stdout
     proc, folder = falsify(tmp_path, path, "--budget", "8", "--popsize", "4")
     assert proc.returncode == 0, proc.stdout + proc.stderr
@@ -107,10 +118,7 @@ def test_poly2_eampc_with_the_example_tightening_is_broken_and_the_file_reproduc
     name = best["score"]["worst"].split()[1]
     x0 = json.loads(best["sets"][0].partition("=")[2])
     assert np.abs(x0).max() <= 4.85  # inside Theorem 1's x(t0) ∈ X ⊖ B(Tφ(T))
-    run = subprocess.run(rampc_cmd("run", folder / "counterexample.yaml", "--out", tmp_path / "rep",
-                                   "--rerun", "off", "-q"), capture_output=True, text=True, timeout=300)
-    assert run.returncode == 0, run.stderr
-    metrics = json.loads(next((tmp_path / "rep").rglob("metrics.json")).read_text())
+    metrics = json.loads((reproduce(folder, tmp_path / "rep") / "metrics.json").read_text())
     assert metrics[f"monitors.{name}.violations"] > 0
     assert metrics[f"monitors.{name}.worst_ratio"] == pytest.approx(1.0 - best["score"]["objective"], rel=1e-9)
 
@@ -125,46 +133,57 @@ def test_an_stl_spec_is_falsified_with_its_rtamt_robustness(tmp_path):
     assert f"spec '{spec}' violated" in proc.stdout
     report = json.loads((folder / "falsify.json").read_text())
     best = report["best"]
-    run = subprocess.run(rampc_cmd("run", folder / "counterexample.yaml", "--out", tmp_path / "rep",
-                                   "--rerun", "off", "-q"), capture_output=True, text=True, timeout=300)
-    assert run.returncode == 0, run.stderr
-    _, x = read_mcap(next((tmp_path / "rep").rglob("log.mcap"))).trajectory()
+    _, x = read_mcap(reproduce(folder, tmp_path / "rep") / "log.mcap").trajectory()
     truth = 3.6 - np.abs(x[:, 1]).max()  # the robustness of `always (|x2| ≤ 3.6)`, by hand
     assert truth < 0 and best["score"]["terms"]["spec"] == pytest.approx(truth, abs=1e-9)
 
 
-@pytest.mark.slow
-def test_the_search_is_deterministic_for_a_seed(tmp_path):
-    args = (POLY2, "--budget", "6", "--popsize", "3", "--seed", "7", "-q")
-    runs = [falsify(tmp_path / str(i), *args) for i in range(2)]
-    reports = [json.loads((f / "falsify.json").read_text()) for _, f in runs]
-    assert [c["sets"] for c in reports[0]["candidates"]] == [c["sets"] for c in reports[1]["candidates"]]
-    assert [c["score"]["objective"] for c in reports[0]["candidates"]] == \
-        [c["score"]["objective"] for c in reports[1]["candidates"]]
-    other = falsify(tmp_path / "other", POLY2, "--budget", "3", "--popsize", "3", "--seed", "8", "-q")[1]
-    assert json.loads((other / "falsify.json").read_text())["candidates"][0]["sets"] != \
-        reports[0]["candidates"][0]["sets"]
+SEARCH = (POLY2, "--budget", "4", "--popsize", "2", "--seed", "3", "--workers", "2", "-q")  # two generations
+
+
+def candidates(folder) -> list[dict]:
+    return json.loads((folder / "falsify.json").read_text())["candidates"]
+
+
+@pytest.fixture(scope="module")
+def local_search(tmp_path_factory):
+    """The candidates of the SEARCH on the local executor, made once: the determinism and the
+    Dask tests compare against it."""
+    proc, folder = falsify(tmp_path_factory.mktemp("local"), *SEARCH)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    return candidates(folder)
 
 
 @pytest.mark.slow
-def test_dask_and_local_executors_give_the_same_search(tmp_path):
+def test_the_search_is_deterministic_for_a_seed(tmp_path, local_search):
+    # the two candidates of a generation run on two workers and may finish in either order
+    again = candidates(falsify(tmp_path / "again", *SEARCH)[1])
+    assert len(again) == len(local_search) == 4
+    assert [c["sets"] for c in again] == [c["sets"] for c in local_search]
+    assert [c["score"]["objective"] for c in again] == [c["score"]["objective"] for c in local_search]
+    other = falsify(tmp_path / "other", POLY2, "--budget", "2", "--popsize", "2", "--seed", "8", "-q")[1]
+    assert candidates(other)[0]["sets"] != local_search[0]["sets"]
+
+
+@pytest.mark.slow
+def test_dask_and_local_executors_give_the_same_search(tmp_path, local_search):
     pytest.importorskip("dask.distributed")
-    args = (POLY2, "--budget", "4", "--popsize", "2", "--seed", "3", "--workers", "2", "-q")
-    local = falsify(tmp_path / "local", *args)[1]
-    dask = falsify(tmp_path / "dask", *args, "--executor", "dask")[1]  # two generations: run() twice
-    a, b = (json.loads((f / "falsify.json").read_text())["candidates"] for f in (local, dask))
-    assert len(a) == len(b) == 4
-    assert [c["score"]["objective"] for c in a] == [c["score"]["objective"] for c in b]
+    # a subprocess: the local Dask cluster (scheduler and worker processes) dies with it
+    proc = subprocess.run(rampc_cmd("falsify", *SEARCH, "--executor", "dask", "--out", tmp_path),
+                          capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    dask = candidates(sorted(tmp_path.glob("*-falsify*"))[-1])  # two generations: run() twice
+    assert len(dask) == len(local_search) == 4
+    assert [c["sets"] for c in dask] == [c["sets"] for c in local_search]
+    assert [c["score"]["objective"] for c in dask] == [c["score"]["objective"] for c in local_search]
 
 
 @pytest.mark.slow
 def test_crane_lampc_loses_feasibility_from_an_x0_in_a_wider_box(tmp_path):
-    # the heuristic back-off of crane_lampc (rampc check: heuristic) is not recursively feasible
-    proc, folder = falsify(tmp_path, CRANE, "--x0-radius", "0.5", "--budget", "14", "--duration", "2")
+    # the heuristic back-off of crane_lampc (rampc check: heuristic) is not recursively feasible;
+    # the third candidate of seed 0 (of a first generation of 14) loses it
+    proc, folder = falsify(tmp_path, CRANE, "--x0-radius", "0.5", "--budget", "3", "--duration", "2")
     assert proc.returncode == 1, proc.stdout + proc.stderr
     assert "recursive feasibility lost" in proc.stdout
-    run = subprocess.run(rampc_cmd("run", folder / "counterexample.yaml", "--out", tmp_path / "rep",
-                                   "--rerun", "off", "-q"), capture_output=True, text=True, timeout=600)
-    assert run.returncode == 0, run.stderr
-    metrics = json.loads(next((tmp_path / "rep").rglob("metrics.json")).read_text())
+    metrics = json.loads((reproduce(folder, tmp_path / "rep") / "metrics.json").read_text())
     assert metrics["fallbacks"] >= 1
