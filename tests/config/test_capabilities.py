@@ -79,10 +79,13 @@ def pair_scenario(plant: str, ctrl: str, solver: str | None) -> dict:
         raw["controller"]["solver"] = solver
     period = raw["controller"].get("period", raw["controller"].get("T", 0.1))
     raw["duration"] = 3 * period
-    if ctrl in ("ampc", "minmax", "multistage") and not PLANT_CLS[plant].linear and not shipped:
-        # the scenario NLPs have (1 + 2n²) × N or (1 + 2ⁿ) × N RK4 intervals (35 × 15 on the
-        # two-link arm: a minute to build, 10 s a solve); three intervals show the pair runs
+    if ctrl in ("ampc", "minmax", "multistage") and not shipped and (solver == "nlp" or not PLANT_CLS[plant].linear):
+        # the scenario NLPs (a nonlinear plant, or solver: nlp) have (1 + 2n²) × N or (1 + 2ⁿ) × N intervals of `substeps` RK4
+        # steps (35 × 15 × 4 on the two-link arm: a minute to build, 10 s a solve); three
+        # intervals of one RK4 step show the pair runs (with 4 steps, the two-link min-max
+        # NLP's second update alone took 120 IPOPT iterations: 12 s)
         raw["controller"]["horizon"] = 3 * period
+        raw["controller"]["substeps"] = 1
         if ctrl != "multistage":
             raw["controller"]["cuts"] = 0
     return raw

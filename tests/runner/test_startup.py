@@ -13,13 +13,10 @@ import pytest
 import yaml
 
 from conftest import SCENARIOS
-from rampc_cli.runner import execute
-from rampc_cli.scenario import Scenario
 
 HEAVY = ("casadi", "rerun", "matplotlib")
 PROBE = """
 import json, sys
-watch = set(json.loads(sys.argv[2]))
 sys.argv = ["rampc", *json.loads(sys.argv[1])]
 from rampc_cli.cli import main
 try:
@@ -28,35 +25,45 @@ except SystemExit as e:
     code = e.code
 else:
     code = 0
-heavy = sorted({m.split(".")[0] for m in sys.modules} & watch)
-print("PROBE" + json.dumps({"code": code, "heavy": heavy}))
+print("PROBE" + json.dumps({"code": code, "modules": sorted({m.split(".")[0] for m in sys.modules})}))
 """
+_PROBED: dict[tuple, dict] = {}  # a command is probed once; the tests watching it read the same result
 
 
 def probe(*args, watch=HEAVY) -> dict:
-    out = subprocess.run([sys.executable, "-c", PROBE, json.dumps([str(a) for a in args]), json.dumps(watch)],
-                         capture_output=True, text=True, timeout=120)
-    line = [ln for ln in out.stdout.splitlines() if ln.startswith("PROBE")]
-    assert line, out.stderr
-    return json.loads(line[-1][5:])
+    """``rampc ARGS`` in a fresh interpreter: its exit code and which of ``watch`` (top-level
+    package names) it imported."""
+    key = tuple(map(str, args))
+    if key not in _PROBED:
+        out = subprocess.run([sys.executable, "-c", PROBE, json.dumps(list(key))],
+                             capture_output=True, text=True, timeout=120)
+        line = [ln for ln in out.stdout.splitlines() if ln.startswith("PROBE")]
+        assert line, out.stderr
+        _PROBED[key] = json.loads(line[-1][5:])
+    r = _PROBED[key]
+    return {"code": r["code"], "heavy": sorted(set(r["modules"]) & set(watch))}
 
 
 @pytest.fixture(scope="module")
-def run_dir(tmp_path_factory):
-    data = yaml.safe_load((SCENARIOS / "crane_lampc.yaml").read_text())  # a flow-norm cost needs f
-    out = execute(Scenario.model_validate({**data, "duration": 0.5}), tmp_path_factory.mktemp("su"), rerun="off")
-    assert out.status == "completed", out.error
-    return out.run_dir.path
+def probed_run(tmp_path_factory):
+    """``rampc run crane_lampc`` (a flow-norm cost, which needs f) in the probe: what it
+    imported, and its run directory (which ``show`` then reads)."""
+    out = tmp_path_factory.mktemp("su")
+    r = probe("run", SCENARIOS / "crane_lampc.yaml", "--duration", "0.5", "--rerun", "off", "-q", "--out", out)
+    assert r["code"] == 0, r
+    return r, next(p.parent for p in out.rglob("manifest.json"))
 
 
-@pytest.mark.parametrize("args", [("--help",), ("list",), ("schema",), ("run", "--help"),
-                                  # tube scenarios are left out: validating one computes its
-                                  # tube (mRPI set, tightened sets) on the built plant, CasADi included;
-                                  # so are ode plants (ode_*, cstr_*): validation evaluates their
-                                  # expressions at x0 (the NaN check), which CasADi does
-                                  ("validate", *sorted(p for p in SCENARIOS.glob("*.yaml")
-                                                       if "_tube" not in p.name
-                                                       and not p.name.startswith(("ode_", "cstr_"))))])
+VALIDATE = ("validate", *sorted(p for p in SCENARIOS.glob("*.yaml")
+                               # tube scenarios are left out: validating one computes its
+                               # tube (mRPI set, tightened sets) on the built plant, CasADi included;
+                               # so are ode plants (ode_*, cstr_*): validation evaluates their
+                               # expressions at x0 (the NaN check), which CasADi does
+                               if "_tube" not in p.name and not p.name.startswith(("ode_", "cstr_"))))
+
+
+@pytest.mark.parametrize("args", [("--help",), ("list",), ("schema",), ("run", "--help"), VALIDATE],
+                         ids=["help", "list", "schema", "run-help", "validate"])
 def test_light_commands_import_no_heavy_library(args):
     r = probe(*args)
     assert r["code"] == 0 and r["heavy"] == [], r
@@ -67,27 +74,25 @@ def test_help_imports_no_config_layer():
     config classes (``rampc check`` imports the scenario layer when it runs, not before)."""
     r = probe("--help", watch=("numpy", "pydantic", "scipy"))
     assert r["code"] == 0 and r["heavy"] == [], r
-    r = probe("validate", SCENARIOS / "aircraft_nmpc.yaml", watch=("numpy", "pydantic"))
+    r = probe(*VALIDATE, watch=("numpy", "pydantic"))
     assert r["heavy"] == ["numpy", "pydantic"], r  # the probe sees them when they load
 
 
-def test_show_imports_no_heavy_library(run_dir):
-    r = probe("show", run_dir)
+def test_show_imports_no_heavy_library(probed_run):
+    r = probe("show", probed_run[1])
     assert r["code"] == 0 and r["heavy"] == [], r
 
 
-def test_the_probe_sees_a_heavy_import(run_dir):
+def test_the_probe_sees_a_heavy_import(probed_run):
     """The check can fail: ``run`` builds a plant, so CasADi is imported."""
     data = yaml.safe_load((SCENARIOS / "crane_lampc.yaml").read_text())
-    r = probe("run", SCENARIOS / "crane_lampc.yaml", "--duration", "0.2", "--rerun", "off", "-q",
-              "--out", run_dir.parent / "probe")
+    r = probed_run[0]
     assert data["plant"]["type"] == "crane" and r["code"] == 0 and "casadi" in r["heavy"], r
 
 
-def test_a_run_without_rerun_never_imports_rerun(tmp_path):
+def test_a_run_without_rerun_never_imports_rerun(probed_run):
     """``--rerun off``: neither the runner nor its logger process loads Rerun (~0.3 s)."""
-    r = probe("run", SCENARIOS / "aircraft_nmpc.yaml", "--duration", "0.3", "--rerun", "off", "-q",
-              "--out", tmp_path)
+    r = probed_run[0]
     assert r["code"] == 0 and "rerun" not in r["heavy"], r
 
 
