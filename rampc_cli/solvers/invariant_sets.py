@@ -47,7 +47,9 @@ def period_disturbance_support(A: np.ndarray, theta: float, dt: float, dirs,
     C = np.atleast_2d(np.asarray(dirs, float))
     h = dt / intervals
     taus = (np.arange(intervals) + 0.5) * h
-    E = sla.expm(A[None, :, :] * taus[:, None, None])  # e^{Aτ};  e^{Aᵀτ}c = (cᵀe^{Aτ})ᵀ
+    # e^{Aτ};  e^{Aᵀτ}c = (cᵀe^{Aτ})ᵀ; one expm per τ (scipy's batched expm: the same bits,
+    # ~100× slower)
+    E = np.stack([sla.expm(A * tau) for tau in taus])
     g = np.linalg.norm(np.einsum("di,kij->kdj", C, E), axis=2)  # (intervals, dirs)
     a = float(np.linalg.norm(A, 2))
     L = a * np.exp(a * dt) * np.linalg.norm(C, axis=1)

@@ -119,7 +119,9 @@ def tube_coefficients(A: np.ndarray, dt: float, N: int, order: int = 16) -> np.n
     n = A.shape[0]
     xg, wg = np.polynomial.legendre.leggauss(order)
     taus = (np.arange(N)[:, None] + 0.5 * (xg[None, :] + 1.0)) * dt  # (N, order)
-    E = sla.expm(A[None, :, :] * taus.reshape(-1)[:, None, None])  # batched
+    # one expm per τ: scipy's batched expm gives the same bits ~100× slower (240 3×3
+    # matrices: 0.9 s against 7 ms, scipy 1.17)
+    E = np.stack([sla.expm(A * tau) for tau in taus.reshape(-1)])
     # ‖e^{Aᵀτ} e_l‖ is the norm of column l of e^{Aᵀτ} = row l of e^{Aτ}
     nrm = np.linalg.norm(E, axis=2).reshape(N, order, n)
     return 0.5 * dt * np.einsum("q,jql->jl", wg, nrm)
