@@ -35,13 +35,29 @@ def _sup_over_box(fun, lo: np.ndarray, hi: np.ndarray, grid: int, refine: int = 
     return best
 
 
+_CONSTANTS: dict = {}  # (the LAM's ε and L_s functions, X × U, grid) -> (ε, L_s)
+
+
 def theory_constants(model: LamModel, plant: Plant, grid: int) -> tuple[float, float]:
-    """``(ε, L_s)`` from their definitions over ``X × U`` (module docstring)."""
+    """``(ε, L_s)`` from their definitions over ``X × U`` (module docstring). Cached in the
+    process by the serialised functions, the box and the grid (deterministic: the check and
+    the controller of a run compute the same, and so do a sweep's points)."""
     n = plant.n
     lo = np.concatenate([plant.X.lower, plant.U.lower])
     hi = np.concatenate([plant.X.upper, plant.U.upper])
     if not np.all(np.isfinite(lo) & np.isfinite(hi)):
         return float("inf"), float("inf")
+    try:
+        key = (model.eps_exact.serialize(), model.ls_exact.serialize(), lo.tobytes(), hi.tobytes(), int(grid))
+    except Exception:  # noqa: BLE001 - not serialisable: no cache
+        return _theory_constants(model, n, lo, hi, grid)
+    if key not in _CONSTANTS:
+        _CONSTANTS[key] = _theory_constants(model, n, lo, hi, grid)
+    return _CONSTANTS[key]
+
+
+def _theory_constants(model: LamModel, n: int, lo: np.ndarray, hi: np.ndarray, grid: int) -> tuple[float, float]:
+    """:func:`theory_constants`, computed."""
     grid = grid + (grid % 2)  # even: no grid coordinate is 0, where the norms have kinks
 
     def eps_fun(Z):
