@@ -11,11 +11,15 @@ import sys
 
 import pytest
 
-from conftest import SCENARIOS, rampc_cmd
+from conftest import SCENARIOS, rampc_cmd, rampc_in_process
 
 SCN = SCENARIOS / "aircraft_nmpc.yaml"
 NOISE = ["--set", "noise.type=uniform_ball", "--set", "noise.radius=0.05"]
 FAULTS = {"p0001": "segv", "p0003": "hang", "p0004": "exit"}
+# the hang is endless, so the limit only has to exceed what a good point takes: a cold one
+# (its worker builds the NMPC) takes ~1 s here, 0.02 s warm; the limit is the margin a
+# loaded machine needs, and is all the hung point costs the test
+POINT_LIMIT_S = 8
 
 
 def state(path):
@@ -27,9 +31,9 @@ def deterministic(metrics):
 
 
 def single_run(tmp_path, point, duration):
-    run = subprocess.run(rampc_cmd("run", SCN, "--out", tmp_path / "single", "--rerun", "off", "-q",
-                                   "--duration", duration, *NOISE, "--seed", point["seed"]),
-                         capture_output=True, text=True, timeout=300)
+    """The point as a `rampc run` (in this process: its metrics are under test, not a process)."""
+    run = rampc_in_process("run", SCN, "--out", tmp_path / "single", "--rerun", "off", "-q",
+                           "--duration", duration, *NOISE, "--seed", point["seed"])
     assert run.returncode == 0, run.stderr
     run_dir = run.stdout.strip().splitlines()[-1]
     return json.loads(open(f"{run_dir}/metrics.json").read())
@@ -47,15 +51,21 @@ def gone(pid):
 @pytest.mark.slow
 def test_a_crashing_or_hanging_point_fails_alone_and_its_worker_is_replaced(tmp_path):
     env = {**os.environ, "RAMPC_SWEEP_TEST_FAULT": json.dumps(FAULTS)}
-    proc = subprocess.run(rampc_cmd("sweep", SCN, "--out", tmp_path, "--seeds", "0..9", "--duration",
-                                    "0.5", "--workers", "2", "--point-timeout", "20", "--log",
-                                    "summary", *NOISE),
-                          capture_output=True, text=True, timeout=600, env=env)
-    assert proc.returncode == 1, proc.stderr  # completed with failures
+    proc = subprocess.Popen(rampc_cmd("sweep", SCN, "--out", tmp_path, "--seeds", "0..9", "--duration",
+                                      "0.5", "--workers", "2", "--point-timeout", POINT_LIMIT_S,
+                                      "--log", "summary", *NOISE),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    try:  # while the hung point waits out its limit: single `rampc run`s of seeds 0 and 9
+        singles = {seed: single_run(tmp_path, {"seed": seed}, "0.5") for seed in (0, 9)}
+        _, err = proc.communicate(timeout=600)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 1, err  # completed with failures
     s = state(tmp_path / "aircraft_nmpc-sweep")
     by_name = {p["name"]: p for p in s["points"]}
     assert "SIGSEGV" in by_name["p0001"]["error"]
-    assert "time limit of 20 s" in by_name["p0003"]["error"]
+    assert f"time limit of {POINT_LIMIT_S} s" in by_name["p0003"]["error"]
     assert "exited (code 3)" in by_name["p0004"]["error"]
     done = [p for p in s["points"] if p["name"] not in FAULTS]
     assert [p["status"] for p in done] == ["completed"] * 7
@@ -65,7 +75,7 @@ def test_a_crashing_or_hanging_point_fails_alone_and_its_worker_is_replaced(tmp_
     assert all(gone(pid) for pid in pids), "a worker outlived the sweep"
     # each point's metrics are those of a single `rampc run` of it
     for p in (done[0], done[-1]):
-        assert deterministic(p["metrics"]) == deterministic(single_run(tmp_path, p, "0.5"))
+        assert deterministic(p["metrics"]) == deterministic(singles[p["seed"]])
     # --log summary: manifest and metrics, no MCAP
     point_dir = tmp_path / "aircraft_nmpc-sweep" / done[0]["name"]
     assert not (point_dir / "log.mcap").exists()
@@ -152,7 +162,7 @@ def test_a_sweep_on_a_real_dask_cluster_runs_in_warm_workers(tmp_path):
 
 
 @pytest.mark.slow
-def test_points_sharing_a_memoised_solver_give_the_metrics_of_single_runs(tmp_path):
+def test_points_sharing_a_memoised_solver_give_the_metrics_of_single_runs(tmp_path, monkeypatch):
     """crane_lampc (IPOPT and an L-BFGS SQP, built once in the one worker and reused by the
     next points) against fresh `rampc run`s, which build their own."""
     scn = SCENARIOS / "crane_lampc.yaml"
@@ -163,11 +173,10 @@ def test_points_sharing_a_memoised_solver_give_the_metrics_of_single_runs(tmp_pa
     assert proc.returncode == 0, proc.stderr
     points = state(tmp_path / "crane_lampc-sweep")["points"]
     assert len({p["worker_pid"] for p in points}) == 1
+    monkeypatch.setenv("RAMPC_NO_SOLVER_MEMO", "1")  # each single run builds its own solvers
     for p in points[1:]:
-        run = subprocess.run(rampc_cmd("run", scn, "--out", tmp_path / "single", "--rerun", "off",
-                                       "-q", *args, "--seed", p["seed"]),
-                             capture_output=True, text=True, timeout=300,
-                             env={**os.environ, "RAMPC_NO_SOLVER_MEMO": "1"})
+        run = rampc_in_process("run", scn, "--out", tmp_path / "single", "--rerun", "off", "-q",
+                               *args, "--seed", p["seed"])
         assert run.returncode == 0, run.stderr
         single = json.loads(open(f"{run.stdout.strip().splitlines()[-1]}/metrics.json").read())
         assert deterministic(p["metrics"]) == deterministic(single)
