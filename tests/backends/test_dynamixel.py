@@ -350,7 +350,7 @@ def test_armed_run_through_the_cli_completes_and_leaves_torque_off(tmp_path):
         # retries=10: on a loaded 2-core machine the emulator thread can miss the SDK's 34 ms
         # reply window a few times in a row (an honest failure now, no longer hidden)
         proc = subprocess.run(rampc_cmd("run", HW_SCENARIO, *flag, "--set", f"backend.port={emu.port}",
-                                        "--set", "backend.retries=10", "--rerun", "off", "--out", tmp_path, "--duration", "2.25"),
+                                        "--set", "backend.retries=10", "--rerun", "off", "--out", tmp_path, "--duration", "1.5"),
                               capture_output=True, text=True, timeout=120, env=env)
         assert proc.returncode == 0, proc.stderr
         assert all(emu.torque(i) == 0 for i in range(1, 6))  # on_exit: rest, then torque off
@@ -367,15 +367,15 @@ def test_armed_run_through_the_cli_completes_and_leaves_torque_off(tmp_path):
     events = [m for _, m in _events(run_dir)]
     assert any("moved to the start pose" in m for m in events)
     latencies = [m for m in events if "loop latency" in m]
-    assert len(latencies) == 3  # one per cycle
+    assert len(latencies) == 2  # one per cycle
     from rampc_cli.record.mcap_read import read_mcap
 
     log = read_mcap(run_dir / "log.mcap")
     timing = log.messages["/hardware/timing"]
-    assert len(timing) == 3  # the figures themselves: benchmarks/bench_dynamixel.py
+    assert len(timing) == 2  # the figures themselves: benchmarks/bench_dynamixel.py
     # latency = read + compute + (IK and safety) + write: its parts never exceed it
     assert all(m["latency"] >= m["read"] + m["compute"] + m["write"] - 1e-9 > 0 for m in timing)
-    assert len(log.messages["/arm/joints"]) == 4 and "/arm/target" in log.messages
+    assert len(log.messages["/arm/joints"]) == 3 and "/arm/target" in log.messages
 
 
 def _run_cli(port: str, tmp_path: Path, *, duration: float, sets=()):
@@ -403,8 +403,11 @@ def _hardware_record(run_dir: Path) -> dict:
 # fault × outcome: (fault spec, extra --set, manifest status, text in the error or an event,
 # per-servo torque rampc recorded (-1: no reply)). A survived fault is a retry warning (its
 # number can grow by one when a loaded machine starves the emulator thread).
-# Each servo sees 16 packets before the first cycle, 2 per cycle: after=17 fires in cycle 1;
-# with on_exit=rest, after=30 fires during the move back to rest (the run has 3 cycles).
+# Each servo sees 16 packets before the first cycle, 2 per cycle: after=17 fires in cycle 1
+# (its sync read); the run has that one cycle (FAULT_RUN_S), so with on_exit=rest the packets
+# from 19 on are the move back to rest, two a step: after=26 fires in its 5th step.
+FAULT_RUN_S = 0.75  # one cycle of T = 0.75 s: every fault fires in it or in the move after it
+SURVIVED_RUN_S = 1.5  # a survived fault: a second cycle, whose update logs the retry warning
 REST = ["controller.solver=online", "backend.on_exit=rest"]
 FAULT_TABLE = [
     ("drop:id=3,after=17,count=2", FAST, "completed", "sync read succeeded on retry", [0] * 5),
@@ -415,8 +418,8 @@ FAULT_TABLE = [
     ("late:delay_ms=300,after=17", FAST, "aborted_safe", "sync read of present positions failed 4 times", [0] * 5),
     ("vanish:id=4,after=17", FAST, "failed", "sync read of present positions failed 4 times", [0, 0, 0, -1, 0]),
     ("overload:id=2,after=17", FAST, "aborted_safe", "hardware error: servo 2: overload error", [0] * 5),
-    ("vanish:id=4,after=30", REST, "failed", "moving back to the sleep pose failed", [0, 0, 0, -1, 0]),
-    ("overload:id=2,after=30", REST, "aborted_safe", "moving back to the sleep pose failed", [0] * 5),
+    ("vanish:id=4,after=26", REST, "failed", "moving back to the sleep pose failed", [0, 0, 0, -1, 0]),
+    ("overload:id=2,after=26", REST, "aborted_safe", "moving back to the sleep pose failed", [0] * 5),
 ]
 
 
@@ -428,7 +431,8 @@ def test_each_injected_fault_ends_with_an_honest_status_record_and_torque_off(
     emu, port = arm_at_q0(fault)
     if status == "completed":  # a survived fault: room for the replies a loaded machine also
         sets = [*sets, "backend.retries=10"]  # misses (the SDK waits ~34 ms), as in the armed run
-    proc, run_dir = _run_cli(port, tmp_path, duration=2.25, sets=sets)
+    duration = SURVIVED_RUN_S if status == "completed" else FAULT_RUN_S
+    proc, run_dir = _run_cli(port, tmp_path, duration=duration, sets=sets)
     assert [e.kind for e in emu.events if e.kind.startswith("fault")], "the fault never fired"
     assert all(emu.torque(i) == 0 for i in range(1, 6))  # torque off in the emulator, every case
     rec = _hardware_record(run_dir)
@@ -512,7 +516,7 @@ def test_ctrl_c_stops_after_the_cycle_and_leaves_torque_off(arm_at_q0, tmp_path)
 @needs_sdk
 def test_a_servo_that_comes_back_rebooted_is_caught(arm_at_q0, tmp_path):
     emu, port = arm_at_q0("vanish:id=3,after=17,back_after=2")  # off the bus for 2 packets
-    proc, run_dir = _run_cli(port, tmp_path, duration=2.25, sets=FAST)
+    proc, run_dir = _run_cli(port, tmp_path, duration=FAULT_RUN_S, sets=FAST)
     assert any(e.kind == "back on the bus" for e in emu.events)
     m = json.loads((run_dir / "manifest.json").read_text())
     assert m["status"] == "aborted_safe" and "servo(s) 3 answer again but with torque off" in m["error"]
