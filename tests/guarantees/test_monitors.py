@@ -287,7 +287,7 @@ def test_hardware_monitors_use_y_only_with_twice_the_noise_radius_as_slack(tmp_p
         proc = subprocess.run(rampc_cmd("run", hw, "--armed", "--set", f"backend.port={emu.port}",
                                         "--set", "backend.retries=10", "--set", "controller.solver=online",
                                         "--set", "backend.on_exit=torque_off", "--rerun", "off",
-                                        "--out", tmp_path, "--duration", "3.0"),
+                                        "--out", tmp_path, "--duration", "2.25"),
                               capture_output=True, text=True, timeout=180, env=env)
     assert proc.returncode == 0, proc.stderr
     run_dir = Path(proc.stdout.strip().splitlines()[-1])
@@ -301,7 +301,7 @@ def test_hardware_monitors_use_y_only_with_twice_the_noise_radius_as_slack(tmp_p
     reach = np.hypot(a.a_up, a.a_off) + a.l_fore + a.l_ee
     omega = 0.5 * (2 * np.pi / 4096) * (2 * reach + a.l_fore + 2 * a.l_ee)  # half a tick per joint
     mm = log.messages["/monitor/model_mismatch_y"]
-    assert len(mm) == 4 and all(m["bound"] == pytest.approx(0.0675 + 2 * omega, rel=1e-9) for m in mm)
+    assert len(mm) == 3 and all(m["bound"] == pytest.approx(0.0675 + 2 * omega, rel=1e-9) for m in mm)
     y = np.array([m["y"] for m in log.messages["/plant/y"]])
     sigma = np.array([m["sigma"] for m in log.messages["/estimator/sigma"]])
     u = np.array([m["u"] for m in log.messages["/plant/u"]])

@@ -319,16 +319,14 @@ def test_quiet_never_hides_an_error(tmp_path):
     assert "error:" in proc.stderr and "no-such-port" in proc.stderr
 
 
-def test_rerun_address_from_the_flag_or_the_environment(tmp_path):
-    env = {**os.environ, "RAMPC_RERUN_ADDR": "127.0.0.1:9"}  # the discard port: nobody listens
-    proc = subprocess.run(rampc_cmd("run", SCENARIOS / "aircraft_nmpc.yaml", "--out", tmp_path,
-                                    "--rerun", "connect", "-q", "--duration", "0.3"),
-                          capture_output=True, text=True, timeout=120, env=env)
+def test_rerun_address_from_the_flag_or_the_environment(tmp_path, monkeypatch):
+    monkeypatch.setenv("RAMPC_RERUN_ADDR", "127.0.0.1:9")  # the discard port: nobody listens
+    proc = rampc_in_process("run", SCENARIOS / "aircraft_nmpc.yaml", "--out", tmp_path,
+                            "--rerun", "connect", "-q", "--duration", "0.3")
     assert proc.returncode == 0 and "no Rerun viewer at rerun+http://127.0.0.1:9/proxy" in proc.stderr
-    flag = subprocess.run(rampc_cmd("run", SCENARIOS / "aircraft_nmpc.yaml", "--out", tmp_path,
-                                    "--rerun", "connect", "-q", "--duration", "0.3",
-                                    "--rerun-addr", "127.0.0.1:7"), capture_output=True, text=True,
-                          timeout=120, env=env)
+    flag = rampc_in_process("run", SCENARIOS / "aircraft_nmpc.yaml", "--out", tmp_path,
+                            "--rerun", "connect", "-q", "--duration", "0.3",
+                            "--rerun-addr", "127.0.0.1:7")
     assert "127.0.0.1:7/proxy" in flag.stderr  # the flag wins over the environment
     bad = rampc_in_process("run", SCENARIOS / "aircraft_nmpc.yaml", "--rerun-addr", "nohost")
     assert bad.returncode == 2 and "expected HOST:PORT" in bad.stderr
