@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from conftest import SCENARIOS, rampc_cmd
+from conftest import SCENARIOS, rampc_cmd, rampc_in_process
 from rampc_cli.cli import cli
 
 SCN = SCENARIOS / "aircraft_nmpc.yaml"
@@ -594,6 +594,13 @@ def cli_in(cwd: Path, *args, timeout=120):
     return proc.returncode, proc.stdout + proc.stderr
 
 
+def cli_here(cwd: Path, *args):
+    """The CLI in this process in ``cwd``, where nothing can hang it (paths, not devices)."""
+    proc = rampc_in_process(*args, cwd=cwd)
+    assert "Traceback" not in proc.stderr, proc.stderr
+    return proc.returncode, proc.stdout + proc.stderr
+
+
 @pytest.mark.parametrize("force", [False, True])
 def test_init_never_writes_through_a_symlink(tmp_path, force):
     """``rampc init x`` wrote through a (dangling) symlink ``x.yaml``, and with ``--force``
@@ -605,7 +612,7 @@ def test_init_never_writes_through_a_symlink(tmp_path, force):
     if force:
         target.write_text("keep me\n")
     (work / "x.yaml").symlink_to(target)
-    code, out = cli_in(work, "init", "x", "--from", "poly2_nmpc", *(["--force"] if force else []))
+    code, out = cli_here(work, "init", "x", "--from", "poly2_nmpc", *(["--force"] if force else []))
     assert code == 2 and "symbolic link" in out and len(out.strip().splitlines()) == 1, out
     assert (target.read_text() == "keep me\n") if force else not target.exists()
 
@@ -614,7 +621,7 @@ def test_init_never_writes_through_a_symlink(tmp_path, force):
 def test_init_stays_in_the_working_folder(tmp_path, name):
     work = tmp_path / "work"
     work.mkdir()
-    code, out = cli_in(work, "init", name, "--from", "poly2_nmpc")
+    code, out = cli_here(work, "init", name, "--from", "poly2_nmpc")
     assert code == 2 and "outside" in out, out
     assert not (tmp_path / "x.yaml").exists() and not Path("/tmp/rampc_hostile_abs_x.yaml").exists()
 

@@ -242,7 +242,9 @@ def installed_rampc() -> str:
 
 
 def test_shipped_scenarios_travel_outside_the_repo(tmp_path):
-    """From an empty directory: list, run by bare name, init a copy and run the copy."""
+    """From an empty directory: list, run by bare name, init a copy and run the copy (the
+    installed console script lists and runs; init and the typo in this process, in that
+    directory: where they run is under test, not how)."""
     rampc = installed_rampc()
     env = {**os.environ, "RAMPC_ARMED": "0"}
     listing = subprocess.run([rampc, "list", "scenarios"], cwd=tmp_path, capture_output=True,
@@ -257,13 +259,11 @@ def test_shipped_scenarios_travel_outside_the_repo(tmp_path):
     assert run_dir.parent == tmp_path / "runs" / "pincherx_reach"
     manifest = json.loads((run_dir / "manifest.json").read_text())
     assert Path(manifest["scenario_file"]).read_text() == (SCENARIOS / "pincherx_reach.yaml").read_text()
-    init = subprocess.run([rampc, "init", "my_reach", "--from", "pincherx_reach"], cwd=tmp_path,
-                          capture_output=True, text=True, timeout=60, env=env)
+    init = rampc_in_process("init", "my_reach", "--from", "pincherx_reach", cwd=tmp_path)
     assert init.returncode == 0, init.stderr
     copy = (tmp_path / "my_reach.yaml").read_text()
     assert "name: my_reach" in copy and copy.count("\n") == (SCENARIOS / "pincherx_reach.yaml").read_text().count("\n")
-    again = subprocess.run([rampc, "init", "my_reach"], cwd=tmp_path, capture_output=True, text=True,
-                           timeout=60, env=env)
+    again = rampc_in_process("init", "my_reach", cwd=tmp_path)
     assert again.returncode == 2 and "--force" in again.stderr  # never overwrites silently
     mine = subprocess.run([rampc, "run", "my_reach", "--rerun", "off", "-q", "--duration", "1.5"],
                           cwd=tmp_path, capture_output=True, text=True, timeout=300, env=env)
@@ -272,8 +272,7 @@ def test_shipped_scenarios_travel_outside_the_repo(tmp_path):
     ours = read_mcap(run_dir / "log.mcap").messages["/plant/y"]
     theirs = read_mcap(tmp_path / mine.stdout.strip().splitlines()[-1] / "log.mcap").messages["/plant/y"]
     assert ours == theirs  # the copy is the same experiment
-    missing = subprocess.run([rampc, "run", "pincherx_rech"], cwd=tmp_path, capture_output=True,
-                             text=True, timeout=60, env=env)
+    missing = rampc_in_process("run", "pincherx_rech", cwd=tmp_path)
     assert missing.returncode == 2 and "pincherx_reach" in missing.stderr
     assert "Traceback" not in missing.stderr
 
