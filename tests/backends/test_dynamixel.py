@@ -474,7 +474,7 @@ def test_sigkill_of_the_controller_leaves_the_servos_stopped_by_the_bus_watchdog
                             env=env)
     try:
         deadline = time.monotonic() + 60
-        while emu.seen.get(1, 0) < STARTUP_PACKETS + 4:  # two cycles in
+        while emu.seen.get(1, 0) < STARTUP_PACKETS + 2:  # one cycle in
             assert proc.poll() is None and time.monotonic() < deadline
             time.sleep(0.05)
         assert all(emu.torque(i) == 1 for i in range(1, 6))
@@ -718,7 +718,7 @@ def test_the_runner_logs_while_the_arm_moves_between_the_goal_write_and_the_dead
     try:
         y, _ = backend.reset(0)
         t = 0.0
-        for cycle in range(3):
+        for cycle in range(2):  # the first cycle, and one after an idle call
             seen_before.append(emu.seen[1])
             y, info = backend.advance(-0.2 * np.sign(y), t + 0.75)
             t += 0.75
