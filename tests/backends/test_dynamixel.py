@@ -402,22 +402,29 @@ def _hardware_record(run_dir: Path) -> dict:
 
 # fault × outcome: (fault spec, extra --set, manifest status, text in the error or an event,
 # per-servo torque rampc recorded (-1: no reply)). A survived fault is a retry warning (its
-# number can grow by one when a loaded machine starves the emulator thread).
+# number can grow by one when a loaded machine starves the emulator thread). The cases run
+# with RETRIES (ROOMY): on a loaded 2-core machine the emulator thread can miss the SDK's 34 ms
+# reply window a few times in a row, in start-up too (an honest failure, before the fault
+# fires); except the late replies of 300 ms, which only the default 3 retries (4 reads of
+# ~34 ms) never wait out.
 # Each servo sees 16 packets before the first cycle, 2 per cycle: after=17 fires in cycle 1
 # (its sync read); the run has that one cycle (FAULT_RUN_S), so with on_exit=rest the packets
 # from 19 on are the move back to rest, two a step: after=26 fires in its 5th step.
 FAULT_RUN_S = 0.75  # one cycle of T = 0.75 s: every fault fires in it or in the move after it
 SURVIVED_RUN_S = 1.5  # a survived fault: a second cycle, whose update logs the retry warning
-REST = ["controller.solver=online", "backend.on_exit=rest"]
+RETRIES = 10
+SPENT = f"failed {RETRIES + 1} times"  # a fault that lasts: every retry spent
+ROOMY = [*FAST, f"backend.retries={RETRIES}"]
+REST = ["controller.solver=online", "backend.on_exit=rest", f"backend.retries={RETRIES}"]
 FAULT_TABLE = [
-    ("drop:id=3,after=17,count=2", FAST, "completed", "sync read succeeded on retry", [0] * 5),
-    ("crc:id=2,after=17,count=1", FAST, "completed", "sync read succeeded on retry", [0] * 5),
-    ("late:id=1,delay_ms=60,after=17,count=1", FAST, "completed", "sync read succeeded on retry", [0] * 5),
-    ("drop:id=3,after=17", FAST, "failed", "sync read of present positions failed 4 times", [0, 0, -1, 0, 0]),
-    ("crc:id=2,after=17", FAST, "failed", "sync read of present positions failed 4 times", [0, -1, 0, 0, 0]),
+    ("drop:id=3,after=17,count=2", ROOMY, "completed", "sync read succeeded on retry", [0] * 5),
+    ("crc:id=2,after=17,count=1", ROOMY, "completed", "sync read succeeded on retry", [0] * 5),
+    ("late:id=1,delay_ms=60,after=17,count=1", ROOMY, "completed", "sync read succeeded on retry", [0] * 5),
+    ("drop:id=3,after=17", ROOMY, "failed", f"sync read of present positions {SPENT}", [0, 0, -1, 0, 0]),
+    ("crc:id=2,after=17", ROOMY, "failed", f"sync read of present positions {SPENT}", [0, -1, 0, 0, 0]),
     ("late:delay_ms=300,after=17", FAST, "aborted_safe", "sync read of present positions failed 4 times", [0] * 5),
-    ("vanish:id=4,after=17", FAST, "failed", "sync read of present positions failed 4 times", [0, 0, 0, -1, 0]),
-    ("overload:id=2,after=17", FAST, "aborted_safe", "hardware error: servo 2: overload error", [0] * 5),
+    ("vanish:id=4,after=17", ROOMY, "failed", f"sync read of present positions {SPENT}", [0, 0, 0, -1, 0]),
+    ("overload:id=2,after=17", ROOMY, "aborted_safe", "hardware error: servo 2: overload error", [0] * 5),
     ("vanish:id=4,after=26", REST, "failed", "moving back to the sleep pose failed", [0, 0, 0, -1, 0]),
     ("overload:id=2,after=26", REST, "aborted_safe", "moving back to the sleep pose failed", [0] * 5),
 ]
@@ -429,11 +436,9 @@ FAULT_TABLE = [
 def test_each_injected_fault_ends_with_an_honest_status_record_and_torque_off(
         arm_at_q0, tmp_path, fault, sets, status, expect, torque):
     emu, port = arm_at_q0(fault)
-    if status == "completed":  # a survived fault: room for the replies a loaded machine also
-        sets = [*sets, "backend.retries=10"]  # misses (the SDK waits ~34 ms), as in the armed run
     duration = SURVIVED_RUN_S if status == "completed" else FAULT_RUN_S
     proc, run_dir = _run_cli(port, tmp_path, duration=duration, sets=sets)
-    assert [e.kind for e in emu.events if e.kind.startswith("fault")], "the fault never fired"
+    assert [e.kind for e in emu.events if e.kind.startswith("fault")], f"the fault never fired: {proc.stderr}"
     assert all(emu.torque(i) == 0 for i in range(1, 6))  # torque off in the emulator, every case
     rec = _hardware_record(run_dir)
     m = rec["manifest"]
