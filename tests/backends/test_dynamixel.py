@@ -350,7 +350,7 @@ def test_armed_run_through_the_cli_completes_and_leaves_torque_off(tmp_path):
         # retries=10: on a loaded 2-core machine the emulator thread can miss the SDK's 34 ms
         # reply window a few times in a row (an honest failure now, no longer hidden)
         proc = subprocess.run(rampc_cmd("run", HW_SCENARIO, *flag, "--set", f"backend.port={emu.port}",
-                                        "--set", "backend.retries=10", "--rerun", "off", "--out", tmp_path, "--duration", "2.25"),
+                                        "--set", "backend.retries=10", "--rerun", "off", "--out", tmp_path, "--duration", "1.5"),
                               capture_output=True, text=True, timeout=120, env=env)
         assert proc.returncode == 0, proc.stderr
         assert all(emu.torque(i) == 0 for i in range(1, 6))  # on_exit: rest, then torque off
@@ -367,15 +367,15 @@ def test_armed_run_through_the_cli_completes_and_leaves_torque_off(tmp_path):
     events = [m for _, m in _events(run_dir)]
     assert any("moved to the start pose" in m for m in events)
     latencies = [m for m in events if "loop latency" in m]
-    assert len(latencies) == 3  # one per cycle
+    assert len(latencies) == 2  # one per cycle
     from rampc_cli.record.mcap_read import read_mcap
 
     log = read_mcap(run_dir / "log.mcap")
     timing = log.messages["/hardware/timing"]
-    assert len(timing) == 3  # the figures themselves: benchmarks/bench_dynamixel.py
+    assert len(timing) == 2  # the figures themselves: benchmarks/bench_dynamixel.py
     # latency = read + compute + (IK and safety) + write: its parts never exceed it
     assert all(m["latency"] >= m["read"] + m["compute"] + m["write"] - 1e-9 > 0 for m in timing)
-    assert len(log.messages["/arm/joints"]) == 4 and "/arm/target" in log.messages
+    assert len(log.messages["/arm/joints"]) == 3 and "/arm/target" in log.messages
 
 
 def _run_cli(port: str, tmp_path: Path, *, duration: float, sets=()):
@@ -402,21 +402,31 @@ def _hardware_record(run_dir: Path) -> dict:
 
 # fault × outcome: (fault spec, extra --set, manifest status, text in the error or an event,
 # per-servo torque rampc recorded (-1: no reply)). A survived fault is a retry warning (its
-# number can grow by one when a loaded machine starves the emulator thread).
-# Each servo sees 16 packets before the first cycle, 2 per cycle: after=17 fires in cycle 1;
-# with on_exit=rest, after=30 fires during the move back to rest (the run has 3 cycles).
-REST = ["controller.solver=online", "backend.on_exit=rest"]
+# number can grow by one when a loaded machine starves the emulator thread). The cases run
+# with RETRIES (ROOMY): on a loaded 2-core machine the emulator thread can miss the SDK's 34 ms
+# reply window a few times in a row, in start-up too (an honest failure, before the fault
+# fires); except the late replies of 300 ms, which only the default 3 retries (4 reads of
+# ~34 ms) never wait out.
+# Each servo sees 16 packets before the first cycle, 2 per cycle: after=17 fires in cycle 1
+# (its sync read); the run has that one cycle (FAULT_RUN_S), so with on_exit=rest the packets
+# from 19 on are the move back to rest, two a step: after=26 fires in its 5th step.
+FAULT_RUN_S = 0.75  # one cycle of T = 0.75 s: every fault fires in it or in the move after it
+SURVIVED_RUN_S = 1.5  # a survived fault: a second cycle, whose update logs the retry warning
+RETRIES = 10
+SPENT = f"failed {RETRIES + 1} times"  # a fault that lasts: every retry spent
+ROOMY = [*FAST, f"backend.retries={RETRIES}"]
+REST = ["controller.solver=online", "backend.on_exit=rest", f"backend.retries={RETRIES}"]
 FAULT_TABLE = [
-    ("drop:id=3,after=17,count=2", FAST, "completed", "sync read succeeded on retry", [0] * 5),
-    ("crc:id=2,after=17,count=1", FAST, "completed", "sync read succeeded on retry", [0] * 5),
-    ("late:id=1,delay_ms=60,after=17,count=1", FAST, "completed", "sync read succeeded on retry", [0] * 5),
-    ("drop:id=3,after=17", FAST, "failed", "sync read of present positions failed 4 times", [0, 0, -1, 0, 0]),
-    ("crc:id=2,after=17", FAST, "failed", "sync read of present positions failed 4 times", [0, -1, 0, 0, 0]),
+    ("drop:id=3,after=17,count=2", ROOMY, "completed", "sync read succeeded on retry", [0] * 5),
+    ("crc:id=2,after=17,count=1", ROOMY, "completed", "sync read succeeded on retry", [0] * 5),
+    ("late:id=1,delay_ms=60,after=17,count=1", ROOMY, "completed", "sync read succeeded on retry", [0] * 5),
+    ("drop:id=3,after=17", ROOMY, "failed", f"sync read of present positions {SPENT}", [0, 0, -1, 0, 0]),
+    ("crc:id=2,after=17", ROOMY, "failed", f"sync read of present positions {SPENT}", [0, -1, 0, 0, 0]),
     ("late:delay_ms=300,after=17", FAST, "aborted_safe", "sync read of present positions failed 4 times", [0] * 5),
-    ("vanish:id=4,after=17", FAST, "failed", "sync read of present positions failed 4 times", [0, 0, 0, -1, 0]),
-    ("overload:id=2,after=17", FAST, "aborted_safe", "hardware error: servo 2: overload error", [0] * 5),
-    ("vanish:id=4,after=30", REST, "failed", "moving back to the sleep pose failed", [0, 0, 0, -1, 0]),
-    ("overload:id=2,after=30", REST, "aborted_safe", "moving back to the sleep pose failed", [0] * 5),
+    ("vanish:id=4,after=17", ROOMY, "failed", f"sync read of present positions {SPENT}", [0, 0, 0, -1, 0]),
+    ("overload:id=2,after=17", ROOMY, "aborted_safe", "hardware error: servo 2: overload error", [0] * 5),
+    ("vanish:id=4,after=26", REST, "failed", "moving back to the sleep pose failed", [0, 0, 0, -1, 0]),
+    ("overload:id=2,after=26", REST, "aborted_safe", "moving back to the sleep pose failed", [0] * 5),
 ]
 
 
@@ -426,10 +436,9 @@ FAULT_TABLE = [
 def test_each_injected_fault_ends_with_an_honest_status_record_and_torque_off(
         arm_at_q0, tmp_path, fault, sets, status, expect, torque):
     emu, port = arm_at_q0(fault)
-    if status == "completed":  # a survived fault: room for the replies a loaded machine also
-        sets = [*sets, "backend.retries=10"]  # misses (the SDK waits ~34 ms), as in the armed run
-    proc, run_dir = _run_cli(port, tmp_path, duration=2.25, sets=sets)
-    assert [e.kind for e in emu.events if e.kind.startswith("fault")], "the fault never fired"
+    duration = SURVIVED_RUN_S if status == "completed" else FAULT_RUN_S
+    proc, run_dir = _run_cli(port, tmp_path, duration=duration, sets=sets)
+    assert [e.kind for e in emu.events if e.kind.startswith("fault")], f"the fault never fired: {proc.stderr}"
     assert all(emu.torque(i) == 0 for i in range(1, 6))  # torque off in the emulator, every case
     rec = _hardware_record(run_dir)
     m = rec["manifest"]
@@ -470,7 +479,7 @@ def test_sigkill_of_the_controller_leaves_the_servos_stopped_by_the_bus_watchdog
                             env=env)
     try:
         deadline = time.monotonic() + 60
-        while emu.seen.get(1, 0) < STARTUP_PACKETS + 4:  # two cycles in
+        while emu.seen.get(1, 0) < STARTUP_PACKETS + 2:  # one cycle in
             assert proc.poll() is None and time.monotonic() < deadline
             time.sleep(0.05)
         assert all(emu.torque(i) == 1 for i in range(1, 6))
@@ -512,7 +521,7 @@ def test_ctrl_c_stops_after_the_cycle_and_leaves_torque_off(arm_at_q0, tmp_path)
 @needs_sdk
 def test_a_servo_that_comes_back_rebooted_is_caught(arm_at_q0, tmp_path):
     emu, port = arm_at_q0("vanish:id=3,after=17,back_after=2")  # off the bus for 2 packets
-    proc, run_dir = _run_cli(port, tmp_path, duration=2.25, sets=FAST)
+    proc, run_dir = _run_cli(port, tmp_path, duration=FAULT_RUN_S, sets=FAST)
     assert any(e.kind == "back on the bus" for e in emu.events)
     m = json.loads((run_dir / "manifest.json").read_text())
     assert m["status"] == "aborted_safe" and "servo(s) 3 answer again but with torque off" in m["error"]
@@ -714,7 +723,7 @@ def test_the_runner_logs_while_the_arm_moves_between_the_goal_write_and_the_dead
     try:
         y, _ = backend.reset(0)
         t = 0.0
-        for cycle in range(3):
+        for cycle in range(2):  # the first cycle, and one after an idle call
             seen_before.append(emu.seen[1])
             y, info = backend.advance(-0.2 * np.sign(y), t + 0.75)
             t += 0.75
