@@ -24,6 +24,16 @@ HEAVY_FIRST = ("tests/falsify/test_falsify.py", "tests/backends/test_dynamixel.p
                "tests/test_hostile.py", "tests/runner/test_run.py", "tests/test_conformance.py")
 
 
+def pytest_xdist_auto_num_workers(config):
+    """``-n auto``: a worker per core and one more. Many tests wait in real time (an
+    emulated servo's cycle, a child process, a sweep's workers) while their worker holds no
+    CPU; the extra worker fills those waits (idle 2-core machine: 4 min 45 s against 5 min 10
+    s with two). ``PYTEST_XDIST_AUTO_NUM_WORKERS`` still decides when set."""
+    if os.environ.get("PYTEST_XDIST_AUTO_NUM_WORKERS"):
+        return int(os.environ["PYTEST_XDIST_AUTO_NUM_WORKERS"])
+    return len(os.sched_getaffinity(0)) + 1 if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1) + 1
+
+
 def pytest_configure(config):
     """Bytecode for rampc_cli, once per session (in the xdist controller, before the workers
     start): the suite starts a few hundred ``rampc`` processes, and a machine that sets

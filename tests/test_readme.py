@@ -384,6 +384,17 @@ def row_command(item: Item, cwd: Path, env: dict) -> str:
     return " ".join(f"scenarios/{scenarios[0]}.yaml" if t == "SCENARIO" else t for t in out)
 
 
+def ensure_scenario_runs(cmd: str, cwd: Path, env: dict, item: Item) -> None:
+    """A command that names a shipped scenario's run folder (``runs/aircraft_nmpc``) gets a
+    run in it first when this worker's workdir has none: the items may run in any order, on
+    any worker, so none relies on another having made its runs."""
+    stems = {p.stem for p in SCENARIOS.glob("*.yaml")}
+    for name in re.findall(r"(?<![\w/])runs/(\w+)(?![\w/])", cmd):
+        if name in stems and not any((cwd / "runs" / name).glob("*/manifest.json")):
+            proc = bash(f"rampc run scenarios/{name}.yaml -q --rerun off", cwd, env)
+            assert proc.returncode == 0, f"{item.id}: running {name} for runs/{name}: {proc.stderr}"
+
+
 def test_the_readme_has_commands_and_every_allowed_entry_is_used():
     kinds = {it.kind for it in ITEMS}
     assert {"block", "table"} <= kinds, "no rampc command found in README.md: is the parser broken?"
@@ -419,6 +430,7 @@ def test_readme_command_runs(item, workdir):
     if why:
         pytest.skip(f"{item.commands[0]}: {why}")
     cmd = row_command(item, cwd, env) if item.kind == "table" else item.commands[0]
+    ensure_scenario_runs(cmd, cwd, env, item)
     proc = bash(cmd, cwd, env)
     assert proc.returncode == 0, f"{item.id}: `{cmd}` exited {proc.returncode}:\n{proc.stderr[-3000:]}"
     if "--out" in cmd or "--plot" in cmd:  # a file asked for is a file
