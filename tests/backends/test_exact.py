@@ -93,7 +93,7 @@ def test_a_disturbance_entering_through_E_is_integrated_exactly(tmp_path):
     plant = scn.plant.build()
     assert plant.is_linear
     delta = plant_disturbance(scn.disturbance, plant)
-    backend = SimConfig(method="exact").build(plant, delta, scn.plant.x0)
+    backend = sim(plant, scn.disturbance, scn.plant.x0)
     backend.reset()
     _, info = backend.advance(np.array([0.4]), 0.5)
     ts, xs = info["segment"]
@@ -124,7 +124,7 @@ def test_a_run_caches_one_propagator_per_interval_length():
     matrix exponential."""
     scn = load_scenario(str(SCENARIOS / "aircraft_nmpc.yaml"), ["backend.method=exact"])
     plant = scn.plant.build()
-    backend = SimConfig(method="exact").build(plant, plant_disturbance(scn.disturbance, plant), scn.plant.x0)
+    backend = sim(plant, scn.disturbance, scn.plant.x0)
     backend.reset()
     t = 0.0
     for _ in range(100):
