@@ -359,9 +359,19 @@ def shipped_matching(names: list[str]) -> list[str]:
     return [s for n in names for s in stems if fnmatch.fnmatchcase(s, n)]
 
 
-# A scenario's run for the table rows, made by the first row (on this worker, in this
-# workdir) that needs it and read by the others: rows only read runs (figures, compare).
+# A scenario's run for the table rows and commands that name its folder, made by the first
+# item (on this worker, in this workdir) that needs it (scenario_run).
 ROW_RUNS: dict[tuple[Path, str], str] = {}
+
+
+def scenario_run(name: str, cwd: Path, env: dict, what: str) -> str:
+    """A run of the shipped scenario ``name`` in this worker's workdir, made once and read by
+    every item that needs one (rows and commands only read runs); ``what`` names the failure."""
+    if (cwd, name) not in ROW_RUNS:
+        proc = bash(f"rampc run scenarios/{name}.yaml -q --rerun off", cwd, env)
+        assert proc.returncode == 0, f"{what}: {proc.stderr}"
+        ROW_RUNS[cwd, name] = proc.stdout.strip().splitlines()[-1]
+    return ROW_RUNS[cwd, name]
 
 
 def row_command(item: Item, cwd: Path, env: dict) -> str:
@@ -375,11 +385,7 @@ def row_command(item: Item, cwd: Path, env: dict) -> str:
     wanted = {"RUN": scenarios[0]} if "RUN" in needs_runs else {}
     wanted.update({letter: scenarios[i] for i, letter in enumerate(letters)})
     for key, name in wanted.items():
-        if (cwd, name) not in ROW_RUNS:
-            proc = bash(f"rampc run scenarios/{name}.yaml -q --rerun off", cwd, env)
-            assert proc.returncode == 0, f"{item.id}: running {name} for {key}: {proc.stderr}"
-            ROW_RUNS[cwd, name] = proc.stdout.strip().splitlines()[-1]
-        runs[key] = ROW_RUNS[cwd, name]
+        runs[key] = scenario_run(name, cwd, env, f"{item.id}: running {name} for {key}")
     out = [runs.get(t, t) for t in tokens]
     return " ".join(f"scenarios/{scenarios[0]}.yaml" if t == "SCENARIO" else t for t in out)
 
@@ -391,8 +397,8 @@ def ensure_scenario_runs(cmd: str, cwd: Path, env: dict, item: Item) -> None:
     stems = {p.stem for p in SCENARIOS.glob("*.yaml")}
     for name in re.findall(r"(?<![\w/])runs/(\w+)(?![\w/])", cmd):
         if name in stems and not any((cwd / "runs" / name).glob("*/manifest.json")):
-            proc = bash(f"rampc run scenarios/{name}.yaml -q --rerun off", cwd, env)
-            assert proc.returncode == 0, f"{item.id}: running {name} for runs/{name}: {proc.stderr}"
+            ROW_RUNS.pop((cwd, name), None)  # a run made before and since removed
+            scenario_run(name, cwd, env, f"{item.id}: running {name} for runs/{name}")
 
 
 def test_the_readme_has_commands_and_every_allowed_entry_is_used():
